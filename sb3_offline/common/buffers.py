@@ -1,0 +1,254 @@
+"""A replay buffer that holds a dataset as torch tensors on the model's device, plus a FIFO online part."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_offline.datasets.loading import OfflineData, packed_width, split_packed
+
+
+class OfflineReplayBufferSamples(NamedTuple):
+    """SB3's ``ReplayBufferSamples`` fields, in its order, plus per-transition extras.
+
+    ``dones`` is 1 only for a termination (a time-limit truncation bootstraps), as in SB3.
+    ``mc_returns`` is the Monte-Carlo discounted return-to-go of the episode from this transition
+    (``-inf`` for online rows whose episode has not ended yet, so ``max(Q, mc)`` leaves Q alone).
+    """
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    dones: th.Tensor
+    rewards: th.Tensor
+    discounts: th.Tensor | None = None
+    mc_returns: th.Tensor | None = None
+
+
+def discounted_returns_to_go(rewards: np.ndarray, episode_ends: np.ndarray, gamma: float) -> np.ndarray:
+    """``G_t = r_t + gamma * G_{t+1}`` within each episode (no bootstrap at the end, as Cal-QL computes it).
+
+    Vectorised across episodes: they are padded into one [episodes, longest] matrix and swept backwards once.
+    """
+    starts = np.r_[0, episode_ends[:-1]]
+    lengths = episode_ends - starts
+    n_eps, longest = len(lengths), int(lengths.max())
+    col = np.arange(len(rewards)) - np.repeat(starts, lengths)
+    row = np.repeat(np.arange(n_eps), lengths)
+    padded = np.zeros((n_eps, longest + 1), dtype=np.float64)
+    padded[row, col] = rewards
+    for t in range(longest - 1, -1, -1):
+        padded[:, t] += gamma * padded[:, t + 1]
+    return padded[row, col].astype(np.float32)
+
+
+class OfflineReplayBuffer(ReplayBuffer):
+    """Offline dataset + online FIFO, both torch tensors on ``device``; ``sample()`` never touches numpy.
+
+    Transitions are stored packed, one row of [obs, next_obs, action, reward, terminated, truncated, mc_return]
+    each (see :func:`sb3_offline.datasets.loading.packed_width`), so a batch is one ``torch.randint`` and one
+    row gather per part. The offline part is the dataset as loaded (actions already in [-1, 1]); the online part
+    is filled by SB3's ``collect_rollouts`` through :meth:`add` and holds up to ``buffer_size`` transitions.
+
+    :param buffer_size: capacity of the online part (transitions, over all envs).
+    :param offline_data: the dataset, or None for an online-only buffer.
+    :param mixing_ratio: fraction of each batch drawn from the offline part once online data exists
+        (Cal-QL: 0.5). ``None`` draws uniformly from the union of both parts (IQL and AFU fine-tuning).
+    :param gamma: discount of the Monte-Carlo returns-to-go stored with every transition.
+    :param seed: seed of the buffer's own sampling generator (its state is saved with the model).
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        offline_data: OfflineData | None = None,
+        mixing_ratio: float | None = None,
+        gamma: float = 0.99,
+        seed: int | None = None,
+    ):
+        if optimize_memory_usage:
+            raise ValueError("optimize_memory_usage breaks episode boundaries of offline data; it is not supported.")
+        if mixing_ratio is not None and not 0.0 <= mixing_ratio <= 1.0:
+            raise ValueError(f"mixing_ratio must be in [0, 1] or None, not {mixing_ratio}")
+        self._device = th.device("cpu")
+        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device=device, n_envs=n_envs)
+        self.buffer_size = buffer_size
+        self.optimize_memory_usage = False
+        self.handle_timeout_termination = handle_timeout_termination
+        self.mixing_ratio = mixing_ratio
+        self.gamma = gamma
+        self.width = packed_width(observation_space, action_space)
+        self.generator = th.Generator(device=self.device)
+        self.count_generator = th.Generator()
+        if seed is not None:
+            self.seed(seed)
+        self.offline = th.empty((0, self.width), dtype=th.float32, device=self.device)
+        self.online: th.Tensor | None = None
+        self.n_added = 0
+        self._episode_rows: list[list[int]] = [[] for _ in range(n_envs)]
+        if offline_data is not None:
+            self.set_offline_data(offline_data)
+
+    def seed(self, seed: int) -> None:
+        self.generator.manual_seed(seed)
+        self.count_generator.manual_seed(seed + 1)
+
+    # --- device handling: SB3's load_replay_buffer assigns ``buffer.device`` ---
+    @property
+    def device(self) -> th.device:
+        return self._device
+
+    @device.setter
+    def device(self, device: th.device | str) -> None:
+        from stable_baselines3.common.utils import get_device
+
+        device = get_device(device)
+        if device == self._device:
+            return
+        self._device = device
+        for name in ("offline", "online"):
+            tensor = getattr(self, name, None)
+            if tensor is not None:
+                setattr(self, name, tensor.to(device))
+        if hasattr(self, "generator"):
+            state = self.generator.get_state()
+            self.generator = th.Generator(device=device)
+            if device.type == "cpu":
+                self.generator.set_state(state)
+            else:
+                self.generator.manual_seed(int(th.randint(2**62, (1,), generator=self.count_generator)))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["generator"] = self.generator.get_state()
+        state["count_generator"] = self.count_generator.get_state()
+        state["generator_device"] = str(self.generator.device)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        gen_state, count_state = state.pop("generator"), state.pop("count_generator")
+        device = state.pop("generator_device")
+        self.__dict__.update(state)
+        self.generator = th.Generator(device=device)
+        self.generator.set_state(gen_state)
+        self.count_generator = th.Generator()
+        self.count_generator.set_state(count_state)
+
+    # --- the offline part ---
+    def set_offline_data(self, data: OfflineData) -> None:
+        """Put a dataset in the offline part (on CPU the tensor shares the dataset's memory)."""
+        if data.packed.shape[1] != self.width:
+            raise ValueError(f"Dataset rows have {data.packed.shape[1]} columns, the buffer expects {self.width}.")
+        data.mc_returns[:] = discounted_returns_to_go(data.rewards, data.episode_ends, self.gamma)
+        self.offline = th.from_numpy(data.packed).to(self.device)
+
+    @property
+    def n_offline(self) -> int:
+        return len(self.offline)
+
+    @property
+    def n_online(self) -> int:
+        return min(self.n_added, self.buffer_size)
+
+    def size(self) -> int:
+        return self.n_offline + self.n_online
+
+    def fields(self, packed: th.Tensor) -> dict[str, th.Tensor]:
+        return split_packed(packed, self.observation_space, self.action_space)
+
+    # --- the online part, fed by SB3's collect_rollouts ---
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        if self.online is None:
+            self.online = th.zeros((self.buffer_size, self.width), dtype=th.float32, device=self.device)
+        n = len(reward)
+        timeouts = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos])
+        done = np.asarray(done, dtype=bool)
+        terminated = done & ~timeouts if self.handle_timeout_termination else done
+        rows = np.zeros((n, self.width), dtype=np.float32)
+        cols = self.fields(rows)
+        cols["observations"][:] = np.asarray(obs).reshape(n, -1)
+        cols["next_observations"][:] = np.asarray(next_obs).reshape(n, -1)
+        cols["actions"][:] = np.asarray(action).reshape(n, -1)
+        cols["rewards"][:] = reward
+        cols["terminations"][:] = terminated
+        cols["truncations"][:] = done & ~terminated
+        cols["mc_returns"][:] = -np.inf
+        index = (self.pos + np.arange(n)) % self.buffer_size
+        self.online[th.as_tensor(index, device=self.device)] = th.from_numpy(rows).to(self.device)
+        for env_idx in range(n):
+            episode = self._episode_rows[env_idx]
+            episode.append(int(index[env_idx]))
+            if done[env_idx]:
+                self._close_episode(episode)
+                episode.clear()
+        self.pos = (self.pos + n) % self.buffer_size
+        self.n_added += n
+        self.full = self.n_added >= self.buffer_size
+
+    def _close_episode(self, rows: list[int]) -> None:
+        """Write the MC returns-to-go of an online episode that just ended."""
+        index = th.as_tensor(rows, device=self.device)
+        column = self.width - 1
+        rewards = self.online[index, column - 3].cpu().numpy()
+        returns = discounted_returns_to_go(rewards, np.array([len(rows)]), self.gamma)
+        self.online[index, column] = th.from_numpy(returns).to(self.device)
+
+    # --- sampling ---
+    def _offline_count(self, batch_size: int) -> int:
+        if self.n_online == 0:
+            return batch_size
+        if self.n_offline == 0:
+            return 0
+        if self.mixing_ratio is not None:
+            return int(round(self.mixing_ratio * batch_size))
+        p = th.tensor(float(self.n_offline) / self.size())
+        return int(th.binomial(th.tensor(float(batch_size)), p, generator=self.count_generator))
+
+    def sample_packed(self, batch_size: int) -> th.Tensor:
+        """``batch_size`` packed rows: ``mixing_ratio`` of them offline once online data exists."""
+        if self.size() == 0:
+            raise RuntimeError("The replay buffer is empty: nothing to sample.")
+        k = self._offline_count(batch_size)
+        parts = []
+        if k > 0:
+            parts.append(self.offline[th.randint(self.n_offline, (k,), device=self.device, generator=self.generator)])
+        if k < batch_size:
+            assert self.online is not None
+            idx = th.randint(self.n_online, (batch_size - k,), device=self.device, generator=self.generator)
+            parts.append(self.online[idx])
+        return parts[0] if len(parts) == 1 else th.cat(parts)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:
+        if env is not None:
+            raise ValueError("VecNormalize is not supported: observation normalization belongs to the policy here.")
+        f = self.fields(self.sample_packed(batch_size))
+        return OfflineReplayBufferSamples(
+            observations=f["observations"],
+            actions=f["actions"],
+            next_observations=f["next_observations"],
+            dones=f["terminations"].unsqueeze(1),
+            rewards=f["rewards"].unsqueeze(1),
+            mc_returns=f["mc_returns"].unsqueeze(1),
+        )
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:
+        raise NotImplementedError("OfflineReplayBuffer samples with sample(); it keeps no numpy arrays.")

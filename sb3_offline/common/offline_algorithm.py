@@ -1,0 +1,338 @@
+"""OfflineAlgorithm: an SB3 off-policy algorithm that first learns from a dataset, then (optionally) online."""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import configure_logger
+
+from sb3_offline.common.buffers import OfflineReplayBuffer
+from sb3_offline.common.callbacks import ScheduleProgressBarCallback
+from sb3_offline.datasets.loading import DatasetError, OfflineData, check_spaces, load_offline_data
+
+SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
+
+
+def _describe(space: spaces.Space) -> str:
+    if isinstance(space, spaces.Box):
+        return f"Box(shape={space.shape}, low={np.round(space.low, 3).tolist()}, high={np.round(space.high, 3).tolist()})"
+    return repr(space)
+
+
+def check_env_matches_dataset(env_obs: spaces.Space, env_act: spaces.Space, data: OfflineData) -> None:
+    """The env must see the dataset's observations and take its actions with the same bounds."""
+    problems = []
+    if env_obs.shape != data.observation_space.shape:
+        problems.append(f"observations: env {_describe(env_obs)} vs dataset {_describe(data.observation_space)}")
+    same_bounds = env_act.shape == data.action_space.shape and (
+        np.allclose(env_act.low, data.action_space.low) and np.allclose(env_act.high, data.action_space.high)
+    )
+    if not same_bounds:
+        problems.append(f"actions: env {_describe(env_act)} vs dataset {_describe(data.action_space)}")
+    if problems:
+        raise DatasetError(
+            f"The env does not match dataset {data.dataset_id!r}:\n  " + "\n  ".join(problems) + "\n"
+            "Pass the env the dataset was collected in (sb3_offline.datasets.recover_env(dataset) rebuilds it)."
+        )
+
+
+class OfflineAlgorithm(OffPolicyAlgorithm):
+    """Base class of the offline algorithms: a dataset in an :class:`OfflineReplayBuffer`, ``offline_steps``
+    gradient steps on it, then online interaction as in SB3's off-policy algorithms.
+
+    ``num_timesteps`` counts both phases (one offline gradient step = one timestep), so ``learn(total_timesteps)``,
+    ``EvalCallback(eval_freq=...)``, ``CheckpointCallback``, ``StopTrainingOn...``, ``CallbackList`` and
+    ``progress_bar=True`` work unchanged across the switch and a learning curve has one x-axis.
+
+    :param dataset: a Minari dataset id (this project's recipe ids are built on first use), a ``MinariDataset``
+        or loaded :class:`OfflineData`. Optional when the env alone is enough (online-only algorithms).
+    :param offline_steps: gradient steps on the dataset before any env interaction.
+    :param online_steps: env steps after the offline phase; ``learn()`` with no argument runs
+        ``offline_steps + online_steps``.
+    :param mixing_ratio: fraction of offline rows in each online batch (``None``: uniform over dataset + online data).
+    :param normalize_observations: normalize observations by the dataset's mean and std (kept in the policy).
+    :param offline_log_interval: gradient steps between two log dumps in the offline phase (online, SB3's
+        ``log_interval`` counts episodes as usual).
+    Other parameters are those of SB3's ``OffPolicyAlgorithm``; ``learning_starts`` counts in ``num_timesteps``,
+    offline steps included, so after an offline phase there is no random warm-up unless asked for.
+    """
+
+    def __init__(
+        self,
+        policy: str | type[BasePolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule,
+        dataset: Any = None,
+        offline_steps: int = 0,
+        online_steps: int = 0,
+        mixing_ratio: float | None = None,
+        normalize_observations: bool = False,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 0,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        offline_log_interval: int = 1000,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        device: th.device | str = "auto",
+        seed: int | None = None,
+        support_multi_env: bool = True,
+        requires_dataset: bool = True,
+    ):
+        if offline_steps < 0 or online_steps < 0:
+            raise ValueError("offline_steps and online_steps must be >= 0")
+        if isinstance(env, str):
+            env = gym.make(env)
+        if env is not None:
+            check_spaces(env.observation_space, env.action_space, f"Env {getattr(env, 'spec', None) and env.spec.id}")
+        self._offline_data: OfflineData | None = None
+        self.dataset: str | None = None
+        if dataset is not None:
+            self._offline_data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
+            self.dataset = self._offline_data.dataset_id
+            if env is None:
+                self.observation_space = self._offline_data.observation_space
+                self.action_space = self._offline_data.action_space
+                self.n_envs = 1
+        elif requires_dataset and env is not None and offline_steps > 0:
+            raise ValueError(f"{type(self).__name__} with offline_steps={offline_steps} needs a dataset= to learn from.")
+        self.offline_steps = offline_steps
+        self.online_steps = online_steps
+        self.mixing_ratio = mixing_ratio
+        self.normalize_observations = normalize_observations
+        self.offline_log_interval = offline_log_interval
+        self._log_keys: list[str] = []
+        self._log_sums: th.Tensor | None = None
+        self._log_count = 0
+        rb_kwargs = {"mixing_ratio": mixing_ratio, "gamma": gamma, "seed": seed, **(replay_buffer_kwargs or {})}
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=OfflineReplayBuffer,
+            replay_buffer_kwargs=rb_kwargs,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            support_multi_env=support_multi_env,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
+        )
+        if self.env is not None and self._offline_data is not None:
+            check_env_matches_dataset(self.observation_space, self.action_space, self._offline_data)
+
+    # --- setup ---
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self._offline_data is not None:
+            self._attach_offline_data(self._offline_data, set_statistics=self.normalize_observations)
+
+    def _attach_offline_data(self, data: OfflineData, set_statistics: bool) -> None:
+        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+        self.replay_buffer.set_offline_data(data)
+        if set_statistics:
+            self.policy.set_observation_statistics(*data.observation_stats())
+
+    def _ensure_offline_data(self) -> None:
+        """After ``load()`` the dataset is read again, lazily, the first time training needs it."""
+        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+        if self.replay_buffer.n_offline == 0 and self.dataset is not None:
+            self._offline_data = load_offline_data(self.dataset)
+            self._attach_offline_data(self._offline_data, set_statistics=False)
+
+    @property
+    def phase(self) -> str:
+        """``"offline"`` while ``num_timesteps < offline_steps``, then ``"online"``."""
+        return "offline" if self.num_timesteps < self.offline_steps else "online"
+
+    # --- save / load ---
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_offline_data", "_log_sums", "_log_keys", "_log_count"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer"], ["sampler_state"]
+
+    @property
+    def sampler_state(self) -> dict[str, th.Tensor]:
+        """State of the replay buffer's sampling generators, saved so that a loaded model draws the same batches."""
+        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+        return {"generator": self.replay_buffer.generator.get_state(), "count": self.replay_buffer.count_generator.get_state()}
+
+    @sampler_state.setter
+    def sampler_state(self, state: dict[str, th.Tensor]) -> None:
+        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+        self.replay_buffer.count_generator.set_state(state["count"].cpu())
+        try:
+            self.replay_buffer.generator.set_state(state["generator"].cpu())
+        except RuntimeError:  # saved on another kind of device: continue with a generator derived from the count one
+            self.replay_buffer.generator.manual_seed(int(th.randint(2**62, (1,), generator=self.replay_buffer.count_generator)))
+
+    # --- logging without a device sync per step ---
+    def _accumulate_logs(self, **values: th.Tensor) -> None:
+        """Running sums of scalar training statistics, on the device; read once per log dump."""
+        stacked = th.stack([v.detach().float() for v in values.values()])
+        if self._log_sums is None or self._log_keys != list(values):
+            self._flush_logs()
+            self._log_keys = list(values)
+            self._log_sums = th.zeros_like(stacked)
+        self._log_sums += stacked
+        self._log_count += 1
+
+    def _flush_logs(self) -> None:
+        if self._log_sums is not None and self._log_count:
+            for key, value in zip(self._log_keys, (self._log_sums / self._log_count).tolist()):
+                self.logger.record(f"train/{key}", value)
+            self._log_sums.zero_()
+            self._log_count = 0
+
+    def _dump_logs(self) -> None:
+        self._flush_logs()
+        self.logger.record("train/phase", self.phase, exclude="tensorboard")
+        self.logger.record("train/online", float(self.phase == "online"))
+        super()._dump_logs()
+
+    # --- the schedule ---
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        if isinstance(callback, list):
+            callback = CallbackList(callback)
+        if not isinstance(callback, BaseCallback):
+            callback = ConvertCallback(callback)
+        if progress_bar:
+            callback = CallbackList([callback, ScheduleProgressBarCallback()])
+        callback.init_callback(self)
+        return callback
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        if self.env is not None:
+            return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        # No env: the same bookkeeping as SB3's, without the env reset.
+        import time
+        from collections import deque
+
+        self.start_time = time.time_ns()
+        if self.ep_info_buffer is None or reset_num_timesteps:
+            self.ep_info_buffer = deque(maxlen=self._stats_window_size)
+            self.ep_success_buffer = deque(maxlen=self._stats_window_size)
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+            self._episode_num = 0
+        else:
+            total_timesteps += self.num_timesteps
+        self._total_timesteps = total_timesteps
+        self._num_timesteps_at_start = self.num_timesteps
+        if not self._custom_logger:
+            self._logger = configure_logger(self.verbose, self.tensorboard_log, tb_log_name, reset_num_timesteps)
+        return total_timesteps, self._init_callback(callback, progress_bar)
+
+    def learn(
+        self: SelfOfflineAlgorithm,
+        total_timesteps: int | None = None,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfOfflineAlgorithm:
+        """Offline gradient steps until ``num_timesteps == offline_steps``, then env steps up to ``total_timesteps``.
+
+        :param total_timesteps: offline gradient steps plus online env steps; ``None`` runs the configured schedule
+            (``offline_steps + online_steps``, or what is left of it when ``reset_num_timesteps=False``).
+        """
+        schedule_end = self.offline_steps + self.online_steps
+        if total_timesteps is None:
+            total_timesteps = schedule_end if reset_num_timesteps else max(0, schedule_end - self.num_timesteps)
+        start = 0 if reset_num_timesteps else self.num_timesteps
+        if start + total_timesteps > self.offline_steps and self.env is None:
+            raise ValueError(
+                f"learn({total_timesteps}) goes {start + total_timesteps - self.offline_steps} steps past the "
+                f"{self.offline_steps} offline steps, and online steps need an env: pass env= (or lower total_timesteps)."
+            )
+        if min(start + total_timesteps, self.offline_steps) > start:
+            self._ensure_offline_data()
+            assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+            if self.replay_buffer.n_offline == 0:
+                raise DatasetError(f"{type(self).__name__} has offline steps to run but no dataset: pass dataset=.")
+        elif self.dataset is not None:
+            self._ensure_offline_data()
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        if self._run_offline(min(total_timesteps, self.offline_steps), callback) and self.num_timesteps < total_timesteps:
+            self._run_online(total_timesteps, callback, log_interval)
+        callback.on_training_end()
+        return self
+
+    def _run_offline(self, until: int, callback: BaseCallback) -> bool:
+        """Gradient steps on the dataset, one callback step each; False if a callback stopped training."""
+        if self.num_timesteps >= until:
+            return True
+        if self.verbose >= 1:
+            print(f"Offline phase: {until - self.num_timesteps} gradient steps on {self.dataset or 'the dataset'}")
+        phase = "offline"
+        while self.num_timesteps < until:
+            self.train(gradient_steps=1, batch_size=self.batch_size)
+            self.num_timesteps += 1
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+            callback.update_locals({"phase": phase, "gradient_steps": 1})
+            if not callback.on_step():
+                return False
+            if self.num_timesteps % self.offline_log_interval == 0 or self.num_timesteps == until:
+                self._dump_logs()
+        return True
+
+    def _run_online(self, total_timesteps: int, callback: BaseCallback, log_interval: int) -> None:
+        """SB3's off-policy loop: collect with the current policy into the buffer's online part, then train."""
+        if self.verbose >= 1:
+            print(f"Online phase from step {self.num_timesteps} to {total_timesteps}")
+        assert self.env is not None
+        while self.num_timesteps < total_timesteps:
+            rollout = self.collect_rollouts(
+                self.env,
+                train_freq=self.train_freq,
+                action_noise=self.action_noise,
+                callback=callback,
+                learning_starts=self.learning_starts,
+                replay_buffer=self.replay_buffer,
+                log_interval=log_interval,
+            )
+            if not rollout.continue_training:
+                break
+            if self.num_timesteps > 0 and self.num_timesteps > self.learning_starts:
+                gradient_steps = self.gradient_steps if self.gradient_steps >= 0 else rollout.episode_timesteps
+                if gradient_steps > 0:
+                    self.train(batch_size=self.batch_size, gradient_steps=gradient_steps)

@@ -1,0 +1,79 @@
+"""Network building blocks: an ensemble of linear layers as one batched matmul, and an observation normalizer."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+
+class EnsembleLinear(nn.Module):
+    """``n`` independent linear layers held as one weight [n, in, out] and bias [n, 1, out].
+
+    Each member is initialised exactly as ``nn.Linear(in_features, out_features)`` would be: weight and bias
+    uniform in ``±1/sqrt(in_features)`` (kaiming-uniform with a = sqrt(5), fan_in of one member).
+
+    Input [B, in] (the same batch for every member) or [n, B, in]; output [n, B, out].
+    """
+
+    def __init__(self, n: int, in_features: int, out_features: int):
+        super().__init__()
+        self.n, self.in_features, self.out_features = n, in_features, out_features
+        self.weight = nn.Parameter(th.empty(n, in_features, out_features))
+        self.bias = nn.Parameter(th.empty(n, 1, out_features))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        bound = 1.0 / math.sqrt(self.in_features)
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if x.dim() == 2:
+            # A shared input: one GEMM against all members' weights side by side.
+            w = self.weight.permute(1, 0, 2).reshape(self.in_features, self.n * self.out_features)
+            out = (x @ w).view(x.shape[0], self.n, self.out_features).transpose(0, 1)
+            return out + self.bias
+        return th.baddbmm(self.bias, x, self.weight)
+
+    def extra_repr(self) -> str:
+        return f"n={self.n}, in_features={self.in_features}, out_features={self.out_features}"
+
+
+class EnsembleMLP(nn.Sequential):
+    """``n`` MLPs ``in -> net_arch -> out`` as a stack of :class:`EnsembleLinear`; output [n, B, out]."""
+
+    def __init__(self, n: int, in_features: int, out_features: int, net_arch: list[int], activation_fn: type[nn.Module]):
+        layers: list[nn.Module] = []
+        sizes = [in_features, *net_arch]
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            layers += [EnsembleLinear(n, fan_in, fan_out), activation_fn()]
+        layers.append(EnsembleLinear(n, sizes[-1], out_features))
+        super().__init__(*layers)
+        self.n = n
+
+
+class NormalizedFlattenExtractor(BaseFeaturesExtractor):
+    """Flattens observations and applies ``(obs - mean) / std``; identity until statistics are set.
+
+    The statistics are buffers of the policy, so they are saved with the model and applied in ``predict()``:
+    a loaded model acts correctly in a bare env, and online data is normalized the same way as the dataset.
+    """
+
+    def __init__(self, observation_space: spaces.Space):
+        dim = get_flattened_obs_dim(observation_space)
+        super().__init__(observation_space, dim)
+        self.register_buffer("obs_mean", th.zeros(dim))
+        self.register_buffer("obs_std", th.ones(dim))
+
+    def set_statistics(self, mean: np.ndarray, std: np.ndarray) -> None:
+        self.obs_mean.copy_(th.as_tensor(mean, dtype=th.float32).flatten())
+        self.obs_std.copy_(th.as_tensor(std, dtype=th.float32).flatten())
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return (observations.flatten(1) - self.obs_mean) / self.obs_std

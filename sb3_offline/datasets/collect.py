@@ -1,0 +1,222 @@
+"""Minari datasets out: roll a policy (an SB3 model, a random policy or a callable) and write the episodes."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import uuid
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import minari
+from minari import MinariDataset
+from minari.data_collector import EpisodeBuffer
+from minari.namespace import list_local_namespaces
+from sb3_offline.datasets.loading import DatasetError, check_spaces, dataset_exists, datasets_root
+
+PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
+
+
+def make_actor(policy: PolicyLike, env: gym.Env, deterministic: bool = False) -> Callable[[np.ndarray], np.ndarray]:
+    """Turn ``policy`` into a function from one observation to one env action."""
+    if policy is None or (isinstance(policy, str) and policy == "random"):
+        return lambda obs: env.action_space.sample()
+    if hasattr(policy, "predict"):
+        return lambda obs: policy.predict(obs, deterministic=deterministic)[0]
+    if callable(policy):
+        return policy
+    raise TypeError(f"policy must be 'random', an SB3 model or a callable, not {policy!r}")
+
+
+def rollout_episodes(
+    env: gym.Env,
+    policy: PolicyLike = "random",
+    n_steps: int | None = None,
+    n_episodes: int | None = None,
+    deterministic: bool = False,
+    seed: int | None = 0,
+    first_episode_id: int = 0,
+) -> list[EpisodeBuffer]:
+    """Run ``policy`` in ``env`` for ``n_steps`` transitions or ``n_episodes`` episodes, as Minari episode buffers.
+
+    The last episode is cut at ``n_steps`` and marked truncated. Episodes are seeded ``seed, seed + 1, ...``
+    so a collection is reproducible; the env's action space is seeded with ``seed`` for the random policy.
+    """
+    if (n_steps is None) == (n_episodes is None):
+        raise ValueError("Give exactly one of n_steps or n_episodes.")
+    if (n_steps is not None and n_steps <= 0) or (n_episodes is not None and n_episodes <= 0):
+        raise ValueError("n_steps / n_episodes must be positive.")
+    act = make_actor(policy, env, deterministic)
+    if seed is not None:
+        env.action_space.seed(seed)
+    episodes: list[EpisodeBuffer] = []
+    total = 0
+    while (n_steps is not None and total < n_steps) or (n_episodes is not None and len(episodes) < n_episodes):
+        ep_seed = None if seed is None else seed + len(episodes)
+        obs, _ = env.reset(seed=ep_seed)
+        observations, actions, rewards, terms, truncs = [obs], [], [], [], []
+        while True:
+            action = np.asarray(act(obs), dtype=env.action_space.dtype).reshape(env.action_space.shape)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += 1
+            cut = n_steps is not None and total >= n_steps
+            observations.append(obs)
+            actions.append(action)
+            rewards.append(float(reward))
+            terms.append(bool(terminated))
+            truncs.append(bool(truncated or (cut and not terminated)))
+            if terminated or truncated or cut:
+                break
+        episodes.append(
+            EpisodeBuffer(
+                id=first_episode_id + len(episodes),
+                seed=ep_seed,
+                observations=np.asarray(observations),
+                actions=np.asarray(actions),
+                rewards=np.asarray(rewards, dtype=np.float64),
+                terminations=np.asarray(terms),
+                truncations=np.asarray(truncs),
+            )
+        )
+    return episodes
+
+
+def mean_return(env: gym.Env, policy: PolicyLike, n_episodes: int, deterministic: bool = True, seed: int = 10_000) -> float:
+    """Mean undiscounted return of ``policy`` over ``n_episodes`` (seeded apart from the collection seeds)."""
+    eps = rollout_episodes(env, policy, n_episodes=n_episodes, deterministic=deterministic, seed=seed)
+    return float(np.mean([ep.rewards.sum() for ep in eps]))
+
+
+@contextlib.contextmanager
+def _datasets_path(path: str):
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = path
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def write_dataset(
+    dataset_id: str,
+    episodes: Sequence[EpisodeBuffer],
+    env: gym.Env | str,
+    eval_env: gym.Env | str | None = None,
+    ref_min_score: float | None = None,
+    ref_max_score: float | None = None,
+    algorithm_name: str | None = None,
+    description: str | None = None,
+    overwrite: bool = False,
+) -> MinariDataset:
+    """Write episodes as a local Minari dataset, atomically: built in a temporary folder, then moved in.
+
+    Refuses to replace an existing ``dataset_id`` unless ``overwrite=True``.
+    """
+    if not episodes:
+        raise DatasetError(f"No episodes to write for {dataset_id!r}.")
+    if dataset_exists(dataset_id) and not overwrite:
+        raise FileExistsError(f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it.")
+    root = datasets_root()
+    os.makedirs(root, exist_ok=True)
+    tmp_root = os.path.join(root, f".tmp-{uuid.uuid4().hex}")
+    # Minari stores ref_min_score only together with ref_max_score.
+    refs = {} if ref_max_score is None else {"ref_min_score": ref_min_score, "ref_max_score": ref_max_score}
+    env_spec = env.spec if isinstance(env, gym.Env) else env
+    eval_spec = eval_env.spec if isinstance(eval_env, gym.Env) else eval_env
+    try:
+        with _datasets_path(tmp_root), warnings.catch_warnings():
+            # Minari nags about author/email/permalink metadata on every write.
+            warnings.filterwarnings("ignore", message=r"`(code_permalink|author|author_email)` is set to None")
+            minari.create_dataset_from_buffers(
+                dataset_id,
+                buffer=list(episodes),
+                env=env_spec,
+                eval_env=eval_spec if eval_spec is not None else env_spec,
+                algorithm_name=algorithm_name,
+                description=description or f"{dataset_id}: collected with sb3-offline",
+                author="sb3-offline",
+                data_format="hdf5",
+                **refs,
+            )
+        target = os.path.join(root, dataset_id)
+        os.makedirs(os.path.dirname(target), exist_ok=True)
+        old = None
+        if os.path.exists(target):
+            old = os.path.join(tmp_root, "replaced")
+            os.replace(target, old)
+        os.replace(os.path.join(tmp_root, dataset_id), target)
+        namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
+        if namespace is not None and namespace not in list_local_namespaces():
+            for_ns = os.path.join(tmp_root, namespace, "namespace_metadata.json")
+            if os.path.exists(for_ns):
+                shutil.copy(for_ns, os.path.join(root, namespace, "namespace_metadata.json"))
+    finally:
+        shutil.rmtree(tmp_root, ignore_errors=True)
+    return minari.load_dataset(dataset_id, download=False)
+
+
+def collect_dataset(
+    dataset_id: str,
+    env: gym.Env | str,
+    policy: PolicyLike = "random",
+    n_steps: int | None = None,
+    n_episodes: int | None = None,
+    deterministic: bool = False,
+    seed: int = 0,
+    eval_env: gym.Env | str | None = None,
+    ref_min_score: float | None = None,
+    ref_max_score: float | None = None,
+    ref_episodes: int = 10,
+    algorithm_name: str | None = None,
+    description: str | None = None,
+    overwrite: bool = False,
+) -> MinariDataset:
+    """Collect a local Minari dataset by running ``policy`` in ``env``.
+
+    The episodes go to Minari through its buffer API (``create_dataset_from_buffers``), not a per-step
+    wrapper, so collection runs at the speed of the env and the policy.
+
+    :param dataset_id: ``namespace/env/name-vN``; must not exist unless ``overwrite=True``.
+    :param env: a gymnasium env or env id.
+    :param policy: ``"random"``, an SB3 model (its ``predict``), or a callable ``obs -> action``.
+    :param n_steps: number of transitions (the last episode is cut and marked truncated), or
+    :param n_episodes: number of whole episodes.
+    :param deterministic: passed to an SB3 model's ``predict``.
+    :param seed: episode ``k`` is reset with ``seed + k``; the random policy is seeded with ``seed``.
+    :param eval_env: stored as the evaluation env spec (default: ``env``'s).
+    :param ref_min_score: D4RL's random reference return; default: a random policy's mean over ``ref_episodes``
+        (computed only when ``ref_max_score`` is given).
+    :param ref_max_score: D4RL's expert reference return; without it no reference scores are stored.
+    :param overwrite: replace an existing dataset of the same id.
+    """
+    if dataset_exists(dataset_id) and not overwrite:
+        raise FileExistsError(f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it.")
+    own_env = isinstance(env, str)
+    env = gym.make(env) if own_env else env
+    try:
+        check_spaces(env.observation_space, env.action_space, f"Env {env.spec.id if env.spec else env}")
+        episodes = rollout_episodes(env, policy, n_steps=n_steps, n_episodes=n_episodes, deterministic=deterministic, seed=seed)
+        if ref_max_score is not None and ref_min_score is None:
+            ref_min_score = mean_return(env, "random", ref_episodes)
+        return write_dataset(
+            dataset_id,
+            episodes,
+            env,
+            eval_env=eval_env,
+            ref_min_score=ref_min_score,
+            ref_max_score=ref_max_score,
+            algorithm_name=algorithm_name or type(policy).__name__ if not isinstance(policy, str) else policy,
+            description=description,
+            overwrite=overwrite,
+        )
+    finally:
+        if own_env:
+            env.close()
