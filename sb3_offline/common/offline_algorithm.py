@@ -120,6 +120,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self._log_keys: list[str] = []
         self._log_sums: th.Tensor | None = None
         self._log_count = 0
+        self._running_phase = "offline" if offline_steps > 0 else "online"
         rb_kwargs = {"mixing_ratio": mixing_ratio, "gamma": gamma, "seed": seed, **(replay_buffer_kwargs or {})}
         super().__init__(
             policy,
@@ -212,11 +213,11 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             self._log_sums.zero_()
             self._log_count = 0
 
-    def _dump_logs(self) -> None:
+    def dump_logs(self) -> None:
         self._flush_logs()
-        self.logger.record("train/phase", self.phase, exclude="tensorboard")
-        self.logger.record("train/online", float(self.phase == "online"))
-        super()._dump_logs()
+        self.logger.record("train/phase", self._running_phase, exclude="tensorboard")
+        self.logger.record("train/online", float(self._running_phase == "online"))
+        super().dump_logs()
 
     # --- the schedule ---
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
@@ -303,7 +304,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             return True
         if self.verbose >= 1:
             print(f"Offline phase: {until - self.num_timesteps} gradient steps on {self.dataset or 'the dataset'}")
-        phase = "offline"
+        phase = self._running_phase = "offline"
         while self.num_timesteps < until:
             self.train(gradient_steps=1, batch_size=self.batch_size)
             self.num_timesteps += 1
@@ -312,7 +313,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             if not callback.on_step():
                 return False
             if self.num_timesteps % self.offline_log_interval == 0 or self.num_timesteps == until:
-                self._dump_logs()
+                self.dump_logs()
         return True
 
     def _run_online(self, total_timesteps: int, callback: BaseCallback, log_interval: int) -> None:
@@ -320,6 +321,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self.verbose >= 1:
             print(f"Online phase from step {self.num_timesteps} to {total_timesteps}")
         assert self.env is not None
+        if self._running_phase == "offline":
+            self.logger.record("train/switch_to_online_at", self.num_timesteps)
+        self._running_phase = "online"
         while self.num_timesteps < total_timesteps:
             rollout = self.collect_rollouts(
                 self.env,

@@ -1,0 +1,54 @@
+"""RL-Zoo-style hyperparameter files, one per algorithm, keyed by dataset id, then env id, then ``default``."""
+
+from __future__ import annotations
+
+import inspect
+import os
+from typing import Any
+
+import yaml
+
+from sb3_offline.hyperparams.safe_eval import parse_kwargs
+
+HYPERPARAMS_DIR = os.path.dirname(__file__)
+# Keys of a YAML entry that are not constructor arguments.
+SPECIAL_KEYS = ("n_timesteps", "policy")
+
+
+def read_yaml(path: str) -> dict[str, Any]:
+    with open(path) as f:
+        content = yaml.safe_load(f) or {}
+    if not isinstance(content, dict):
+        raise ValueError(f"{path}: a hyperparameter file maps dataset/env ids to dicts of hyperparameters")
+    return content
+
+
+def lookup(table: dict[str, Any], keys: list[str | None], source: str) -> tuple[str, dict[str, Any]]:
+    """The first entry of ``table`` among ``keys`` (dataset id, env id), else ``default``."""
+    for key in [*[k for k in keys if k], "default"]:
+        if key in table:
+            return key, dict(table[key] or {})
+    raise KeyError(f"{source} has no entry for {', '.join(k for k in keys if k)} and no `default` entry")
+
+
+def load_hyperparams(algo_class: type, algo: str, dataset: str | None, env_id: str | None, conf_file: str | None = None):
+    """Hyperparameters for ``algo`` from ``conf_file`` (or the packaged ``<algo>.yml``), validated and parsed.
+
+    :return: the key that matched, the constructor kwargs, and the special keys (``n_timesteps``, ``policy``).
+    :raises ValueError: an unknown hyperparameter key (the message lists the valid ones).
+    """
+    path = conf_file or os.path.join(HYPERPARAMS_DIR, f"{algo}.yml")
+    key, params = lookup(read_yaml(path), [dataset, env_id], path)
+    valid = [p for p in inspect.signature(algo_class.__init__).parameters if p not in ("self", "env", "dataset")]
+    valid = [p for p in valid if not p.startswith("_")]
+    unknown = sorted(set(params) - set(valid) - set(SPECIAL_KEYS))
+    if unknown:
+        raise ValueError(
+            f"{path} [{key}]: unknown hyperparameter(s) {', '.join(unknown)} for {algo_class.__name__}. "
+            f"Valid keys: {', '.join(sorted([*valid, *SPECIAL_KEYS]))}"
+        )
+    special = {k: params.pop(k) for k in SPECIAL_KEYS if k in params}
+    for name in list(params):
+        if name.endswith("_kwargs") and params[name] is not None:
+            params[name] = parse_kwargs(params[name])
+    return key, params, special

@@ -1,0 +1,47 @@
+"""Shared fixtures: every test writes datasets under a temporary MINARI_DATASETS_PATH, never the user's."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import gymnasium as gym
+import pytest
+
+_ROOT = tempfile.mkdtemp(prefix="sb3-offline-tests-")
+os.environ["MINARI_DATASETS_PATH"] = _ROOT
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+PENDULUM_MEDIUM = "sb3-offline/pendulum/medium-v0"
+
+
+gym.register("ToyWalk-v0", entry_point="toy_env:ToyEnv", max_episode_steps=12)
+
+
+@pytest.fixture(scope="session")
+def minari_root():
+    return _ROOT
+
+
+@pytest.fixture(scope="session")
+def toy_dataset(minari_root):
+    """A random-policy dataset of ToyWalk with terminations, truncations and a cut last episode."""
+    from sb3_offline.datasets import collect_dataset
+
+    return collect_dataset("tests/toywalk/random-v0", "ToyWalk-v0", "random", n_steps=500, seed=3, ref_min_score=-5.0, ref_max_score=5.0)
+
+
+@pytest.fixture(scope="session")
+def pendulum_small(minari_root):
+    """2,000 random Pendulum transitions: enough to run every code path quickly."""
+    from sb3_offline.datasets import collect_dataset
+
+    return collect_dataset("tests/pendulum/random-v0", "Pendulum-v1", "random", n_steps=2000, seed=0, ref_max_score=-150.0)
+
+
+@pytest.fixture(scope="session")
+def pendulum_medium(minari_root):
+    """The project's Pendulum medium recipe (behaviour SAC trained on first use, about 2 minutes on 2 cores)."""
+    from sb3_offline.datasets import make_dataset
+
+    return make_dataset(PENDULUM_MEDIUM, verbose=0)

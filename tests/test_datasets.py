@@ -1,0 +1,155 @@
+import os
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from minari.data_collector import EpisodeBuffer
+
+from sb3_offline.common.buffers import discounted_returns_to_go
+from sb3_offline.datasets import (
+    DatasetError,
+    DatasetNotFoundError,
+    collect_dataset,
+    load_offline_data,
+    normalized_score,
+    write_dataset,
+)
+from sb3_offline.datasets.recipes import is_recipe_id, parse_recipe_id, replay_episodes
+
+
+def test_loader_matches_raw_minari_episodes(toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    assert len(data) == toy_dataset.total_steps == 500
+    low, high = toy_dataset.action_space.low, toy_dataset.action_space.high
+    pos = 0
+    for k, ep in enumerate(toy_dataset.iterate_episodes()):
+        t = len(ep.rewards)
+        sl = slice(pos, pos + t)
+        np.testing.assert_array_equal(data.observations[sl], ep.observations[:-1].astype(np.float32))
+        np.testing.assert_array_equal(data.next_observations[sl], ep.observations[1:].astype(np.float32))
+        np.testing.assert_allclose(data.actions[sl], (2 * (ep.actions - low) / (high - low) - 1), atol=1e-6)
+        np.testing.assert_array_equal(data.rewards[sl], ep.rewards.astype(np.float32))
+        np.testing.assert_array_equal(data.terminations[sl], ep.terminations)
+        np.testing.assert_array_equal(data.truncations[sl], ep.truncations)
+        assert data.episode_ends[k] == pos + t
+        pos += t
+    assert data.observations.dtype == np.float32
+    # The env asserts both kinds of end; the last episode is cut at n_steps and marked truncated.
+    assert data.terminations.sum() > 0 and data.truncations.sum() > 0
+    assert data.truncations[-1] == 1 and data.terminations[-1] == 0
+    assert data.actions.min() >= -1 and data.actions.max() <= 1
+    # ToyWalk's bounds are [-3, 1]: an action of -1 (env) is 0 (scaled); the raw and scaled sets differ.
+    assert not np.allclose(data.actions[:, 0], np.concatenate([ep.actions[:, 0] for ep in toy_dataset.iterate_episodes()]))
+
+
+def test_collect_is_reproducible_and_refuses_overwrite(minari_root, toy_dataset):
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        collect_dataset(toy_dataset.id, "ToyWalk-v0", n_steps=10)
+    again = collect_dataset("tests/toywalk/again-v0", "ToyWalk-v0", "random", n_steps=500, seed=3)
+    a, b = load_offline_data(toy_dataset.id), load_offline_data(again.id)
+    np.testing.assert_array_equal(a.packed[:, :-1], b.packed[:, :-1])
+    replaced = collect_dataset("tests/toywalk/again-v0", "ToyWalk-v0", "random", n_episodes=3, seed=4, overwrite=True)
+    assert replaced.total_episodes == 3
+    assert not [d for d in os.listdir(minari_root) if d.startswith(".tmp-")], "temporary folders left behind"
+
+
+def test_collect_from_sb3_model_and_callable(minari_root):
+    from stable_baselines3 import SAC
+
+    model = SAC("MlpPolicy", "ToyWalk-v0", seed=0, device="cpu")
+    ds = collect_dataset("tests/toywalk/sac-v0", "ToyWalk-v0", model, n_episodes=2, deterministic=True)
+    assert ds.total_episodes == 2
+    ds2 = collect_dataset("tests/toywalk/const-v0", "ToyWalk-v0", lambda obs: np.array([1.0], np.float32), n_steps=30)
+    data = load_offline_data(ds2.id)
+    np.testing.assert_allclose(data.actions, 1.0)  # the upper bound scales to +1
+    assert ds2.recover_environment(eval_env=True).spec.id == "ToyWalk-v0"
+
+
+def test_normalized_score_uses_reference_scores(toy_dataset):
+    np.testing.assert_allclose(normalized_score(toy_dataset.id, [-5.0, 0.0, 5.0]), [0.0, 50.0, 100.0])
+    assert normalized_score(load_offline_data(toy_dataset.id), 2.5) == pytest.approx(75.0)
+
+
+def test_unknown_dataset_lists_local_and_recipes(toy_dataset):
+    with pytest.raises(DatasetNotFoundError) as info:
+        load_offline_data("nobody/nothing/none-v0")
+    message = str(info.value)
+    assert toy_dataset.id in message and "sb3-offline/pendulum/medium-v0" in message and "collect" in message
+
+
+def _episode(obs, actions, rewards, term=None):
+    t = len(rewards)
+    return EpisodeBuffer(
+        id=0,
+        observations=np.asarray(obs, np.float32),
+        actions=np.asarray(actions, np.float32),
+        rewards=np.asarray(rewards, np.float64),
+        terminations=np.zeros(t, bool) if term is None else np.asarray(term),
+        truncations=np.r_[np.zeros(t - 1, bool), True],
+    )
+
+
+def test_nan_in_data_names_field_and_count(minari_root):
+    obs = np.zeros((4, 2))
+    ep = _episode(obs, np.zeros((3, 1)), [0.0, np.nan, np.inf])
+    ds = write_dataset("tests/toywalk/nan-v0", [ep], "ToyWalk-v0")
+    with pytest.raises(DatasetError, match=r"'rewards' holds 2 NaN or inf"):
+        load_offline_data(ds.id)
+
+
+def test_empty_dataset_is_an_error(toy_dataset):
+    empty = toy_dataset.filter_episodes(lambda ep: False)
+    with pytest.raises(DatasetError, match="empty"):
+        load_offline_data(empty)
+
+
+def test_unsupported_spaces_are_refused(minari_root):
+    from sb3_offline import IQL
+
+    with pytest.raises(DatasetError, match="Discrete actions"):
+        IQL("MlpPolicy", "CartPole-v1")
+    with pytest.raises(DatasetError, match="Dict observations"):
+        collect_dataset("tests/dict/none-v0", gym.wrappers.TransformObservation(
+            gym.make("Pendulum-v1"), lambda o: {"x": o}, gym.spaces.Dict({"x": gym.make("Pendulum-v1").observation_space})
+        ), n_steps=5)
+
+
+def test_returns_to_go_by_hand():
+    # episode 1 terminates after 3 steps, episode 2 is truncated after 2: no bootstrap in either.
+    rewards = np.array([1.0, 2.0, 3.0, 10.0, 20.0], np.float32)
+    g = 0.9
+    expected = [1 + g * 2 + g * g * 3, 2 + g * 3, 3, 10 + g * 20, 20]
+    np.testing.assert_allclose(discounted_returns_to_go(rewards, np.array([3, 5]), g), expected, rtol=1e-6)
+
+
+def test_recipe_ids_parse():
+    assert parse_recipe_id("sb3-offline/halfcheetah/medium-replay-v0") == ("halfcheetah", "medium-replay")
+    assert is_recipe_id("sb3-offline/mountaincar-continuous/random-v0")
+    assert not is_recipe_id("sb3-offline/pendulum/medium-v1") and not is_recipe_id("D4RL/pen/human-v2")
+
+
+def test_replay_episodes_split_at_dones():
+    replay = {
+        "observations": np.arange(6, dtype=np.float32).reshape(6, 1),
+        "next_observations": np.arange(1, 7, dtype=np.float32).reshape(6, 1),
+        "actions": np.zeros((6, 1), np.float32),
+        "rewards": np.ones(6, np.float32),
+        "dones": np.array([0, 1, 0, 0, 1, 0], np.float32),
+        "timeouts": np.array([0, 0, 0, 0, 1, 0], np.float32),
+    }
+    eps = replay_episodes(replay)
+    assert [len(e.rewards) for e in eps] == [2, 3, 1]
+    assert list(eps[0].terminations) == [False, True] and not eps[0].truncations.any()
+    assert list(eps[1].truncations) == [False, False, True] and not eps[1].terminations.any()
+    assert eps[2].truncations[-1]  # cut at the end of the replay data
+    np.testing.assert_array_equal(eps[1].observations[:, 0], [2, 3, 4, 5])
+
+
+def test_pendulum_recipe_is_d4rl_like(pendulum_medium):
+    data = load_offline_data(pendulum_medium.id)
+    meta = data.metadata
+    assert meta["ref_min_score"] < meta["ref_max_score"]
+    score = normalized_score(data, data.episode_returns().mean())
+    # The medium policy sits between random and expert.
+    assert 5 < score < 80, score
+    assert pendulum_medium.recover_environment(eval_env=True).spec.id == "Pendulum-v1"
