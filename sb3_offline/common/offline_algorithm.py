@@ -93,7 +93,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         seed: int | None = None,
         support_multi_env: bool = True,
-        requires_dataset: bool = True,
     ):
         if offline_steps < 0 or online_steps < 0:
             raise ValueError("offline_steps and online_steps must be >= 0")
@@ -110,8 +109,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
                 self.observation_space = self._offline_data.observation_space
                 self.action_space = self._offline_data.action_space
                 self.n_envs = 1
-        elif requires_dataset and env is not None and offline_steps > 0:
-            raise ValueError(f"{type(self).__name__} with offline_steps={offline_steps} needs a dataset= to learn from.")
         self.offline_steps = offline_steps
         self.online_steps = online_steps
         self.mixing_ratio = mixing_ratio
@@ -152,6 +149,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     # --- setup ---
     def _setup_model(self) -> None:
         super()._setup_model()
+        self.sampler_state = self._sampler_state()
         if self._offline_data is not None:
             self._attach_offline_data(self._offline_data, set_statistics=self.normalize_observations)
 
@@ -175,25 +173,40 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
     # --- save / load ---
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_offline_data", "_log_sums", "_log_keys", "_log_count"]
+        return [*super()._excluded_save_params(), "_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], ["sampler_state"]
 
-    @property
-    def sampler_state(self) -> dict[str, th.Tensor]:
-        """State of the replay buffer's sampling generators, saved so that a loaded model draws the same batches."""
+    def _sampler_state(self) -> th.Tensor:
+        """The replay buffer's two sampling generators as one uint8 tensor (a torch variable of the saved model),
+        so that a loaded model draws the same batches as one that never stopped."""
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        return {"generator": self.replay_buffer.generator.get_state(), "count": self.replay_buffer.count_generator.get_state()}
+        states = [self.replay_buffer.generator.get_state(), self.replay_buffer.count_generator.get_state()]
+        return th.cat([th.tensor([len(states[0])], dtype=th.int64).view(th.uint8), *states])
 
-    @sampler_state.setter
-    def sampler_state(self, state: dict[str, th.Tensor]) -> None:
+    def _restore_sampler_state(self, state: th.Tensor) -> None:
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        self.replay_buffer.count_generator.set_state(state["count"].cpu())
+        state = state.cpu()
+        n = int(state[:8].view(th.int64))
+        self.replay_buffer.count_generator.set_state(state[8 + n :].clone())
         try:
-            self.replay_buffer.generator.set_state(state["generator"].cpu())
-        except RuntimeError:  # saved on another kind of device: continue with a generator derived from the count one
+            self.replay_buffer.generator.set_state(state[8 : 8 + n].clone())
+        except RuntimeError:  # saved on another kind of device: continue from the count generator
             self.replay_buffer.generator.manual_seed(int(th.randint(2**62, (1,), generator=self.replay_buffer.count_generator)))
+
+    def save(self, *args, **kwargs) -> None:
+        self.sampler_state = self._sampler_state()
+        super().save(*args, **kwargs)
+
+    @classmethod
+    def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True, **kwargs):
+        if isinstance(env, str):
+            env = gym.make(env)
+        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if isinstance(getattr(model, "sampler_state", None), th.Tensor):
+            model._restore_sampler_state(model.sampler_state)
+        return model
 
     # --- logging without a device sync per step ---
     def _accumulate_logs(self, **values: th.Tensor) -> None:
@@ -286,7 +299,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             self._ensure_offline_data()
             assert isinstance(self.replay_buffer, OfflineReplayBuffer)
             if self.replay_buffer.n_offline == 0:
-                raise DatasetError(f"{type(self).__name__} has offline steps to run but no dataset: pass dataset=.")
+                raise DatasetError(
+                    f"{type(self).__name__} has {self.offline_steps - start} offline steps to run but no dataset: pass dataset=."
+                )
         elif self.dataset is not None:
             self._ensure_offline_data()
         total_timesteps, callback = self._setup_learn(

@@ -1,0 +1,74 @@
+import os
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from algorithms import MODEL_LIST
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    CheckpointCallback,
+    EvalCallback,
+    StopTrainingOnRewardThreshold,
+)
+from stable_baselines3.common.monitor import Monitor
+
+IDS = [cls.__name__ for cls, _ in MODEL_LIST]
+
+
+class Recorder(BaseCallback):
+    def _on_training_start(self):
+        self.steps, self.phases = [], []
+
+    def _on_step(self):
+        self.steps.append(self.model.num_timesteps)
+        self.phases.append(self.model.phase)
+        return True
+
+
+@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+def test_callbacks_work_in_both_phases(cls, kwargs, pendulum_small, tmp_path):
+    model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=40, online_steps=40, **kwargs)
+    recorder = Recorder()
+    eval_cb = EvalCallback(Monitor(gym.make("Pendulum-v1")), eval_freq=20, n_eval_episodes=1, log_path=str(tmp_path), warn=False)
+    ckpt = CheckpointCallback(save_freq=30, save_path=str(tmp_path / "ckpt"), name_prefix="m")
+    model.learn(callback=CallbackList([recorder, eval_cb, ckpt]), progress_bar=True)
+    assert recorder.steps == list(range(1, 81))
+    assert recorder.phases[:39] == ["offline"] * 39 and recorder.phases[-1] == "online"
+    evaluations = np.load(tmp_path / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [20, 40, 60, 80]  # two offline, two online evaluations
+    assert sorted(os.listdir(tmp_path / "ckpt")) == ["m_30_steps.zip", "m_60_steps.zip"]
+
+
+@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+def test_stop_on_reward_threshold_in_offline_phase(cls, kwargs, pendulum_small):
+    model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=100, online_steps=50, **kwargs)
+    stop = StopTrainingOnRewardThreshold(reward_threshold=-1e9)
+    eval_cb = EvalCallback(Monitor(gym.make("Pendulum-v1")), eval_freq=10, n_eval_episodes=1, callback_on_new_best=stop, warn=False)
+    model.learn(callback=eval_cb)
+    assert model.num_timesteps == 10
+
+
+@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+def test_progress_bar_without_env(cls, kwargs, pendulum_small):
+    model = cls("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=15, **kwargs)
+    model.learn(progress_bar=True)
+    assert model.num_timesteps == 15
+
+
+@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+def test_logger_records_phase_and_losses(cls, kwargs, pendulum_small, tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=20, online_steps=400,
+                offline_log_interval=10, tensorboard_log=str(tmp_path), **kwargs)
+    model.set_logger(configure(str(tmp_path / "csv"), ["csv", "tensorboard"]))
+    model.learn(log_interval=1)
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "csv" / "progress.csv")))
+    online = [r for r in rows if r["train/online"] == "1.0"]
+    offline = [r for r in rows if r["train/online"] == "0.0"]
+    assert len(offline) == 2 and len(online) >= 1
+    assert all(r["train/critic_loss"] not in ("", None) for r in offline + online)
+    assert any(name.startswith("events.out.tfevents") for name in os.listdir(tmp_path / "csv"))

@@ -1,0 +1,43 @@
+import numpy as np
+import pytest
+import torch as th
+from algorithms import MODEL_LIST
+
+IDS = [cls.__name__ for cls, _ in MODEL_LIST]
+
+
+def _params(model):
+    return {k: v.clone() for k, v in model.policy.state_dict().items()}
+
+
+@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+def test_loaded_model_continues_as_if_never_stopped(cls, kwargs, pendulum_small, tmp_path):
+    th.set_num_threads(1)
+    straight = cls("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=60, seed=3, **kwargs)
+    straight.learn()
+    first = cls("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=60, seed=3, **kwargs)
+    first.learn(25)
+    first.save(tmp_path / "model")
+    loaded = cls.load(tmp_path / "model")
+    assert loaded.num_timesteps == 25 and loaded.dataset == pendulum_small.id
+    assert loaded.replay_buffer.n_offline == 0  # the dataset is read again only when training needs it
+    loaded.learn(reset_num_timesteps=False)  # the rest of the configured schedule
+    assert loaded.num_timesteps == 60
+    for key, value in _params(straight).items():
+        assert th.equal(value, loaded.policy.state_dict()[key]), key
+    s_opt, l_opt = straight.policy.optimizer.state_dict(), loaded.policy.optimizer.state_dict()
+    assert [g["lr"] for g in s_opt["param_groups"]] == [g["lr"] for g in l_opt["param_groups"]]
+    for a, b in zip(s_opt["state"].values(), l_opt["state"].values()):
+        assert th.equal(a["exp_avg"], b["exp_avg"])
+
+
+@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+def test_load_with_env_and_predict(cls, kwargs, pendulum_small, tmp_path):
+    model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=20, online_steps=10, **kwargs)
+    model.learn()
+    model.save(tmp_path / "m.zip")
+    obs = np.array([[0.5, 0.5, 1.0]], np.float32)
+    loaded = cls.load(tmp_path / "m.zip", env="Pendulum-v1")
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    loaded.learn(10, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 40 and loaded.replay_buffer.n_offline == len(model.replay_buffer.offline)
