@@ -87,8 +87,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     }
     with open(os.path.join(folder, "config.yml"), "w") as f:
         yaml.safe_dump(config, f, sort_keys=False)
-    needs_env = (n_timesteps or params.get("offline_steps", 0) + params.get("online_steps", 0)) > params.get("offline_steps", 0)
-    env = Monitor(gym.make(env_id)) if needs_env else None
+    # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
+    env = Monitor(gym.make(env_id))
     model = cls(
         special.get("policy", "MlpPolicy"),
         env,

@@ -1,0 +1,76 @@
+import json
+import os
+
+import numpy as np
+import pytest
+import yaml
+from torch import nn
+
+from sb3_offline.cli import main
+from sb3_offline.hyperparams import load_hyperparams
+from sb3_offline.hyperparams.safe_eval import parse_kwargs
+from sb3_offline.iql import IQL
+
+
+def test_train_end_to_end(tmp_path, pendulum_small, capsys):
+    rc = main([
+        "train", "--algo", "iql", "--dataset", pendulum_small.id, "--env", "Pendulum-v1", "--offline-steps", "30",
+        "--online-steps", "20", "--eval-freq", "25", "--eval-episodes", "1", "-f", str(tmp_path), "--seed", "1",
+        "--no-progress", "-params", "batch_size:32", "policy_kwargs:dict(net_arch=[16])",
+    ])
+    assert rc == 0
+    run = tmp_path / "iql" / "tests-pendulum-random-v0_1"
+    assert sorted(p for p in os.listdir(run) if not p.startswith("IQL_")) == [
+        "config.yml", "evaluations.npz", "result.json", "tests-pendulum-random-v0.zip"
+    ]
+    assert any(f.startswith("events.out.tfevents") for f in os.listdir(run / "IQL_1"))
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [25, 50] and evaluations["results"].shape == (2, 1)
+    config = yaml.safe_load(open(run / "config.yml"))
+    assert config["hyperparams_key"] == "Pendulum-v1" and config["hyperparams"]["offline_steps"] == 30
+    result = json.load(open(run / "result.json"))
+    assert result["timesteps"] == 50 and result["normalized_score"] is not None
+    out = capsys.readouterr().out
+    assert "normalized score" in out and str(run) in out
+
+    # evaluate the saved model, then a second run gets the next folder number
+    assert main(["evaluate", "--algo", "iql", "--model", str(run / "tests-pendulum-random-v0.zip"), "--n-episodes", "1"]) == 0
+    assert "normalized_score" in json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    main(["train", "--algo", "iql", "--dataset", pendulum_small.id, "--offline-steps", "5", "--online-steps", "0",
+          "--eval-freq", "100", "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress"])
+    assert (tmp_path / "iql" / "tests-pendulum-random-v0_2" / "config.yml").exists()
+
+
+def test_collect_command(minari_root, capsys):
+    assert main(["collect", "--dataset-id", "tests/cli/random-v0", "--env", "ToyWalk-v0", "--n-episodes", "3"]) == 0
+    assert "3 episodes" in capsys.readouterr().out
+    with pytest.raises(FileExistsError):
+        main(["collect", "--dataset-id", "tests/cli/random-v0", "--env", "ToyWalk-v0", "--n-episodes", "3"])
+
+
+def test_hyperparams_lookup_order(tmp_path):
+    conf = tmp_path / "h.yml"
+    conf.write_text(yaml.safe_dump({"default": {"beta": 1.0}, "Pendulum-v1": {"beta": 2.0}, "some/data-v0": {"beta": 3.0}}))
+    assert load_hyperparams(IQL, "iql", "some/data-v0", "Pendulum-v1", str(conf))[1]["beta"] == 3.0
+    assert load_hyperparams(IQL, "iql", "other/data-v0", "Pendulum-v1", str(conf))[1]["beta"] == 2.0
+    assert load_hyperparams(IQL, "iql", "other/data-v0", "Hopper-v5", str(conf))[1]["beta"] == 1.0
+    key, params, special = load_hyperparams(IQL, "iql", "sb3-offline/pendulum/medium-v0", None)
+    assert key == "sb3-offline/pendulum/medium-v0" and params["offline_steps"] == 20000
+    assert params["policy_kwargs"] == {"net_arch": [256, 256]} and special["policy"] == "MlpPolicy"
+
+
+def test_unknown_hyperparameter_key_is_an_error(tmp_path):
+    conf = tmp_path / "h.yml"
+    conf.write_text(yaml.safe_dump({"default": {"betta": 1.0}}))
+    with pytest.raises(ValueError, match=r"unknown hyperparameter\(s\) betta.*Valid keys:.*beta"):
+        load_hyperparams(IQL, "iql", None, None, str(conf))
+
+
+def test_policy_kwargs_are_parsed_safely():
+    assert parse_kwargs("dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_min=-5)") == {
+        "net_arch": [64, 64], "activation_fn": nn.Tanh, "log_std_min": -5
+    }
+    assert parse_kwargs("{'activation_fn': th.nn.ReLU}") == {"activation_fn": nn.ReLU}
+    for bad in ("__import__('os').system('echo hi')", "dict(x=open('f'))", "dict(a=os.sep)", "[1, 2]"):
+        with pytest.raises(ValueError):
+            parse_kwargs(bad)

@@ -1,0 +1,35 @@
+"""Every example runs, at tiny scale, so none rots."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples")
+
+
+def _run(script, *args, cwd):
+    result = subprocess.run([sys.executable, os.path.join(EXAMPLES, script), *args], capture_output=True, text=True,
+                            cwd=cwd, timeout=600, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result.stdout
+
+
+def test_iql_offline_example(pendulum_small, tmp_path):
+    out = _run("iql_offline.py", "--dataset", pendulum_small.id, "--steps", "50", "--eval-episodes", "1", cwd=tmp_path)
+    assert "normalized score" in out
+
+
+def test_offline_to_online_example(pendulum_small, tmp_path):
+    png = tmp_path / "curve.png"
+    out = _run("offline_to_online.py", "--dataset", pendulum_small.id, "--offline-steps", "40", "--online-steps", "40",
+               "--eval-freq", "20", "--out", str(png), cwd=tmp_path)
+    assert png.stat().st_size > 1000 and "learning curve saved" in out
+
+
+@pytest.mark.parametrize("dataset_id", ["tests/examples/sac-v0"])
+def test_dataset_from_sb3_model_example(minari_root, tmp_path, dataset_id):
+    out = _run("dataset_from_sb3_model.py", "--sac-steps", "150", "--n-steps", "400", "--iql-steps", "20",
+               "--dataset-id", dataset_id, cwd=tmp_path)
+    assert "400 transitions" in out and "IQL trained 20 gradient steps" in out
