@@ -89,6 +89,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.mixing_ratio = mixing_ratio
         self.gamma = gamma
         self.width = packed_width(observation_space, action_space)
+        self._obs_dim, self._act_dim = observation_space.shape[0], action_space.shape[0]
         self.generator = th.Generator(device=self.device)
         self.count_generator = th.Generator()
         if seed is not None:
@@ -230,24 +231,30 @@ class OfflineReplayBuffer(ReplayBuffer):
         k = self._offline_count(batch_size)
         parts = []
         if k > 0:
-            parts.append(self.offline[th.randint(self.n_offline, (k,), device=self.device, generator=self.generator)])
+            parts.append(self.offline.index_select(0, th.randint(self.n_offline, (k,), device=self.device, generator=self.generator)))
         if k < batch_size:
             assert self.online is not None
             idx = th.randint(self.n_online, (batch_size - k,), device=self.device, generator=self.generator)
-            parts.append(self.online[idx])
+            parts.append(self.online.index_select(0, idx))
         return parts[0] if len(parts) == 1 else th.cat(parts)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:
         if env is not None:
             raise ValueError("VecNormalize is not supported: observation normalization belongs to the policy here.")
-        f = self.fields(self.sample_packed(batch_size))
+        if self.online is None and self.n_offline > 0:  # the offline phase: one randint, one gather
+            idx = th.randint(self.n_offline, (batch_size,), device=self.device, generator=self.generator)
+            rows = self.offline.index_select(0, idx)
+        else:
+            rows = self.sample_packed(batch_size)
+        d, a = self._obs_dim, self._act_dim
+        r = 2 * d + a
         return OfflineReplayBufferSamples(
-            observations=f["observations"],
-            actions=f["actions"],
-            next_observations=f["next_observations"],
-            dones=f["terminations"].unsqueeze(1),
-            rewards=f["rewards"].unsqueeze(1),
-            mc_returns=f["mc_returns"].unsqueeze(1),
+            observations=rows[:, :d],
+            actions=rows[:, 2 * d : r],
+            next_observations=rows[:, d : 2 * d],
+            dones=rows[:, r + 1 : r + 2],
+            rewards=rows[:, r : r + 1],
+            mc_returns=rows[:, r + 3 : r + 4],
         )
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:

@@ -221,11 +221,12 @@ def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> Offli
         pos = end
     if pos != n:
         raise DatasetError(f"{where}: episodes hold {pos} steps but the metadata says total_steps={n}.")
-    for name in FIELDS:
-        values = arrays[name]
-        bad = int(values.size - np.count_nonzero(np.isfinite(values)))
-        if bad:
-            raise DatasetError(f"{where}: field {name!r} holds {bad} NaN or inf values; clean the dataset first.")
+    # Checked in blocks (a mask of the whole array would cost a byte per value); counted per field only on failure.
+    if not all(np.isfinite(packed[i : i + 65536, :-1]).all() for i in range(0, n, 65536)):
+        for name in FIELDS:
+            bad = int(arrays[name].size - np.count_nonzero(np.isfinite(arrays[name])))
+            if bad:
+                raise DatasetError(f"{where}: field {name!r} holds {bad} NaN or inf values; clean the dataset first.")
     scale_actions(arrays["actions"], ds.action_space)
     metadata = dict(ds.storage.metadata)
     arrays["mc_returns"][:] = np.nan

@@ -1,0 +1,53 @@
+"""Shared pieces of the benchmarks: synthetic HalfCheetah-shaped data and the machine's measured GEMM peak."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+
+from sb3_offline.datasets.loading import OfflineData, packed_width
+
+OBS_DIM, ACT_DIM = 17, 6
+
+
+def synthetic_data(n: int = 100_000, episode_len: int = 1000, seed: int = 0) -> OfflineData:
+    """Random transitions with HalfCheetah's shapes (obs 17, act 6), 1000-step truncated episodes."""
+    rng = np.random.default_rng(seed)
+    obs_space = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
+    act_space = spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+    packed = np.zeros((n, packed_width(obs_space, act_space)), np.float32)
+    data = OfflineData(packed=packed, episode_ends=np.arange(episode_len, n + 1, episode_len), observation_space=obs_space,
+                       action_space=act_space, dataset_id=None)
+    data.observations[:] = rng.standard_normal((n, OBS_DIM))
+    data.next_observations[:] = rng.standard_normal((n, OBS_DIM))
+    data.actions[:] = rng.uniform(-1, 1, (n, ACT_DIM))
+    data.rewards[:] = rng.standard_normal(n)
+    data.truncations[episode_len - 1 :: episode_len] = 1
+    return data
+
+
+def gemm_peak_gflops(threads: int) -> float:
+    """The best float32 matmul rate over square sizes 256..2048 at ``threads`` torch threads."""
+    th.set_num_threads(threads)
+    best = 0.0
+    for n in (256, 512, 1024, 2048):
+        a, b = th.randn(n, n), th.randn(n, n)
+        for _ in range(3):
+            a @ b
+        reps = max(3, int(2e9 / (2 * n**3)))
+        start = time.perf_counter()
+        for _ in range(reps):
+            a @ b
+        best = max(best, 2 * n**3 * reps / (time.perf_counter() - start) / 1e9)
+    return best
+
+
+def count_flops(fn) -> int:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops()

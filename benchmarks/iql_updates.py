@@ -1,0 +1,71 @@
+"""IQL gradient updates per second (obs 17, act 6, batch 256, 2x256), torch threads 1 and 2, against d3rlpy's IQL
+on the same machine in the same run, and the fraction of the measured GEMM peak that an update reaches.
+
+    python benchmarks/iql_updates.py [--steps 2000] [--d3rlpy-python /path/to/d3rlpy-venv/bin/python]
+
+d3rlpy pins gymnasium 1.0.0, so it runs in its own venv (`python -m venv d3 && d3/bin/pip install torch==2.13.0
+d3rlpy==2.8.1`); without one, only this project's figures are printed. Both sides are timed over their whole
+training loop (sampling, update, bookkeeping). Prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import time
+
+import torch as th
+from common import count_flops, gemm_peak_gflops, synthetic_data
+from stable_baselines3.common.logger import configure
+
+from sb3_offline import IQL
+
+
+def ours(threads: int, steps: int, data) -> dict:
+    th.set_num_threads(threads)
+    model = IQL("MlpPolicy", None, dataset=data, offline_steps=10**9, batch_size=256, seed=0, device="cpu")
+    model.set_logger(configure(None, []))
+    model.learn(50)  # warm-up
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    rate = steps / (time.perf_counter() - start)
+    batch = model.replay_buffer.sample(256)
+    flops = count_flops(lambda: model._update(batch))
+    return {"library": "sb3-offline", "threads": threads, "steps": steps, "updates_per_s": rate, "flops_per_update": flops}
+
+
+def d3rlpy(python: str, threads: int, steps: int) -> dict | None:
+    script = os.path.join(os.path.dirname(__file__), "_d3rlpy_iql.py")
+    out = subprocess.run([python, script, str(threads), str(steps)], capture_output=True, text=True, timeout=3600)
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    return json.loads(lines[-1]) if lines else {"error": out.stderr[-500:]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--d3rlpy-steps", type=int, default=500)
+    parser.add_argument("--d3rlpy-python", default=os.environ.get("D3RLPY_PYTHON"))
+    args = parser.parse_args()
+    data = synthetic_data()
+    results = []
+    for threads in (1, 2):
+        peak = gemm_peak_gflops(threads)
+        mine = ours(threads, args.steps, data)
+        mine["gemm_peak_gflops"] = peak
+        mine["fraction_of_peak"] = mine["flops_per_update"] * mine["updates_per_s"] / (peak * 1e9)
+        row = {"threads": threads, "sb3_offline": mine}
+        if args.d3rlpy_python:
+            other = d3rlpy(args.d3rlpy_python, threads, args.d3rlpy_steps)
+            row["d3rlpy"] = other
+            if other and "updates_per_s" in other:
+                row["speedup_vs_d3rlpy"] = mine["updates_per_s"] / other["updates_per_s"]
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    print(json.dumps({"benchmark": "iql_updates", "results": results}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
