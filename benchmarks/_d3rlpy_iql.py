@@ -7,10 +7,9 @@ import json
 import sys
 import time
 
+import d3rlpy
 import numpy as np
 import torch
-
-import d3rlpy
 
 threads, steps = int(sys.argv[1]), int(sys.argv[2])
 torch.set_num_threads(threads)
@@ -33,5 +32,14 @@ iql.fit(dataset, n_steps=50, n_steps_per_epoch=50, **kwargs)  # warm-up
 start = time.perf_counter()
 iql.fit(dataset, n_steps=steps, n_steps_per_epoch=steps, **kwargs)
 elapsed = time.perf_counter() - start
-print(json.dumps({"library": "d3rlpy", "version": d3rlpy.__version__, "threads": threads, "steps": steps,
-                  "updates_per_s": steps / elapsed}))
+print(
+    json.dumps(
+        {
+            "library": "d3rlpy",
+            "version": d3rlpy.__version__,
+            "threads": threads,
+            "steps": steps,
+            "updates_per_s": steps / elapsed,
+        }
+    )
+)

@@ -19,8 +19,13 @@ def synthetic_data(n: int = 100_000, episode_len: int = 1000, seed: int = 0) -> 
     obs_space = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
     act_space = spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
     packed = np.zeros((n, packed_width(obs_space, act_space)), np.float32)
-    data = OfflineData(packed=packed, episode_ends=np.arange(episode_len, n + 1, episode_len), observation_space=obs_space,
-                       action_space=act_space, dataset_id=None)
+    data = OfflineData(
+        packed=packed,
+        episode_ends=np.arange(episode_len, n + 1, episode_len),
+        observation_space=obs_space,
+        action_space=act_space,
+        dataset_id=None,
+    )
     data.observations[:] = rng.standard_normal((n, OBS_DIM))
     data.next_observations[:] = rng.standard_normal((n, OBS_DIM))
     data.actions[:] = rng.uniform(-1, 1, (n, ACT_DIM))

@@ -32,22 +32,24 @@ def make_dataset(n: int, episode_len: int = 1000) -> None:
     rng = np.random.default_rng(0)
     episodes = []
     for k in range(n // episode_len):
-        episodes.append(EpisodeBuffer(
-            id=k,
-            observations=rng.standard_normal((episode_len + 1, 17)),
-            actions=rng.uniform(-1, 1, (episode_len, 6)).astype(np.float32),
-            rewards=rng.standard_normal(episode_len),
-            terminations=np.zeros(episode_len, bool),
-            truncations=np.r_[np.zeros(episode_len - 1, bool), True],
-        ))
+        episodes.append(
+            EpisodeBuffer(
+                id=k,
+                observations=rng.standard_normal((episode_len + 1, 17)),
+                actions=rng.uniform(-1, 1, (episode_len, 6)).astype(np.float32),
+                rewards=rng.standard_normal(episode_len),
+                terminations=np.zeros(episode_len, bool),
+                truncations=np.r_[np.zeros(episode_len - 1, bool), True],
+            )
+        )
     write_dataset(DATASET_ID, episodes, gym.make("HalfCheetah-v5").spec, overwrite=True)
 
 
 def measure(kind: str, trace: bool) -> dict:
     """Runs in the subprocess: the time (untraced) or the peak allocation (traced) of one way of loading."""
+    import minari
     import torch  # noqa: F401  (imports count as the baseline for both ways)
 
-    import minari
     from sb3_offline.common.buffers import OfflineReplayBuffer
     from sb3_offline.datasets import load_offline_data
 
@@ -65,9 +67,9 @@ def measure(kind: str, trace: bool) -> dict:
         pos = 0
         for ep in ds.iterate_episodes():
             t = len(ep.rewards)
-            obs[pos:pos + t], nxt[pos:pos + t] = ep.observations[:-1], ep.observations[1:]
-            act[pos:pos + t], rew[pos:pos + t] = ep.actions, ep.rewards
-            term[pos:pos + t], trunc[pos:pos + t] = ep.terminations, ep.truncations
+            obs[pos : pos + t], nxt[pos : pos + t] = ep.observations[:-1], ep.observations[1:]
+            act[pos : pos + t], rew[pos : pos + t] = ep.actions, ep.rewards
+            term[pos : pos + t], trunc[pos : pos + t] = ep.terminations, ep.truncations
             pos += t
         nbytes = sum(a.nbytes for a in (obs, nxt, act, rew, term, trunc))
     else:
@@ -94,8 +96,11 @@ def main() -> None:
     t = time.perf_counter()
     make_dataset(args.transitions)
     made = time.perf_counter() - t
+
     def run(kind, *flags):
-        out = subprocess.run([sys.executable, __file__, "--measure", kind, *flags], capture_output=True, text=True, env=env, check=True)
+        out = subprocess.run(
+            [sys.executable, __file__, "--measure", kind, *flags], capture_output=True, text=True, env=env, check=True
+        )
         return json.loads(out.stdout.strip().splitlines()[-1])
 
     rows = {}
@@ -106,19 +111,24 @@ def main() -> None:
     bare, ours = rows["bare"], rows["buffer"]
     bare["peak_above_imports"] = run("bare", "--trace")["peak_above_imports"]
     ours["peak_above_imports"] = run("buffer", "--trace")["peak_above_imports"]
-    print(json.dumps({
-        "benchmark": "load_buffer",
-        "transitions": ours["transitions"],
-        "dataset_write_seconds": made,
-        "bare_iterate_episodes_seconds": bare["seconds"],
-        "offline_replay_buffer_seconds": ours["seconds"],
-        "time_ratio": ours["seconds"] / bare["seconds"],
-        "buffer_array_bytes": ours["array_bytes"],
-        "buffer_peak_bytes_above_imports": ours["peak_above_imports"],
-        "memory_ratio": ours["peak_above_imports"] / ours["array_bytes"],
-        "bare_peak_bytes_above_imports": bare["peak_above_imports"],
-        "targets": {"time_ratio_max": 1.3, "memory_ratio_max": 1.5},
-    }, indent=2))
+    print(
+        json.dumps(
+            {
+                "benchmark": "load_buffer",
+                "transitions": ours["transitions"],
+                "dataset_write_seconds": made,
+                "bare_iterate_episodes_seconds": bare["seconds"],
+                "offline_replay_buffer_seconds": ours["seconds"],
+                "time_ratio": ours["seconds"] / bare["seconds"],
+                "buffer_array_bytes": ours["array_bytes"],
+                "buffer_peak_bytes_above_imports": ours["peak_above_imports"],
+                "memory_ratio": ours["peak_above_imports"] / ours["array_bytes"],
+                "bare_peak_bytes_above_imports": bare["peak_above_imports"],
+                "targets": {"time_ratio_max": 1.3, "memory_ratio_max": 1.5},
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -48,15 +48,20 @@ def main() -> None:
     for _ in range(2):  # interleaved, best of two
         for name, fn in (("sb3", lambda: sb3.sample(256)), ("sb3_offline", lambda: ours.sample(256))):
             results[name] = max(results.get(name, 0.0), rate(fn, args.reps))
-    print(json.dumps({
-        "benchmark": "sample",
-        "transitions": args.transitions,
-        "batch_size": 256,
-        "sb3_samples_per_s": results["sb3"],
-        "sb3_offline_samples_per_s": results["sb3_offline"],
-        "speedup": results["sb3_offline"] / results["sb3"],
-        "target_speedup_min": 5.0,
-    }, indent=2))
+    print(
+        json.dumps(
+            {
+                "benchmark": "sample",
+                "transitions": args.transitions,
+                "batch_size": 256,
+                "sb3_samples_per_s": results["sb3"],
+                "sb3_offline_samples_per_s": results["sb3_offline"],
+                "speedup": results["sb3_offline"] / results["sb3"],
+                "target_speedup_min": 5.0,
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """IQL trained purely offline on a dataset the project builds itself, then evaluated in the env.
 
-    python examples/iql_offline.py                      # Pendulum medium recipe, 20k gradient steps (~2 min + build)
-    python examples/iql_offline.py --steps 2000 --dataset my/pendulum/data-v0
+python examples/iql_offline.py                      # Pendulum medium recipe, 20k gradient steps (~2 min + build)
+python examples/iql_offline.py --steps 2000 --dataset my/pendulum/data-v0
 """
 
 import argparse

@@ -30,8 +30,12 @@ parser.add_argument("--out", default="iql_offline_to_online.png")
 args = parser.parse_args()
 
 log_dir = tempfile.mkdtemp(prefix="iql-o2o-")
-model = IQL("MlpPolicy", args.env, dataset=args.dataset, offline_steps=args.offline_steps, online_steps=args.online_steps, seed=0)
-eval_callback = EvalCallback(Monitor(gym.make(args.env)), eval_freq=args.eval_freq, n_eval_episodes=5, log_path=log_dir, warn=False)
+model = IQL(
+    "MlpPolicy", args.env, dataset=args.dataset, offline_steps=args.offline_steps, online_steps=args.online_steps, seed=0
+)
+eval_callback = EvalCallback(
+    Monitor(gym.make(args.env)), eval_freq=args.eval_freq, n_eval_episodes=5, log_path=log_dir, warn=False
+)
 model.learn(callback=eval_callback, progress_bar=True)  # offline_steps gradient steps, then online_steps env steps
 
 evaluations = np.load(os.path.join(log_dir, "evaluations.npz"))

@@ -113,7 +113,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     )
     model.learn(n_timesteps, callback=callback, progress_bar=args.progress)
     model.save(os.path.join(folder, name))
-    returns, _ = evaluate_policy(model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True, return_episode_rewards=True)
+    returns, _ = evaluate_policy(
+        model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True, return_episode_rewards=True
+    )
     mean, std = float(np.mean(returns)), float(np.std(returns))
     summary: dict[str, Any] = {"run_folder": folder, "timesteps": model.num_timesteps, "mean_return": mean, "std_return": std}
     try:

@@ -28,7 +28,9 @@ def toy_dataset(minari_root):
     """A random-policy dataset of ToyWalk with terminations, truncations and a cut last episode."""
     from sb3_offline.datasets import collect_dataset
 
-    return collect_dataset("tests/toywalk/random-v0", "ToyWalk-v0", "random", n_steps=500, seed=3, ref_min_score=-5.0, ref_max_score=5.0)
+    return collect_dataset(
+        "tests/toywalk/random-v0", "ToyWalk-v0", "random", n_steps=500, seed=3, ref_min_score=-5.0, ref_max_score=5.0
+    )
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,9 @@ from sb3_offline.datasets import load_offline_data
 @pytest.fixture()
 def buffer(toy_dataset):
     data = load_offline_data(toy_dataset.id)
-    return OfflineReplayBuffer(100, data.observation_space, data.action_space, "cpu", offline_data=data, gamma=0.9, seed=0), data
+    return OfflineReplayBuffer(
+        100, data.observation_space, data.action_space, "cpu", offline_data=data, gamma=0.9, seed=0
+    ), data
 
 
 def _add(rb, n, done_at=(), offset=100.0):
@@ -43,7 +45,9 @@ def test_offline_mc_returns_are_per_episode(buffer):
 
 def test_mixing_ratio_holds_in_every_batch(toy_dataset):
     data = load_offline_data(toy_dataset.id)
-    rb = OfflineReplayBuffer(50, data.observation_space, data.action_space, "cpu", offline_data=data, mixing_ratio=0.25, seed=0)
+    rb = OfflineReplayBuffer(
+        50, data.observation_space, data.action_space, "cpu", offline_data=data, mixing_ratio=0.25, seed=0
+    )
     _add(rb, 20)
     for _ in range(20):
         obs = rb.sample(64).observations[:, 0]

@@ -30,7 +30,9 @@ class Recorder(BaseCallback):
 def test_callbacks_work_in_both_phases(cls, kwargs, pendulum_small, tmp_path):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=40, online_steps=40, **kwargs)
     recorder = Recorder()
-    eval_cb = EvalCallback(Monitor(gym.make("Pendulum-v1")), eval_freq=20, n_eval_episodes=1, log_path=str(tmp_path), warn=False)
+    eval_cb = EvalCallback(
+        Monitor(gym.make("Pendulum-v1")), eval_freq=20, n_eval_episodes=1, log_path=str(tmp_path), warn=False
+    )
     ckpt = CheckpointCallback(save_freq=30, save_path=str(tmp_path / "ckpt"), name_prefix="m")
     model.learn(callback=CallbackList([recorder, eval_cb, ckpt]), progress_bar=True)
     assert recorder.steps == list(range(1, 81))
@@ -44,7 +46,9 @@ def test_callbacks_work_in_both_phases(cls, kwargs, pendulum_small, tmp_path):
 def test_stop_on_reward_threshold_in_offline_phase(cls, kwargs, pendulum_small):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=100, online_steps=50, **kwargs)
     stop = StopTrainingOnRewardThreshold(reward_threshold=-1e9)
-    eval_cb = EvalCallback(Monitor(gym.make("Pendulum-v1")), eval_freq=10, n_eval_episodes=1, callback_on_new_best=stop, warn=False)
+    eval_cb = EvalCallback(
+        Monitor(gym.make("Pendulum-v1")), eval_freq=10, n_eval_episodes=1, callback_on_new_best=stop, warn=False
+    )
     model.learn(callback=eval_cb)
     assert model.num_timesteps == 10
 
@@ -60,8 +64,16 @@ def test_progress_bar_without_env(cls, kwargs, pendulum_small):
 def test_logger_records_phase_and_losses(cls, kwargs, pendulum_small, tmp_path):
     from stable_baselines3.common.logger import configure
 
-    model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=20, online_steps=400,
-                offline_log_interval=10, tensorboard_log=str(tmp_path), **kwargs)
+    model = cls(
+        "MlpPolicy",
+        "Pendulum-v1",
+        dataset=pendulum_small.id,
+        offline_steps=20,
+        online_steps=400,
+        offline_log_interval=10,
+        tensorboard_log=str(tmp_path),
+        **kwargs,
+    )
     model.set_logger(configure(str(tmp_path / "csv"), ["csv", "tensorboard"]))
     model.learn(log_interval=1)
     import csv

@@ -13,15 +13,40 @@ from sb3_offline.iql import IQL
 
 
 def test_train_end_to_end(tmp_path, pendulum_small, capsys):
-    rc = main([
-        "train", "--algo", "iql", "--dataset", pendulum_small.id, "--env", "Pendulum-v1", "--offline-steps", "30",
-        "--online-steps", "20", "--eval-freq", "25", "--eval-episodes", "1", "-f", str(tmp_path), "--seed", "1",
-        "--no-progress", "-params", "batch_size:32", "policy_kwargs:dict(net_arch=[16])",
-    ])
+    rc = main(
+        [
+            "train",
+            "--algo",
+            "iql",
+            "--dataset",
+            pendulum_small.id,
+            "--env",
+            "Pendulum-v1",
+            "--offline-steps",
+            "30",
+            "--online-steps",
+            "20",
+            "--eval-freq",
+            "25",
+            "--eval-episodes",
+            "1",
+            "-f",
+            str(tmp_path),
+            "--seed",
+            "1",
+            "--no-progress",
+            "-params",
+            "batch_size:32",
+            "policy_kwargs:dict(net_arch=[16])",
+        ]
+    )
     assert rc == 0
     run = tmp_path / "iql" / "tests-pendulum-random-v0_1"
     assert sorted(p for p in os.listdir(run) if not p.startswith("IQL_")) == [
-        "config.yml", "evaluations.npz", "result.json", "tests-pendulum-random-v0.zip"
+        "config.yml",
+        "evaluations.npz",
+        "result.json",
+        "tests-pendulum-random-v0.zip",
     ]
     assert any(f.startswith("events.out.tfevents") for f in os.listdir(run / "IQL_1"))
     evaluations = np.load(run / "evaluations.npz")
@@ -36,8 +61,26 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
     # evaluate the saved model, then a second run gets the next folder number
     assert main(["evaluate", "--algo", "iql", "--model", str(run / "tests-pendulum-random-v0.zip"), "--n-episodes", "1"]) == 0
     assert "normalized_score" in json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    main(["train", "--algo", "iql", "--dataset", pendulum_small.id, "--offline-steps", "5", "--online-steps", "0",
-          "--eval-freq", "100", "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress"])
+    main(
+        [
+            "train",
+            "--algo",
+            "iql",
+            "--dataset",
+            pendulum_small.id,
+            "--offline-steps",
+            "5",
+            "--online-steps",
+            "0",
+            "--eval-freq",
+            "100",
+            "--eval-episodes",
+            "1",
+            "-f",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     assert (tmp_path / "iql" / "tests-pendulum-random-v0_2" / "config.yml").exists()
 
 
@@ -68,7 +111,9 @@ def test_unknown_hyperparameter_key_is_an_error(tmp_path):
 
 def test_policy_kwargs_are_parsed_safely():
     assert parse_kwargs("dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_min=-5)") == {
-        "net_arch": [64, 64], "activation_fn": nn.Tanh, "log_std_min": -5
+        "net_arch": [64, 64],
+        "activation_fn": nn.Tanh,
+        "log_std_min": -5,
     }
     assert parse_kwargs("{'activation_fn': th.nn.ReLU}") == {"activation_fn": nn.ReLU}
     for bad in ("__import__('os').system('echo hi')", "dict(x=open('f'))", "dict(a=os.sep)", "[1, 2]"):

@@ -109,9 +109,13 @@ def test_unsupported_spaces_are_refused(minari_root):
     with pytest.raises(DatasetError, match="Discrete actions"):
         IQL("MlpPolicy", "CartPole-v1")
     with pytest.raises(DatasetError, match="Dict observations"):
-        collect_dataset("tests/dict/none-v0", gym.wrappers.TransformObservation(
-            gym.make("Pendulum-v1"), lambda o: {"x": o}, gym.spaces.Dict({"x": gym.make("Pendulum-v1").observation_space})
-        ), n_steps=5)
+        collect_dataset(
+            "tests/dict/none-v0",
+            gym.wrappers.TransformObservation(
+                gym.make("Pendulum-v1"), lambda o: {"x": o}, gym.spaces.Dict({"x": gym.make("Pendulum-v1").observation_space})
+            ),
+            n_steps=5,
+        )
 
 
 def test_returns_to_go_by_hand():

@@ -8,7 +8,9 @@ IDS = [cls.__name__ for cls, _ in MODEL_LIST]
 @pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
 def test_seeded_runs_are_identical(cls, kwargs, pendulum_small):
     def run(seed):
-        model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=40, online_steps=30, seed=seed, **kwargs)
+        model = cls(
+            "MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=40, online_steps=30, seed=seed, **kwargs
+        )
         model.learn()
         return model.policy.state_dict()
 

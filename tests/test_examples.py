@@ -10,8 +10,14 @@ EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples")
 
 
 def _run(script, *args, cwd):
-    result = subprocess.run([sys.executable, os.path.join(EXAMPLES, script), *args], capture_output=True, text=True,
-                            cwd=cwd, timeout=600, env={**os.environ, "MPLBACKEND": "Agg"})
+    result = subprocess.run(
+        [sys.executable, os.path.join(EXAMPLES, script), *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return result.stdout
 
@@ -23,13 +29,43 @@ def test_iql_offline_example(pendulum_small, tmp_path):
 
 def test_offline_to_online_example(pendulum_small, tmp_path):
     png = tmp_path / "curve.png"
-    out = _run("offline_to_online.py", "--dataset", pendulum_small.id, "--offline-steps", "40", "--online-steps", "40",
-               "--eval-freq", "20", "--out", str(png), cwd=tmp_path)
+    out = _run(
+        "offline_to_online.py",
+        "--dataset",
+        pendulum_small.id,
+        "--offline-steps",
+        "40",
+        "--online-steps",
+        "40",
+        "--eval-freq",
+        "20",
+        "--out",
+        str(png),
+        cwd=tmp_path,
+    )
     assert png.stat().st_size > 1000 and "learning curve saved" in out
 
 
 @pytest.mark.parametrize("dataset_id", ["tests/examples/sac-v0"])
 def test_dataset_from_sb3_model_example(minari_root, tmp_path, dataset_id):
-    out = _run("dataset_from_sb3_model.py", "--sac-steps", "150", "--n-steps", "400", "--iql-steps", "20",
-               "--dataset-id", dataset_id, cwd=tmp_path)
+    out = _run(
+        "dataset_from_sb3_model.py",
+        "--sac-steps",
+        "150",
+        "--n-steps",
+        "400",
+        "--iql-steps",
+        "20",
+        "--dataset-id",
+        dataset_id,
+        cwd=tmp_path,
+    )
     assert "400 transitions" in out and "IQL trained 20 gradient steps" in out
+
+
+def test_docs_build_without_warnings(tmp_path):
+    pytest.importorskip("sphinx")
+    pytest.importorskip("myst_parser")
+    docs = os.path.join(os.path.dirname(__file__), "..", "docs")
+    result = subprocess.run([sys.executable, "-m", "sphinx", "-W", "-q", docs, str(tmp_path)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]

@@ -73,8 +73,16 @@ def test_one_update_moves_only_what_each_loss_owns(pendulum_small):
 
 def test_cosine_actor_schedule_ends_at_the_switch(pendulum_small):
     env = gym.make("Pendulum-v1")
-    model = IQL("MlpPolicy", env, dataset=pendulum_small.id, offline_steps=40, online_steps=20, seed=0,
-                actor_learning_rate=1e-3, online_actor_learning_rate=2e-4)
+    model = IQL(
+        "MlpPolicy",
+        env,
+        dataset=pendulum_small.id,
+        offline_steps=40,
+        online_steps=20,
+        seed=0,
+        actor_learning_rate=1e-3,
+        online_actor_learning_rate=2e-4,
+    )
     model.set_logger(configure(None, []))
     for step in (0, 10, 20, 39):
         model.num_timesteps = step

@@ -46,15 +46,20 @@ def test_env_dataset_mismatch_shows_both(cls, kwargs, pendulum_small):
     assert "actions: env" in message and "high=[1.0]" in message and "high=[2.0]" in message
 
 
-@pytest.mark.parametrize("option", [
-    {"actor_lr_schedule": "constant"},
-    {"nonpositive_advantage": True},
-    {"policy_kwargs": {"deterministic_actor": True, "net_arch": [16]}},
-    {"mixing_ratio": 0.5},
-    {"normalize_observations": False},
-])
+@pytest.mark.parametrize(
+    "option",
+    [
+        {"actor_lr_schedule": "constant"},
+        {"nonpositive_advantage": True},
+        {"policy_kwargs": {"deterministic_actor": True, "net_arch": [16]}},
+        {"mixing_ratio": 0.5},
+        {"normalize_observations": False},
+    ],
+)
 def test_iql_options_run(option, pendulum_small):
-    model = IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=10, online_steps=10, batch_size=16, **option)
+    model = IQL(
+        "MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=10, online_steps=10, batch_size=16, **option
+    )
     model.learn()
     assert model.num_timesteps == 20
     assert all(th.isfinite(p).all() for p in model.policy.parameters())

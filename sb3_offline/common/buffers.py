@@ -231,7 +231,9 @@ class OfflineReplayBuffer(ReplayBuffer):
         k = self._offline_count(batch_size)
         parts = []
         if k > 0:
-            parts.append(self.offline.index_select(0, th.randint(self.n_offline, (k,), device=self.device, generator=self.generator)))
+            parts.append(
+                self.offline.index_select(0, th.randint(self.n_offline, (k,), device=self.device, generator=self.generator))
+            )
         if k < batch_size:
             assert self.online is not None
             idx = th.randint(self.n_online, (batch_size - k,), device=self.device, generator=self.generator)

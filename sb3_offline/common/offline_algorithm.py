@@ -62,6 +62,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     :param normalize_observations: normalize observations by the dataset's mean and std (kept in the policy).
     :param offline_log_interval: gradient steps between two log dumps in the offline phase (online, SB3's
         ``log_interval`` counts episodes as usual).
+
     Other parameters are those of SB3's ``OffPolicyAlgorithm``; ``learning_starts`` counts in ``num_timesteps``,
     offline steps included, so after an offline phase there is no random warm-up unless asked for.
     """
@@ -193,7 +194,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         try:
             self.replay_buffer.generator.set_state(state[8 : 8 + n].clone())
         except RuntimeError:  # saved on another kind of device: continue from the count generator
-            self.replay_buffer.generator.manual_seed(int(th.randint(2**62, (1,), generator=self.replay_buffer.count_generator)))
+            self.replay_buffer.generator.manual_seed(
+                int(th.randint(2**62, (1,), generator=self.replay_buffer.count_generator))
+            )
 
     def save(self, *args, **kwargs) -> None:
         self.sampler_state = self._sampler_state()
@@ -300,7 +303,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             assert isinstance(self.replay_buffer, OfflineReplayBuffer)
             if self.replay_buffer.n_offline == 0:
                 raise DatasetError(
-                    f"{type(self).__name__} has {self.offline_steps - start} offline steps to run but no dataset: pass dataset=."
+                    f"{type(self).__name__} has {self.offline_steps - start} offline steps to run "
+                    "but no dataset: pass dataset=."
                 )
         elif self.dataset is not None:
             self._ensure_offline_data()

@@ -11,12 +11,12 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
-
 import minari
+import numpy as np
 from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 from minari.namespace import list_local_namespaces
+
 from sb3_offline.datasets.loading import DatasetError, check_spaces, dataset_exists, datasets_root
 
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
@@ -123,7 +123,9 @@ def write_dataset(
     if not episodes:
         raise DatasetError(f"No episodes to write for {dataset_id!r}.")
     if dataset_exists(dataset_id) and not overwrite:
-        raise FileExistsError(f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it.")
+        raise FileExistsError(
+            f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it."
+        )
     root = datasets_root()
     os.makedirs(root, exist_ok=True)
     tmp_root = os.path.join(root, f".tmp-{uuid.uuid4().hex}")
@@ -198,12 +200,16 @@ def collect_dataset(
     :param overwrite: replace an existing dataset of the same id.
     """
     if dataset_exists(dataset_id) and not overwrite:
-        raise FileExistsError(f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it.")
+        raise FileExistsError(
+            f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it."
+        )
     own_env = isinstance(env, str)
     env = gym.make(env) if own_env else env
     try:
         check_spaces(env.observation_space, env.action_space, f"Env {env.spec.id if env.spec else env}")
-        episodes = rollout_episodes(env, policy, n_steps=n_steps, n_episodes=n_episodes, deterministic=deterministic, seed=seed)
+        episodes = rollout_episodes(
+            env, policy, n_steps=n_steps, n_episodes=n_episodes, deterministic=deterministic, seed=seed
+        )
         if ref_max_score is not None and ref_min_score is None:
             ref_min_score = mean_return(env, "random", ref_episodes)
         return write_dataset(

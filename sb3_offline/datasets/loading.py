@@ -7,10 +7,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import minari
 import numpy as np
 from gymnasium import spaces
-
-import minari
 from minari import MinariDataset
 
 
@@ -182,8 +181,7 @@ def _episode_reader(dataset: MinariDataset):
                 group = f[f"episode_{idx}"]
                 yield {key: group[key][()] for key in ("observations", "actions", "rewards", "terminations", "truncations")}
     else:
-        for episode in storage.get_episodes(indices):
-            yield episode
+        yield from storage.get_episodes(indices)
 
 
 def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> OfflineData:

@@ -47,7 +47,9 @@ class EnvRecipe:
 
 
 RECIPE_ENVS: dict[str, EnvRecipe] = {
-    "pendulum": EnvRecipe("Pendulum-v1", sac_steps=10_000, dataset_steps=50_000, checkpoint_every=500, sac_kwargs={"learning_starts": 500}),
+    "pendulum": EnvRecipe(
+        "Pendulum-v1", sac_steps=10_000, dataset_steps=50_000, checkpoint_every=500, sac_kwargs={"learning_starts": 500}
+    ),
     "mountaincar-continuous": EnvRecipe(
         "MountainCarContinuous-v0",
         sac_steps=50_000,
@@ -70,7 +72,11 @@ RECIPE_ENVS: dict[str, EnvRecipe] = {
         },
     ),
     "halfcheetah": EnvRecipe(
-        "HalfCheetah-v5", sac_steps=100_000, dataset_steps=200_000, checkpoint_every=10_000, sac_kwargs={"learning_starts": 10_000}
+        "HalfCheetah-v5",
+        sac_steps=100_000,
+        dataset_steps=200_000,
+        checkpoint_every=10_000,
+        sac_kwargs={"learning_starts": 10_000},
     ),
 }
 
@@ -169,8 +175,11 @@ def train_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
         json.dump(scores, f, indent=2)
     os.makedirs(os.path.dirname(folder), exist_ok=True)
     os.replace(folder + ".tmp", folder)
-    _log(verbose, f"behaviour ready in {scores['train_seconds']:.0f} s: random {random_score:.1f}, expert {expert_score:.1f}, "
-         f"medium at step {medium_step} ({checkpoints[medium][1]:.1f})")
+    _log(
+        verbose,
+        f"behaviour ready in {scores['train_seconds']:.0f} s: random {random_score:.1f}, expert {expert_score:.1f}, "
+        f"medium at step {medium_step} ({checkpoints[medium][1]:.1f})",
+    )
     return folder
 
 
@@ -229,7 +238,9 @@ def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbos
         episodes = rollout_episodes(env, "random", n_steps=recipe.dataset_steps, seed=seed)
     elif kind in ("medium", "expert"):
         policy = SAC.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
-        episodes = rollout_episodes(env, policy, n_steps=recipe.dataset_steps, seed=seed + (0 if kind == "medium" else 1_000_000))
+        episodes = rollout_episodes(
+            env, policy, n_steps=recipe.dataset_steps, seed=seed + (0 if kind == "medium" else 1_000_000)
+        )
     elif kind == "medium-replay":
         with np.load(os.path.join(folder, "replay.npz")) as replay:
             episodes = replay_episodes(dict(replay))
@@ -259,7 +270,8 @@ def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbos
         algorithm_name=f"SB3 SAC ({kind}), sb3-offline recipe",
         description=(
             f"D4RL-style {kind} dataset of {recipe.env_id} built by sb3-offline (seed {seed}): behaviour SAC trained "
-            f"{recipe.sac_steps} steps; reference scores random {scores['random_score']:.1f}, expert {scores['expert_score']:.1f}."
+            f"{recipe.sac_steps} steps; reference scores random {scores['random_score']:.1f}, "
+            f"expert {scores['expert_score']:.1f}."
         ),
         overwrite=overwrite,
     )

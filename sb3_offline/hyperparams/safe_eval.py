@@ -10,7 +10,10 @@ from torch import nn
 
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Mish", "Sigmoid", "Identity", "Softplus")
 OPTIMIZERS = ("Adam", "AdamW", "RMSprop", "SGD")
-NAMED: dict[str, Any] = {**{name: getattr(nn, name) for name in ACTIVATIONS}, **{name: getattr(th.optim, name) for name in OPTIMIZERS}}
+NAMED: dict[str, Any] = {
+    **{name: getattr(nn, name) for name in ACTIVATIONS},
+    **{name: getattr(th.optim, name) for name in OPTIMIZERS},
+}
 PREFIXES = ("nn", "th.nn", "torch.nn", "th.optim", "torch.optim", "optim")
 
 

@@ -46,6 +46,7 @@ class IQL(OfflineAlgorithm):
     :param normalize_observations: normalize observations by the dataset's mean and std (CORL: yes).
     :param mixing_ratio: offline fraction of online batches; ``None`` (default) samples dataset and online data
         uniformly, as CORL appends online transitions to the same buffer.
+
     Other parameters as in SB3's SAC.
     """
 
