@@ -12,7 +12,9 @@ import numpy as np
 import torch
 
 threads, steps = int(sys.argv[1]), int(sys.argv[2])
+precision = sys.argv[3] if len(sys.argv) > 3 else "highest"
 torch.set_num_threads(threads)
+torch.set_float32_matmul_precision(precision)
 rng = np.random.default_rng(0)
 n, obs_dim, act_dim = 100_000, 17, 6
 terminals = np.zeros(n)

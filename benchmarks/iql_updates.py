@@ -2,6 +2,10 @@
 on the same machine in the same run, and the fraction of the measured GEMM peak that an update reaches.
 
     python benchmarks/iql_updates.py [--steps 2000] [--d3rlpy-python /path/to/d3rlpy-venv/bin/python]
+        [--matmul-precision highest|high|medium]
+
+``--matmul-precision medium`` sets ``torch.set_float32_matmul_precision("medium")`` on both sides: on CPUs with AMX
+(bf16) it runs float32 matmuls in bf16, the CPU counterpart of TF32 on GPUs; the GEMM peak is then measured with it.
 
 d3rlpy pins gymnasium 1.0.0, so it runs in its own venv (`python -m venv d3 && d3/bin/pip install torch==2.13.0
 d3rlpy==2.8.1`); without one, only this project's figures are printed. Both sides are timed over their whole
@@ -23,22 +27,25 @@ from stable_baselines3.common.logger import configure
 from sb3_offline import IQL
 
 
-def ours(threads: int, steps: int, data) -> dict:
+def ours(threads: int, steps: int, data, compiled: bool = False) -> dict:
     th.set_num_threads(threads)
-    model = IQL("MlpPolicy", None, dataset=data, offline_steps=10**9, batch_size=256, seed=0, device="cpu")
+    model = IQL(
+        "MlpPolicy", None, dataset=data, offline_steps=10**9, batch_size=256, seed=0, device="cpu", torch_compile=compiled
+    )
     model.set_logger(configure(None, []))
-    model.learn(50)  # warm-up
+    model.learn(50)  # warm-up (and compilation)
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     rate = steps / (time.perf_counter() - start)
     batch = model.replay_buffer.sample(256)
-    flops = count_flops(lambda: model._update(batch))
-    return {"library": "sb3-offline", "threads": threads, "steps": steps, "updates_per_s": rate, "flops_per_update": flops}
+    flops = count_flops(lambda: model._gradient_step(batch))  # eager, so every op is seen
+    name = "sb3-offline (torch_compile=True)" if compiled else "sb3-offline"
+    return {"library": name, "threads": threads, "steps": steps, "updates_per_s": rate, "flops_per_update": flops}
 
 
-def d3rlpy(python: str, threads: int, steps: int) -> dict | None:
+def d3rlpy(python: str, threads: int, steps: int, precision: str) -> dict | None:
     script = os.path.join(os.path.dirname(__file__), "_d3rlpy_iql.py")
-    out = subprocess.run([python, script, str(threads), str(steps)], capture_output=True, text=True, timeout=3600)
+    out = subprocess.run([python, script, str(threads), str(steps), precision], capture_output=True, text=True, timeout=3600)
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
     return json.loads(lines[-1]) if lines else {"error": out.stderr[-500:]}
 
@@ -48,20 +55,24 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--d3rlpy-steps", type=int, default=500)
     parser.add_argument("--d3rlpy-python", default=os.environ.get("D3RLPY_PYTHON"))
+    parser.add_argument("--matmul-precision", default="highest", choices=["highest", "high", "medium"])
     args = parser.parse_args()
+    th.set_float32_matmul_precision(args.matmul_precision)
     data = synthetic_data()
     results = []
     for threads in (1, 2):
         peak = gemm_peak_gflops(threads)
-        mine = ours(threads, args.steps, data)
-        mine["gemm_peak_gflops"] = peak
-        mine["fraction_of_peak"] = mine["flops_per_update"] * mine["updates_per_s"] / (peak * 1e9)
-        row = {"threads": threads, "sb3_offline": mine}
+        row = {"threads": threads, "matmul_precision": args.matmul_precision, "gemm_peak_gflops": peak}
         if args.d3rlpy_python:
-            other = d3rlpy(args.d3rlpy_python, threads, args.d3rlpy_steps)
-            row["d3rlpy"] = other
-            if other and "updates_per_s" in other:
-                row["speedup_vs_d3rlpy"] = mine["updates_per_s"] / other["updates_per_s"]
+            row["d3rlpy"] = d3rlpy(args.d3rlpy_python, threads, args.d3rlpy_steps, args.matmul_precision)
+        for key, compiled in (("sb3_offline", False), ("sb3_offline_compiled", True)):
+            mine = ours(threads, args.steps, data, compiled)
+            # FLOPs as counted in eager mode (the compiled step does the same arithmetic).
+            mine["fraction_of_peak"] = mine["flops_per_update"] * mine["updates_per_s"] / (peak * 1e9)
+            row[key] = mine
+            if "updates_per_s" in row.get("d3rlpy", {}):
+                speedup = mine["updates_per_s"] / row["d3rlpy"]["updates_per_s"]
+                row[f"speedup_vs_d3rlpy{'_compiled' if compiled else ''}"] = speedup
         results.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "iql_updates", "results": results}, indent=2))

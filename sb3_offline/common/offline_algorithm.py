@@ -62,6 +62,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     :param normalize_observations: normalize observations by the dataset's mean and std (kept in the policy).
     :param offline_log_interval: gradient steps between two log dumps in the offline phase (online, SB3's
         ``log_interval`` counts episodes as usual).
+    :param torch_compile: compile the gradient step (forward, backward, optimizer step, Polyak update) with
+        ``torch.compile``: faster per update (about 1.2x on a CPU here), at the cost of a compilation of some seconds
+        at the first update. Learning rates become tensors so that schedules do not trigger recompilation.
 
     Other parameters are those of SB3's ``OffPolicyAlgorithm``; ``learning_starts`` counts in ``num_timesteps``,
     offline steps included, so after an offline phase there is no random warm-up unless asked for.
@@ -88,6 +91,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         offline_log_interval: int = 1000,
+        torch_compile: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -115,6 +119,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self.mixing_ratio = mixing_ratio
         self.normalize_observations = normalize_observations
         self.offline_log_interval = offline_log_interval
+        self.torch_compile = torch_compile
+        self._step_fn = None
         self._log_keys: list[str] = []
         self._log_sums: th.Tensor | None = None
         self._log_count = 0
@@ -150,6 +156,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     # --- setup ---
     def _setup_model(self) -> None:
         super()._setup_model()
+        self._step_fn = None
         self.sampler_state = self._sampler_state()
         if self._offline_data is not None:
             self._attach_offline_data(self._offline_data, set_statistics=self.normalize_observations)
@@ -174,7 +181,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
     # --- save / load ---
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state"]
+        return [
+            *super()._excluded_save_params(),
+            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state", "_step_fn"),
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], ["sampler_state"]
@@ -210,6 +220,35 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if isinstance(getattr(model, "sampler_state", None), th.Tensor):
             model._restore_sampler_state(model.sampler_state)
         return model
+
+    # --- the gradient step ---
+    def _gradient_step(self, data) -> dict[str, th.Tensor]:
+        """One update on a batch (losses, backward, optimizer step, target update); returns the scalars to log.
+
+        Pure tensor work, so that ``torch_compile=True`` can compile it whole."""
+        raise NotImplementedError
+
+    def _update(self, data) -> None:
+        if self._step_fn is None:
+            self._step_fn = self._gradient_step
+            if self.torch_compile:
+                for optimizer in self._optimizers():
+                    for group in optimizer.param_groups:
+                        if not isinstance(group["lr"], th.Tensor):
+                            group["lr"] = th.tensor(float(group["lr"]), device=self.device)
+                self._step_fn = th.compile(self._gradient_step)
+        self._accumulate_logs(**self._step_fn(data))
+
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        return [self.policy.optimizer]
+
+    @staticmethod
+    def _set_lr(group: dict[str, Any], value: float) -> None:
+        """Set a parameter group's learning rate in place (a tensor under ``torch_compile``, so no recompilation)."""
+        if isinstance(group["lr"], th.Tensor):
+            group["lr"].fill_(value)
+        else:
+            group["lr"] = value
 
     # --- logging without a device sync per step ---
     def _accumulate_logs(self, **values: th.Tensor) -> None:

@@ -82,6 +82,7 @@ class IQL(OfflineAlgorithm):
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         offline_log_interval: int = 1000,
+        torch_compile: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -113,6 +114,7 @@ class IQL(OfflineAlgorithm):
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs=policy_kwargs,
             offline_log_interval=offline_log_interval,
+            torch_compile=torch_compile,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             verbose=verbose,
@@ -138,9 +140,12 @@ class IQL(OfflineAlgorithm):
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
         self.value_net = self.policy.value_net
+        self._target_params = list(self.critic_target.q_net.parameters())
+        self._online_params = list(self.critic.q_net.parameters())
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "value_net"]
+        aliases = ["actor", "critic", "critic_target", "value_net", "_target_params", "_online_params"]
+        return [*super()._excluded_save_params(), *aliases]
 
     def actor_lr(self) -> float:
         """The actor's learning rate at the current ``num_timesteps``: cosine over the offline steps, then constant."""
@@ -154,7 +159,8 @@ class IQL(OfflineAlgorithm):
     def _set_learning_rates(self) -> None:
         critic_lr, actor_lr = self.lr_schedule(self._current_progress_remaining), self.actor_lr()
         critic_group, actor_group = self.policy.optimizer.param_groups
-        critic_group["lr"], actor_group["lr"] = critic_lr, actor_lr
+        self._set_lr(critic_group, critic_lr)
+        self._set_lr(actor_group, actor_lr)
         self.logger.record("train/learning_rate", critic_lr)
         self.logger.record("train/actor_learning_rate", actor_lr)
 
@@ -192,15 +198,15 @@ class IQL(OfflineAlgorithm):
             "q_value": target_q.mean(),
         }
 
-    def _update(self, data: OfflineReplayBufferSamples) -> None:
+    def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         losses = self.losses(data)
         optimizer = self.policy.optimizer
         optimizer.zero_grad(set_to_none=True)
         (losses["value_loss"] + losses["critic_loss"] + losses["actor_loss"]).backward()
         optimizer.step()
         with th.no_grad():
-            th._foreach_lerp_(list(self.critic_target.q_net.parameters()), list(self.critic.q_net.parameters()), self.tau)
-        self._accumulate_logs(**losses)
+            th._foreach_lerp_(self._target_params, self._online_params, self.tau)
+        return losses
 
     def learn(
         self: SelfIQL,

@@ -197,6 +197,8 @@ class IQLPolicy(BasePolicy):
         return self.actor(observation, deterministic)
 
     def set_training_mode(self, mode: bool) -> None:
+        if mode == self.training:  # called before every gradient step: walking every module costs more than the check
+            return
         self.actor.set_training_mode(mode)
         self.critic.set_training_mode(mode)
         self.value_net.train(mode)

@@ -1,0 +1,38 @@
+"""torch_compile=True gives the same training as eager, without recompiling when learning rates change."""
+
+import pytest
+import torch as th
+from stable_baselines3.common.logger import configure
+
+from sb3_offline import IQL
+
+
+def test_compiled_update_matches_eager_and_never_recompiles(pendulum_small):
+    import torch._dynamo
+
+    def run(compiled):
+        model = IQL(
+            "MlpPolicy",
+            None,
+            dataset=pendulum_small.id,
+            offline_steps=40,
+            seed=0,
+            batch_size=32,
+            policy_kwargs={"net_arch": [32, 32]},
+            torch_compile=compiled,
+        )
+        model.set_logger(configure(None, []))
+        model.learn(5)  # compiles (and settles) at the first updates
+        torch._dynamo.config.error_on_recompile = compiled
+        try:
+            model.learn(reset_num_timesteps=False)  # the actor's cosine learning rate changes at every step
+        finally:
+            torch._dynamo.config.error_on_recompile = False
+        return model
+
+    eager, compiled = run(False), run(True)
+    assert isinstance(compiled.policy.optimizer.param_groups[1]["lr"], th.Tensor)
+    actor_lr = eager.policy.optimizer.param_groups[1]["lr"]
+    assert compiled.policy.optimizer.param_groups[1]["lr"].item() == pytest.approx(actor_lr)
+    for key, value in eager.policy.state_dict().items():
+        th.testing.assert_close(compiled.policy.state_dict()[key], value, atol=1e-4, rtol=1e-4)
