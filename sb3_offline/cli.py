@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-ALGOS = {"iql": "sb3_offline.iql:IQL"}
+ALGOS = {"iql": "sb3_offline.iql:IQL", "edac": "sb3_offline.edac:EDAC", "sacn": "sb3_offline.edac:SACN"}
 
 
 def algo_class(name: str):

@@ -157,3 +157,31 @@ def test_pendulum_recipe_is_d4rl_like(pendulum_medium):
     # The medium policy sits between random and expert.
     assert 5 < score < 80, score
     assert pendulum_medium.recover_environment(eval_env=True).spec.id == "Pendulum-v1"
+
+
+def test_recipes_are_deterministic_for_a_seed(tmp_path, monkeypatch):
+    """A whole recipe pipeline at toy scale, built twice in two roots: the same arrays."""
+    from sb3_offline.datasets import recipes
+
+    toy = recipes.EnvRecipe(
+        "ToyWalk-v0",
+        sac_steps=300,
+        dataset_steps=200,
+        checkpoint_every=100,
+        eval_episodes=2,
+        ref_episodes=2,
+        sac_kwargs={"learning_starts": 100},
+    )
+    monkeypatch.setitem(recipes.RECIPE_ENVS, "toywalk", toy)
+    built = []
+    for name in ("a", "b"):
+        monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / name))
+        for kind in ("medium-replay", "medium-expert"):
+            recipes.make_dataset(f"sb3-offline/toywalk/{kind}-v0", seed=1, verbose=0)
+        built.append(
+            {kind: load_offline_data(f"sb3-offline/toywalk/{kind}-v0") for kind in ("medium-replay", "medium-expert")}
+        )
+    for kind in ("medium-replay", "medium-expert"):
+        np.testing.assert_array_equal(built[0][kind].packed[:, :-1], built[1][kind].packed[:, :-1])
+        assert built[0][kind].metadata["ref_max_score"] == built[1][kind].metadata["ref_max_score"]
+    assert len(built[0]["medium-expert"]) == 400  # medium + expert, 200 each

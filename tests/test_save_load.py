@@ -25,10 +25,11 @@ def test_loaded_model_continues_as_if_never_stopped(cls, kwargs, pendulum_small,
     assert loaded.num_timesteps == 60
     for key, value in _params(straight).items():
         assert th.equal(value, loaded.policy.state_dict()[key]), key
-    s_opt, l_opt = straight.policy.optimizer.state_dict(), loaded.policy.optimizer.state_dict()
-    assert [g["lr"] for g in s_opt["param_groups"]] == [g["lr"] for g in l_opt["param_groups"]]
-    for a, b in zip(s_opt["state"].values(), l_opt["state"].values()):
-        assert th.equal(a["exp_avg"], b["exp_avg"])
+    for s_opt, l_opt in zip(straight._optimizers(), loaded._optimizers(), strict=True):
+        s_opt, l_opt = s_opt.state_dict(), l_opt.state_dict()
+        assert [g["lr"] for g in s_opt["param_groups"]] == [g["lr"] for g in l_opt["param_groups"]]
+        for a, b in zip(s_opt["state"].values(), l_opt["state"].values(), strict=True):
+            assert th.equal(a["exp_avg"], b["exp_avg"])
 
 
 @pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)

@@ -190,8 +190,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         return ["policy", "policy.optimizer"], ["sampler_state"]
 
     def _sampler_state(self) -> th.Tensor:
-        """The replay buffer's two sampling generators as one uint8 tensor (a torch variable of the saved model),
-        so that a loaded model draws the same batches as one that never stopped."""
+        """The replay buffer's two generators as one uint8 tensor (a torch variable of the saved model). They are the
+        source of all training randomness (batches, and the policy noise inside updates), so a loaded model draws
+        the same batches and noise as one that never stopped."""
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)
         states = [self.replay_buffer.generator.get_state(), self.replay_buffer.count_generator.get_state()]
         return th.cat([th.tensor([len(states[0])], dtype=th.int64).view(th.uint8), *states])

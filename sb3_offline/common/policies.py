@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
-from stable_baselines3.common.policies import BaseModel
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.policies import BaseModel, BasePolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
+from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
 from sb3_offline.common.torch_layers import EnsembleMLP
@@ -57,3 +61,65 @@ class EnsembleCritic(BaseModel):
 
     def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         return self.q_values(obs, actions)[0]
+
+
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+_LOG_2 = math.log(2.0)
+
+
+class TanhGaussianActor(BasePolicy):
+    """SAC's actor: an MLP trunk, mean and log-std heads, ``a = tanh(mean + std * eps)`` in the scaled action space.
+
+    The log-std is clipped to ``[log_std_min, log_std_max]`` (CORL's EDAC: [-5, 2]). The log-probability uses the
+    tanh change of variables in its stable form ``log(1 - tanh(z)^2) = 2 (log 2 - z - softplus(-2 z))``.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        log_std_min: float = -5.0,
+        log_std_max: float = 2.0,
+        normalize_images: bool = True,
+    ):
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor=features_extractor,
+            normalize_images=normalize_images,
+            squash_output=True,
+        )
+        action_dim = int(action_space.shape[0])
+        self.log_std_min, self.log_std_max = log_std_min, log_std_max
+        self.latent_pi = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
+        last = net_arch[-1] if net_arch else features_dim
+        self.mu = nn.Linear(last, action_dim)
+        self.log_std = nn.Linear(last, action_dim)
+
+    def action_log_prob_from_features(
+        self, features: th.Tensor, generator: th.Generator | None = None
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """A reparameterised sample ``a ~ pi(.|s)`` and ``log pi(a|s)`` [B, 1].
+
+        :param generator: the noise source (training passes the model's own, saved with it; default: torch's global one).
+        """
+        latent = self.latent_pi(features)
+        mean = self.mu(latent)
+        log_std = self.log_std(latent).clamp(self.log_std_min, self.log_std_max)
+        noise = th.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        z = mean + log_std.exp() * noise
+        log_prob = -0.5 * noise.square() - log_std - _HALF_LOG_2PI - 2.0 * (_LOG_2 - z - F.softplus(-2.0 * z))
+        return th.tanh(z), log_prob.sum(dim=-1, keepdim=True)
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        features = self.extract_features(obs, self.features_extractor)
+        if deterministic:
+            return th.tanh(self.mu(self.latent_pi(features)))
+        return self.action_log_prob_from_features(features)[0]
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self(observation, deterministic)

@@ -125,6 +125,8 @@ def train_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     start = time.time()
     _log(verbose, f"training the {recipe.env_id} behaviour policy: SAC, {recipe.sac_steps} steps, seed {seed}")
     eval_env = gym.make(recipe.env_id)
+    eval_env.reset(seed=40_000 + seed)  # later resets continue this stream: checkpoint scores are reproducible
+    eval_env.action_space.seed(40_000 + seed)
     checkpoints: list[tuple[int, float, dict]] = []
 
     class Checkpoints(BaseCallback):

@@ -1,0 +1,140 @@
+"""EDAC / SAC-N networks: a tanh-Gaussian actor and an N-member Q ensemble computed as one batched network."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_offline.common.policies import EnsembleCritic, TanhGaussianActor
+from sb3_offline.common.torch_layers import EnsembleLinear, NormalizedFlattenExtractor
+
+
+class EDACPolicy(BasePolicy):
+    """Actor and ensemble critic (default 3x256 each, ``n_critics=10``) on one shared observation normalizer.
+
+    :param net_arch: hidden layers of both networks, or a dict with keys ``pi`` and ``qf``.
+    :param n_critics: Q-networks in the ensemble (N of SAC-N / EDAC).
+    :param log_std_min: lower clip of the actor's log-std (CORL: -5).
+    :param log_std_max: upper clip of the actor's log-std (2).
+    :param corl_init: CORL's initialisation (hidden biases 0.1, output layers uniform in +-3e-3 for Q and +-1e-3
+        for the actor's heads); otherwise PyTorch's ``nn.Linear`` defaults.
+    """
+
+    actor: TanhGaussianActor
+    critic: EnsembleCritic
+    critic_target: EnsembleCritic
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        n_critics: int = 10,
+        log_std_min: float = -5.0,
+        log_std_max: float = 2.0,
+        corl_init: bool = True,
+        features_extractor_class: type[BaseFeaturesExtractor] = NormalizedFlattenExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ):
+        if optimizer_kwargs is None:
+            optimizer_kwargs = {"fused": True} if optimizer_class is th.optim.Adam else {}
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor_class,
+            features_extractor_kwargs,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=True,
+            normalize_images=normalize_images,
+        )
+        if net_arch is None:
+            net_arch = [256, 256, 256]
+        arch = net_arch if isinstance(net_arch, dict) else {"pi": net_arch, "qf": net_arch}
+        self.net_arch, self.activation_fn, self.n_critics = net_arch, activation_fn, n_critics
+        self.log_std_min, self.log_std_max, self.corl_init = log_std_min, log_std_max, corl_init
+        self.features_extractor = self.make_features_extractor()
+        dim = self.features_extractor.features_dim
+        self.actor = TanhGaussianActor(
+            observation_space, action_space, arch["pi"], self.features_extractor, dim, activation_fn, log_std_min, log_std_max
+        )
+        self.critic = self._make_critic(arch["qf"])
+        if corl_init:
+            self._corl_init()
+        self.critic_target = self._make_critic(arch["qf"])
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.critic_target.set_training_mode(False)
+        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    def _make_critic(self, net_arch: list[int]) -> EnsembleCritic:
+        dim = self.features_extractor.features_dim
+        return EnsembleCritic(
+            self.observation_space, self.action_space, net_arch, self.features_extractor, dim, self.activation_fn,
+            self.normalize_images, self.n_critics,
+        )  # fmt: skip
+
+    @th.no_grad()
+    def _corl_init(self) -> None:
+        ensemble = [m for m in self.critic.q_net if isinstance(m, EnsembleLinear)]
+        for layer in ensemble[:-1]:
+            layer.bias.fill_(0.1)
+        nn.init.uniform_(ensemble[-1].weight, -3e-3, 3e-3)
+        nn.init.uniform_(ensemble[-1].bias, -3e-3, 3e-3)
+        for layer in self.actor.latent_pi:
+            if isinstance(layer, nn.Linear):
+                layer.bias.fill_(0.1)
+        for head in (self.actor.mu, self.actor.log_std):
+            nn.init.uniform_(head.weight, -1e-3, 1e-3)
+            nn.init.uniform_(head.bias, -1e-3, 1e-3)
+
+    def set_observation_statistics(self, mean: np.ndarray, std: np.ndarray) -> None:
+        assert isinstance(self.features_extractor, NormalizedFlattenExtractor)
+        self.features_extractor.set_statistics(mean, std)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            n_critics=self.n_critics,
+            log_std_min=self.log_std_min,
+            log_std_max=self.log_std_max,
+            corl_init=self.corl_init,
+            features_extractor_class=self.features_extractor_class,
+            features_extractor_kwargs=self.features_extractor_kwargs,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self.actor(observation, deterministic)
+
+    def set_training_mode(self, mode: bool) -> None:
+        if mode == self.training:
+            return
+        self.actor.set_training_mode(mode)
+        self.critic.set_training_mode(mode)
+        self.training = mode
+
+
+MlpPolicy = EDACPolicy

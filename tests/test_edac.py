@@ -1,0 +1,101 @@
+import gymnasium as gym
+import pytest
+import torch as th
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
+
+from sb3_offline import EDAC, SACN, normalized_score
+from sb3_offline.common.losses import ensemble_diversity_loss
+
+
+def _model(cls, dataset_id, **kwargs):
+    kwargs.setdefault("policy_kwargs", {"net_arch": [32, 32]})
+    model = cls("MlpPolicy", None, dataset=dataset_id, offline_steps=100, seed=0, **kwargs)
+    model.set_logger(configure(None, []))
+    return model
+
+
+def test_diversity_loss_against_per_critic_autograd(pendulum_small):
+    model = _model(EDAC, pendulum_small.id, n_critics=4)
+    model.learn(10)
+    batch = model.replay_buffer.sample(16)
+    features = model.policy.features_extractor(batch.observations)
+    _, _, diversity, _ = model.critic_loss(batch, features, features, th.ones(1))
+    # Brute force: each critic alone, its own autograd call, then every ordered pair.
+    q_net = model.critic.q_net
+    grads = []
+    for j in range(4):
+        actions = batch.actions.clone().requires_grad_(True)
+        x = th.cat([features, actions], -1)
+        for layer in q_net:
+            x = x @ layer.weight[j] + layer.bias[j] if hasattr(layer, "weight") else layer(x)
+        (g,) = th.autograd.grad(x.sum(), actions)
+        grads.append(g / (g.norm(dim=-1, keepdim=True) + 1e-10))
+    pairs = [(grads[i] * grads[j]).sum(-1) for i in range(4) for j in range(4) if i != j]
+    expected = th.stack(pairs).sum(0).mean() / 3
+    assert diversity.item() == pytest.approx(expected.item(), abs=1e-5)
+    assert diversity.requires_grad  # it trains the critics (create_graph=True)
+
+
+def test_diversity_loss_extremes():
+    same = th.tensor([1.0, 0.0]).expand(3, 5, 2)
+    assert ensemble_diversity_loss(same).item() == pytest.approx(3.0)  # 6 aligned ordered pairs / (N - 1)
+    opposite = th.stack([th.tensor([[1.0, 0.0]]), th.tensor([[-1.0, 0.0]])])
+    assert ensemble_diversity_loss(opposite).item() == pytest.approx(-2.0)
+
+
+def test_sacn_target_is_min_of_two_critic_targets(pendulum_small):
+    model = _model(SACN, pendulum_small.id, n_critics=2)
+    model.learn(10)
+    batch = model.replay_buffer.sample(32)
+    next_features = model.policy.features_extractor(batch.next_observations)
+    alpha = th.tensor([0.3])
+    state = model.replay_buffer.generator.get_state()
+    target = model.td_target(batch, next_features, alpha)
+    model.replay_buffer.generator.set_state(state)
+    with th.no_grad():
+        next_actions, log_prob = model.actor.action_log_prob_from_features(next_features, model.replay_buffer.generator)
+        q1, q2 = model.critic_target(batch.next_observations, next_actions)
+        per_critic = [batch.rewards + model.gamma * (1 - batch.dones) * (q - alpha * log_prob) for q in (q1, q2)]
+    th.testing.assert_close(target, th.min(*per_critic))
+    assert model.eta == 0 and not th.equal(q1, q2)
+
+
+def test_actor_step_leaves_critic_weights_alone(pendulum_small):
+    model = _model(EDAC, pendulum_small.id, n_critics=3)
+    batch = model.replay_buffer.sample(16)
+    before = [p.clone() for p in model.critic.q_net.parameters()]
+    model.critic.optimizer.step = lambda *a, **k: None  # only the actor and temperature steps move weights
+    model._gradient_step(batch)
+    assert all(th.equal(a, b) for a, b in zip(before, model.critic.q_net.parameters()))
+    assert model.log_ent_coef.item() != 0.0
+
+
+def test_sacn_and_edac_defaults():
+    assert SACN.default_eta == 0.0 and EDAC.default_eta == 1.0
+    with pytest.raises(ValueError, match="n_critics"):
+        EDAC("MlpPolicy", "Pendulum-v1", n_critics=1)
+
+
+@pytest.mark.parametrize("cls", [EDAC, SACN])
+def test_edac_and_sacn_beat_random_on_pendulum_medium(cls, pendulum_medium):
+    """Offline on the medium recipe, N = 5 critics of 2x64, 6k gradient steps.
+
+    Threshold: a normalized score of 20 (random 0, expert 100). Measured while writing this test (seed 0):
+    see the closing note of the EDAC issue; both far above the threshold.
+    """
+    th.set_num_threads(2)
+    model = cls(
+        "MlpPolicy",
+        None,
+        dataset=pendulum_medium.id,
+        offline_steps=6_000,
+        n_critics=5,
+        seed=0,
+        policy_kwargs={"net_arch": [64, 64]},
+    )
+    model.learn()
+    mean, _ = evaluate_policy(model, gym.make("Pendulum-v1"), n_eval_episodes=10, warn=False)
+    score = normalized_score(pendulum_medium.id, mean)
+    print(f"{cls.__name__} pendulum medium: return {mean:.1f}, normalized {score:.1f}")
+    assert score > 20, score
