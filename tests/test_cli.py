@@ -119,3 +119,41 @@ def test_policy_kwargs_are_parsed_safely():
     for bad in ("__import__('os').system('echo hi')", "dict(x=open('f'))", "dict(a=os.sep)", "[1, 2]"):
         with pytest.raises(ValueError):
             parse_kwargs(bad)
+
+
+@pytest.mark.parametrize("algo", ["edac", "sacn"])
+def test_edac_and_sacn_hyperparams(algo):
+    from sb3_offline.cli import algo_class
+
+    cls = algo_class(algo)
+    _, params, _ = load_hyperparams(cls, algo, "mujoco/hopper/medium-v0", None)
+    assert params["n_critics"] == (50 if algo == "edac" else 500)
+    _, params, _ = load_hyperparams(cls, algo, "mujoco/halfcheetah/medium-expert-v0", None)
+    assert params["eta"] == (5.0 if algo == "edac" else 0.0) and params["n_critics"] == 10
+    _, params, _ = load_hyperparams(cls, algo, "sb3-offline/halfcheetah/medium-v0", None)
+    assert params["policy_kwargs"] == {"net_arch": [256, 256, 256]}
+
+
+def test_train_edac_from_the_cli(tmp_path, pendulum_small):
+    rc = main(
+        [
+            "train",
+            "--algo",
+            "edac",
+            "--dataset",
+            pendulum_small.id,
+            "--offline-steps",
+            "20",
+            "--eval-freq",
+            "10",
+            "--eval-episodes",
+            "1",
+            "-f",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
+    assert rc == 0
+    run = tmp_path / "edac" / "tests-pendulum-random-v0_1"
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [10, 20]
+    assert yaml.safe_load(open(run / "config.yml"))["hyperparams"]["n_critics"] == 5

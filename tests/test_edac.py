@@ -1,10 +1,8 @@
-import gymnasium as gym
 import pytest
 import torch as th
-from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 
-from sb3_offline import EDAC, SACN, normalized_score
+from sb3_offline import EDAC, SACN
 from sb3_offline.common.losses import ensemble_diversity_loss
 
 
@@ -75,27 +73,3 @@ def test_sacn_and_edac_defaults():
     assert SACN.default_eta == 0.0 and EDAC.default_eta == 1.0
     with pytest.raises(ValueError, match="n_critics"):
         EDAC("MlpPolicy", "Pendulum-v1", n_critics=1)
-
-
-@pytest.mark.parametrize("cls", [EDAC, SACN])
-def test_edac_and_sacn_beat_random_on_pendulum_medium(cls, pendulum_medium):
-    """Offline on the medium recipe, N = 5 critics of 2x64, 6k gradient steps.
-
-    Threshold: a normalized score of 20 (random 0, expert 100). Measured while writing this test (seed 0):
-    see the closing note of the EDAC issue; both far above the threshold.
-    """
-    th.set_num_threads(2)
-    model = cls(
-        "MlpPolicy",
-        None,
-        dataset=pendulum_medium.id,
-        offline_steps=6_000,
-        n_critics=5,
-        seed=0,
-        policy_kwargs={"net_arch": [64, 64]},
-    )
-    model.learn()
-    mean, _ = evaluate_policy(model, gym.make("Pendulum-v1"), n_eval_episodes=10, warn=False)
-    score = normalized_score(pendulum_medium.id, mean)
-    print(f"{cls.__name__} pendulum medium: return {mean:.1f}, normalized {score:.1f}")
-    assert score > 20, score

@@ -23,14 +23,14 @@ def awr_weights(advantages: th.Tensor, beta: float, max_weight: float = 100.0, n
 
 
 def ensemble_diversity_loss(action_grads: th.Tensor, eps: float = 1e-10) -> th.Tensor:
-    """EDAC's diversity term (An et al., 2021, eq. 5) from the per-member action gradients [N, B, |A|].
+    """EDAC's diversity term (An et al., 2021, eq. 5) from the per-member action gradients ``[N, B, |A|]``.
 
     ``g_j = grad_a Q_j(s, a)`` at the dataset actions, ``g^_j = g_j / (||g_j|| + eps)``;
     ``L_div = mean_B sum_{i != j} <g^_i, g^_j> / (N - 1)``.
     """
     n = action_grads.shape[0]
     unit = action_grads / (action_grads.norm(dim=-1, keepdim=True) + eps)
-    per_sample = unit.transpose(0, 1)  # [B, N, |A|]
+    per_sample = unit.transpose(0, 1)  # [B, N, A]
     gram = per_sample @ per_sample.transpose(1, 2)  # [B, N, N]
     off_diagonal = gram.sum(dim=(1, 2)) - gram.diagonal(dim1=1, dim2=2).sum(dim=1)
     return off_diagonal.mean() / (n - 1)

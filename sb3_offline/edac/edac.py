@@ -36,6 +36,7 @@ class EDAC(OfflineAlgorithm):
     :param ent_coef: ``"auto"`` (learned, optionally ``"auto_0.5"`` for another initial value) or a fixed float.
     :param target_entropy: ``"auto"`` is ``-|A|``.
     :param offline_steps: gradient steps on the dataset (the paper and CORL: 3M).
+
     Other parameters as in :class:`~sb3_offline.iql.IQL` and SB3's SAC.
     """
 
