@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch as th
 import torch.nn.functional as F
@@ -12,7 +13,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_
 from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
-from sb3_offline.common.torch_layers import EnsembleMLP
+from sb3_offline.common.torch_layers import EnsembleMLP, NormalizedFlattenExtractor
 
 
 class EnsembleCritic(BaseModel):
@@ -123,3 +124,93 @@ class TanhGaussianActor(BasePolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self(observation, deterministic)
+
+
+class OfflinePolicy(BasePolicy):
+    """What this project's policies share: one observation normalizer for every network (it has no trainable
+    parameters, so sharing costs nothing and keeps one set of statistics), an actor that acts, an ensemble critic
+    and its target, and SB3's save/load plumbing.
+
+    Subclasses build ``self.actor``, ``self.critic``, ``self.critic_target`` (with :meth:`_make_critic`) and their
+    optimizers after calling this ``__init__``; the arguments are stored under the same names.
+    """
+
+    actor: BasePolicy
+    critic: EnsembleCritic
+    critic_target: EnsembleCritic
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int] | dict[str, list[int]],
+        activation_fn: type[nn.Module],
+        n_critics: int,
+        log_std_min: float,
+        log_std_max: float,
+        features_extractor_class: type[BaseFeaturesExtractor],
+        features_extractor_kwargs: dict[str, Any] | None,
+        normalize_images: bool,
+        optimizer_class: type[th.optim.Optimizer],
+        optimizer_kwargs: dict[str, Any] | None,
+    ):
+        if optimizer_kwargs is None:
+            optimizer_kwargs = {"fused": True} if optimizer_class is th.optim.Adam else {}
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor_class,
+            features_extractor_kwargs,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=True,
+            normalize_images=normalize_images,
+        )
+        self.net_arch, self.activation_fn, self.n_critics = net_arch, activation_fn, n_critics
+        self.log_std_min, self.log_std_max = log_std_min, log_std_max
+        self.features_extractor = self.make_features_extractor()
+
+    def _make_critic(self, net_arch: list[int]) -> EnsembleCritic:
+        dim = self.features_extractor.features_dim
+        return EnsembleCritic(
+            self.observation_space, self.action_space, net_arch, self.features_extractor, dim, self.activation_fn,
+            self.normalize_images, self.n_critics,
+        )  # fmt: skip
+
+    def _make_target(self, critic: EnsembleCritic, net_arch: list[int]) -> EnsembleCritic:
+        target = self._make_critic(net_arch)
+        target.load_state_dict(critic.state_dict())
+        target.requires_grad_(False)
+        return target
+
+    def set_observation_statistics(self, mean, std) -> None:
+        """Normalize observations by ``(obs - mean) / std`` in every network (saved with the policy)."""
+        assert isinstance(self.features_extractor, NormalizedFlattenExtractor)
+        self.features_extractor.set_statistics(mean, std)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            n_critics=self.n_critics,
+            log_std_min=self.log_std_min,
+            log_std_max=self.log_std_max,
+            features_extractor_class=self.features_extractor_class,
+            features_extractor_kwargs=self.features_extractor_kwargs,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self.actor(observation, deterministic)
+
+    def set_training_mode(self, mode: bool) -> None:
+        if mode == self.training:  # called before every gradient step: walking every module costs more than the check
+            return
+        self.train(mode)
+        self.critic_target.train(False)  # as in SB3: the target network is always in evaluation mode

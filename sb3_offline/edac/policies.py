@@ -4,19 +4,17 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_offline.common.policies import EnsembleCritic, TanhGaussianActor
+from sb3_offline.common.policies import OfflinePolicy, TanhGaussianActor
 from sb3_offline.common.torch_layers import EnsembleLinear, NormalizedFlattenExtractor
 
 
-class EDACPolicy(BasePolicy):
+class EDACPolicy(OfflinePolicy):
     """Actor and ensemble critic (default 3x256 each, ``n_critics=10``) on one shared observation normalizer.
 
     :param net_arch: hidden layers of both networks, or a dict with keys ``pi`` and ``qf``.
@@ -28,8 +26,6 @@ class EDACPolicy(BasePolicy):
     """
 
     actor: TanhGaussianActor
-    critic: EnsembleCritic
-    critic_target: EnsembleCritic
 
     def __init__(
         self,
@@ -48,24 +44,13 @@ class EDACPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
-        if optimizer_kwargs is None:
-            optimizer_kwargs = {"fused": True} if optimizer_class is th.optim.Adam else {}
+        net_arch = [256, 256, 256] if net_arch is None else net_arch
         super().__init__(
-            observation_space,
-            action_space,
-            features_extractor_class,
-            features_extractor_kwargs,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
-            squash_output=True,
-            normalize_images=normalize_images,
-        )
-        if net_arch is None:
-            net_arch = [256, 256, 256]
+            observation_space, action_space, net_arch, activation_fn, n_critics, log_std_min, log_std_max,
+            features_extractor_class, features_extractor_kwargs, normalize_images, optimizer_class, optimizer_kwargs,
+        )  # fmt: skip
         arch = net_arch if isinstance(net_arch, dict) else {"pi": net_arch, "qf": net_arch}
-        self.net_arch, self.activation_fn, self.n_critics = net_arch, activation_fn, n_critics
-        self.log_std_min, self.log_std_max, self.corl_init = log_std_min, log_std_max, corl_init
-        self.features_extractor = self.make_features_extractor()
+        self.corl_init = corl_init
         dim = self.features_extractor.features_dim
         self.actor = TanhGaussianActor(
             observation_space, action_space, arch["pi"], self.features_extractor, dim, activation_fn, log_std_min, log_std_max
@@ -73,21 +58,11 @@ class EDACPolicy(BasePolicy):
         self.critic = self._make_critic(arch["qf"])
         if corl_init:
             self._corl_init()
-        self.critic_target = self._make_critic(arch["qf"])
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
-        self.critic_target.set_training_mode(False)
+        self.critic_target = self._make_target(self.critic, arch["qf"])
         self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
         self.critic.optimizer = self.optimizer_class(
             self.critic.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
-
-    def _make_critic(self, net_arch: list[int]) -> EnsembleCritic:
-        dim = self.features_extractor.features_dim
-        return EnsembleCritic(
-            self.observation_space, self.action_space, net_arch, self.features_extractor, dim, self.activation_fn,
-            self.normalize_images, self.n_critics,
-        )  # fmt: skip
 
     @th.no_grad()
     def _corl_init(self) -> None:
@@ -103,38 +78,8 @@ class EDACPolicy(BasePolicy):
             nn.init.uniform_(head.weight, -1e-3, 1e-3)
             nn.init.uniform_(head.bias, -1e-3, 1e-3)
 
-    def set_observation_statistics(self, mean: np.ndarray, std: np.ndarray) -> None:
-        assert isinstance(self.features_extractor, NormalizedFlattenExtractor)
-        self.features_extractor.set_statistics(mean, std)
-
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            net_arch=self.net_arch,
-            activation_fn=self.activation_fn,
-            n_critics=self.n_critics,
-            log_std_min=self.log_std_min,
-            log_std_max=self.log_std_max,
-            corl_init=self.corl_init,
-            features_extractor_class=self.features_extractor_class,
-            features_extractor_kwargs=self.features_extractor_kwargs,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-        )
-        return data
-
-    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        return self._predict(obs, deterministic)
-
-    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        return self.actor(observation, deterministic)
-
-    def set_training_mode(self, mode: bool) -> None:
-        if mode == self.training:
-            return
-        self.actor.set_training_mode(mode)
-        self.critic.set_training_mode(mode)
-        self.training = mode
+        return {**super()._get_constructor_parameters(), "corl_init": self.corl_init}
 
 
 MlpPolicy = EDACPolicy

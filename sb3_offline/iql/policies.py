@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
@@ -13,7 +12,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_offline.common.policies import EnsembleCritic
+from sb3_offline.common.policies import OfflinePolicy
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -72,21 +71,20 @@ class IQLActor(BasePolicy):
         return self(observation, deterministic)
 
 
-class IQLPolicy(BasePolicy):
+class IQLPolicy(OfflinePolicy):
     """Actor, twin Q (one batched ensemble), its Polyak target, and V, on one shared observation normalizer.
 
-    The normalizer has no trainable parameters, so sharing it costs nothing and keeps one set of statistics.
     One optimizer holds two parameter groups, critics (Q and V) then actor, so an IQL update is one backward
     and one (fused where available) optimizer step; the groups keep their own learning rates.
 
     :param net_arch: hidden layers of every network (default [256, 256]), or a dict with keys ``pi``, ``qf``, ``vf``.
     :param n_critics: Q-networks in the ensemble (IQL: 2).
     :param deterministic_actor: IQL's deterministic policy variant.
+    :param log_std_min: lower clip of the actor's state-independent log-std (CORL: -20).
+    :param log_std_max: upper clip of the log-std (2).
     """
 
     actor: IQLActor
-    critic: EnsembleCritic
-    critic_target: EnsembleCritic
 
     def __init__(
         self,
@@ -105,47 +103,21 @@ class IQLPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
-        if optimizer_kwargs is None:
-            optimizer_kwargs = {"fused": True} if optimizer_class is th.optim.Adam else {}
+        net_arch = [256, 256] if net_arch is None else net_arch
         super().__init__(
-            observation_space,
-            action_space,
-            features_extractor_class,
-            features_extractor_kwargs,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
-            squash_output=True,
-            normalize_images=normalize_images,
-        )
-        if net_arch is None:
-            net_arch = [256, 256]
+            observation_space, action_space, net_arch, activation_fn, n_critics, log_std_min, log_std_max,
+            features_extractor_class, features_extractor_kwargs, normalize_images, optimizer_class, optimizer_kwargs,
+        )  # fmt: skip
         arch = net_arch if isinstance(net_arch, dict) else {"pi": net_arch, "qf": net_arch, "vf": net_arch}
-        self.net_arch = net_arch
-        self.activation_fn = activation_fn
-        self.n_critics = n_critics
         self.deterministic_actor = deterministic_actor
-        self.log_std_min, self.log_std_max = log_std_min, log_std_max
-        self.features_extractor = self.make_features_extractor()
         dim = self.features_extractor.features_dim
         self.actor = IQLActor(
-            observation_space,
-            action_space,
-            arch["pi"],
-            self.features_extractor,
-            dim,
-            activation_fn,
-            deterministic_actor,
-            log_std_min,
-            log_std_max,
-            normalize_images,
-        )
+            observation_space, action_space, arch["pi"], self.features_extractor, dim, activation_fn, deterministic_actor,
+            log_std_min, log_std_max, normalize_images,
+        )  # fmt: skip
         self.critic = self._make_critic(arch["qf"])
-        self.critic_target = self._make_critic(arch["qf"])
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
-        self.critic_target.set_training_mode(False)
+        self.critic_target = self._make_target(self.critic, arch["qf"])
         self.value_net = nn.Sequential(*create_mlp(dim, 1, arch["vf"], activation_fn))
-        self._arch = arch
         self.optimizer = self.optimizer_class(
             [
                 {"params": [*self.critic.parameters(), *self.value_net.parameters()]},
@@ -155,54 +127,11 @@ class IQLPolicy(BasePolicy):
             **self.optimizer_kwargs,
         )
 
-    def _make_critic(self, net_arch: list[int]) -> EnsembleCritic:
-        return EnsembleCritic(
-            self.observation_space,
-            self.action_space,
-            net_arch,
-            self.features_extractor,
-            self.features_extractor.features_dim,
-            self.activation_fn,
-            self.normalize_images,
-            self.n_critics,
-        )
-
-    def set_observation_statistics(self, mean: np.ndarray, std: np.ndarray) -> None:
-        assert isinstance(self.features_extractor, NormalizedFlattenExtractor)
-        self.features_extractor.set_statistics(mean, std)
-
     def value(self, obs: th.Tensor) -> th.Tensor:
         return self.value_net(self.extract_features(obs, self.features_extractor))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            net_arch=self.net_arch,
-            activation_fn=self.activation_fn,
-            n_critics=self.n_critics,
-            deterministic_actor=self.deterministic_actor,
-            log_std_min=self.log_std_min,
-            log_std_max=self.log_std_max,
-            features_extractor_class=self.features_extractor_class,
-            features_extractor_kwargs=self.features_extractor_kwargs,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-        )
-        return data
-
-    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        return self._predict(obs, deterministic)
-
-    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        return self.actor(observation, deterministic)
-
-    def set_training_mode(self, mode: bool) -> None:
-        if mode == self.training:  # called before every gradient step: walking every module costs more than the check
-            return
-        self.actor.set_training_mode(mode)
-        self.critic.set_training_mode(mode)
-        self.value_net.train(mode)
-        self.training = mode
+        return {**super()._get_constructor_parameters(), "deterministic_actor": self.deterministic_actor}
 
 
 MlpPolicy = IQLPolicy
