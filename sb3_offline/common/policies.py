@@ -181,6 +181,7 @@ class OfflinePolicy(BasePolicy):
         target = self._make_critic(net_arch)
         target.load_state_dict(critic.state_dict())
         target.requires_grad_(False)
+        target.set_training_mode(False)
         return target
 
     def set_observation_statistics(self, mean, std) -> None:
