@@ -99,7 +99,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         tensorboard_log=folder,
         **params,
     )
-    model.dataset = args.dataset
     eval_env = Monitor(gym.make(env_id))
     callback = EvalCallback(
         eval_env,
@@ -142,8 +141,6 @@ def cmd_collect(args: argparse.Namespace) -> int:
         policy: Any = "random"
         if args.policy and args.policy != "random":
             import stable_baselines3
-
-            from sb3_offline.cli import ALGOS
 
             name = args.policy_algo
             cls = algo_class(name) if name in ALGOS else getattr(stable_baselines3, name.upper())
