@@ -156,4 +156,4 @@ def test_train_edac_from_the_cli(tmp_path, pendulum_small):
     assert rc == 0
     run = tmp_path / "edac" / "tests-pendulum-random-v0_1"
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [10, 20]
-    assert yaml.safe_load(open(run / "config.yml"))["hyperparams"]["n_critics"] == 5
+    assert yaml.safe_load(open(run / "config.yml"))["hyperparams"]["n_critics"] == 10

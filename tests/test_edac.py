@@ -73,3 +73,4 @@ def test_sacn_and_edac_defaults():
     assert SACN.default_eta == 0.0 and EDAC.default_eta == 1.0
     with pytest.raises(ValueError, match="n_critics"):
         EDAC("MlpPolicy", "Pendulum-v1", n_critics=1)
+

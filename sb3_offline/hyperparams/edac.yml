@@ -41,10 +41,14 @@ sb3-offline/halfcheetah/medium-expert-v0:
 # Small datasets, budgets that fit 2 CPU cores.
 sb3-offline/pendulum/medium-v0: &edac_pendulum
   <<: *edac_defaults
-  offline_steps: 10000
+  # With one action dimension EDAC's normalized gradients are +-1 and its diversity term is degenerate
+  # (EDAC measured -5 at 9k steps). SAC-N with these settings reached normalized scores of 41 at 8k and 57 at 12k steps in
+  # one run but 1.6 at 9k in another (unstable); with 2x64 networks and raw observations it stayed below random.
+  offline_steps: 12000
   online_steps: 0
-  n_critics: 5
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  n_critics: 10
+  normalize_observations: true
+  policy_kwargs: "dict(net_arch=[256, 256])"
 sb3-offline/pendulum/medium-replay-v0: *edac_pendulum
 sb3-offline/pendulum/medium-expert-v0: *edac_pendulum
 sb3-offline/pendulum/expert-v0: *edac_pendulum

@@ -35,10 +35,13 @@ sb3-offline/halfcheetah/medium-expert-v0: *sacn_hc
 
 sb3-offline/pendulum/medium-v0: &sacn_pendulum
   <<: *sacn_defaults
-  offline_steps: 10000
+  # Measured (seed 0, 2 cores): SAC-N with these settings reached normalized scores of 41 at 8k and 57 at 12k steps in
+  # one run but 1.6 at 9k in another (unstable); with 2x64 networks and raw observations it stayed below random.
+  offline_steps: 12000
   online_steps: 0
-  n_critics: 5
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  n_critics: 10
+  normalize_observations: true
+  policy_kwargs: "dict(net_arch=[256, 256])"
 sb3-offline/pendulum/medium-replay-v0: *sacn_pendulum
 sb3-offline/pendulum/medium-expert-v0: *sacn_pendulum
 sb3-offline/pendulum/expert-v0: *sacn_pendulum
