@@ -229,6 +229,22 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         Pure tensor work, so that ``torch_compile=True`` can compile it whole."""
         raise NotImplementedError
 
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        self.policy.set_training_mode(True)
+        self._set_learning_rates()
+        for _ in range(gradient_steps):
+            self._update(self.replay_buffer.sample(batch_size))
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+    def _set_learning_rates(self) -> None:
+        """Every optimizer follows ``learning_rate``'s schedule (algorithms with their own schedules override this)."""
+        lr = self.lr_schedule(self._current_progress_remaining)
+        for optimizer in self._optimizers():
+            for group in optimizer.param_groups:
+                self._set_lr(group, lr)
+        self.logger.record("train/learning_rate", lr)
+
     def _update(self, data) -> None:
         if self._step_fn is None:
             self._step_fn = self._gradient_step

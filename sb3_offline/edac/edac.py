@@ -153,18 +153,6 @@ class EDAC(OfflineAlgorithm):
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         return optimizers + ([self.ent_coef_optimizer] if self.ent_coef_optimizer is not None else [])
 
-    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
-        self.policy.set_training_mode(True)
-        lr = self.lr_schedule(self._current_progress_remaining)
-        for optimizer in self._optimizers():
-            for group in optimizer.param_groups:
-                self._set_lr(group, lr)
-        self.logger.record("train/learning_rate", lr)
-        for _ in range(gradient_steps):
-            self._update(self.replay_buffer.sample(batch_size))
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-
     @th.no_grad()
     def td_target(self, data: OfflineReplayBufferSamples, next_features: th.Tensor, alpha: th.Tensor) -> th.Tensor:
         """``r + gamma (1 - d) (min_j Qbar_j(s', a') - alpha log pi(a'|s'))`` with ``a' ~ pi(.|s')``, [B, 1]."""

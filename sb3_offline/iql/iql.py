@@ -164,14 +164,6 @@ class IQL(OfflineAlgorithm):
         self.logger.record("train/learning_rate", critic_lr)
         self.logger.record("train/actor_learning_rate", actor_lr)
 
-    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
-        self.policy.set_training_mode(True)
-        self._set_learning_rates()
-        for _ in range(gradient_steps):
-            self._update(self.replay_buffer.sample(batch_size))
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-
     def losses(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         """IQL's three losses on one batch, all at the current parameters (they touch disjoint parameters)."""
         policy = self.policy
