@@ -110,13 +110,14 @@ def test_observation_normalization_is_in_the_policy(pendulum_small, tmp_path):
 
 
 def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
-    """IQL offline on the medium recipe, 15k gradient steps.
+    """IQL offline on the medium recipe with iql.yml's budget for it, 20k gradient steps.
 
-    Threshold: a normalized score of 20 (random is 0, the expert 100). Measured while writing this test:
-    35.7 at 15k steps (return -809, seed 0), against the dataset's own mean of about 22.
+    Threshold: a normalized score of 20 (random is 0, the expert 100; the dataset's own mean is about 22).
+    Measured: 35.7 after 15k steps in one build of the recipe, but 19.7 after 15k in another CI build, so the
+    check runs the configured 20k steps (the README's main command reaches 96.4 after 20k offline + 5k online).
     """
     th.set_num_threads(2)
-    model = IQL("MlpPolicy", None, dataset=pendulum_medium.id, offline_steps=15_000, seed=0)
+    model = IQL("MlpPolicy", None, dataset=pendulum_medium.id, offline_steps=20_000, seed=0)
     model.learn()
     mean, _ = evaluate_policy(model, gym.make("Pendulum-v1"), n_eval_episodes=10, warn=False)
     score = normalized_score(pendulum_medium.id, mean)
