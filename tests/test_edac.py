@@ -74,3 +74,47 @@ def test_sacn_and_edac_defaults():
     with pytest.raises(ValueError, match="n_critics"):
         EDAC("MlpPolicy", "Pendulum-v1", n_critics=1)
 
+
+
+@pytest.mark.parametrize("n_critics", [1, 3, 7])
+def test_min_q_matches_the_plain_minimum_in_value_and_gradient(pendulum_small, n_critics):
+    """The CPU path (argmin without a graph, then each member on its own rows) == ``q_values(...).min(0)``."""
+    model = _model(SACN, pendulum_small.id, n_critics=n_critics)
+    batch = model.replay_buffer.sample(64)
+    features = model.policy.features_extractor(batch.observations)
+    results = []
+    for fast in (True, False):
+        actions = batch.actions.clone().requires_grad_(True)
+        if fast:
+            q = model.critic.min_q_values_from_features(features, actions)
+        else:
+            q = model.critic.q_values_from_features(features, actions).min(dim=0).values
+        (grad,) = th.autograd.grad((q * th.arange(64.0).view(64, 1)).sum(), actions)
+        results.append((q.detach(), grad))
+    th.testing.assert_close(results[0][0], results[1][0])
+    th.testing.assert_close(results[0][1], results[1][1])
+    assert results[0][1].abs().sum() > 0
+
+
+def test_ensemble_mlp_in_place_activation_keeps_gradients():
+    from torch import nn
+
+    from sb3_offline.common.torch_layers import EnsembleMLP
+
+    th.manual_seed(0)
+    in_place = EnsembleMLP(3, 5, 1, [8, 8], nn.ReLU)
+    plain = EnsembleMLP(3, 5, 1, [8, 8], nn.Tanh)
+    plain.load_state_dict(in_place.state_dict())
+    plain[1], plain[3] = nn.ReLU(), nn.ReLU()
+    x = th.randn(3, 4, 5)
+    for net in (in_place, plain):
+        net(x).sum().backward()
+    assert in_place[1].inplace
+    for a, b in zip(in_place.parameters(), plain.parameters()):
+        th.testing.assert_close(a.grad, b.grad)
+
+
+def test_edac_refuses_torch_compile_with_a_diversity_term(pendulum_small):
+    with pytest.raises(ValueError, match="torch_compile"):
+        EDAC("MlpPolicy", None, dataset=pendulum_small.id, torch_compile=True)
+    SACN("MlpPolicy", None, dataset=pendulum_small.id, torch_compile=True)  # no double backward: allowed

@@ -52,6 +52,30 @@ class EnsembleCritic(BaseModel):
     def q_values_from_features(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
         return self.q_net(th.cat([features, actions], dim=-1))
 
+    def min_q_values_from_features(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``min_j Q_j(s, a)`` [B, 1], differentiable like ``q_values_from_features(...).min(0).values``.
+
+        The gradient of a minimum flows only through each row's smallest member, so on a CPU (where arithmetic is
+        the cost) the ensemble runs once without a graph to find that member, and each member then recomputes only
+        its own rows with a graph: the pass with a graph and its backward cost one member's worth instead of
+        ``n_critics``', however the minima are spread (padding the groups into one batched pass was slower here, as
+        one member is often the smallest for most rows). On a GPU the extra forward and the per-member launches do not
+        pay, so the plain path is used there.
+        """
+        inputs = th.cat([features, actions], dim=-1)
+        if self.n_critics == 1 or inputs.device.type != "cpu" or not th.is_grad_enabled():
+            return self.q_net(inputs).min(dim=0).values
+        with th.no_grad():
+            member = self.q_net(inputs).argmin(dim=0).squeeze(-1)
+        order = th.argsort(member, stable=True)
+        counts = th.bincount(member, minlength=self.n_critics).tolist()
+        pieces = [
+            self.q_net.member_forward(j, inputs.index_select(0, rows))
+            for j, rows in enumerate(order.split(counts))
+            if len(rows)
+        ]
+        return inputs.new_zeros(inputs.shape[0], 1).index_copy(0, order, th.cat(pieces))
+
     def q_values(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         with th.set_grad_enabled(not self.share_features_extractor):
             features = self.extract_features(obs, self.features_extractor)

@@ -45,6 +45,12 @@ class EnsembleLinear(nn.Module):
         return f"n={self.n}, in_features={self.in_features}, out_features={self.out_features}"
 
 
+def _activation(activation_fn: type[nn.Module]) -> nn.Module:
+    """The activation, in place where its backward reads its output rather than its input (a linear layer's backward
+    does not need its own output): one allocation fewer per hidden activation."""
+    return activation_fn(inplace=True) if activation_fn in (nn.ReLU, nn.ELU) else activation_fn()
+
+
 class EnsembleMLP(nn.Sequential):
     """``n`` MLPs ``in -> net_arch -> out`` as a stack of :class:`EnsembleLinear`; output [n, B, out]."""
 
@@ -52,10 +58,16 @@ class EnsembleMLP(nn.Sequential):
         layers: list[nn.Module] = []
         sizes = [in_features, *net_arch]
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
-            layers += [EnsembleLinear(n, fan_in, fan_out), activation_fn()]
+            layers += [EnsembleLinear(n, fan_in, fan_out), _activation(activation_fn)]
         layers.append(EnsembleLinear(n, sizes[-1], out_features))
         super().__init__(*layers)
         self.n = n
+
+    def member_forward(self, j: int, x: th.Tensor) -> th.Tensor:
+        """Member ``j`` alone on its own rows ``x`` [rows, in] -> [rows, out] (same weights, no other member computed)."""
+        for layer in self:
+            x = th.addmm(layer.bias[j], x, layer.weight[j]) if isinstance(layer, EnsembleLinear) else layer(x)
+        return x
 
 
 class NormalizedFlattenExtractor(BaseFeaturesExtractor):

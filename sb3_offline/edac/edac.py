@@ -82,6 +82,11 @@ class EDAC(OfflineAlgorithm):
             raise ValueError(f"eta must be >= 0, not {eta}")
         if n_critics < 1 or (eta > 0 and n_critics < 2):
             raise ValueError(f"n_critics must be >= 1 (>= 2 with a diversity term), not {n_critics}")
+        if torch_compile and eta > 0:
+            raise ValueError(
+                "torch_compile=True does not support EDAC's diversity term (it needs a double backward, which "
+                "torch.compile cannot trace); use eta=0 (SAC-N) or torch_compile=False"
+            )
         policy_kwargs = {**(policy_kwargs or {}), "n_critics": n_critics}
         super().__init__(
             policy,
@@ -193,7 +198,7 @@ class EDAC(OfflineAlgorithm):
 
         # Actor: gradients flow to the actions only, not to the critic's weights.
         self.critic.q_net.requires_grad_(False)
-        q_pi = self.critic.q_values_from_features(features, actions_pi).min(dim=0).values
+        q_pi = self.critic.min_q_values_from_features(features, actions_pi)
         actor_loss = (alpha * log_prob - q_pi).mean()
         self.actor.optimizer.zero_grad(set_to_none=True)
         actor_loss.backward()
