@@ -30,10 +30,15 @@ class OfflineReplayBufferSamples(NamedTuple):
     mc_returns: th.Tensor | None = None
 
 
-def discounted_returns_to_go(rewards: np.ndarray, episode_ends: np.ndarray, gamma: float) -> np.ndarray:
+def discounted_returns_to_go(
+    rewards: np.ndarray, episode_ends: np.ndarray, gamma: float, sparse_reward: float | None = None
+) -> np.ndarray:
     """``G_t = r_t + gamma * G_{t+1}`` within each episode (no bootstrap at the end, as Cal-QL computes it).
 
     Vectorised across episodes: they are padded into one [episodes, longest] matrix and swept backwards once.
+
+    :param sparse_reward: Cal-QL's sparse-reward rule: an episode whose rewards all equal this value (it never
+        succeeded) gets ``sparse_reward / (1 - gamma)`` at every step, as if it failed forever.
     """
     starts = np.r_[0, episode_ends[:-1]]
     lengths = episode_ends - starts
@@ -44,7 +49,11 @@ def discounted_returns_to_go(rewards: np.ndarray, episode_ends: np.ndarray, gamm
     padded[row, col] = rewards
     for t in range(longest - 1, -1, -1):
         padded[:, t] += gamma * padded[:, t + 1]
-    return padded[row, col].astype(np.float32)
+    returns = padded[row, col]
+    if sparse_reward is not None:
+        failed = np.logical_and.reduceat(rewards == sparse_reward, starts) if len(rewards) else np.zeros(0, bool)
+        returns[np.repeat(failed, lengths)] = sparse_reward / (1.0 - gamma)
+    return returns.astype(np.float32)
 
 
 class OfflineReplayBuffer(ReplayBuffer):
@@ -61,6 +70,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         (Cal-QL: 0.5). ``None`` draws uniformly from the union of both parts (IQL and AFU fine-tuning).
     :param gamma: discount of the Monte-Carlo returns-to-go stored with every transition.
     :param seed: seed of the buffer's own sampling generator (its state is saved with the model).
+    :param sparse_reward: Cal-QL's sparse-reward rule for the MC returns (see :func:`discounted_returns_to_go`).
     """
 
     def __init__(
@@ -76,6 +86,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         mixing_ratio: float | None = None,
         gamma: float = 0.99,
         seed: int | None = None,
+        sparse_reward: float | None = None,
     ):
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage breaks episode boundaries of offline data; it is not supported.")
@@ -88,6 +99,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.handle_timeout_termination = handle_timeout_termination
         self.mixing_ratio = mixing_ratio
         self.gamma = gamma
+        self.sparse_reward = sparse_reward
         self.width = packed_width(observation_space, action_space)
         self._obs_dim, self._act_dim = observation_space.shape[0], action_space.shape[0]
         self.generator = th.Generator(device=self.device)
@@ -151,7 +163,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         """Put a dataset in the offline part (on CPU the tensor shares the dataset's memory)."""
         if data.packed.shape[1] != self.width:
             raise ValueError(f"Dataset rows have {data.packed.shape[1]} columns, the buffer expects {self.width}.")
-        data.mc_returns[:] = discounted_returns_to_go(data.rewards, data.episode_ends, self.gamma)
+        data.mc_returns[:] = discounted_returns_to_go(data.rewards, data.episode_ends, self.gamma, self.sparse_reward)
         self.offline = th.from_numpy(data.packed).to(self.device)
 
     @property
@@ -210,7 +222,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         index = th.as_tensor(rows, device=self.device)
         column = self.width - 1
         rewards = self.online[index, column - 3].cpu().numpy()
-        returns = discounted_returns_to_go(rewards, np.array([len(rows)]), self.gamma)
+        returns = discounted_returns_to_go(rewards, np.array([len(rows)]), self.gamma, self.sparse_reward)
         self.online[index, column] = th.from_numpy(returns).to(self.device)
 
     # --- sampling ---

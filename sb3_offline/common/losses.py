@@ -34,3 +34,19 @@ def ensemble_diversity_loss(action_grads: th.Tensor, eps: float = 1e-10) -> th.T
     gram = per_sample @ per_sample.transpose(1, 2)  # [B, N, N]
     off_diagonal = gram.sum(dim=(1, 2)) - gram.diagonal(dim1=1, dim2=2).sum(dim=1)
     return off_diagonal.mean() / (n - 1)
+
+
+def conservative_penalty(
+    q_ood: th.Tensor, log_density: th.Tensor, q_data: th.Tensor, temperature: float = 1.0
+) -> th.Tensor:
+    """CQL's conservative term per critic (Kumar et al., 2020, with importance sampling as in the authors' code).
+
+    ``L_con = mean_B [T logsumexp_k ((Q(s, a_k) - log rho(a_k)) / T) - Q(s, a_data)]``
+
+    :param q_ood: Q values at the sampled actions, all at the batch's states: [N, K, B] (N critics, K actions).
+    :param log_density: ``log rho(a_k)`` of each sampled action under its proposal, broadcastable to [N, K, B].
+    :param q_data: Q values at the dataset actions, [N, B].
+    :returns: [N], one term per critic.
+    """
+    soft_max = temperature * th.logsumexp((q_ood - log_density) / temperature, dim=1)
+    return (soft_max - q_data).mean(dim=-1)

@@ -126,16 +126,18 @@ class TanhGaussianActor(BasePolicy):
         self.log_std = nn.Linear(last, action_dim)
 
     def action_log_prob_from_features(
-        self, features: th.Tensor, generator: th.Generator | None = None
+        self, features: th.Tensor, generator: th.Generator | None = None, n_samples: int | None = None
     ) -> tuple[th.Tensor, th.Tensor]:
-        """A reparameterised sample ``a ~ pi(.|s)`` and ``log pi(a|s)`` [B, 1].
+        """A reparameterised sample ``a ~ pi(.|s)`` [B, |A|] and ``log pi(a|s)`` [B, 1].
 
         :param generator: the noise source (training passes the model's own, saved with it; default: torch's global one).
+        :param n_samples: draw that many actions per state from one trunk forward: [n, B, |A|] and [n, B, 1].
         """
         latent = self.latent_pi(features)
         mean = self.mu(latent)
         log_std = self.log_std(latent).clamp(self.log_std_min, self.log_std_max)
-        noise = th.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        shape = mean.shape if n_samples is None else (n_samples, *mean.shape)
+        noise = th.randn(shape, generator=generator, device=mean.device, dtype=mean.dtype)
         z = mean + log_std.exp() * noise
         log_prob = -0.5 * noise.square() - log_std - _HALF_LOG_2PI - 2.0 * (_LOG_2 - z - F.softplus(-2.0 * z))
         return th.tanh(z), log_prob.sum(dim=-1, keepdim=True)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, TypeVar
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
@@ -12,13 +11,13 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.losses import ensemble_diversity_loss
-from sb3_offline.common.offline_algorithm import OfflineAlgorithm
+from sb3_offline.common.sac_base import SACStyleAlgorithm
 from sb3_offline.edac.policies import EDACPolicy, MlpPolicy
 
 SelfEDAC = TypeVar("SelfEDAC", bound="EDAC")
 
 
-class EDAC(OfflineAlgorithm):
+class EDAC(SACStyleAlgorithm):
     """Ensemble-Diversified Actor Critic: SAC with N critics, the minimum over the ensemble in the target and the
     actor objective, and a term that keeps the critics' action gradients apart (ALGORITHMS.md):
 
@@ -92,6 +91,8 @@ class EDAC(OfflineAlgorithm):
             policy,
             env,
             learning_rate,
+            ent_coef=ent_coef,
+            target_entropy=target_entropy,
             dataset=dataset,
             offline_steps=offline_steps,
             online_steps=online_steps,
@@ -117,46 +118,8 @@ class EDAC(OfflineAlgorithm):
         )
         self.n_critics = n_critics
         self.eta = eta
-        self.ent_coef = ent_coef
-        self.target_entropy = target_entropy
-        self.log_ent_coef: th.Tensor | None = None
-        self.ent_coef_optimizer: th.optim.Optimizer | None = None
         if _init_setup_model:
             self._setup_model()
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self._create_aliases()
-        if self.target_entropy == "auto":
-            self.target_entropy = -float(np.prod(self.action_space.shape))
-        self.target_entropy = float(self.target_entropy)
-        if isinstance(self.ent_coef, str) and self.ent_coef.startswith("auto"):
-            init = float(self.ent_coef.split("_")[1]) if "_" in self.ent_coef else 1.0
-            self.log_ent_coef = th.log(th.full((1,), init, device=self.device)).requires_grad_(True)
-            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1))
-        else:
-            self.log_ent_coef = th.log(th.full((1,), float(self.ent_coef), device=self.device))
-
-    def _create_aliases(self) -> None:
-        self.actor = self.policy.actor
-        self.critic = self.policy.critic
-        self.critic_target = self.policy.critic_target
-        self._target_params = list(self.critic_target.q_net.parameters())
-        self._online_params = list(self.critic.q_net.parameters())
-
-    def _excluded_save_params(self) -> list[str]:
-        aliases = ["actor", "critic", "critic_target", "_target_params", "_online_params"]
-        return [*super()._excluded_save_params(), *aliases]
-
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]
-        if self.ent_coef_optimizer is not None:
-            state_dicts.append("ent_coef_optimizer")
-        return state_dicts, ["log_ent_coef", "sampler_state"]
-
-    def _optimizers(self) -> list[th.optim.Optimizer]:
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        return optimizers + ([self.ent_coef_optimizer] if self.ent_coef_optimizer is not None else [])
 
     @th.no_grad()
     def td_target(self, data: OfflineReplayBufferSamples, next_features: th.Tensor, alpha: th.Tensor) -> th.Tensor:
@@ -185,38 +148,22 @@ class EDAC(OfflineAlgorithm):
         features = self.policy.features_extractor(data.observations)
         next_features = self.policy.features_extractor(data.next_observations)
 
-        # Temperature, from the same policy sample as the actor step.
+        # Temperature, from the same policy sample as the actor step; then the actor.
         actions_pi, log_prob = self.actor.action_log_prob_from_features(features, self.replay_buffer.generator)
-        if self.ent_coef_optimizer is not None:
-            ent_coef_loss = -(self.log_ent_coef * (log_prob.detach() + self.target_entropy)).mean()
-            self.ent_coef_optimizer.zero_grad(set_to_none=True)
-            ent_coef_loss.backward()
-            self.ent_coef_optimizer.step()
-        else:
-            ent_coef_loss = th.zeros((), device=features.device)
-        alpha = self.log_ent_coef.detach().exp()
-
-        # Actor: gradients flow to the actions only, not to the critic's weights.
-        self.critic.q_net.requires_grad_(False)
-        q_pi = self.critic.min_q_values_from_features(features, actions_pi)
-        actor_loss = (alpha * log_prob - q_pi).mean()
-        self.actor.optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor.optimizer.step()
-        self.critic.q_net.requires_grad_(True)
+        alpha, ent_coef_loss = self.temperature_step(log_prob)
+        actor_loss = self.actor_step(features, actions_pi, log_prob, alpha)
 
         critic_loss, td, diversity, q_values = self.critic_loss(data, features, next_features, alpha)
         self.critic.optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic.optimizer.step()
-        with th.no_grad():
-            th._foreach_lerp_(self._target_params, self._online_params, self.tau)
+        self.polyak_update()
         return {
             "critic_loss": td,
             "diversity_loss": diversity.detach(),
-            "actor_loss": actor_loss.detach(),
+            "actor_loss": actor_loss,
             "ent_coef": alpha.squeeze(),
-            "ent_coef_loss": ent_coef_loss.detach(),
+            "ent_coef_loss": ent_coef_loss,
             "q_value": q_values.detach().mean(),
         }
 
