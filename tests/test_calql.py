@@ -48,7 +48,10 @@ def _critic_terms(model, batch, mc_returns):
             per_state = []
             for b in range(size):
                 obs = batch.observations[b : b + 1]
-                q = lambda a: model.critic.q_values(obs, a.view(1, -1))[j].item()  # noqa: E731
+
+                def q(a, obs=obs, j=j):
+                    return model.critic.q_values(obs, a.view(1, -1))[j].item()
+
                 terms = []
                 for k in range(3 * n):
                     value = q(proposals[k, b])

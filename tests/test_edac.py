@@ -75,7 +75,6 @@ def test_sacn_and_edac_defaults():
         EDAC("MlpPolicy", "Pendulum-v1", n_critics=1)
 
 
-
 @pytest.mark.parametrize("n_critics", [1, 3, 7])
 def test_min_q_matches_the_plain_minimum_in_value_and_gradient(pendulum_small, n_critics):
     """The CPU path (argmin without a graph, then each member on its own rows) == ``q_values(...).min(0)``."""

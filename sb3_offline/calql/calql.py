@@ -195,9 +195,7 @@ class CQL(SACStyleAlgorithm):
         return data.rewards + self.gamma * (1.0 - data.dones) * next_q
 
     @th.no_grad()
-    def sample_conservative_actions(
-        self, features: th.Tensor, next_features: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor]:
+    def sample_conservative_actions(self, features: th.Tensor, next_features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """The ``3 n`` proposal actions per state and their log densities: uniform, ``pi(.|s)``, ``pi(.|s')``.
 
         Returns actions [3n, B, |A|] and ``log rho`` [3n, B] (all taken at ``s`` by the conservative term).

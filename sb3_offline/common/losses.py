@@ -36,9 +36,7 @@ def ensemble_diversity_loss(action_grads: th.Tensor, eps: float = 1e-10) -> th.T
     return off_diagonal.mean() / (n - 1)
 
 
-def conservative_penalty(
-    q_ood: th.Tensor, log_density: th.Tensor, q_data: th.Tensor, temperature: float = 1.0
-) -> th.Tensor:
+def conservative_penalty(q_ood: th.Tensor, log_density: th.Tensor, q_data: th.Tensor, temperature: float = 1.0) -> th.Tensor:
     """CQL's conservative term per critic (Kumar et al., 2020, with importance sampling as in the authors' code).
 
     ``L_con = mean_B [T logsumexp_k ((Q(s, a_k) - log rho(a_k)) / T) - Q(s, a_data)]``
