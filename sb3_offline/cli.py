@@ -11,7 +11,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-ALGOS = {"iql": "sb3_offline.iql:IQL", "edac": "sb3_offline.edac:EDAC", "sacn": "sb3_offline.edac:SACN"}
+ALGOS = {
+    "iql": "sb3_offline.iql:IQL",
+    "edac": "sb3_offline.edac:EDAC",
+    "sacn": "sb3_offline.edac:SACN",
+    "cql": "sb3_offline.calql:CQL",
+    "calql": "sb3_offline.calql:CalQL",
+}
 
 
 def algo_class(name: str):

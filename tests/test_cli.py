@@ -157,3 +157,28 @@ def test_train_edac_from_the_cli(tmp_path, pendulum_small):
     run = tmp_path / "edac" / "tests-pendulum-random-v0_1"
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [10, 20]
     assert yaml.safe_load(open(run / "config.yml"))["hyperparams"]["n_critics"] == 10
+
+
+def test_cql_and_calql_hyperparams():
+    from sb3_offline.cli import algo_class
+
+    for algo in ("cql", "calql"):
+        cls = algo_class(algo)
+        _, params, _ = load_hyperparams(cls, algo, "mujoco/hopper/medium-v0", None)
+        assert params["cql_alpha"] == 10.0 and params["n_actions"] == 10
+        assert params["policy_kwargs"] == {"net_arch": [256, 256, 256]}
+        _, params, _ = load_hyperparams(cls, algo, "sb3-offline/pendulum/medium-replay-v0", None)
+        assert params["cql_alpha"] == 5.0 and params["n_actions"] == 4  # the seed study's values
+    _, params, _ = load_hyperparams(algo_class("calql"), "calql", "default", None)
+    assert params["mixing_ratio"] == 0.5 and params["online_steps"] == 1_000_000
+
+
+def test_train_calql_offline_to_online_from_the_cli(tmp_path, pendulum_small):
+    args = ["train", "--algo", "calql", "--dataset", pendulum_small.id, "--env", "Pendulum-v1", "--offline-steps", "20",
+            "--online-steps", "20", "--eval-freq", "20", "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress",
+            "-params", "n_actions:2", "policy_kwargs:dict(net_arch=[32])"]  # fmt: skip
+    assert main(args) == 0
+    run = tmp_path / "calql" / "tests-pendulum-random-v0_1"
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [20, 40]
+    config = yaml.safe_load(open(run / "config.yml"))["hyperparams"]
+    assert config["mixing_ratio"] == 0.5 and config["n_actions"] == 2

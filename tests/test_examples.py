@@ -46,6 +46,19 @@ def test_offline_to_online_example(pendulum_small, tmp_path):
     assert png.stat().st_size > 1000 and "learning curve saved" in out
 
 
+def test_edac_example(pendulum_small, tmp_path):
+    args = ["--dataset", pendulum_small.id, "--steps", "30", "--n-critics", "3", "--net-arch", "32", "--eval-episodes", "1"]
+    out = _run("edac_halfcheetah.py", *args, cwd=tmp_path)
+    assert "EDAC on tests/pendulum/random-v0" in out and "normalized score" in out
+
+
+def test_calql_vs_cql_example(pendulum_small, tmp_path):
+    png = tmp_path / "calql.png"
+    args = ["--dataset", pendulum_small.id, "--offline-steps", "30", "--online-steps", "30", "--eval-freq", "15"]
+    out = _run("calql_vs_cql.py", *args, "--out", str(png), cwd=tmp_path)
+    assert png.stat().st_size > 1000 and "CalQL: normalized score" in out and "CQL: normalized score" in out
+
+
 @pytest.mark.parametrize("dataset_id", ["tests/examples/sac-v0"])
 def test_dataset_from_sb3_model_example(minari_root, tmp_path, dataset_id):
     out = _run(

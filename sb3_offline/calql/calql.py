@@ -198,7 +198,7 @@ class CQL(SACStyleAlgorithm):
     def sample_conservative_actions(self, features: th.Tensor, next_features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """The ``3 n`` proposal actions per state and their log densities: uniform, ``pi(.|s)``, ``pi(.|s')``.
 
-        Returns actions [3n, B, |A|] and ``log rho`` [3n, B] (all taken at ``s`` by the conservative term).
+        Returns actions ``[3n, B, |A|]`` and ``log rho`` ``[3n, B]`` (all taken at ``s`` by the conservative term).
         """
         n, batch = self.n_actions, features.shape[0]
         act_dim = self.action_space.shape[0]

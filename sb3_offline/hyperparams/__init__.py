@@ -31,6 +31,19 @@ def lookup(table: dict[str, Any], keys: list[str | None], source: str) -> tuple[
     raise KeyError(f"{source} has no entry for {', '.join(k for k in keys if k)} and no `default` entry")
 
 
+def _constructor_parameters(algo_class: type) -> list[str]:
+    """The keyword arguments ``algo_class(...)`` accepts, following ``**kwargs`` up to the parent classes."""
+    names: list[str] = []
+    for cls in algo_class.__mro__:
+        if "__init__" not in vars(cls):
+            continue
+        parameters = inspect.signature(cls.__init__).parameters.values()
+        names += [p.name for p in parameters if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        if not any(p.kind == p.VAR_KEYWORD for p in parameters):
+            break
+    return list(dict.fromkeys(names))
+
+
 def load_hyperparams(algo_class: type, algo: str, dataset: str | None, env_id: str | None, conf_file: str | None = None):
     """Hyperparameters for ``algo`` from ``conf_file`` (or the packaged ``<algo>.yml``), validated and parsed.
 
@@ -39,7 +52,7 @@ def load_hyperparams(algo_class: type, algo: str, dataset: str | None, env_id: s
     """
     path = conf_file or os.path.join(HYPERPARAMS_DIR, f"{algo}.yml")
     key, params = lookup(read_yaml(path), [dataset, env_id], path)
-    valid = [p for p in inspect.signature(algo_class.__init__).parameters if p not in ("self", "env", "dataset")]
+    valid = [p for p in _constructor_parameters(algo_class) if p not in ("self", "env", "dataset")]
     valid = [p for p in valid if not p.startswith("_")]
     unknown = sorted(set(params) - set(valid) - set(SPECIAL_KEYS))
     if unknown:

@@ -1,0 +1,47 @@
+# Cal-QL hyperparameters (Nakamoto et al., 2023; the authors' code; CORL), RL-Zoo style: by dataset id, then
+# env id, then `default`. CQL with the policy actions' Q floored at the MC return; offline 1M then online 1M steps,
+# half of every online batch from the dataset.
+
+default: &calql_defaults
+  policy: MlpPolicy
+  offline_steps: 1000000
+  online_steps: 1000000
+  mixing_ratio: 0.5
+  cql_alpha: 10.0
+  n_actions: 10
+  cql_temperature: 1.0
+  learning_rate: 3.0e-4
+  actor_learning_rate: 1.0e-4
+  batch_size: 256
+  gamma: 0.99
+  tau: 0.005
+  policy_kwargs: "dict(net_arch=[256, 256, 256])"
+
+mujoco/halfcheetah/medium-v0: &calql_mujoco
+  <<: *calql_defaults
+mujoco/halfcheetah/medium-replay-v0: *calql_mujoco
+mujoco/halfcheetah/medium-expert-v0: *calql_mujoco
+mujoco/hopper/medium-v0: *calql_mujoco
+mujoco/hopper/medium-replay-v0: *calql_mujoco
+mujoco/hopper/medium-expert-v0: *calql_mujoco
+mujoco/walker2d/medium-v0: *calql_mujoco
+mujoco/walker2d/medium-replay-v0: *calql_mujoco
+mujoco/walker2d/medium-expert-v0: *calql_mujoco
+sb3-offline/halfcheetah/medium-v0: *calql_mujoco
+sb3-offline/halfcheetah/medium-replay-v0: *calql_mujoco
+sb3-offline/halfcheetah/medium-expert-v0: *calql_mujoco
+
+# The seed study's environments and values (alpha 5, n 4), at the scale of this project's Pendulum recipes.
+sb3-offline/pendulum/medium-v0: &calql_pendulum
+  <<: *calql_defaults
+  cql_alpha: 5.0
+  n_actions: 4
+  offline_steps: 20000
+  online_steps: 10000
+  normalize_observations: true
+  policy_kwargs: "dict(net_arch=[256, 256])"
+sb3-offline/pendulum/medium-replay-v0: *calql_pendulum
+sb3-offline/pendulum/medium-expert-v0: *calql_pendulum
+sb3-offline/pendulum/expert-v0: *calql_pendulum
+sb3-offline/pendulum/random-v0: *calql_pendulum
+Pendulum-v1: *calql_pendulum
