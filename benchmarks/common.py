@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import time
 
 import numpy as np
@@ -56,3 +59,12 @@ def count_flops(fn) -> int:
     with FlopCounterMode(display=False) as counter:
         fn()
     return counter.get_total_flops()
+
+
+def d3rlpy_updates(python: str, algo: str, threads: int, steps: int, precision: str = "highest") -> dict:
+    """d3rlpy's updates per second for ``algo``, run by ``python`` (a venv with d3rlpy) in a subprocess."""
+    script = os.path.join(os.path.dirname(__file__), "_d3rlpy_updates.py")
+    args = [python, script, algo, str(threads), str(steps), precision]
+    out = subprocess.run(args, capture_output=True, text=True, timeout=3600)
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    return json.loads(lines[-1]) if lines else {"error": out.stderr[-500:]}

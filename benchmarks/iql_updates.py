@@ -17,11 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import time
 
 import torch as th
-from common import count_flops, gemm_peak_gflops, synthetic_data
+from common import count_flops, d3rlpy_updates, gemm_peak_gflops, synthetic_data
 from stable_baselines3.common.logger import configure
 
 from sb3_offline import IQL
@@ -43,13 +42,6 @@ def ours(threads: int, steps: int, data, compiled: bool = False) -> dict:
     return {"library": name, "threads": threads, "steps": steps, "updates_per_s": rate, "flops_per_update": flops}
 
 
-def d3rlpy(python: str, threads: int, steps: int, precision: str) -> dict | None:
-    script = os.path.join(os.path.dirname(__file__), "_d3rlpy_iql.py")
-    out = subprocess.run([python, script, str(threads), str(steps), precision], capture_output=True, text=True, timeout=3600)
-    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
-    return json.loads(lines[-1]) if lines else {"error": out.stderr[-500:]}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--steps", type=int, default=2000)
@@ -64,7 +56,7 @@ def main() -> None:
         peak = gemm_peak_gflops(threads)
         row = {"threads": threads, "matmul_precision": args.matmul_precision, "gemm_peak_gflops": peak}
         if args.d3rlpy_python:
-            row["d3rlpy"] = d3rlpy(args.d3rlpy_python, threads, args.d3rlpy_steps, args.matmul_precision)
+            row["d3rlpy"] = d3rlpy_updates(args.d3rlpy_python, "iql", threads, args.d3rlpy_steps, args.matmul_precision)
         for key, compiled in (("sb3_offline", False), ("sb3_offline_compiled", True)):
             mine = ours(threads, args.steps, data, compiled)
             # FLOPs as counted in eager mode (the compiled step does the same arithmetic).

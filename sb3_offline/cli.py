@@ -17,6 +17,7 @@ ALGOS = {
     "sacn": "sb3_offline.edac:SACN",
     "cql": "sb3_offline.calql:CQL",
     "calql": "sb3_offline.calql:CalQL",
+    "afu": "sb3_offline.afu:AFU",
 }
 
 

@@ -48,3 +48,35 @@ def conservative_penalty(q_ood: th.Tensor, log_density: th.Tensor, q_data: th.Te
     """
     soft_max = temperature * th.logsumexp((q_ood - log_density) / temperature, dim=1)
     return (soft_max - q_data).mean(dim=-1)
+
+
+def afu_upsilon(values: th.Tensor, advantages: th.Tensor, target: th.Tensor, rho: float) -> th.Tensor:
+    """AFU's Upsilon: ``V_i(s)`` in value; its gradient scaled by ``1 - rho`` where ``I_i = 1[V_i + A_i < y]``.
+
+    ``Upsilon_i = (1 - rho I_i) V_i + rho I_i sg(V_i)`` (the official code's indicator, with the target ``y``).
+    """
+    indicator = (values + advantages < target).detach().to(values.dtype)
+    return values - rho * indicator * (values - values.detach())
+
+
+def afu_z_loss(upsilon: th.Tensor, advantages: th.Tensor, target: th.Tensor) -> th.Tensor:
+    """AFU's value-advantage loss ``mean Z(Upsilon - y, A)``, ``Z(x, A) = (x + A)^2`` if ``x >= 0`` else ``x^2 + A^2``.
+
+    The branch is chosen without gradient. Nothing here assumes ``A <= 0``.
+    """
+    x = upsilon - target
+    above = (x >= 0).detach()
+    return th.where(above, (x + advantages).square(), x.square() + advantages.square()).mean()
+
+
+def afu_beta_projection(
+    grad_q: th.Tensor, actions: th.Tensor, mu: th.Tensor, q_values: th.Tensor, min_values: th.Tensor
+) -> th.Tensor:
+    """AFU-beta's correction of the actor's ``grad_a Q(s, a~)`` [B, |A|]: where it points away from ``mu(s)``
+    (``<grad, mu - a~> < 0``) and ``Q(s, a~) < min_i V_i(s)``, its component along ``mu - a~`` is removed; elsewhere
+    it is returned unchanged. All inputs are values (no gradient flows through this)."""
+    direction = mu - actions
+    dot = (grad_q * direction).sum(dim=-1, keepdim=True)
+    mask = (dot < 0) & (q_values < min_values)
+    along = dot / direction.square().sum(dim=-1, keepdim=True).clamp_min(1e-12) * direction
+    return th.where(mask, grad_q - along, grad_q)

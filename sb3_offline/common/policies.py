@@ -240,4 +240,6 @@ class OfflinePolicy(BasePolicy):
         if mode == self.training:  # called before every gradient step: walking every module costs more than the check
             return
         self.train(mode)
-        self.critic_target.train(False)  # as in SB3: the target network is always in evaluation mode
+        for name, module in self.named_children():
+            if name.endswith("_target"):  # as in SB3: target networks are always in evaluation mode
+                module.train(False)

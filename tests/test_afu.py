@@ -1,0 +1,111 @@
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.logger import configure
+
+from sb3_offline import AFU
+from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss
+
+
+def _brute_force(values, advantages, target, rho):
+    """Z(Upsilon - y, A) and its gradients w.r.t. V and A, element by element, from the formulas."""
+    loss, grad_v, grad_a = 0.0, np.zeros_like(values), np.zeros_like(advantages)
+    count = values.size
+    for idx in np.ndindex(values.shape):
+        v, a, y = values[idx], advantages[idx], target[idx[1:]]
+        indicator = float(v + a < y)
+        x = v - y  # Upsilon has V's value
+        if x >= 0:
+            z, dz_dx, dz_da = (x + a) ** 2, 2 * (x + a), 2 * (x + a)
+        else:
+            z, dz_dx, dz_da = x**2 + a**2, 2 * x, 2 * a
+        loss += z / count
+        grad_v[idx] = (1 - rho * indicator) * dz_dx / count  # the (1 - rho) scaling only where I = 1
+        grad_a[idx] = dz_da / count
+    return loss, grad_v, grad_a
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.2, 0.7])
+def test_z_and_upsilon_against_brute_force_with_gradients(rho):
+    g = th.Generator().manual_seed(0)
+    values = th.randn(2, 64, 1, generator=g, dtype=th.float64).requires_grad_(True)
+    # Advantages of both signs: nothing may assume A <= 0 (the networks' outputs are not constrained).
+    advantages = th.randn(2, 64, 1, generator=g, dtype=th.float64).requires_grad_(True)
+    target = th.randn(64, 1, generator=g, dtype=th.float64)
+    loss = afu_z_loss(afu_upsilon(values, advantages, target, rho), advantages, target)
+    loss.backward()
+    expected, grad_v, grad_a = _brute_force(values.detach().numpy(), advantages.detach().numpy(), target.numpy(), rho)
+    assert loss.item() == pytest.approx(expected, rel=1e-10)
+    np.testing.assert_allclose(values.grad.numpy(), grad_v, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(advantages.grad.numpy(), grad_a, rtol=1e-10, atol=1e-14)
+    cases = {(x >= 0, v + a < y) for x, v, a, y in zip((values - target).flatten(), values.flatten(),
+                                                        advantages.flatten(), target.repeat(2, 1).flatten())}  # fmt: skip
+    assert len(cases) >= 3  # both branches of Z, with and without the indicator, were exercised
+    assert (advantages > 0).any()
+
+
+def test_upsilon_has_the_value_of_v():
+    values, advantages, target = th.tensor([1.0, -2.0]), th.tensor([-5.0, 0.5]), th.tensor([0.0, 0.0])
+    th.testing.assert_close(afu_upsilon(values, advantages, target, 0.4), values)
+
+
+def test_beta_projection_with_a_hand_made_gradient():
+    actions = th.tensor([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    mu = th.tensor([[-1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]])
+    grad = th.tensor([[1.0, 0.0], [1.0, 2.0], [1.0, 2.0], [1.0, 2.0]])
+    q, min_v = th.tensor([[0.0], [0.0], [5.0], [0.0]]), th.tensor([[1.0], [1.0], [1.0], [1.0]])
+    out = afu_beta_projection(grad, actions, mu, q, min_v)
+    # Row 0: the gradient points straight away from mu: nothing is left. Row 1: only the component along
+    # mu - a (here the first axis) is removed, the orthogonal one stays. Row 2: Q >= min V, untouched.
+    # Row 3: the gradient points towards mu (positive dot product), untouched.
+    th.testing.assert_close(out, th.tensor([[0.0, 0.0], [0.0, 2.0], [1.0, 2.0], [1.0, 2.0]]))
+    # An oblique direction: the removed part is the projection on mu - a, the rest is orthogonal to it.
+    d, g = th.tensor([[-1.0, -1.0]]), th.tensor([[3.0, 1.0]])
+    out = afu_beta_projection(g, th.zeros(1, 2), d, th.zeros(1, 1), th.ones(1, 1))
+    th.testing.assert_close(out, th.tensor([[1.0, -1.0]]))
+    assert abs((out * d).sum().item()) < 1e-6
+
+
+def test_beta_actor_gradient_is_the_projected_one(pendulum_small):
+    """The surrogate's gradient w.r.t. the sampled action equals -projected / B (checked through autograd)."""
+    model = AFU("MlpPolicy", None, dataset=pendulum_small.id, variant="beta", offline_steps=30, seed=0,
+                policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
+    model.set_logger(configure(None, []))
+    model.learn()
+    batch = model.replay_buffer.sample(16)
+    features = model.policy.features_extractor(batch.observations)
+    actions = (th.rand(16, 1) * 2 - 1).requires_grad_(True)
+    q_pi = model.policy.q_value(features, actions)
+    surrogate = model._beta_terms(batch, features, actions, q_pi) - q_pi.mean()
+    (grad,) = th.autograd.grad(surrogate, actions)
+    (grad_q,) = th.autograd.grad(model.policy.q_value(features, actions).sum(), actions)
+    with th.no_grad():
+        mu = model.actor.mu_from_features(features)
+        min_v = model.value_net(features).min(0).values
+    expected = -afu_beta_projection(grad_q, actions.detach(), mu, q_pi.detach(), min_v) / 16
+    th.testing.assert_close(grad, expected)
+
+
+def test_networks_are_batched_and_defaults(pendulum_small):
+    model = AFU("MlpPolicy", "Pendulum-v1")
+    assert model.offline_steps == 0 and model.learning_starts == 10_000 and model.rho == 0.2 and model.tau == 0.01
+    assert model.critic.q_net.n == 3 and model.value_net.n == 2  # Q, A1, A2 as one ensemble; V1, V2 as one
+    assert AFU("MlpPolicy", "Pendulum-v1", variant="beta").rho == 0.3
+    model = AFU("MlpPolicy", None, dataset=pendulum_small.id)
+    assert model.offline_steps == 1_000_000 and model.learning_starts == 0
+    with pytest.raises(ValueError, match="variant"):
+        AFU("MlpPolicy", "Pendulum-v1", variant="gamma")
+
+
+def test_actor_step_leaves_q_alone_and_critic_step_ignores_the_actor(pendulum_small):
+    model = AFU("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=10, seed=0, policy_kwargs={"net_arch": [16]})
+    model.set_logger(configure(None, []))
+    batch = model.replay_buffer.sample(32)
+    features = model.policy.features_extractor(batch.observations)
+    q_loss, va_loss, _, _ = model.critic_losses(batch, features, model.policy.features_extractor(batch.next_observations))
+    grads = th.autograd.grad(q_loss + va_loss, list(model.actor.parameters()), allow_unused=True)
+    assert all(g is None for g in grads)  # actor-free critic updates
+    before = [p.clone() for p in model.critic.q_net.parameters()]
+    model.critic.optimizer.step = lambda *a, **k: None
+    model._gradient_step(batch)
+    assert all(th.equal(a, b) for a, b in zip(before, model.critic.q_net.parameters()))
