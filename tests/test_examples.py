@@ -59,6 +59,15 @@ def test_calql_vs_cql_example(pendulum_small, tmp_path):
     assert png.stat().st_size > 1000 and "CalQL: normalized score" in out and "CQL: normalized score" in out
 
 
+def test_afu_examples(pendulum_small, tmp_path):
+    out = _run("afu_online.py", "--env", "Pendulum-v1", "--steps", "60", "--learning-starts", "30", "--eval-episodes", "1",
+               cwd=tmp_path)  # fmt: skip
+    assert "AFU-alpha on Pendulum-v1 after 60 steps" in out
+    args = ["--dataset", pendulum_small.id, "--offline-steps", "30", "--online-steps", "30", "--eval-freq", "15"]
+    out = _run("afu_offline_to_online.py", *args, cwd=tmp_path)
+    assert "(offline): normalized score" in out and "(online): normalized score" in out
+
+
 @pytest.mark.parametrize("dataset_id", ["tests/examples/sac-v0"])
 def test_dataset_from_sb3_model_example(minari_root, tmp_path, dataset_id):
     out = _run(

@@ -72,7 +72,7 @@ def afu_z_loss(upsilon: th.Tensor, advantages: th.Tensor, target: th.Tensor) -> 
 def afu_beta_projection(
     grad_q: th.Tensor, actions: th.Tensor, mu: th.Tensor, q_values: th.Tensor, min_values: th.Tensor
 ) -> th.Tensor:
-    """AFU-beta's correction of the actor's ``grad_a Q(s, a~)`` [B, |A|]: where it points away from ``mu(s)``
+    """AFU-beta's correction of the actor's ``grad_a Q(s, a~)`` ``[B, |A|]``: where it points away from ``mu(s)``
     (``<grad, mu - a~> < 0``) and ``Q(s, a~) < min_i V_i(s)``, its component along ``mu - a~`` is removed; elsewhere
     it is returned unchanged. All inputs are values (no gradient flows through this)."""
     direction = mu - actions
