@@ -68,3 +68,24 @@ def d3rlpy_updates(python: str, algo: str, threads: int, steps: int, precision: 
     out = subprocess.run(args, capture_output=True, text=True, timeout=3600)
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
     return json.loads(lines[-1]) if lines else {"error": out.stderr[-500:]}
+
+
+def sb3_sac_updates(n_critics: int, net_arch: list[int], steps: int, data: OfflineData) -> dict:
+    """SB3's own SAC (``policy_kwargs=dict(n_critics=..., net_arch=...)``) on ``data`` copied into its replay buffer:
+    gradient updates per second of ``SAC.train``."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    sac = SAC("MlpPolicy", gym.make("HalfCheetah-v5"), buffer_size=len(data), seed=0, device="cpu",
+              policy_kwargs={"n_critics": n_critics, "net_arch": net_arch})  # fmt: skip
+    rb = sac.replay_buffer
+    rb.observations[:, 0], rb.next_observations[:, 0] = data.observations, data.next_observations
+    rb.actions[:, 0], rb.rewards[:, 0] = data.actions, data.rewards
+    rb.dones[:, 0], rb.timeouts[:, 0] = data.truncations, data.truncations
+    rb.full = True
+    sac.set_logger(configure(None, []))
+    sac.train(gradient_steps=5, batch_size=256)
+    start = time.perf_counter()
+    sac.train(gradient_steps=steps, batch_size=256)
+    return {"updates_per_s": steps / (time.perf_counter() - start)}

@@ -15,11 +15,9 @@ import subprocess
 import sys
 import time
 
-import gymnasium as gym
 import numpy as np
 import torch as th
-from common import count_flops, gemm_peak_gflops, synthetic_data
-from stable_baselines3 import SAC
+from common import count_flops, gemm_peak_gflops, sb3_sac_updates, synthetic_data
 from stable_baselines3.common.logger import configure
 
 from sb3_offline import EDAC, SACN
@@ -41,21 +39,6 @@ def ours(cls, n: int, steps: int, data) -> dict:
     except Exception as e:  # the counter may not follow the diversity term's double backward
         flops = f"not counted: {type(e).__name__}"
     return {"updates_per_s": rate, "flops_per_update": flops}
-
-
-def sb3_sac(n: int, steps: int, data) -> dict:
-    sac = SAC("MlpPolicy", gym.make("HalfCheetah-v5"), buffer_size=len(data), seed=0, device="cpu",
-              policy_kwargs={"n_critics": n, "net_arch": ARCH})  # fmt: skip
-    rb = sac.replay_buffer
-    rb.observations[:, 0], rb.next_observations[:, 0] = data.observations, data.next_observations
-    rb.actions[:, 0], rb.rewards[:, 0] = data.actions, data.rewards
-    rb.dones[:, 0], rb.timeouts[:, 0] = data.truncations, data.truncations
-    rb.full = True
-    sac.set_logger(configure(None, []))
-    sac.train(gradient_steps=5, batch_size=256)
-    start = time.perf_counter()
-    sac.train(gradient_steps=steps, batch_size=256)
-    return {"updates_per_s": steps / (time.perf_counter() - start)}
 
 
 def peak_rss_sacn(n: int, steps: int) -> dict:
@@ -83,7 +66,7 @@ def main() -> None:
         peak = gemm_peak_gflops(threads)
         for n in args.ns:
             steps = max(5, args.steps * 10 // max(n, 10))
-            row = {"threads": threads, "n_critics": n, "steps": steps, "sb3_sac": sb3_sac(n, steps, data),
+            row = {"threads": threads, "n_critics": n, "steps": steps, "sb3_sac": sb3_sac_updates(n, ARCH, steps, data),
                    "sacn": ours(SACN, n, steps, data)}  # fmt: skip
             row["speedup_sacn_vs_sb3"] = row["sacn"]["updates_per_s"] / row["sb3_sac"]["updates_per_s"]
             if n == 10:
