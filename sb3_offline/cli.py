@@ -72,7 +72,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.threads:
         th.set_num_threads(args.threads)
     cls = algo_class(args.algo)
-    data = load_offline_data(args.dataset)  # builds a recipe dataset on first use
+    if args.dataset is None and args.env is None:
+        raise SystemExit("train: give --dataset (offline, then online if configured) or --env (online only)")
+    data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
     env_id = args.env or _env_id_of(args.dataset)
     key, params, special = load_hyperparams(cls, args.algo, args.dataset, env_id, args.conf_file)
     if args.offline_steps is not None:
@@ -81,7 +83,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         params["online_steps"] = args.online_steps
     n_timesteps = args.n_timesteps or special.get("n_timesteps")
     params.update(args.hyperparams or {})
-    name = args.dataset.replace("/", "-")
+    name = (args.dataset or env_id).replace("/", "-")
     folder = run_folder(args.log_folder, args.algo, name)
     config = {
         "algo": args.algo,
@@ -125,13 +127,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     mean, std = float(np.mean(returns)), float(np.std(returns))
     summary: dict[str, Any] = {"run_folder": folder, "timesteps": model.num_timesteps, "mean_return": mean, "std_return": std}
     try:
-        summary["normalized_score"] = float(normalized_score(data, mean))
+        summary["normalized_score"] = float(normalized_score(data, mean)) if data is not None else None
     except ValueError:
         summary["normalized_score"] = None
     with open(os.path.join(folder, "result.json"), "w") as f:
         json.dump(summary, f, indent=2)
     score = summary["normalized_score"]
-    print(f"{args.algo} on {args.dataset}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} episodes", end="")
+    print(
+        f"{args.algo} on {args.dataset or env_id}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} episodes", end=""
+    )
     print(f", normalized score {score:.1f}" if score is not None else "", end="")
     print(f"\nrun folder: {folder}")
     return 0
@@ -212,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train", help="train an algorithm on a dataset (then online, if configured)")
     train.add_argument("--algo", required=True, choices=list(ALGOS))
-    train.add_argument("--dataset", required=True, help="Minari dataset id (recipe ids are built on first use)")
+    train.add_argument("--dataset", help="Minari dataset id (recipe ids are built on first use); omit to train online")
     train.add_argument("--env", help="env id for online steps and evaluation (default: the dataset's eval env)")
     train.add_argument("-conf", "--conf-file", help="hyperparameter YAML (default: the packaged <algo>.yml)")
     train.add_argument("--seed", type=int, default=0)

@@ -182,3 +182,16 @@ def test_train_calql_offline_to_online_from_the_cli(tmp_path, pendulum_small):
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [20, 40]
     config = yaml.safe_load(open(run / "config.yml"))["hyperparams"]
     assert config["mixing_ratio"] == 0.5 and config["n_actions"] == 2
+
+
+def test_train_afu_online_only_from_the_cli(tmp_path):
+    args = ["train", "--algo", "afu", "--env", "Pendulum-v1", "--online-steps", "60", "--eval-freq", "30",
+            "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress", "-params", "learning_starts:30",
+            "policy_kwargs:dict(net_arch=[32])"]  # fmt: skip
+    assert main(args) == 0
+    run = tmp_path / "afu" / "Pendulum-v1_1"
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [30, 60]
+    config = yaml.safe_load(open(run / "config.yml"))
+    assert config["hyperparams_key"] == "Pendulum-v1" and config["dataset"] is None
+    with pytest.raises(SystemExit, match="--env"):
+        main(["train", "--algo", "afu", "-f", str(tmp_path)])

@@ -53,3 +53,14 @@ def test_afu_learns_online_on_pendulum():
     mean, _ = evaluate_policy(model, env, n_eval_episodes=10, warn=False)
     print(f"AFU online Pendulum after 8k steps: return {mean:.1f}")
     assert mean > -900, mean
+
+
+def test_afu_offline_beats_random_on_pendulum_medium(pendulum_medium):
+    """AFU from the dataset alone (observations normalized): measured (seed 0) normalized -6.0 after 2k steps,
+    88.2 after 4k, 92.6 after 6k."""
+    th.set_num_threads(2)
+    model = AFU("MlpPolicy", None, dataset=pendulum_medium.id, offline_steps=5_000, normalize_observations=True, seed=0)
+    model.learn()
+    mean, score = _score(model, pendulum_medium.id)
+    print(f"AFU offline pendulum medium after 5k steps: return {mean:.1f}, normalized {score:.1f}")
+    assert score > 40.0, score
