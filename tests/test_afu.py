@@ -109,3 +109,15 @@ def test_actor_step_leaves_q_alone_and_critic_step_ignores_the_actor(pendulum_sm
     model.critic.optimizer.step = lambda *a, **k: None
     model._gradient_step(batch)
     assert all(th.equal(a, b) for a, b in zip(before, model.critic.q_net.parameters()))
+
+
+def test_online_with_vectorized_envs_like_sac():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = make_vec_env("Pendulum-v1", n_envs=2, seed=0)
+    model = AFU("MlpPolicy", env, learning_starts=20, train_freq=2, gradient_steps=3, batch_size=16, seed=0,
+                policy_kwargs={"net_arch": [16]})  # fmt: skip
+    model.learn(60)
+    assert model.num_timesteps == 60 and model.replay_buffer.n_online == 60
+    # SB3's schedule: one rollout of train_freq=2 steps per env (4 transitions), then 3 gradient steps, after warm-up.
+    assert model._n_updates == 3 * ((60 - 20) // 4)

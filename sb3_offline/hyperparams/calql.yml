@@ -45,3 +45,10 @@ sb3-offline/pendulum/medium-expert-v0: *calql_pendulum
 sb3-offline/pendulum/expert-v0: *calql_pendulum
 sb3-offline/pendulum/random-v0: *calql_pendulum
 Pendulum-v1: *calql_pendulum
+# The seed study's other environments, by env id and budget (200k offline steps,
+# Cal-QL then 200k online); datasets of your own, e.g. from SAC or AFU evaluation episodes.
+LunarLanderContinuous-v3: &calql_seed_study
+  <<: *calql_pendulum
+  offline_steps: 200000
+  online_steps: 200000
+MountainCarContinuous-v0: *calql_seed_study

@@ -43,3 +43,10 @@ sb3-offline/pendulum/medium-expert-v0: *cql_pendulum
 sb3-offline/pendulum/expert-v0: *cql_pendulum
 sb3-offline/pendulum/random-v0: *cql_pendulum
 Pendulum-v1: *cql_pendulum
+# The seed study's other environments, by env id and budget (200k offline steps,
+# Cal-QL then 200k online); datasets of your own, e.g. from SAC or AFU evaluation episodes.
+LunarLanderContinuous-v3: &cql_seed_study
+  <<: *cql_pendulum
+  offline_steps: 200000
+  online_steps: 0
+MountainCarContinuous-v0: *cql_seed_study
