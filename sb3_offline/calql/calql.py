@@ -261,8 +261,9 @@ class CQL(SACStyleAlgorithm):
         target = self.td_target(data, next_features, alpha)
         proposals, log_density = self.sample_conservative_actions(features, next_features)
 
+        # The temperature's step does not change the alpha of this update's actor loss (the authors' and CORL's CQL).
         actions_pi, log_prob = self.actor.action_log_prob_from_features(features, self.replay_buffer.generator)
-        alpha, ent_coef_loss = self.temperature_step(log_prob)
+        _, ent_coef_loss = self.temperature_step(log_prob)
         actor_loss = self.actor_step(features, actions_pi, log_prob, alpha)
 
         losses = self.critic_loss(data, features, target, proposals, log_density)
