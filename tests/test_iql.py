@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 import torch as th
 import torch.nn.functional as F
-from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 
-from sb3_offline import IQL, normalized_score
+from sb3_offline import IQL
 
 
 def _model(dataset_id, **kwargs):
@@ -107,19 +106,3 @@ def test_observation_normalization_is_in_the_policy(pendulum_small, tmp_path):
     th.testing.assert_close(loaded.policy.features_extractor.obs_std, stats.obs_std)
     unnormalized = _model(pendulum_small.id, normalize_observations=False)
     assert th.all(unnormalized.policy.features_extractor.obs_std == 1)
-
-
-def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
-    """IQL offline on the medium recipe with iql.yml's budget for it, 20k gradient steps.
-
-    Threshold: a normalized score of 20 (random is 0, the expert 100; the dataset's own mean is about 22).
-    Measured: 35.7 after 15k steps in one build of the recipe, but 19.7 after 15k in another CI build, so the
-    check runs the configured 20k steps (the README's main command reaches 96.4 after 20k offline + 5k online).
-    """
-    th.set_num_threads(2)
-    model = IQL("MlpPolicy", None, dataset=pendulum_medium.id, offline_steps=20_000, seed=0)
-    model.learn()
-    mean, _ = evaluate_policy(model, gym.make("Pendulum-v1"), n_eval_episodes=10, warn=False)
-    score = normalized_score(pendulum_medium.id, mean)
-    print(f"IQL pendulum medium: return {mean:.1f}, normalized {score:.1f}")
-    assert score > 20, score

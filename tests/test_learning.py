@@ -10,7 +10,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sb3_offline import AFU, EDAC, SACN, normalized_score
+from sb3_offline import AFU, EDAC, IQL, SACN, normalized_score
 
 
 def _score(model, dataset_id):
@@ -64,3 +64,15 @@ def test_afu_offline_beats_random_on_pendulum_medium(pendulum_medium):
     mean, score = _score(model, pendulum_medium.id)
     print(f"AFU offline pendulum medium after 5k steps: return {mean:.1f}, normalized {score:.1f}")
     assert score > 40.0, score
+
+
+def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
+    """IQL offline on the medium recipe with iql.yml's budget for it, 20k gradient steps. Threshold 20. Measured:
+    47.3 (seeded evaluation reset, as here: 61.4 and 19.7 in two runs whose evaluation episodes were not seeded, which
+    is why every check here seeds the first reset)."""
+    th.set_num_threads(2)
+    model = IQL("MlpPolicy", None, dataset=pendulum_medium.id, offline_steps=20_000, seed=0)
+    model.learn()
+    mean, score = _score(model, pendulum_medium.id)
+    print(f"IQL pendulum medium: return {mean:.1f}, normalized {score:.1f}")
+    assert score > 20, score

@@ -32,6 +32,7 @@ sb3-offline/halfcheetah/medium-replay-v0: *calql_mujoco
 sb3-offline/halfcheetah/medium-expert-v0: *calql_mujoco
 
 # The seed study's environments and values (alpha 5, n 4), at the scale of this project's Pendulum recipes.
+# Measured (Cal-QL offline on the medium recipe, seed 0): normalized 28.8 / 84.7 / 90.8 after 2k / 4k / 6k steps.
 sb3-offline/pendulum/medium-v0: &calql_pendulum
   <<: *calql_defaults
   cql_alpha: 5.0

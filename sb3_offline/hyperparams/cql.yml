@@ -30,6 +30,7 @@ sb3-offline/halfcheetah/medium-replay-v0: *cql_mujoco
 sb3-offline/halfcheetah/medium-expert-v0: *cql_mujoco
 
 # The seed study's environments and values (alpha 5, n 4), at the scale of this project's Pendulum recipes.
+# Measured (CQL offline on the medium recipe, seed 0): normalized 37.3 / 83.2 / 90.6 after 2k / 4k / 6k steps.
 sb3-offline/pendulum/medium-v0: &cql_pendulum
   <<: *cql_defaults
   cql_alpha: 5.0

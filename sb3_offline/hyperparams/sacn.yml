@@ -35,8 +35,9 @@ sb3-offline/halfcheetah/medium-expert-v0: *sacn_hc
 
 sb3-offline/pendulum/medium-v0: &sacn_pendulum
   <<: *sacn_defaults
-  # Measured (seed 0, 2 cores): SAC-N with these settings reached normalized scores of 41 at 8k and 57 at 12k steps in
-  # one run but 1.6 at 9k in another (unstable); with 2x64 networks and raw observations it stayed below random.
+  # Measured (seeds 0, 1, 2): normalized 63.1 / 75.2 / 82.9 after 3k steps, 92.7-94.9 from 6k to 12k. An earlier
+  # measurement (previous code version and dataset build) was lower and unstable (41 at 8k, 1.6 at 9k); the cause was
+  # not identified. With 2x64 networks and raw observations it stayed below random.
   offline_steps: 12000
   online_steps: 0
   n_critics: 10
