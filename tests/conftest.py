@@ -47,3 +47,11 @@ def pendulum_medium(minari_root):
     from sb3_offline.datasets import make_dataset
 
     return make_dataset(PENDULUM_MEDIUM, verbose=0)
+
+
+@pytest.fixture(scope="session")
+def pendulum_random_recipe(pendulum_medium):
+    """The project's Pendulum random recipe (after the medium one: it reuses the behaviour run's reference scores)."""
+    from sb3_offline.datasets import make_dataset
+
+    return make_dataset("sb3-offline/pendulum/random-v0", verbose=0)

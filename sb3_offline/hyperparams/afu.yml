@@ -17,7 +17,9 @@ sb3-offline/pendulum/medium-v0: &afu_pendulum_o2o
   offline_steps: 20000
   online_steps: 10000
   learning_starts: 0
-  # Measured (seed 0, offline only): normalized 88.2 after 4k steps and 92.6 after 6k on the medium recipe.
+  # Measured (seed 0, offline only): on the random recipe normalized 93.4 after 3k steps and 101.0 after 6k; on the
+  # narrow medium / expert recipes AFU falls to about -40 (no pessimism; the seed study also reports incomplete
+  # offline convergence on Pendulum). The online phase is where AFU recovers.
   normalize_observations: true
 sb3-offline/pendulum/medium-replay-v0: *afu_pendulum_o2o
 sb3-offline/pendulum/medium-expert-v0: *afu_pendulum_o2o
