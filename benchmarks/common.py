@@ -77,7 +77,10 @@ def sb3_sac_updates(n_critics: int, net_arch: list[int], steps: int, data: Offli
     from stable_baselines3 import SAC
     from stable_baselines3.common.logger import configure
 
-    sac = SAC("MlpPolicy", gym.make("HalfCheetah-v5"), buffer_size=len(data), seed=0, device="cpu",
+    class _Spaces(gym.Env):  # HalfCheetah's spaces without MuJoCo (never stepped)
+        observation_space, action_space = data.observation_space, data.action_space
+
+    sac = SAC("MlpPolicy", _Spaces(), buffer_size=len(data), seed=0, device="cpu",
               policy_kwargs={"n_critics": n_critics, "net_arch": net_arch})  # fmt: skip
     rb = sac.replay_buffer
     rb.observations[:, 0], rb.next_observations[:, 0] = data.observations, data.next_observations
