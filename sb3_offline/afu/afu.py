@@ -185,18 +185,20 @@ class AFU(SACStyleAlgorithm):
         self.critic.optimizer.step()
         # Actor on the updated Q (weights frozen), then the temperature from the actor's sample.
         alpha = self.log_ent_coef.detach().exp()
-        self.critic.q_net.requires_grad_(False)
-        actor_loss, log_prob = self.actor_loss(data, features, alpha)
-        self.actor.optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor.optimizer.step()
-        self.critic.q_net.requires_grad_(True)
-        _, ent_coef_loss = self.temperature_step(log_prob)
+        log_probs = []
+
+        def loss() -> th.Tensor:
+            actor_loss, log_prob = self.actor_loss(data, features, alpha)
+            log_probs.append(log_prob)
+            return actor_loss
+
+        actor_loss = self.step_actor_on_frozen_critic(loss)
+        _, ent_coef_loss = self.temperature_step(log_probs[0])
         self.polyak_update()
         return {
             "critic_loss": q_loss.detach(),
             "value_advantage_loss": va_loss.detach(),
-            "actor_loss": actor_loss.detach(),
+            "actor_loss": actor_loss,
             "ent_coef": alpha.squeeze(),
             "ent_coef_loss": ent_coef_loss,
             "q_value": q_values.detach().mean(),

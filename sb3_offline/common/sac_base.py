@@ -3,6 +3,7 @@ temperature, an ensemble critic with a Polyak target, and the temperature and ac
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -106,13 +107,23 @@ class SACStyleAlgorithm(OfflineAlgorithm):
     def actor_step(self, features: th.Tensor, actions_pi: th.Tensor, log_prob: th.Tensor, alpha: th.Tensor) -> th.Tensor:
         """One step on ``mean(alpha log pi(a~|s) - min_j Q_j(s, a~))``: gradients reach the actions, not the critic's
         weights (frozen for this step), and only each row's smallest member is differentiated."""
+
+        def loss() -> th.Tensor:
+            return (alpha * log_prob - self.critic.min_q_values_from_features(features, actions_pi)).mean()
+
+        return self.step_actor_on_frozen_critic(loss)
+
+    def step_actor_on_frozen_critic(self, loss_fn: Callable[[], th.Tensor]) -> th.Tensor:
+        """One actor optimizer step on ``loss_fn()``, computed with the critic's weights frozen (no gradients for
+        them, so the actor's backward through Q costs input gradients only). Returns the loss, detached."""
         self.critic.q_net.requires_grad_(False)
-        q_pi = self.critic.min_q_values_from_features(features, actions_pi)
-        actor_loss = (alpha * log_prob - q_pi).mean()
-        self.actor.optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor.optimizer.step()
-        self.critic.q_net.requires_grad_(True)
+        try:
+            actor_loss = loss_fn()
+            self.actor.optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor.optimizer.step()
+        finally:
+            self.critic.q_net.requires_grad_(True)
         return actor_loss.detach()
 
     def polyak_update(self) -> None:
