@@ -1,6 +1,7 @@
 """AFU offline on a dataset, then online in the env, with one EvalCallback across both phases.
 
 python examples/afu_offline_to_online.py         # Pendulum medium recipe: 20k offline + 10k online steps
+python examples/afu_offline_to_online.py --bc-coef 0   # plain AFU offline too
 python examples/afu_offline_to_online.py --offline-steps 500 --online-steps 500 --eval-freq 250
 """
 
@@ -21,11 +22,13 @@ parser.add_argument("--env", default="Pendulum-v1")
 parser.add_argument("--offline-steps", type=int, default=20_000)
 parser.add_argument("--online-steps", type=int, default=10_000)
 parser.add_argument("--eval-freq", type=int, default=2_000)
+# afu.yml's value for the narrow Pendulum recipes: a TD3+BC-style term, offline only (not part of AFU; 0 = plain AFU).
+parser.add_argument("--bc-coef", type=float, default=1.0)
 args = parser.parse_args()
 
 log_dir = tempfile.mkdtemp(prefix="afu-o2o-")
 model = AFU("MlpPolicy", args.env, dataset=args.dataset, offline_steps=args.offline_steps,
-            online_steps=args.online_steps, seed=0)  # fmt: skip
+            online_steps=args.online_steps, bc_coef=args.bc_coef, seed=0)  # fmt: skip
 callback = EvalCallback(Monitor(gym.make(args.env)), eval_freq=args.eval_freq, n_eval_episodes=5, log_path=log_dir, warn=False)
 model.learn(callback=callback, progress_bar=True)
 evaluations = np.load(os.path.join(log_dir, "evaluations.npz"))

@@ -4,7 +4,7 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_offline import AFU
-from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss
+from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss, normalized_bc_loss
 
 
 def _brute_force(values, advantages, target, rho):
@@ -121,3 +121,64 @@ def test_online_with_vectorized_envs_like_sac():
     assert model.num_timesteps == 60 and model.replay_buffer.n_online == 60
     # SB3's schedule: one rollout of train_freq=2 steps per env (4 transitions), then 3 gradient steps, after warm-up.
     assert model._n_updates == 3 * ((60 - 20) // 4)
+
+
+def test_normalized_bc_loss_formula_and_gradient():
+    g = th.Generator().manual_seed(0)
+    q_pi = (th.randn(8, 1, generator=g) - 5.0).requires_grad_(True)
+    actions_pi = th.rand(8, 2, generator=g).requires_grad_(True)
+    actions = th.rand(8, 2, generator=g)
+    loss = normalized_bc_loss(q_pi, actions_pi, actions, 0.4)
+    scale = q_pi.detach().abs().mean()
+    th.testing.assert_close(loss, 0.4 * scale * ((actions_pi - actions) ** 2).sum(dim=1).mean())
+    grad_a, grad_q = th.autograd.grad(loss, [actions_pi, q_pi], allow_unused=True)
+    th.testing.assert_close(grad_a, 0.4 * scale * 2 * (actions_pi - actions).detach() / 8)
+    assert grad_q is None  # the scale is a constant: the BC term never pushes Q
+
+
+def test_bc_coef_pulls_the_actor_to_the_data_offline_only(minari_root):
+    """``bc_coef`` (not part of AFU, 0 by default) draws the offline actor towards the dataset's actions (here a
+    deterministic function of the state, so they can be matched), and stops at the switch unless ``bc_coef_online``
+    is set."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from sb3_offline.datasets import collect_dataset
+
+    data = collect_dataset("tests/pendulum/linear-v0", "Pendulum-v1", lambda obs: np.clip(obs[:1] + obs[2:] / 8, -1, 1) * 2,
+                           n_steps=1000, seed=0, ref_min_score=-1200.0, ref_max_score=-150.0)  # fmt: skip
+
+    def run(bc_coef):
+        model = AFU("MlpPolicy", "Pendulum-v1", dataset=data.id, bc_coef=bc_coef, offline_steps=300,
+                    online_steps=5, batch_size=64, seed=0, policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
+        coefs = []
+
+        class Record(BaseCallback):
+            def _on_step(self) -> bool:
+                coefs.append(self.model._running_bc_coef())
+                return True
+
+        model.set_logger(configure(None, []))
+        model.learn(callback=Record())
+        batch = model.replay_buffer.sample(512)
+        with th.no_grad():
+            actions = model.policy._predict(batch.observations, deterministic=True)
+        return model, coefs, (actions - batch.actions).square().mean().item()
+
+    plain, plain_coefs, plain_gap = run(0.0)
+    cloned, coefs, gap = run(10.0)
+    print(f"mean squared gap to the data actions: plain {plain_gap:.4f}, bc_coef=10 {gap:.4f}")
+    assert gap < 0.2 * plain_gap, (gap, plain_gap)
+    assert set(plain_coefs) == {0.0} and coefs[:300] == [10.0] * 300 and set(coefs[300:]) == {0.0}
+    with pytest.raises(ValueError, match="bc_coef"):
+        AFU("MlpPolicy", "Pendulum-v1", bc_coef=-1.0)
+
+
+def test_bc_coef_online_and_save_load(pendulum_small, tmp_path):
+    model = AFU("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, bc_coef=0.5, bc_coef_online=0.1,
+                offline_steps=3, online_steps=3, batch_size=16, seed=0, policy_kwargs={"net_arch": [16]})  # fmt: skip
+    assert model._running_bc_coef() == 0.5
+    model.learn()
+    assert model.phase == "online" and model._running_bc_coef() == 0.1
+    model.save(tmp_path / "afu")
+    loaded = AFU.load(tmp_path / "afu")
+    assert (loaded.bc_coef, loaded.bc_coef_online) == (0.5, 0.1)

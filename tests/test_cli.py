@@ -173,6 +173,24 @@ def test_cql_and_calql_hyperparams():
     assert params["mixing_ratio"] == 0.5 and params["online_steps"] == 1_000_000
 
 
+def test_afu_hyperparams_every_entry_is_valid(pendulum_small):
+    from sb3_offline.cli import algo_class
+    from sb3_offline.hyperparams import HYPERPARAMS_DIR, read_yaml
+
+    cls = algo_class("afu")
+    entries = read_yaml(f"{HYPERPARAMS_DIR}/afu.yml")
+    for key in entries:
+        _, params, _ = load_hyperparams(cls, "afu", key, None)
+        params.pop("policy_kwargs")
+        cls("MlpPolicy", "Pendulum-v1", **params, _init_setup_model=False)  # every value is accepted
+    _, params, _ = load_hyperparams(cls, "afu", "sb3-offline/pendulum/medium-v0", None)
+    assert params["bc_coef"] == 1.0 and "bc_coef_online" not in params  # BC offline only: plain AFU once online
+    _, params, _ = load_hyperparams(cls, "afu", "sb3-offline/pendulum/random-v0", None)
+    assert "bc_coef" not in params and params["normalize_observations"] is True
+    _, params, _ = load_hyperparams(cls, "afu", "Pendulum-v1", None)
+    assert params["learning_starts"] == 10_000 and "bc_coef" not in params
+
+
 def test_train_calql_offline_to_online_from_the_cli(tmp_path, pendulum_small):
     args = ["train", "--algo", "calql", "--dataset", pendulum_small.id, "--env", "Pendulum-v1", "--offline-steps", "20",
             "--online-steps", "20", "--eval-freq", "20", "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress",

@@ -20,12 +20,13 @@ def _score(model, dataset_id):
     return mean, normalized_score(dataset_id, mean)
 
 
-def _best_of_checkpoints(model, dataset_id, chunks: int, chunk_steps: int) -> list[float]:
+def _best_of_checkpoints(model, dataset_id, chunks: int, chunk_steps: int, first: bool = True) -> list[float]:
     """Normalized scores after each of ``chunks`` stretches of ``chunk_steps`` gradient steps (evaluation does not
-    touch the training randomness, so the run is the same as one uninterrupted ``learn``)."""
+    touch the training randomness, so the run is the same as one uninterrupted ``learn``). ``first=False`` goes on
+    from steps already taken."""
     scores = []
     for k in range(chunks):
-        model.learn(chunk_steps, reset_num_timesteps=(k == 0))
+        model.learn(chunk_steps, reset_num_timesteps=first and k == 0)
         scores.append(_score(model, dataset_id)[1])
     return scores
 
@@ -73,6 +74,20 @@ def test_afu_offline_beats_random_on_pendulum_random_data(pendulum_random_recipe
     mean, score = _score(model, pendulum_random_recipe.id)
     print(f"AFU offline pendulum random after 3k steps: return {mean:.1f}, normalized {score:.1f}")
     assert score > 40.0, score
+
+
+def test_afu_with_bc_beats_random_on_pendulum_medium(pendulum_medium):
+    """AFU on the narrow medium recipe needs the actor held near the data: plain AFU (alpha or beta, rho 0.2-0.5, raw
+    or normalized observations) sits at about -40 from 1.5k to 30k steps, its actor pushing one way where Q's
+    extrapolation says so; with ``bc_coef=1.0`` (afu.yml's setting for this recipe; not part of AFU) it clears the
+    random reference. Best of the evaluations after 4k and 6k steps, threshold 10. Measured (1 thread) for seeds
+    0 / 1 / 2: 16.7, 23.0 / 21.1, 28.5 / 19.5, 28.1; every evaluation from 2k to 12k steps lay in 12.7-39.3."""
+    th.set_num_threads(1)
+    model = AFU("MlpPolicy", None, dataset=pendulum_medium.id, bc_coef=1.0, offline_steps=6_000, seed=0)
+    model.learn(2_000)
+    scores = _best_of_checkpoints(model, pendulum_medium.id, chunks=2, chunk_steps=2_000, first=False)
+    print(f"AFU (bc_coef=1) pendulum medium, normalized after 4k and 6k steps: {scores}")
+    assert max(scores) > 10.0, scores
 
 
 def test_iql_beats_random_on_pendulum_medium(pendulum_medium):

@@ -12,7 +12,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 
 from sb3_offline.afu.policies import AFUPolicy, MlpPolicy
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
-from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss
+from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss, normalized_bc_loss
 from sb3_offline.common.sac_base import SACStyleAlgorithm
 
 SelfAFU = TypeVar("SelfAFU", bound="AFU")
@@ -42,6 +42,12 @@ class AFU(SACStyleAlgorithm):
     :param learning_starts: random env steps before the first update (default: 10,000 without a dataset, as the
         paper; 0 after an offline phase).
     :param tau: Polyak rate of the V targets (0.01).
+    :param bc_coef: weight of a behaviour-cloning term added to the actor's loss in the offline phase,
+        ``bc_coef * sg(mean_B |Q(s, a~)|) * mean_B ||a~ - a||^2`` (TD3+BC's scaling; their alpha = 1 / bc_coef).
+        **Not part of AFU** (0, the default, is the paper's AFU): AFU's critic never queries actions outside the
+        data, but its actor maximises Q everywhere, and on narrow datasets it follows Q's extrapolation (see the
+        docs' offline section for measured figures).
+    :param bc_coef_online: the same weight once online (default 0: plain AFU after the switch).
 
     Other parameters as in SB3's SAC and :class:`~sb3_offline.common.sac_base.SACStyleAlgorithm`.
     """
@@ -58,6 +64,8 @@ class AFU(SACStyleAlgorithm):
         online_steps: int = 0,
         variant: str = "alpha",
         rho: float | None = None,
+        bc_coef: float = 0.0,
+        bc_coef_online: float = 0.0,
         learning_rate: float | Schedule = 3e-4,
         ent_coef: str | float = "auto",
         target_entropy: str | float = "auto",
@@ -87,8 +95,10 @@ class AFU(SACStyleAlgorithm):
         rho = (0.2 if variant == "alpha" else 0.3) if rho is None else rho
         if not 0.0 <= rho <= 1.0:
             raise ValueError(f"rho must be in [0, 1], not {rho}")
+        if bc_coef < 0 or bc_coef_online < 0:
+            raise ValueError(f"bc_coef and bc_coef_online must be >= 0, not {bc_coef} and {bc_coef_online}")
         if torch_compile and variant == "beta":
-            raise ValueError("torch_compile=True is not supported with variant='beta' (it differentiates twice)")
+            raise ValueError("torch_compile=True is not supported with variant='beta' (its projection is an autograd hook)")
         if offline_steps is None:
             offline_steps = 0 if dataset is None else 1_000_000
         if learning_starts is None:
@@ -125,6 +135,8 @@ class AFU(SACStyleAlgorithm):
         )
         self.variant = variant
         self.rho = rho
+        self.bc_coef = bc_coef
+        self.bc_coef_online = bc_coef_online
         if _init_setup_model:
             self._setup_model()
 
@@ -151,29 +163,39 @@ class AFU(SACStyleAlgorithm):
         va_loss = afu_z_loss(upsilon, advantages, target)
         return q_loss, va_loss, q_values, values
 
+    def _running_bc_coef(self) -> float:
+        return self.bc_coef_online if self._running_phase == "online" else self.bc_coef
+
     def actor_loss(self, data: OfflineReplayBufferSamples, features: th.Tensor, alpha: th.Tensor):
-        """The actor's loss (critic weights frozen by the caller) and ``log pi`` of its sample."""
+        """The actor's loss (critic weights frozen by the caller), ``log pi`` of its sample and the BC term."""
         actions_pi, log_prob = self.actor.action_log_prob_from_features(features, self.replay_buffer.generator)
-        q_pi = self.policy.q_value(features, actions_pi)
+        actions_q = actions_pi.view_as(actions_pi)  # the sample as Q sees it: beta's projection hooks here only
+        q_pi = self.policy.q_value(features, actions_q)
         loss = (alpha * log_prob - q_pi).mean()
         if self.variant == "beta":
-            loss = loss + self._beta_terms(data, features, actions_pi, q_pi)
-        return loss, log_prob
+            loss = loss + self._beta_terms(data, features, actions_q, q_pi)
+        bc_loss = None
+        if (bc_coef := self._running_bc_coef()) > 0:
+            bc_loss = normalized_bc_loss(q_pi, actions_pi, data.actions, bc_coef)
+            loss = loss + bc_loss
+        return loss, log_prob, bc_loss
 
-    def _beta_terms(self, data, features: th.Tensor, actions_pi: th.Tensor, q_pi: th.Tensor) -> th.Tensor:
-        """mu(s)'s regression and the projection of ``grad_a Q``, as a surrogate whose gradient w.r.t. ``a~`` is
-        ``-projected / B`` once added to ``-mean Q(s, a~)``."""
+    def _beta_terms(self, data, features: th.Tensor, actions: th.Tensor, q_pi: th.Tensor) -> th.Tensor:
+        """mu(s)'s regression loss; and a hook on ``actions`` (which must feed nothing but ``-mean_B Q(s, a~)``) that
+        replaces their gradient ``-grad_a Q / B`` by ``-projected / B``, so the actor's backward through Q is the one
+        it runs anyway (no second differentiation)."""
         mu = self.actor.mu_from_features(features)
         with th.no_grad():
             min_values = self.value_net(features).min(dim=0).values
             q_data = self.policy.q_value(features, data.actions)
-        targets = th.cat([actions_pi.detach(), data.actions])
+        targets = th.cat([actions.detach(), data.actions])
         active = th.cat([q_pi.detach() >= min_values, q_data >= min_values]).to(mu.dtype)
         mu_loss = (active * (mu.repeat(2, 1) - targets).square()).sum() / (active.sum() + 1e-8)
-        (grad_q,) = th.autograd.grad(q_pi.sum(), actions_pi, retain_graph=True)
-        projected = afu_beta_projection(grad_q, actions_pi.detach(), mu.detach(), q_pi.detach(), min_values)
-        correction = ((grad_q - projected) * actions_pi).sum(dim=-1).mean()
-        return mu_loss + correction
+        values = (actions.detach(), mu.detach(), q_pi.detach(), min_values)
+        # The incoming gradient is a positive multiple of -grad_a Q row by row; the projection is linear and its mask
+        # depends on signs only, so projecting the negated gradient and negating back is exact.
+        actions.register_hook(lambda grad: -afu_beta_projection(-grad, *values))
+        return mu_loss
 
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         features = self.policy.features_extractor(data.observations)
@@ -185,17 +207,19 @@ class AFU(SACStyleAlgorithm):
         self.critic.optimizer.step()
         # Actor on the updated Q (weights frozen), then the temperature from the actor's sample.
         alpha = self.log_ent_coef.detach().exp()
-        log_probs = []
+        extras = []
 
         def loss() -> th.Tensor:
-            actor_loss, log_prob = self.actor_loss(data, features, alpha)
-            log_probs.append(log_prob)
+            actor_loss, log_prob, bc_loss = self.actor_loss(data, features, alpha)
+            extras.extend((log_prob, bc_loss))
             return actor_loss
 
         actor_loss = self.step_actor_on_frozen_critic(loss)
-        _, ent_coef_loss = self.temperature_step(log_probs[0])
+        log_prob, bc_loss = extras
+        _, ent_coef_loss = self.temperature_step(log_prob)
         self.polyak_update()
-        return {
+        logs = {} if bc_loss is None else {"bc_loss": bc_loss.detach()}
+        return logs | {
             "critic_loss": q_loss.detach(),
             "value_advantage_loss": va_loss.detach(),
             "actor_loss": actor_loss,

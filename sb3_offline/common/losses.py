@@ -69,6 +69,13 @@ def afu_z_loss(upsilon: th.Tensor, advantages: th.Tensor, target: th.Tensor) -> 
     return th.where(above, (x + advantages).square(), x.square() + advantages.square()).mean()
 
 
+def normalized_bc_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.Tensor, coef: float) -> th.Tensor:
+    """A behaviour-cloning term for an actor that maximises Q, scaled like TD3+BC (Fujimoto & Gu, 2021):
+    ``coef * sg(mean_B |Q(s, a~)|) * mean_B ||a~ - a||^2``. ``coef`` is TD3+BC's ``1 / alpha`` (their alpha 2.5 is
+    ``coef`` 0.4): the actor's ``-Q`` and this term then weigh the same whatever the scale of the returns."""
+    return coef * q_pi.detach().abs().mean() * (actions_pi - actions).square().sum(dim=-1).mean()
+
+
 def afu_beta_projection(
     grad_q: th.Tensor, actions: th.Tensor, mu: th.Tensor, q_values: th.Tensor, min_values: th.Tensor
 ) -> th.Tensor:
