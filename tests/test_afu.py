@@ -182,3 +182,42 @@ def test_bc_coef_online_and_save_load(pendulum_small, tmp_path):
     model.save(tmp_path / "afu")
     loaded = AFU.load(tmp_path / "afu")
     assert (loaded.bc_coef, loaded.bc_coef_online) == (0.5, 0.1)
+
+
+def test_beta_actor_loss_gradients_match_the_explicit_surrogate(pendulum_small):
+    """The hook-based projection gives the actor's parameters the gradient of the explicit surrogate
+    ``alpha log pi - Q(s, a~) + mu_loss + <grad_a Q - projected, a~>`` (grad_a Q by a second differentiation)."""
+    model = AFU("MlpPolicy", None, dataset=pendulum_small.id, variant="beta", offline_steps=50, seed=0,
+                policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
+    model.set_logger(configure(None, []))
+    model.learn()
+    batch = model.replay_buffer.sample(64)
+    features = model.policy.features_extractor(batch.observations)
+    with th.no_grad():
+        model.value_net[-1].bias.add_(1e3)  # V above Q at the sampled actions: the projection's second condition
+    alpha = th.tensor(0.3)
+    params = list(model.actor.parameters())
+    state = model.replay_buffer.generator.get_state()
+    loss, _, _ = model.actor_loss(batch, features, alpha)
+    grads = th.autograd.grad(loss, params, allow_unused=True)
+    model.replay_buffer.generator.set_state(state)
+    actions, log_prob = model.actor.action_log_prob_from_features(features, model.replay_buffer.generator)
+    q_pi = model.policy.q_value(features, actions)
+    (grad_q,) = th.autograd.grad(q_pi.sum(), actions, retain_graph=True)
+    mu = model.actor.mu_from_features(features)
+    with th.no_grad():
+        min_v = model.value_net(features).min(0).values
+        q_data = model.policy.q_value(features, batch.actions)
+    active = th.cat([q_pi.detach() >= min_v, q_data >= min_v]).float()
+    targets = th.cat([actions.detach(), batch.actions])
+    mu_loss = (active * (mu.repeat(2, 1) - targets).square()).sum() / (active.sum() + 1e-8)
+    projected = afu_beta_projection(grad_q, actions.detach(), mu.detach(), q_pi.detach(), min_v)
+    surrogate = (alpha * log_prob - q_pi).mean() + mu_loss + ((grad_q - projected) * actions).sum(-1).mean()
+    expected = th.autograd.grad(surrogate, params, allow_unused=True)
+    acted = (grad_q - projected).abs().sum(-1) > 0
+    assert 0 < acted.sum() < 64  # the projection acted on some rows, not all
+    for got, want in zip(grads, expected):
+        if want is None:
+            assert got is None or got.abs().max() == 0
+        else:
+            th.testing.assert_close(got, want)

@@ -168,23 +168,26 @@ class AFU(SACStyleAlgorithm):
 
     def actor_loss(self, data: OfflineReplayBufferSamples, features: th.Tensor, alpha: th.Tensor):
         """The actor's loss (critic weights frozen by the caller), ``log pi`` of its sample and the BC term."""
-        actions_pi, log_prob = self.actor.action_log_prob_from_features(features, self.replay_buffer.generator)
+        latent = self.actor.latent_pi(features)  # one trunk pass for the sample and (beta) mu(s)
+        actions_pi, log_prob = self.actor.action_log_prob_from_latent(latent, self.replay_buffer.generator)
         actions_q = actions_pi.view_as(actions_pi)  # the sample as Q sees it: beta's projection hooks here only
         q_pi = self.policy.q_value(features, actions_q)
         loss = (alpha * log_prob - q_pi).mean()
         if self.variant == "beta":
-            loss = loss + self._beta_terms(data, features, actions_q, q_pi)
+            loss = loss + self._beta_terms(data, features, actions_q, q_pi, latent)
         bc_loss = None
         if (bc_coef := self._running_bc_coef()) > 0:
             bc_loss = normalized_bc_loss(q_pi, actions_pi, data.actions, bc_coef)
             loss = loss + bc_loss
         return loss, log_prob, bc_loss
 
-    def _beta_terms(self, data, features: th.Tensor, actions: th.Tensor, q_pi: th.Tensor) -> th.Tensor:
+    def _beta_terms(
+        self, data, features: th.Tensor, actions: th.Tensor, q_pi: th.Tensor, latent: th.Tensor | None = None
+    ) -> th.Tensor:
         """mu(s)'s regression loss; and a hook on ``actions`` (which must feed nothing but ``-mean_B Q(s, a~)``) that
         replaces their gradient ``-grad_a Q / B`` by ``-projected / B``, so the actor's backward through Q is the one
-        it runs anyway (no second differentiation)."""
-        mu = self.actor.mu_from_features(features)
+        it runs anyway (no second differentiation). ``latent``: the actor trunk's output, when already computed."""
+        mu = self.actor.mu_from_features(features) if latent is None else self.actor.mu_from_latent(latent)
         with th.no_grad():
             min_values = self.value_net(features).min(dim=0).values
             q_data = self.policy.q_value(features, data.actions)

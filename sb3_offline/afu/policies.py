@@ -25,8 +25,11 @@ class AFUActor(TanhGaussianActor):
         self.mu_head = nn.Linear(self.mu.in_features, self.mu.out_features) if beta else None
 
     def mu_from_features(self, features: th.Tensor) -> th.Tensor:
+        return self.mu_from_latent(self.latent_pi(features))
+
+    def mu_from_latent(self, latent: th.Tensor) -> th.Tensor:
         assert self.mu_head is not None, "mu(s) exists only for variant='beta'"
-        return self.mu_head(self.latent_pi(features)).clamp(-1.0, 1.0)
+        return self.mu_head(latent).clamp(-1.0, 1.0)
 
 
 class AFUPolicy(OfflinePolicy):

@@ -133,7 +133,12 @@ class TanhGaussianActor(BasePolicy):
         :param generator: the noise source (training passes the model's own, saved with it; default: torch's global one).
         :param n_samples: draw that many actions per state from one trunk forward: [n, B, |A|] and [n, B, 1].
         """
-        latent = self.latent_pi(features)
+        return self.action_log_prob_from_latent(self.latent_pi(features), generator, n_samples)
+
+    def action_log_prob_from_latent(
+        self, latent: th.Tensor, generator: th.Generator | None = None, n_samples: int | None = None
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """As :meth:`action_log_prob_from_features`, from the trunk's output (for losses that reuse the trunk)."""
         mean = self.mu(latent)
         log_std = self.log_std(latent).clamp(self.log_std_min, self.log_std_max)
         shape = mean.shape if n_samples is None else (n_samples, *mean.shape)
