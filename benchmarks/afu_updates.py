@@ -52,6 +52,7 @@ def main() -> None:
         row = {"threads": threads, "steps": args.steps, "gemm_peak_gflops": peak, **best}
         for key in ("afu_alpha", "afu_beta"):
             row[f"{key}_vs_sb3_sac"] = best[key]["updates_per_s"] / best["sb3_sac"]["updates_per_s"]
+            row[f"{key}_flops_vs_sb3_sac"] = best[key]["flops_per_update"] / best["sb3_sac"]["flops_per_update"]
         results.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "afu_updates", "results": results}, indent=2))

@@ -91,4 +91,5 @@ def sb3_sac_updates(n_critics: int, net_arch: list[int], steps: int, data: Offli
     sac.train(gradient_steps=5, batch_size=256)
     start = time.perf_counter()
     sac.train(gradient_steps=steps, batch_size=256)
-    return {"updates_per_s": steps / (time.perf_counter() - start)}
+    rate = steps / (time.perf_counter() - start)
+    return {"updates_per_s": rate, "flops_per_update": count_flops(lambda: sac.train(gradient_steps=1, batch_size=256))}
