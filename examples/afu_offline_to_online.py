@@ -22,8 +22,9 @@ parser.add_argument("--env", default="Pendulum-v1")
 parser.add_argument("--offline-steps", type=int, default=20_000)
 parser.add_argument("--online-steps", type=int, default=10_000)
 parser.add_argument("--eval-freq", type=int, default=2_000)
-# afu.yml's value for the narrow Pendulum recipes: a TD3+BC-style term, offline only (not part of AFU; 0 = plain AFU).
-parser.add_argument("--bc-coef", type=float, default=1.0)
+parser.add_argument("--bc-coef", type=float, default=1.0,
+                    help="TD3+BC-style actor term, offline only; not part of AFU (0 = plain AFU). 1.0 is afu.yml's value "
+                         "for the narrow Pendulum recipes; a broad dataset (the random recipe) needs none")  # fmt: skip
 args = parser.parse_args()
 
 log_dir = tempfile.mkdtemp(prefix="afu-o2o-")

@@ -3,6 +3,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.logger import configure
 
+import sb3_offline.afu.afu as afu_module
 from sb3_offline import AFU
 from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss, normalized_bc_loss
 
@@ -66,24 +67,36 @@ def test_beta_projection_with_a_hand_made_gradient():
     assert abs((out * d).sum().item()) < 1e-6
 
 
+def _shift_values_to_the_median_gap(model, features, actions):
+    """Move V's output so that ``Q(s, a~) < min_i V_i(s)`` holds on about half the rows: both of beta's masks (the
+    projection's, and mu's regression onto a~) then select some rows and leave others."""
+    with th.no_grad():
+        gap = model.policy.q_value(features, actions) - model.value_net(features).min(0).values
+        model.value_net[-1].bias.add_(gap.median())
+
+
 def test_beta_actor_gradient_is_the_projected_one(pendulum_small):
-    """The surrogate's gradient w.r.t. the sampled action equals -projected / B (checked through autograd)."""
+    """The hook ``_beta_terms`` puts on the action makes its gradient ``-projected / B`` (the reference ``grad_a Q``
+    from a hook-free copy of the action)."""
     model = AFU("MlpPolicy", None, dataset=pendulum_small.id, variant="beta", offline_steps=30, seed=0,
                 policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
     model.set_logger(configure(None, []))
     model.learn()
-    batch = model.replay_buffer.sample(16)
+    batch = model.replay_buffer.sample(64)
     features = model.policy.features_extractor(batch.observations)
-    actions = (th.rand(16, 1) * 2 - 1).requires_grad_(True)
+    actions = (th.rand(64, 1, generator=th.Generator().manual_seed(0)) * 2 - 1).requires_grad_(True)
+    _shift_values_to_the_median_gap(model, features, actions)
     q_pi = model.policy.q_value(features, actions)
     surrogate = model._beta_terms(batch, features, actions, q_pi) - q_pi.mean()
     (grad,) = th.autograd.grad(surrogate, actions)
-    (grad_q,) = th.autograd.grad(model.policy.q_value(features, actions).sum(), actions)
+    plain = actions.detach().clone().requires_grad_(True)
+    (grad_q,) = th.autograd.grad(model.policy.q_value(features, plain).sum(), plain)
     with th.no_grad():
         mu = model.actor.mu_from_features(features)
         min_v = model.value_net(features).min(0).values
-    expected = -afu_beta_projection(grad_q, actions.detach(), mu, q_pi.detach(), min_v) / 16
-    th.testing.assert_close(grad, expected)
+    projected = afu_beta_projection(grad_q, actions.detach(), mu, q_pi.detach(), min_v)
+    assert 0 < (projected != grad_q).any(-1).sum() < 64  # some rows projected, not all
+    th.testing.assert_close(grad, -projected / 64)
 
 
 def test_networks_are_batched_and_defaults(pendulum_small):
@@ -130,13 +143,14 @@ def test_normalized_bc_loss_formula_and_gradient():
     actions = th.rand(8, 2, generator=g)
     loss = normalized_bc_loss(q_pi, actions_pi, actions, 0.4)
     scale = q_pi.detach().abs().mean()
-    th.testing.assert_close(loss, 0.4 * scale * ((actions_pi - actions) ** 2).sum(dim=1).mean())
+    # Averaged over the batch and the action dimensions, as TD3+BC's mse_loss: with |A| = 2, half the per-row sum.
+    th.testing.assert_close(loss, 0.4 * scale * ((actions_pi - actions) ** 2).sum(dim=1).mean() / 2)
     grad_a, grad_q = th.autograd.grad(loss, [actions_pi, q_pi], allow_unused=True)
-    th.testing.assert_close(grad_a, 0.4 * scale * 2 * (actions_pi - actions).detach() / 8)
+    th.testing.assert_close(grad_a, 0.4 * scale * 2 * (actions_pi - actions).detach() / 16)
     assert grad_q is None  # the scale is a constant: the BC term never pushes Q
 
 
-def test_bc_coef_pulls_the_actor_to_the_data_offline_only(minari_root):
+def test_bc_coef_pulls_the_actor_to_the_data_offline_only(minari_root, monkeypatch):
     """``bc_coef`` (not part of AFU, 0 by default) draws the offline actor towards the dataset's actions (here a
     deterministic function of the state, so they can be matched), and stops at the switch unless ``bc_coef_online``
     is set."""
@@ -150,13 +164,18 @@ def test_bc_coef_pulls_the_actor_to_the_data_offline_only(minari_root):
     def run(bc_coef):
         model = AFU("MlpPolicy", "Pendulum-v1", dataset=data.id, bc_coef=bc_coef, offline_steps=300,
                     online_steps=5, batch_size=64, seed=0, policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
-        coefs = []
+        coefs, used = [], []
 
         class Record(BaseCallback):
             def _on_step(self) -> bool:
-                coefs.append(self.model._running_bc_coef())
+                coefs.append(used.pop() if used else 0.0)  # the coefficient the last gradient step's loss used
                 return True
 
+        def spy(q_pi, actions_pi, actions, coef):
+            used.append(coef)
+            return normalized_bc_loss(q_pi, actions_pi, actions, coef)
+
+        monkeypatch.setattr(afu_module, "normalized_bc_loss", spy)
         model.set_logger(configure(None, []))
         model.learn(callback=Record())
         batch = model.replay_buffer.sample(512)
@@ -168,40 +187,55 @@ def test_bc_coef_pulls_the_actor_to_the_data_offline_only(minari_root):
     cloned, coefs, gap = run(10.0)
     print(f"mean squared gap to the data actions: plain {plain_gap:.4f}, bc_coef=10 {gap:.4f}")
     assert gap < 0.2 * plain_gap, (gap, plain_gap)
-    assert set(plain_coefs) == {0.0} and coefs[:300] == [10.0] * 300 and set(coefs[300:]) == {0.0}
+    # Online, SB3 calls the callback once per env step (5 of them, 1 gradient step each after the offline phase).
+    assert set(plain_coefs) == {0.0} and coefs[:300] == [10.0] * 300 and coefs[300:] == [0.0] * 5
     with pytest.raises(ValueError, match="bc_coef"):
         AFU("MlpPolicy", "Pendulum-v1", bc_coef=-1.0)
+    with pytest.warns(UserWarning, match="bc_coef_online"):
+        AFU("MlpPolicy", "Pendulum-v1", bc_coef=1.0)  # no offline phase: say so rather than ignore it
 
 
-def test_bc_coef_online_and_save_load(pendulum_small, tmp_path):
+def test_bc_coef_online_and_save_load(pendulum_small, tmp_path, monkeypatch):
     model = AFU("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, bc_coef=0.5, bc_coef_online=0.1,
-                offline_steps=3, online_steps=3, batch_size=16, seed=0, policy_kwargs={"net_arch": [16]})  # fmt: skip
-    assert model._running_bc_coef() == 0.5
+                offline_steps=3, online_steps=3, learning_starts=0, batch_size=16, seed=0,
+                policy_kwargs={"net_arch": [16]})  # fmt: skip
+    used = []
+
+    def spy(q_pi, actions_pi, actions, coef):
+        used.append(coef)
+        return normalized_bc_loss(q_pi, actions_pi, actions, coef)
+
+    monkeypatch.setattr(afu_module, "normalized_bc_loss", spy)
     model.learn()
-    assert model.phase == "online" and model._running_bc_coef() == 0.1
+    assert used == [0.5] * 3 + [0.1] * 3 and model.phase == "online"
     model.save(tmp_path / "afu")
     loaded = AFU.load(tmp_path / "afu")
     assert (loaded.bc_coef, loaded.bc_coef_online) == (0.5, 0.1)
 
 
-def test_beta_actor_loss_gradients_match_the_explicit_surrogate(pendulum_small):
-    """The hook-based projection gives the actor's parameters the gradient of the explicit surrogate
-    ``alpha log pi - Q(s, a~) + mu_loss + <grad_a Q - projected, a~>`` (grad_a Q by a second differentiation)."""
-    model = AFU("MlpPolicy", None, dataset=pendulum_small.id, variant="beta", offline_steps=50, seed=0,
-                policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
+@pytest.mark.parametrize("bc_coef", [0.0, 2.0])
+def test_beta_actor_loss_gradients_match_the_explicit_surrogate(pendulum_small, bc_coef):
+    """The hook-based projection, with the trunk shared by the sample and mu(s), gives the actor's parameters the
+    gradient of the explicit surrogate ``alpha log pi - Q(s, a~) + mu_loss + <grad_a Q - projected, a~>`` (grad_a Q
+    by a second differentiation, mu from its own trunk pass), plus the BC term, which the projection leaves alone."""
+    model = AFU("MlpPolicy", None, dataset=pendulum_small.id, variant="beta", bc_coef=bc_coef, offline_steps=50,
+                seed=0, policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
     model.set_logger(configure(None, []))
     model.learn()
     batch = model.replay_buffer.sample(64)
     features = model.policy.features_extractor(batch.observations)
-    with th.no_grad():
-        model.value_net[-1].bias.add_(1e3)  # V above Q at the sampled actions: the projection's second condition
     alpha = th.tensor(0.3)
     params = list(model.actor.parameters())
     state = model.replay_buffer.generator.get_state()
+    with th.no_grad():
+        sample, _ = model.actor.action_log_prob_from_features(features, model.replay_buffer.generator)
+    _shift_values_to_the_median_gap(model, features, sample)
+    model.replay_buffer.generator.set_state(state)
     loss, _, _ = model.actor_loss(batch, features, alpha)
     grads = th.autograd.grad(loss, params, allow_unused=True)
     model.replay_buffer.generator.set_state(state)
     actions, log_prob = model.actor.action_log_prob_from_features(features, model.replay_buffer.generator)
+    th.testing.assert_close(actions, sample)
     q_pi = model.policy.q_value(features, actions)
     (grad_q,) = th.autograd.grad(q_pi.sum(), actions, retain_graph=True)
     mu = model.actor.mu_from_features(features)
@@ -213,9 +247,11 @@ def test_beta_actor_loss_gradients_match_the_explicit_surrogate(pendulum_small):
     mu_loss = (active * (mu.repeat(2, 1) - targets).square()).sum() / (active.sum() + 1e-8)
     projected = afu_beta_projection(grad_q, actions.detach(), mu.detach(), q_pi.detach(), min_v)
     surrogate = (alpha * log_prob - q_pi).mean() + mu_loss + ((grad_q - projected) * actions).sum(-1).mean()
+    if bc_coef:
+        surrogate = surrogate + normalized_bc_loss(q_pi, actions, batch.actions, bc_coef)
     expected = th.autograd.grad(surrogate, params, allow_unused=True)
     acted = (grad_q - projected).abs().sum(-1) > 0
-    assert 0 < acted.sum() < 64  # the projection acted on some rows, not all
+    assert 0 < acted.sum() < 64 and 0 < active[:64].sum() < 64  # both masks select some rows, not all
     for got, want in zip(grads, expected):
         if want is None:
             assert got is None or got.abs().max() == 0

@@ -3,6 +3,7 @@ advantage network instead of the actor, so it learns the same from any data: onl
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar, TypeVar
 
 import torch as th
@@ -43,10 +44,10 @@ class AFU(SACStyleAlgorithm):
         paper; 0 after an offline phase).
     :param tau: Polyak rate of the V targets (0.01).
     :param bc_coef: weight of a behaviour-cloning term added to the actor's loss in the offline phase,
-        ``bc_coef * sg(mean_B |Q(s, a~)|) * mean_B ||a~ - a||^2`` (TD3+BC's scaling; their alpha = 1 / bc_coef).
-        **Not part of AFU** (0, the default, is the paper's AFU): AFU's critic never queries actions outside the
-        data, but its actor maximises Q everywhere, and on narrow datasets it follows Q's extrapolation (see the
-        docs' offline section for measured figures).
+        ``bc_coef * sg(mean_B |Q(s, a~)|) * mean_{B, |A|} (a~ - a)^2`` (TD3+BC's scaling; their alpha = 1 / bc_coef).
+        **Not part of AFU** (0, the default, is the paper's AFU): AFU's critic is trained on the data's actions only,
+        but its actor maximises Q everywhere, and on narrow datasets it follows Q's extrapolation (see the docs'
+        offline section for measured figures).
     :param bc_coef_online: the same weight once online (default 0: plain AFU after the switch).
 
     Other parameters as in SB3's SAC and :class:`~sb3_offline.common.sac_base.SACStyleAlgorithm`.
@@ -97,6 +98,12 @@ class AFU(SACStyleAlgorithm):
             raise ValueError(f"rho must be in [0, 1], not {rho}")
         if bc_coef < 0 or bc_coef_online < 0:
             raise ValueError(f"bc_coef and bc_coef_online must be >= 0, not {bc_coef} and {bc_coef_online}")
+        if bc_coef > 0 and (dataset is None or offline_steps == 0):
+            warnings.warn(
+                f"bc_coef={bc_coef} applies to the offline phase only, and this model has none; "
+                "set bc_coef_online for a behaviour-cloning term online",
+                stacklevel=2,
+            )
         if torch_compile and variant == "beta":
             raise ValueError("torch_compile=True is not supported with variant='beta' (its projection is an autograd hook)")
         if offline_steps is None:
@@ -197,7 +204,8 @@ class AFU(SACStyleAlgorithm):
         values = (actions.detach(), mu.detach(), q_pi.detach(), min_values)
         # The incoming gradient is a positive multiple of -grad_a Q row by row; the projection is linear and its mask
         # depends on signs only, so projecting the negated gradient and negating back is exact.
-        actions.register_hook(lambda grad: -afu_beta_projection(-grad, *values))
+        if actions.requires_grad:  # not when the loss is only evaluated (no_grad)
+            actions.register_hook(lambda grad: -afu_beta_projection(-grad, *values))
         return mu_loss
 
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:

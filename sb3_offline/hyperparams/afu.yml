@@ -24,7 +24,8 @@ sb3-offline/pendulum/random-v0: &afu_pendulum_o2o
 # it near the data. Measured on medium, offline only, 1 thread, seeds 0 / 1 / 2, after 2k..12k steps: 12.7-39.3,
 # 17.0-35.5, 18.2-28.1 (the data itself scores about 22); AFU-beta seed 0 13.5-27.1. On medium-replay (mostly the
 # early, poor transitions of the behaviour run) seed 0 gives -25 to -1: better than plain AFU's -36 to -41, still
-# below random. Online, AFU is plain AFU again (bc_coef_online 0).
+# below random. medium-expert and expert: not measured with bc_coef (plain AFU: about -40 there too). Online, AFU is
+# plain AFU again (bc_coef_online 0).
 sb3-offline/pendulum/medium-v0: &afu_pendulum_narrow
   <<: *afu_pendulum_o2o
   normalize_observations: false
