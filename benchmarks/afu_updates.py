@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import torch as th
-from common import count_flops, gemm_peak_gflops, sb3_sac_updates, synthetic_data
-from stable_baselines3.common.logger import configure
+from common import gemm_peak_gflops, offline_model_updates, sb3_sac_updates, synthetic_data
 
 from sb3_offline import AFU
 
@@ -23,13 +21,7 @@ ARCH = [256, 256]
 def ours(variant: str, steps: int, data) -> dict:
     model = AFU("MlpPolicy", None, dataset=data, variant=variant, offline_steps=10**9, seed=0, device="cpu",
                 policy_kwargs={"net_arch": ARCH})  # fmt: skip
-    model.set_logger(configure(None, []))
-    model.learn(5)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - start)
-    batch = model.replay_buffer.sample(256)
-    return {"updates_per_s": rate, "flops_per_update": count_flops(lambda: model._gradient_step(batch))}
+    return offline_model_updates(model, steps)
 
 
 def main() -> None:

@@ -13,11 +13,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 
 import torch as th
-from common import count_flops, d3rlpy_updates, gemm_peak_gflops, synthetic_data
-from stable_baselines3.common.logger import configure
+from common import d3rlpy_updates, gemm_peak_gflops, offline_model_updates, synthetic_data
 
 from sb3_offline import CQL, CalQL
 
@@ -26,13 +24,7 @@ def ours(cls, threads: int, steps: int, data) -> dict:
     th.set_num_threads(threads)
     model = cls("MlpPolicy", None, dataset=data, offline_steps=10**9, n_actions=10, cql_alpha=5.0, lagrange=True,
                 target_action_gap=10.0, seed=0, device="cpu", policy_kwargs={"net_arch": [256, 256, 256]})  # fmt: skip
-    model.set_logger(configure(None, []))
-    model.learn(10)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - start)
-    batch = model.replay_buffer.sample(256)
-    return {"updates_per_s": rate, "flops_per_update": count_flops(lambda: model._gradient_step(batch))}
+    return offline_model_updates(model, steps, warmup=10)
 
 
 def main() -> None:

@@ -70,6 +70,24 @@ def d3rlpy_updates(python: str, algo: str, threads: int, steps: int, precision: 
     return json.loads(lines[-1]) if lines else {"error": out.stderr[-500:]}
 
 
+def offline_model_updates(model, steps: int, warmup: int = 5) -> dict:
+    """Gradient updates per second of an sb3-offline ``model`` over its own offline training loop (``learn``), after
+    ``warmup`` steps, and the FLOPs of one update (or why they could not be counted)."""
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(None, []))
+    model.learn(warmup)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    rate = steps / (time.perf_counter() - start)
+    batch = model.replay_buffer.sample(256)
+    try:
+        flops = count_flops(lambda: model._gradient_step(batch))
+    except Exception as e:  # the counter may not follow a double backward (EDAC's diversity term)
+        flops = f"not counted: {type(e).__name__}"
+    return {"updates_per_s": rate, "flops_per_update": flops}
+
+
 def sb3_sac_updates(n_critics: int, net_arch: list[int], steps: int, data: OfflineData) -> dict:
     """SB3's own SAC (``policy_kwargs=dict(n_critics=..., net_arch=...)``) on ``data`` copied into its replay buffer:
     gradient updates per second of ``SAC.train``."""

@@ -13,12 +13,10 @@ import json
 import resource
 import subprocess
 import sys
-import time
 
 import numpy as np
 import torch as th
-from common import count_flops, gemm_peak_gflops, sb3_sac_updates, synthetic_data
-from stable_baselines3.common.logger import configure
+from common import gemm_peak_gflops, offline_model_updates, sb3_sac_updates, synthetic_data
 
 from sb3_offline import EDAC, SACN
 
@@ -28,17 +26,7 @@ ARCH = [256, 256, 256]
 def ours(cls, n: int, steps: int, data) -> dict:
     model = cls("MlpPolicy", None, dataset=data, n_critics=n, offline_steps=10**9, seed=0, device="cpu",
                 policy_kwargs={"net_arch": ARCH})  # fmt: skip
-    model.set_logger(configure(None, []))
-    model.learn(5)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - start)
-    batch = model.replay_buffer.sample(256)
-    try:
-        flops = count_flops(lambda: model._gradient_step(batch))
-    except Exception as e:  # the counter may not follow the diversity term's double backward
-        flops = f"not counted: {type(e).__name__}"
-    return {"updates_per_s": rate, "flops_per_update": flops}
+    return offline_model_updates(model, steps)
 
 
 def peak_rss_sacn(n: int, steps: int) -> dict:
