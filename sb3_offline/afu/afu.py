@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 
 from sb3_offline.afu.policies import AFUPolicy, MlpPolicy
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.common.checks import check_hyperparameters
 from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss, normalized_bc_loss
 from sb3_offline.common.sac_base import SACStyleAlgorithm
 
@@ -91,6 +92,7 @@ class AFU(SACStyleAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        check_hyperparameters(**locals())
         if variant not in ("alpha", "beta"):
             raise ValueError(f"variant must be 'alpha' or 'beta', not {variant!r}")
         rho = (0.2 if variant == "alpha" else 0.3) if rho is None else rho

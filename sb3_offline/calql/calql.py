@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 
 from sb3_offline.calql.policies import CQLPolicy, MlpPolicy
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.common.checks import check_hyperparameters
 from sb3_offline.common.losses import conservative_penalty
 from sb3_offline.common.sac_base import SACStyleAlgorithm
 
@@ -96,6 +97,7 @@ class CQL(SACStyleAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        check_hyperparameters(**locals())
         if n_actions < 1:
             raise ValueError(f"n_actions must be >= 1, not {n_actions}")
         if cql_temperature <= 0:

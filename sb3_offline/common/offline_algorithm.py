@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import os
+import warnings
 from typing import Any, TypeVar
 
 import gymnasium as gym
@@ -17,6 +20,8 @@ from stable_baselines3.common.utils import configure_logger
 
 from sb3_offline.common.buffers import OfflineReplayBuffer
 from sb3_offline.common.callbacks import ScheduleProgressBarCallback
+from sb3_offline.common.checks import TrainingDivergedError, check_hyperparameters
+from sb3_offline.common.files import atomic_path, sb3_path
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_spaces, load_offline_data
 
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
@@ -99,8 +104,22 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         seed: int | None = None,
         support_multi_env: bool = True,
     ):
-        if offline_steps < 0 or online_steps < 0:
-            raise ValueError("offline_steps and online_steps must be >= 0")
+        check_hyperparameters(
+            learning_rate=learning_rate,
+            offline_steps=offline_steps,
+            online_steps=online_steps,
+            mixing_ratio=mixing_ratio,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            offline_log_interval=offline_log_interval,
+        )
+        if isinstance(device, str) and device.startswith("cuda") and not th.cuda.is_available():
+            warnings.warn(f"device={device!r} was asked for but CUDA is not available: the model runs on the CPU.")
         if isinstance(env, str):
             env = gym.make(env)
         if env is not None:
@@ -110,6 +129,12 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if dataset is not None:
             self._offline_data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
             self.dataset = self._offline_data.dataset_id
+            if offline_steps > 0 and batch_size > len(self._offline_data):
+                raise ValueError(
+                    f"batch_size={batch_size} is not allowed: the offline phase samples batches from dataset "
+                    f"{self.dataset!r}, which holds {len(self._offline_data)} transitions; batch_size must be an int "
+                    f"in [1, {len(self._offline_data)}]."
+                )
             if env is None:
                 self.observation_space = self._offline_data.observation_space
                 self.action_space = self._offline_data.action_space
@@ -124,6 +149,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self._log_keys: list[str] = []
         self._log_sums: th.Tensor | None = None
         self._log_count = 0
+        self._log_total = 0
         self._running_phase = "offline" if offline_steps > 0 else "online"
         rb_kwargs = {"mixing_ratio": mixing_ratio, "gamma": gamma, "seed": seed, **(replay_buffer_kwargs or {})}
         super().__init__(
@@ -183,7 +209,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
-            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state", "_step_fn"),
+            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "_log_total", "sampler_state", "_step_fn"),
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -209,9 +235,24 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
                 int(th.randint(2**62, (1,), generator=self.replay_buffer.count_generator))
             )
 
-    def save(self, *args, **kwargs) -> None:
+    def save(self, path, exclude=None, include=None) -> None:
+        """SB3's ``save``, atomically: the zip is written beside ``path``, fsynced, then moved over it, so a save
+        killed part way leaves the previous file whole. Refuses a model whose parameters are NaN or infinite."""
+        self._check_finite_parameters("saving the model")
         self.sampler_state = self._sampler_state()
-        super().save(*args, **kwargs)
+        if not isinstance(path, (str, os.PathLike)):  # a file object: SB3 writes to it as given
+            super().save(path, exclude, include)
+            return
+        with atomic_path(sb3_path(path, "zip")) as tmp:
+            super().save(tmp, exclude, include)
+
+    def save_replay_buffer(self, path) -> None:
+        """SB3's ``save_replay_buffer``, atomically (see :meth:`save`)."""
+        if not isinstance(path, (str, os.PathLike)):
+            super().save_replay_buffer(path)
+            return
+        with atomic_path(sb3_path(path, "pkl")) as tmp:
+            super().save_replay_buffer(tmp)
 
     @classmethod
     def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True, **kwargs):
@@ -277,16 +318,49 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             self._log_sums = th.zeros_like(stacked)
         self._log_sums += stacked
         self._log_count += 1
+        self._log_total += 1
 
     def _flush_logs(self) -> None:
         if self._log_sums is not None and self._log_count:
-            for key, value in zip(self._log_keys, (self._log_sums / self._log_count).tolist()):
+            means = (self._log_sums / self._log_count).tolist()
+            bad = [f"{key}={value}" for key, value in zip(self._log_keys, means) if not math.isfinite(value)]
+            if bad:
+                self._diverged(f"{', '.join(bad)} (mean over the window)")
+            for key, value in zip(self._log_keys, means):
                 self.logger.record(f"train/{key}", value)
             self._log_sums.zero_()
             self._log_count = 0
 
+    def _diverged(self, what: str, when: str | None = None) -> None:
+        first = self._log_total - self._log_count + 1
+        phase = self._running_phase
+        when = when or f"in gradient steps {first}-{self._log_total} (timestep {self.num_timesteps}, {phase} phase)"
+        lr = self.learning_rate if not callable(self.learning_rate) else "a schedule"
+        causes = [f"a learning rate too high (learning_rate={lr})", f"a batch too small (batch_size={self.batch_size})"]
+        if hasattr(self, "ent_coef"):
+            causes.insert(1, f"the entropy coefficient (ent_coef={self.ent_coef!r})")
+        raise TrainingDivergedError(
+            f"{type(self).__name__} diverged: {what} {when}. Training was stopped before a broken model could be saved. "
+            f"Likely causes: {'; '.join(causes)}; or rewards on a large scale. Lower the learning rate first."
+        )
+
+    def _check_finite_parameters(self, when: str) -> None:
+        """One device sync: every parameter and tensor of the saved state is finite, or TrainingDivergedError."""
+        tensors = {name: p for name, p in self.policy.named_parameters()}
+        for name in self._get_torch_save_params()[1]:
+            value = getattr(self, name, None)
+            if isinstance(value, th.Tensor) and value.is_floating_point():
+                tensors[name] = value
+        if not tensors:
+            return
+        finite = th.stack([th.isfinite(t).all() for t in tensors.values()]).tolist()
+        bad = [name for name, ok in zip(tensors, finite) if not ok]
+        if bad:
+            self._diverged(f"parameters {', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''} hold NaN or inf", f"({when})")
+
     def dump_logs(self) -> None:
         self._flush_logs()
+        self._check_finite_parameters(f"checked at timestep {self.num_timesteps}, {self._running_phase} phase")
         self.logger.record("train/phase", self._running_phase, exclude="tensorboard")
         self.logger.record("train/online", float(self._running_phase == "online"))
         super().dump_logs()

@@ -10,6 +10,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.common.checks import check_hyperparameters
 from sb3_offline.common.losses import ensemble_diversity_loss
 from sb3_offline.common.sac_base import SACStyleAlgorithm
 from sb3_offline.edac.policies import EDACPolicy, MlpPolicy
@@ -76,6 +77,7 @@ class EDAC(SACStyleAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        check_hyperparameters(**locals())
         eta = self.default_eta if eta is None else eta
         if eta < 0:
             raise ValueError(f"eta must be >= 0, not {eta}")

@@ -11,6 +11,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.common.checks import check_hyperparameters
 from sb3_offline.common.losses import awr_weights, expectile_loss
 from sb3_offline.common.offline_algorithm import OfflineAlgorithm
 from sb3_offline.iql.policies import IQLActor, IQLPolicy, MlpPolicy
@@ -90,6 +91,7 @@ class IQL(OfflineAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        check_hyperparameters(**locals())
         if actor_lr_schedule not in ("cosine", "constant"):
             raise ValueError(f"actor_lr_schedule must be 'cosine' or 'constant', not {actor_lr_schedule!r}")
         if not 0.0 < expectile < 1.0:

@@ -1,0 +1,118 @@
+"""Hyperparameters checked before any work: each error names the key, the value and the allowed range."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable
+from typing import Any
+
+
+class TrainingDivergedError(FloatingPointError):
+    """A loss or a parameter became NaN or infinite during training; the message names it and the likely causes."""
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(float(value))
+
+
+def _int_at_least(low: int) -> Callable[[Any], bool]:
+    return lambda v: _is_int(v) and v >= low
+
+
+def _number_in(low: float, high: float, low_open: bool, high_open: bool) -> Callable[[Any], bool]:
+    def ok(v: Any) -> bool:
+        if not _is_number(v):
+            return False
+        above = v > low if low_open else v >= low
+        below = v < high if high_open else v <= high
+        return above and below
+
+    return ok
+
+
+def _positive_or_schedule(v: Any) -> bool:
+    return callable(v) or (_is_number(v) and v > 0)
+
+
+def _ent_coef(v: Any) -> bool:
+    if isinstance(v, str):
+        if v == "auto":
+            return True
+        head, _, init = v.partition("_")
+        try:
+            return head == "auto" and float(init) > 0
+        except ValueError:
+            return False
+    return _is_number(v) and v > 0
+
+
+def _optional(rule: Callable[[Any], bool]) -> Callable[[Any], bool]:
+    return lambda v: v is None or rule(v)
+
+
+def _train_freq(v: Any) -> bool:
+    if isinstance(v, (tuple, list)):
+        return len(v) == 2 and _is_int(v[0]) and v[0] >= 1 and v[1] in ("step", "episode")
+    return _is_int(v) and v >= 1
+
+
+_INF = float("inf")
+# name -> (check, allowed values as the error message says them)
+RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "batch_size": (_int_at_least(1), "a positive int"),
+    "buffer_size": (_int_at_least(1), "a positive int"),
+    "gamma": (_number_in(0, 1, True, False), "a number in (0, 1]"),
+    "tau": (_number_in(0, 1, True, False), "a number in (0, 1]"),
+    "beta": (_number_in(0, _INF, False, True), "a number >= 0"),
+    "max_weight": (_number_in(0, _INF, True, True), "a number > 0"),
+    "ent_coef": (_ent_coef, 'a number > 0, "auto", or "auto_<initial value > 0>" (e.g. "auto_0.1")'),
+    "learning_rate": (_positive_or_schedule, "a number > 0 or a schedule (a callable of the remaining progress)"),
+    "actor_learning_rate": (_optional(_positive_or_schedule), "None, a number > 0 or a schedule"),
+    "online_actor_learning_rate": (_optional(_positive_or_schedule), "None, a number > 0 or a schedule"),
+    "offline_log_interval": (_int_at_least(1), "an int >= 1"),
+    "offline_steps": (_optional(_int_at_least(0)), "an int >= 0"),
+    "online_steps": (_int_at_least(0), "an int >= 0"),
+    "learning_starts": (_optional(_int_at_least(0)), "an int >= 0"),
+    "n_timesteps": (_optional(_int_at_least(0)), "an int >= 0"),
+    "gradient_steps": (lambda v: _is_int(v) and v >= -1, "an int >= 0, or -1 (as many as env steps)"),
+    "train_freq": (_train_freq, 'an int >= 1 or a pair (n >= 1, "step" or "episode")'),
+    "mixing_ratio": (_optional(_number_in(0, 1, False, False)), "None or a number in [0, 1]"),
+}
+
+
+def _looks_numeric(value: Any) -> bool:
+    if not isinstance(value, str):
+        return False
+    try:
+        float(value)
+    except ValueError:
+        return False
+    return True
+
+
+def check_hyperparameters(**values: Any) -> None:
+    """Check the values of the hyperparameters that :data:`RULES` knows; other keys are left to their owner.
+
+    :raises ValueError: the first value out of its range, with the range (and a hint for numbers given as
+        strings, as YAML 1.1 reads ``3e-4``).
+    """
+    for name, value in values.items():
+        if name not in RULES:
+            continue
+        ok, allowed = RULES[name]
+        if ok(value):
+            continue
+        message = f"{name}={value!r} is not allowed: {name} must be {allowed}."
+        if _looks_numeric(value):
+            message += (
+                f" It is a string: YAML 1.1 reads numbers such as 3e-4 (no dot in the mantissa) as strings; "
+                f"write {float(value)!r} (e.g. 3.0e-4 in YAML) or pass a number."
+            )
+        elif isinstance(value, bool):
+            message += " (got a bool)"
+        raise ValueError(message)

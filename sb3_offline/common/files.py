@@ -1,0 +1,104 @@
+"""Files that are whole or absent: written beside their target, fsynced, then moved over it with ``os.replace``.
+
+A writer killed part way leaves the previous file untouched and, at worst, a temporary sibling named after its
+process (``.NAME.tmp-PID-HEX...``), which the next write to the same target removes once that process is gone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+import re
+import uuid
+from collections.abc import Iterator
+from typing import IO, Any
+
+_TEMP = re.compile(r"\.tmp-(\d+)-[0-9a-f]{8,32}")
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process of this id runs on this machine (a temporary file's writer)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def temp_tag() -> str:
+    """``.tmp-PID-HEX``: the mark of a temporary file or folder of this process."""
+    return f".tmp-{os.getpid()}-{uuid.uuid4().hex[:12]}"
+
+
+def writer_pid(name: str) -> int | None:
+    """The process id in a temporary name made with :func:`temp_tag`, or ``None``."""
+    match = _TEMP.search(name)
+    return int(match.group(1)) if match else None
+
+
+def fsync_path(path: str) -> None:
+    """Flush a file (or a folder's entries) to disk; a no-op where the platform refuses."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def remove_stale_temps(target: str) -> list[str]:
+    """Remove the temporary siblings of ``target`` left by writers that died; returns what was removed."""
+    folder, name = os.path.split(os.path.abspath(target))
+    removed = []
+    with contextlib.suppress(FileNotFoundError):
+        for entry in os.listdir(folder):
+            pid = writer_pid(entry)
+            if entry.startswith(f".{name}.tmp-") and pid is not None and not pid_alive(pid):
+                with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                    os.remove(os.path.join(folder, entry))
+                    removed.append(entry)
+    return removed
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | os.PathLike) -> Iterator[str]:
+    """Yield a temporary path beside ``target`` (same folder, same suffix); when the block ends without error the
+    file written there is fsynced and moved over ``target`` in one ``os.replace``. On error it is removed and
+    ``target`` is left as it was."""
+    target = os.fspath(target)
+    folder, name = os.path.split(os.path.abspath(target))
+    os.makedirs(folder, exist_ok=True)
+    remove_stale_temps(target)
+    suffix = pathlib.Path(name).suffix
+    tmp = os.path.join(folder, f".{name}{temp_tag()}{suffix}")
+    try:
+        yield tmp
+        fsync_path(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
+        raise
+    fsync_path(folder)
+
+
+@contextlib.contextmanager
+def atomic_open(target: str | os.PathLike, mode: str = "w", **kwargs: Any) -> Iterator[IO]:
+    """``open(target, mode)`` whose content appears at ``target`` whole, or not at all (see :func:`atomic_path`)."""
+    with atomic_path(target) as tmp, open(tmp, mode, **kwargs) as f:
+        yield f
+
+
+def sb3_path(path: str | os.PathLike, suffix: str) -> str:
+    """The file SB3's ``save`` writes for ``path``: ``.suffix`` added when the path has none."""
+    path = pathlib.Path(path)
+    return str(path if path.suffix else pathlib.Path(f"{path}.{suffix}"))
