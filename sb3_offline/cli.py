@@ -21,24 +21,45 @@ ALGOS = {
 }
 
 
+class CLIError(ValueError):
+    """A user error: printed as one line (a traceback with ``--verbose 2``), exit status 2."""
+
+
 def algo_class(name: str):
     import importlib
 
     if name not in ALGOS:
-        raise SystemExit(f"unknown --algo {name!r}; available: {', '.join(ALGOS)}")
+        raise CLIError(f"unknown --algo {name!r}; available: {', '.join(ALGOS)}")
     module, _, attr = ALGOS[name].partition(":")
     return getattr(importlib.import_module(module), attr)
 
 
 def run_folder(log_folder: str, algo: str, name: str) -> str:
-    """``LOGDIR/<algo>/<name>_<k>`` with ``k`` one more than the largest already there (RL Zoo's layout)."""
+    """``LOGDIR/<algo>/<name>_<k>`` with ``k`` one more than the largest already there (RL Zoo's layout).
+
+    Race-free: a folder another process created first is skipped, so runs started at once get different folders."""
     base = os.path.join(log_folder, algo)
     os.makedirs(base, exist_ok=True)
     taken = [d[len(name) + 1 :] for d in os.listdir(base) if d.startswith(name + "_")]
     k = max([int(t) for t in taken if t.isdigit()], default=0) + 1
-    path = os.path.join(base, f"{name}_{k}")
-    os.makedirs(path)
-    return path
+    while True:
+        path = os.path.join(base, f"{name}_{k}")
+        try:
+            os.makedirs(path)
+            return path
+        except FileExistsError:
+            k += 1
+
+
+def write_run_file(path: str, content: Any) -> None:
+    """``config.yml`` / ``result.json`` of a run folder, written atomically (whole or not at all)."""
+    from sb3_offline.common.files import atomic_open
+
+    with atomic_open(path, "w") as f:
+        if path.endswith(".json"):
+            json.dump(content, f, indent=2)
+        else:
+            yaml.safe_dump(content, f, sort_keys=False)
 
 
 def _yaml_safe(value: Any) -> Any:
@@ -52,11 +73,22 @@ def _yaml_safe(value: Any) -> Any:
 
 
 def _env_id_of(dataset: str) -> str | None:
-    from sb3_offline.datasets.loading import open_dataset
+    """The env id of a dataset, without building a recipe that is not on disk yet."""
+    from sb3_offline.datasets.loading import dataset_exists, open_dataset
+    from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
 
-    env = open_dataset(dataset).recover_environment(eval_env=True)
+    if is_recipe_id(dataset) and not dataset_exists(dataset):
+        return RECIPE_ENVS[parse_recipe_id(dataset)[0]].env_id
+    env = open_dataset(dataset, build=False).recover_environment(eval_env=True)
     env.close()
     return env.spec.id if env.spec is not None else None
+
+
+def check_device(device: str) -> None:
+    import torch as th
+
+    if device.startswith("cuda") and not th.cuda.is_available():
+        raise CLIError(f"--device {device}: CUDA is not available on this machine (use --device cpu or auto)")
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -66,36 +98,35 @@ def cmd_train(args: argparse.Namespace) -> int:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
+    from sb3_offline.common.checks import check_hyperparameters
     from sb3_offline.datasets.loading import load_offline_data, normalized_score
     from sb3_offline.hyperparams import load_hyperparams
 
     if args.threads:
         th.set_num_threads(args.threads)
     cls = algo_class(args.algo)
+    check_device(args.device)
     if args.dataset is None and args.env is None:
-        raise SystemExit("train: give --dataset (offline, then online if configured) or --env (online only)")
-    data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
+        raise CLIError("give --dataset (offline, then online if configured) or --env (online only)")
+    # Everything is checked before the dataset is read or a recipe built.
     env_id = args.env or _env_id_of(args.dataset)
-    key, params, special = load_hyperparams(cls, args.algo, args.dataset, env_id, args.conf_file)
+    key, params, special = load_hyperparams(cls, args.algo, args.dataset, env_id, args.conf_file, args.hyperparams)
     if args.offline_steps is not None:
         params["offline_steps"] = args.offline_steps
     if args.online_steps is not None:
         params["online_steps"] = args.online_steps
-    n_timesteps = args.n_timesteps or special.get("n_timesteps")
-    params.update(args.hyperparams or {})
+    if args.dataset is None:
+        if params.get("offline_steps"):
+            if args.offline_steps:
+                raise CLIError(f"--offline-steps {args.offline_steps} needs --dataset (offline steps train on a dataset)")
+            if args.verbose:
+                print(f"no --dataset: online only ({key}'s offline_steps={params['offline_steps']} is not used)")
+        params["offline_steps"] = 0
+    n_timesteps = args.n_timesteps if args.n_timesteps is not None else special.get("n_timesteps")
+    check_hyperparameters(**params, n_timesteps=n_timesteps)
+    data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
     name = (args.dataset or env_id).replace("/", "-")
     folder = run_folder(args.log_folder, args.algo, name)
-    config = {
-        "algo": args.algo,
-        "dataset": args.dataset,
-        "env": env_id,
-        "hyperparams_key": key,
-        "seed": args.seed,
-        "n_timesteps": n_timesteps,
-        "hyperparams": _yaml_safe(params),
-    }
-    with open(os.path.join(folder, "config.yml"), "w") as f:
-        yaml.safe_dump(config, f, sort_keys=False)
     # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
     env = Monitor(gym.make(env_id))
     model = cls(
@@ -108,6 +139,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         tensorboard_log=folder,
         **params,
     )
+    config = {
+        "algo": args.algo,
+        "dataset": args.dataset,
+        "env": env_id,
+        "hyperparams_key": key,
+        "seed": args.seed,
+        "n_timesteps": n_timesteps,
+        "device": str(model.device),
+        "hyperparams": _yaml_safe(params),
+    }
+    write_run_file(os.path.join(folder, "config.yml"), config)
     eval_env = Monitor(gym.make(env_id))
     callback = EvalCallback(
         eval_env,
@@ -130,8 +172,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         summary["normalized_score"] = float(normalized_score(data, mean)) if data is not None else None
     except ValueError:
         summary["normalized_score"] = None
-    with open(os.path.join(folder, "result.json"), "w") as f:
-        json.dump(summary, f, indent=2)
+    write_run_file(os.path.join(folder, "result.json"), summary)
     score = summary["normalized_score"]
     print(
         f"{args.algo} on {args.dataset or env_id}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} episodes", end=""
@@ -143,18 +184,28 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_collect(args: argparse.Namespace) -> int:
     from sb3_offline.datasets import collect_dataset, make_dataset
+    from sb3_offline.datasets.collect import check_can_write, check_reference_scores
 
+    # Everything is checked before the policy is loaded or a step is taken.
+    check_can_write(args.dataset_id, args.overwrite)
     if args.recipe:
+        from sb3_offline.datasets.recipes import parse_recipe_id
+
+        parse_recipe_id(args.dataset_id)
         ds = make_dataset(args.dataset_id, seed=args.seed, overwrite=args.overwrite)
     else:
         if not args.env:
-            raise SystemExit("collect: give --env (or --recipe for one of the project's recipe datasets)")
+            raise CLIError("give --env (or --recipe for one of the project's recipe datasets)")
+        check_reference_scores(args.ref_min_score, args.ref_max_score)
         policy: Any = "random"
         if args.policy and args.policy != "random":
             import stable_baselines3
 
+            _check_model_file(args.policy, "--policy")
             name = args.policy_algo
-            cls = algo_class(name) if name in ALGOS else getattr(stable_baselines3, name.upper())
+            cls = algo_class(name) if name in ALGOS else getattr(stable_baselines3, name.upper(), None)
+            if cls is None:
+                raise CLIError(f"--policy-algo {name!r}: not one of {', '.join(ALGOS)} nor an SB3 algorithm")
             policy = cls.load(args.policy, device="cpu")
         ds = collect_dataset(
             args.dataset_id,
@@ -172,6 +223,11 @@ def cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_model_file(path: str, option: str) -> None:
+    if not (os.path.isfile(path) or os.path.isfile(path + ".zip")):
+        raise CLIError(f"{option} {path}: no such file")
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import gymnasium as gym
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -180,10 +236,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from sb3_offline.datasets.loading import normalized_score
 
     cls = algo_class(args.algo)
+    check_device(args.device)
+    _check_model_file(args.model, "--model")
     model = cls.load(args.model, device=args.device)
     env_id = args.env or (_env_id_of(model.dataset) if model.dataset else None)
     if env_id is None:
-        raise SystemExit("evaluate: give --env (the model does not name a dataset to recover it from)")
+        raise CLIError("give --env (the model does not name a dataset to recover it from)")
     returns, _ = evaluate_policy(
         model, Monitor(gym.make(env_id)), n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
     )
@@ -199,14 +257,30 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_value(key: str, value: str) -> Any:
+    """A ``-params`` value: a Python literal (or ``dict(...)`` / a named torch class), else the string itself;
+    ``*_kwargs`` values must parse."""
+    from sb3_offline.hyperparams.safe_eval import parse_kwargs
+
+    try:
+        return parse_kwargs(f"dict(v={value})", name=key)["v"]
+    except ValueError:
+        if key.endswith("_kwargs"):
+            raise
+        return value
+
+
 class _ParseHyperparams(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None):
-        from sb3_offline.hyperparams.safe_eval import parse_kwargs
-
         out = {}
         for item in values:
-            key, _, value = item.partition(":")
-            out[key] = parse_kwargs(f"dict(v={value})")["v"]
+            key, sep, value = item.partition(":")
+            if not sep or not key:
+                raise argparse.ArgumentError(self, f"{item!r}: write key:value (e.g. beta:3.0)")
+            try:
+                out[key] = parse_value(key, value)
+            except ValueError as e:
+                raise argparse.ArgumentError(self, str(e)) from e
         setattr(namespace, self.dest, out)
 
 
@@ -228,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("-f", "--log-folder", default="logs")
     train.add_argument("--device", default="auto")
     train.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    train.add_argument("--verbose", type=int, default=0)
+    train.add_argument("--verbose", type=int, default=0, help="1: progress messages, 2: also tracebacks on errors")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
     train.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="overrides, e.g. beta:3.0")
     train.set_defaults(func=cmd_train)
@@ -246,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--ref-min-score", type=float)
     collect.add_argument("--ref-max-score", type=float)
     collect.add_argument("--overwrite", action="store_true")
+    collect.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     collect.set_defaults(func=cmd_collect)
 
     evaluate = sub.add_parser("evaluate", help="evaluate a saved model")
@@ -255,15 +330,32 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")
     evaluate.add_argument("--n-episodes", type=int, default=10)
     evaluate.add_argument("--device", default="auto")
+    evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     evaluate.set_defaults(func=cmd_evaluate)
     return parser
 
 
+def _one_line(error: BaseException) -> str:
+    text = error.args[0] if isinstance(error, KeyError) and error.args else str(error)
+    return " ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run a command; a user error (bad file, id, key or value) prints one line on stderr and returns 2, a diverged
+    training returns 1; ``--verbose 2`` shows the traceback instead."""
+    from sb3_offline.common.checks import TrainingDivergedError
+
     args = build_parser().parse_args(argv)
     if getattr(args, "command", None) == "collect" and not args.recipe and args.n_steps is None and args.n_episodes is None:
         args.n_steps = 10_000
-    return args.func(args)
+    user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError)
+    try:
+        return args.func(args)
+    except (*user_errors, TrainingDivergedError) as e:
+        if getattr(args, "verbose", 0) >= 2:
+            raise
+        print(f"sb3-offline {args.command}: error: {_one_line(e)} (--verbose 2 shows the traceback)", file=sys.stderr)
+        return 1 if isinstance(e, TrainingDivergedError) else 2
 
 
 if __name__ == "__main__":

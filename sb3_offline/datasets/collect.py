@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
-import uuid
+import tempfile
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -17,7 +18,16 @@ from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 from minari.namespace import list_local_namespaces
 
-from sb3_offline.datasets.loading import DatasetError, check_spaces, dataset_exists, datasets_root
+from sb3_offline.common.files import fsync_path, temp_tag
+from sb3_offline.datasets.loading import (
+    DatasetError,
+    check_not_broken,
+    check_spaces,
+    dataset_exists,
+    dataset_folder,
+    datasets_root,
+    recover_interrupted_writes,
+)
 
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
 
@@ -105,6 +115,57 @@ def _datasets_path(path: str):
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+def check_dataset_id(dataset_id: str) -> None:
+    """A Minari id (``namespace/name-vN``) whose folder lies inside the datasets root, which can be written to."""
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    try:
+        parse_dataset_id(dataset_id)
+        valid = True
+    except (TypeError, ValueError):
+        valid = False
+    root = os.path.realpath(datasets_root())
+    target = os.path.realpath(os.path.join(root, dataset_id)) if isinstance(dataset_id, str) else ""
+    if not valid or os.path.isabs(dataset_id) or ".." in dataset_id.split("/") or not target.startswith(root + os.sep):
+        raise DatasetError(
+            f"Invalid dataset id {dataset_id!r}: an id is `namespace/name-vN` (e.g. 'mine/pendulum/random-v0'), "
+            "letters, digits, '-' and '_', and stays inside the datasets root."
+        )
+    try:
+        os.makedirs(root, exist_ok=True)
+        with tempfile.TemporaryFile(dir=root):
+            pass
+    except OSError as e:
+        raise DatasetError(
+            f"Cannot write dataset {dataset_id!r}: the datasets root {root} is not writable ({e}). "
+            "Set MINARI_DATASETS_PATH to a folder you can write to."
+        ) from e
+
+
+def check_reference_scores(ref_min_score: float | None, ref_max_score: float | None) -> None:
+    """Both or only ``ref_max_score`` (Minari then measures the random score), and never equal."""
+    if ref_min_score is not None and ref_max_score is None:
+        raise ValueError(
+            f"ref_min_score={ref_min_score} was given without ref_max_score: Minari stores reference scores only as "
+            "a pair. Give ref_max_score too (ref_min_score alone defaults to a random policy's mean when omitted)."
+        )
+    if ref_min_score is not None and ref_max_score is not None and float(ref_min_score) == float(ref_max_score):
+        raise ValueError(
+            f"ref_min_score and ref_max_score are both {ref_max_score}: normalized scores would divide by zero. "
+            "Give the random policy's return as ref_min_score and an expert's as ref_max_score."
+        )
+
+
+def check_can_write(dataset_id: str, overwrite: bool) -> None:
+    """A valid id, a writable root, and no dataset (or broken folder) in the way unless ``overwrite``."""
+    check_dataset_id(dataset_id)
+    check_not_broken(dataset_id, overwrite)
+    if dataset_exists(dataset_id) and not overwrite:
+        raise FileExistsError(
+            f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it."
+        )
+
+
 def write_dataset(
     dataset_id: str,
     episodes: Sequence[EpisodeBuffer],
@@ -118,17 +179,18 @@ def write_dataset(
 ) -> MinariDataset:
     """Write episodes as a local Minari dataset, atomically: built in a temporary folder, then moved in.
 
-    Refuses to replace an existing ``dataset_id`` unless ``overwrite=True``.
+    Refuses to replace an existing ``dataset_id`` (or a folder of it that holds files but does not load) unless
+    ``overwrite=True``. A replaced dataset is moved into the writer's temporary folder (``.tmp-PID-...`` under the
+    datasets root, with a note of its id) before the new one is moved in; if the writer dies between the two
+    moves, the next read or write of the datasets root moves it back.
     """
     if not episodes:
         raise DatasetError(f"No episodes to write for {dataset_id!r}.")
-    if dataset_exists(dataset_id) and not overwrite:
-        raise FileExistsError(
-            f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it."
-        )
+    check_reference_scores(ref_min_score, ref_max_score)
+    check_can_write(dataset_id, overwrite)
+    recover_interrupted_writes()
     root = datasets_root()
-    os.makedirs(root, exist_ok=True)
-    tmp_root = os.path.join(root, f".tmp-{uuid.uuid4().hex}")
+    tmp_root = os.path.join(root, temp_tag())
     # Minari stores ref_min_score only together with ref_max_score.
     refs = {} if ref_max_score is None else {"ref_min_score": ref_min_score, "ref_max_score": ref_max_score}
     env_spec = env.spec if isinstance(env, gym.Env) else env
@@ -148,13 +210,20 @@ def write_dataset(
                 data_format="hdf5",
                 **refs,
             )
-        target = os.path.join(root, dataset_id)
+        new = os.path.join(tmp_root, dataset_id)
+        for folder, _, files in os.walk(new):
+            for name in files:
+                fsync_path(os.path.join(folder, name))
+        with open(os.path.join(tmp_root, "target.json"), "w") as f:
+            json.dump({"dataset_id": dataset_id}, f)
+        fsync_path(os.path.join(tmp_root, "target.json"))
+        fsync_path(tmp_root)
+        target = dataset_folder(dataset_id)
         os.makedirs(os.path.dirname(target), exist_ok=True)
-        old = None
         if os.path.exists(target):
-            old = os.path.join(tmp_root, "replaced")
-            os.replace(target, old)
-        os.replace(os.path.join(tmp_root, dataset_id), target)
+            os.replace(target, os.path.join(tmp_root, "replaced"))
+        os.replace(new, target)
+        fsync_path(os.path.dirname(target))
         namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
         if namespace is not None and namespace not in list_local_namespaces():
             for_ns = os.path.join(tmp_root, namespace, "namespace_metadata.json")
@@ -163,6 +232,15 @@ def write_dataset(
     finally:
         shutil.rmtree(tmp_root, ignore_errors=True)
     return minari.load_dataset(dataset_id, download=False)
+
+
+def policy_name(policy: PolicyLike) -> str:
+    """The ``algorithm_name`` recorded for a policy: ``"random"``, an SB3 model's class, or the callable's name."""
+    if policy is None or (isinstance(policy, str) and policy == "random"):
+        return "random"
+    if hasattr(policy, "predict"):
+        return type(policy).__name__
+    return getattr(policy, "__qualname__", None) or type(policy).__name__
 
 
 def collect_dataset(
@@ -199,10 +277,8 @@ def collect_dataset(
     :param ref_max_score: D4RL's expert reference return; without it no reference scores are stored.
     :param overwrite: replace an existing dataset of the same id.
     """
-    if dataset_exists(dataset_id) and not overwrite:
-        raise FileExistsError(
-            f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it."
-        )
+    check_reference_scores(ref_min_score, ref_max_score)
+    check_can_write(dataset_id, overwrite)
     own_env = isinstance(env, str)
     env = gym.make(env) if own_env else env
     try:
@@ -219,7 +295,7 @@ def collect_dataset(
             eval_env=eval_env,
             ref_min_score=ref_min_score,
             ref_max_score=ref_max_score,
-            algorithm_name=algorithm_name or type(policy).__name__ if not isinstance(policy, str) else policy,
+            algorithm_name=algorithm_name or policy_name(policy),
             description=description,
             overwrite=overwrite,
         )

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -104,6 +107,46 @@ def scale_actions(actions: np.ndarray, action_space: spaces.Box) -> np.ndarray:
     return actions
 
 
+# Out-of-bounds actions in a dataset: clipped with a warning up to this fraction of the transitions, refused above it
+# (and refused whatever their number when one lies farther outside than the width of the box: not a rounding slip).
+MAX_OUT_OF_BOUNDS_FRACTION = 0.01
+
+
+def check_action_bounds(actions: np.ndarray, action_space: spaces.Box, where: str) -> int:
+    """Count the actions outside the action space (beyond a 1e-5 relative tolerance); warn or refuse.
+
+    :return: the number of transitions whose action is out of bounds (they are clipped when scaled).
+    :raises DatasetError: more than :data:`MAX_OUT_OF_BOUNDS_FRACTION` of them, or one farther outside than the
+        box's width.
+    """
+    low = action_space.low.astype(np.float64)
+    high = action_space.high.astype(np.float64)
+    width = high - low
+    count, largest, worst_ratio = 0, 0.0, 0.0
+    for i in range(0, len(actions), 65536):
+        block = actions[i : i + 65536].astype(np.float64)
+        over = np.maximum(block - high, low - block)
+        out = over > 1e-5 * width
+        count += int(out.any(axis=1).sum())
+        if out.any():
+            largest = max(largest, float(over[out].max()))
+            worst_ratio = max(worst_ratio, float((over / width).max()))
+    if count == 0:
+        return 0
+    fraction = count / len(actions)
+    message = (
+        f"{where}: {count} of {len(actions)} transitions ({fraction:.2%}) have actions outside the action space "
+        f"[{np.round(low, 4).tolist()}, {np.round(high, 4).tolist()}], by up to {largest:.4g}"
+    )
+    if fraction > MAX_OUT_OF_BOUNDS_FRACTION or worst_ratio > 1.0:
+        raise DatasetError(
+            f"{message}. Refused: more than {MAX_OUT_OF_BOUNDS_FRACTION:.0%} of the transitions, or an action farther "
+            "outside than the width of the box, is not rounding. Clean the actions (or fix the dataset's action space)."
+        )
+    warnings.warn(f"{message}; they are clipped to the bounds.", stacklevel=3)
+    return count
+
+
 def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, where: str) -> None:
     """Refuse the spaces this project does not support yet, with the reason."""
     if isinstance(observation_space, (spaces.Dict, spaces.Tuple)):
@@ -135,9 +178,103 @@ def datasets_root() -> str:
     return os.environ.get("MINARI_DATASETS_PATH", os.path.join(os.path.expanduser("~"), ".minari", "datasets"))
 
 
+def dataset_folder(dataset_id: str) -> str:
+    return os.path.join(datasets_root(), dataset_id)
+
+
+def _metadata_problem(dataset_id: str) -> str | None:
+    """Why the dataset's ``metadata.json`` cannot be read, or ``None`` when it reads as a JSON object."""
+    path = os.path.join(dataset_folder(dataset_id), "data", "metadata.json")
+    try:
+        with open(path) as f:
+            content = json.load(f)
+    except FileNotFoundError:
+        return f"{path} is missing"
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        return f"{path} is not valid JSON ({e})"
+    if not isinstance(content, dict):
+        return f"{path} does not hold a JSON object"
+    return None
+
+
+def _holds_files(folder: str) -> bool:
+    return any(files for _, _, files in os.walk(folder))
+
+
+def dataset_state(dataset_id: str) -> str:
+    """``"absent"`` (no folder, or one without any file), ``"ok"`` (its metadata reads) or ``"broken"``."""
+    recover_interrupted_writes()
+    folder = dataset_folder(dataset_id)
+    if not os.path.isdir(folder) or not _holds_files(folder):
+        return "absent"
+    return "ok" if _metadata_problem(dataset_id) is None else "broken"
+
+
 def dataset_exists(dataset_id: str) -> bool:
-    """Whether ``dataset_id`` is on disk, without reading every local dataset's metadata."""
-    return os.path.isfile(os.path.join(datasets_root(), dataset_id, "data", "metadata.json"))
+    """Whether ``dataset_id`` is on disk and its metadata reads, without reading every local dataset's metadata."""
+    return dataset_state(dataset_id) == "ok"
+
+
+def _fix_hint(dataset_id: str) -> str:
+    from sb3_offline.datasets.recipes import is_recipe_id
+
+    if is_recipe_id(dataset_id):
+        return (
+            f"rebuild it with make_dataset({dataset_id!r}, overwrite=True) or "
+            f"`sb3-offline collect --recipe --dataset-id {dataset_id} --overwrite`"
+        )
+    if dataset_id.split("/")[0] in ("mujoco", "D4RL", "minigrid", "atari"):
+        return f"download it again where a network is available: `minari download {dataset_id} --force`"
+    return "collect it again with overwrite=True (or `sb3-offline collect ... --overwrite`), or delete the folder"
+
+
+def corrupt_dataset_error(dataset_id: str, problem: str) -> DatasetError:
+    """The error of a dataset whose files are damaged: the id, the file and what to do."""
+    return DatasetError(
+        f"Dataset {dataset_id!r} at {dataset_folder(dataset_id)} cannot be read: {problem}. To fix it, "
+        f"{_fix_hint(dataset_id)}."
+    )
+
+
+def check_not_broken(dataset_id: str, overwrite: bool) -> None:
+    """Refuse to write over a folder that holds data but does not load, unless ``overwrite``."""
+    if not overwrite and dataset_state(dataset_id) == "broken":
+        raise DatasetError(
+            f"Dataset folder {dataset_folder(dataset_id)} holds files but does not load "
+            f"({_metadata_problem(dataset_id)}): it is kept as it is. Pass overwrite=True to replace it, or move it away."
+        )
+
+
+def recover_interrupted_writes() -> list[str]:
+    """Clean the temporary folders of dataset writers that died (see ``write_dataset``).
+
+    A writer killed between moving the old dataset aside and moving the new one in left the old one in its temporary
+    folder: it is moved back when its place is still empty. Returns the ids restored.
+    """
+    from sb3_offline.common.files import pid_alive, writer_pid
+
+    root = datasets_root()
+    restored = []
+    try:
+        entries = os.listdir(root)
+    except (FileNotFoundError, NotADirectoryError):
+        return restored
+    for entry in entries:
+        pid = writer_pid(entry)
+        if not entry.startswith(".tmp-") or pid is None or pid_alive(pid):
+            continue
+        tmp = os.path.join(root, entry)
+        try:
+            with open(os.path.join(tmp, "target.json")) as f:
+                target = json.load(f)["dataset_id"]
+            replaced = os.path.join(tmp, "replaced")
+            if os.path.isdir(replaced) and not os.path.exists(dataset_folder(target)):
+                os.replace(replaced, dataset_folder(target))
+                restored.append(target)
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        shutil.rmtree(tmp, ignore_errors=True)
+    return restored
 
 
 def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariDataset:
@@ -149,7 +286,10 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariData
         return dataset
     if not isinstance(dataset, str):
         raise TypeError(f"dataset must be a Minari dataset id or a MinariDataset, not {type(dataset).__name__}")
-    if not dataset_exists(dataset):
+    state = dataset_state(dataset)
+    if state == "broken":
+        raise corrupt_dataset_error(dataset, _metadata_problem(dataset) or "its metadata does not read")
+    if state == "absent":
         from sb3_offline.datasets.recipes import is_recipe_id, make_dataset
 
         if build and is_recipe_id(dataset):
@@ -165,7 +305,10 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariData
             "Make your own with `sb3_offline.datasets.collect_dataset(...)` or `sb3-offline collect`, "
             "or fetch a published one where a network is available with `minari download <id>`."
         )
-    return minari.load_dataset(dataset, download=False)
+    try:
+        return minari.load_dataset(dataset, download=False)
+    except Exception as e:  # Minari's own errors on damaged metadata or data files differ by version
+        raise corrupt_dataset_error(dataset, f"{type(e).__name__}: {e}") from e
 
 
 def _episode_reader(dataset: MinariDataset):
@@ -182,6 +325,20 @@ def _episode_reader(dataset: MinariDataset):
                 yield {key: group[key][()] for key in ("observations", "actions", "rewards", "terminations", "truncations")}
     else:
         yield from storage.get_episodes(indices)
+
+
+def _read_episodes(dataset: MinariDataset):
+    """:func:`_episode_reader`, with a damaged data file reported as a :class:`DatasetError` naming it."""
+    reader = _episode_reader(dataset)
+    while True:
+        try:
+            episode = next(reader)
+        except StopIteration:
+            return
+        except (OSError, KeyError, ValueError, RuntimeError) as e:
+            file_path = getattr(dataset.storage, "_file_path", None) or dataset_folder(dataset.id)
+            raise corrupt_dataset_error(dataset.id, f"its data file {file_path} is damaged ({type(e).__name__}: {e})") from e
+        yield episode
 
 
 def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> OfflineData:
@@ -201,7 +358,7 @@ def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> Offli
     arrays = split_packed(packed, ds.observation_space, ds.action_space)
     ends = np.empty(ds.total_episodes, dtype=np.int64)
     pos = 0
-    for k, ep in enumerate(_episode_reader(ds)):
+    for k, ep in enumerate(_read_episodes(ds)):
         obs = ep["observations"]
         t = len(ep["rewards"])
         if len(obs) != t + 1:
@@ -225,6 +382,7 @@ def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> Offli
             bad = int(arrays[name].size - np.count_nonzero(np.isfinite(arrays[name])))
             if bad:
                 raise DatasetError(f"{where}: field {name!r} holds {bad} NaN or inf values; clean the dataset first.")
+    check_action_bounds(arrays["actions"], ds.action_space, where)
     scale_actions(arrays["actions"], ds.action_space)
     metadata = dict(ds.storage.metadata)
     arrays["mc_returns"][:] = np.nan
@@ -260,5 +418,7 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     lo, hi = metadata.get("ref_min_score"), metadata.get("ref_max_score")
     if lo is None or hi is None:
         raise DatasetError(f"Dataset {name!r} has no reference scores (ref_min_score/ref_max_score) to normalize with.")
+    if hi == lo:
+        raise DatasetError(f"Dataset {name!r} has equal reference scores ({lo}): normalized scores would divide by zero.")
     score = 100.0 * (np.asarray(returns, dtype=np.float64) - lo) / (hi - lo)
     return float(score) if score.ndim == 0 else score

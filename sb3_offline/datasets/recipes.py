@@ -27,7 +27,7 @@ from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 
 from sb3_offline.datasets.collect import mean_return, rollout_episodes, write_dataset
-from sb3_offline.datasets.loading import dataset_exists, datasets_root
+from sb3_offline.datasets.loading import check_not_broken, dataset_exists, datasets_root
 
 KINDS = ("random", "medium", "expert", "medium-replay", "medium-expert")
 NAMESPACE = "sb3-offline"
@@ -117,6 +117,7 @@ def train_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
     folder = behaviour_dir(env_key, seed)
     if os.path.isfile(os.path.join(folder, "scores.json")):
@@ -124,7 +125,7 @@ def train_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     recipe = RECIPE_ENVS[env_key]
     start = time.time()
     _log(verbose, f"training the {recipe.env_id} behaviour policy: SAC, {recipe.sac_steps} steps, seed {seed}")
-    eval_env = gym.make(recipe.env_id)
+    eval_env = Monitor(gym.make(recipe.env_id))  # SB3's evaluate_policy warns at every call on a bare env
     eval_env.reset(seed=40_000 + seed)  # later resets continue this stream: checkpoint scores are reproducible
     eval_env.action_space.seed(40_000 + seed)
     checkpoints: list[tuple[int, float, dict]] = []
@@ -227,6 +228,7 @@ def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbos
     from stable_baselines3 import SAC
 
     env_key, kind = parse_recipe_id(dataset_id)
+    check_not_broken(dataset_id, overwrite)
     if dataset_exists(dataset_id) and not overwrite:
         return minari.load_dataset(dataset_id, download=False)
     recipe = RECIPE_ENVS[env_key]

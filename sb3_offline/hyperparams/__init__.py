@@ -44,8 +44,16 @@ def _constructor_parameters(algo_class: type) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def load_hyperparams(algo_class: type, algo: str, dataset: str | None, env_id: str | None, conf_file: str | None = None):
-    """Hyperparameters for ``algo`` from ``conf_file`` (or the packaged ``<algo>.yml``), validated and parsed.
+def load_hyperparams(
+    algo_class: type,
+    algo: str,
+    dataset: str | None,
+    env_id: str | None,
+    conf_file: str | None = None,
+    overrides: dict[str, Any] | None = None,
+):
+    """Hyperparameters for ``algo`` from ``conf_file`` (or the packaged ``<algo>.yml``), then ``overrides`` (the
+    CLI's ``-params``), validated against the constructor's signature and parsed.
 
     :return: the key that matched, the constructor kwargs, and the special keys (``n_timesteps``, ``policy``).
     :raises ValueError: an unknown hyperparameter key (the message lists the valid ones).
@@ -54,14 +62,16 @@ def load_hyperparams(algo_class: type, algo: str, dataset: str | None, env_id: s
     key, params = lookup(read_yaml(path), [dataset, env_id], path)
     valid = [p for p in _constructor_parameters(algo_class) if p not in ("self", "env", "dataset")]
     valid = [p for p in valid if not p.startswith("_")]
-    unknown = sorted(set(params) - set(valid) - set(SPECIAL_KEYS))
-    if unknown:
-        raise ValueError(
-            f"{path} [{key}]: unknown hyperparameter(s) {', '.join(unknown)} for {algo_class.__name__}. "
-            f"Valid keys: {', '.join(sorted([*valid, *SPECIAL_KEYS]))}"
-        )
+    for source, entries in ((f"{path} [{key}]", params), ("-params", overrides or {})):
+        unknown = sorted(set(entries) - set(valid) - set(SPECIAL_KEYS))
+        if unknown:
+            raise ValueError(
+                f"{source}: unknown hyperparameter(s) {', '.join(unknown)} for {algo_class.__name__}. "
+                f"Valid keys: {', '.join(sorted({*valid, *SPECIAL_KEYS}))}"
+            )
+    params.update(overrides or {})
     special = {k: params.pop(k) for k in SPECIAL_KEYS if k in params}
     for name in list(params):
         if name.endswith("_kwargs") and params[name] is not None:
-            params[name] = parse_kwargs(params[name])
+            params[name] = parse_kwargs(params[name], name)
     return key, params, special

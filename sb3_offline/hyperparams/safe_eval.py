@@ -26,40 +26,40 @@ def _dotted(node: ast.AST) -> str | None:
     return None
 
 
-def _convert(node: ast.AST, text: str) -> Any:
+def _convert(node: ast.AST, text: str, name: str) -> Any:
     if isinstance(node, ast.Constant):
         return node.value
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) and isinstance(node.operand, ast.Constant):
         value = node.operand.value
         return -value if isinstance(node.op, ast.USub) else +value
     if isinstance(node, (ast.List, ast.Tuple)):
-        items = [_convert(item, text) for item in node.elts]
+        items = [_convert(item, text, name) for item in node.elts]
         return items if isinstance(node, ast.List) else tuple(items)
     if isinstance(node, ast.Dict):
-        return {_convert(k, text): _convert(v, text) for k, v in zip(node.keys, node.values)}
+        return {_convert(k, text, name): _convert(v, text, name) for k, v in zip(node.keys, node.values)}
     if isinstance(node, ast.Call) and _dotted(node.func) == "dict" and not node.args:
-        return {kw.arg: _convert(kw.value, text) for kw in node.keywords}
-    name = _dotted(node)
-    if name is not None:
-        prefix, _, last = name.rpartition(".")
+        return {kw.arg: _convert(kw.value, text, name) for kw in node.keywords}
+    dotted = _dotted(node)
+    if dotted is not None:
+        prefix, _, last = dotted.rpartition(".")
         if last in NAMED and (prefix == "" or prefix in PREFIXES):
             return NAMED[last]
     segment = ast.get_source_segment(text, node) or type(node).__name__
     raise ValueError(
-        f"policy_kwargs: {segment!r} is not allowed. Use literals (numbers, strings, lists, dicts, dict(...)) and "
+        f"{name}: {segment!r} is not allowed. Use literals (numbers, strings, lists, dicts, dict(...)) and "
         f"named classes: activations {', '.join(ACTIVATIONS)} and optimizers {', '.join(OPTIMIZERS)} (e.g. nn.ReLU)."
     )
 
 
-def parse_kwargs(value: str | dict[str, Any]) -> dict[str, Any]:
+def parse_kwargs(value: str | dict[str, Any], name: str = "policy_kwargs") -> dict[str, Any]:
     """``"dict(net_arch=[256, 256], activation_fn=nn.ReLU)"`` -> ``{"net_arch": [256, 256], "activation_fn": nn.ReLU}``."""
     if isinstance(value, dict):
-        return {k: parse_kwargs(v) if isinstance(v, str) and k.endswith("_kwargs") else v for k, v in value.items()}
+        return {k: parse_kwargs(v, k) if isinstance(v, str) and k.endswith("_kwargs") else v for k, v in value.items()}
     try:
         tree = ast.parse(value.strip(), mode="eval")
     except SyntaxError as e:
-        raise ValueError(f"policy_kwargs: cannot parse {value!r}: {e.msg}") from e
-    result = _convert(tree.body, value)
+        raise ValueError(f"{name}: cannot parse {value!r}: {e.msg}") from e
+    result = _convert(tree.body, value, name)
     if not isinstance(result, dict):
-        raise ValueError(f"policy_kwargs must be a dict, got {value!r}")
+        raise ValueError(f"{name} must be a dict, got {value!r}")
     return result
