@@ -53,6 +53,7 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
     assert evaluations["timesteps"].tolist() == [25, 50] and evaluations["results"].shape == (2, 1)
     config = yaml.safe_load(open(run / "config.yml"))
     assert config["hyperparams_key"] == "Pendulum-v1" and config["hyperparams"]["offline_steps"] == 30
+    assert config["device"] == "cpu"
     result = json.load(open(run / "result.json"))
     assert result["timesteps"] == 50 and result["normalized_score"] is not None
     out = capsys.readouterr().out
@@ -87,8 +88,10 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
 def test_collect_command(minari_root, capsys):
     assert main(["collect", "--dataset-id", "tests/cli/random-v0", "--env", "ToyWalk-v0", "--n-episodes", "3"]) == 0
     assert "3 episodes" in capsys.readouterr().out
-    with pytest.raises(FileExistsError):
-        main(["collect", "--dataset-id", "tests/cli/random-v0", "--env", "ToyWalk-v0", "--n-episodes", "3"])
+    assert main(["collect", "--dataset-id", "tests/cli/random-v0", "--env", "ToyWalk-v0", "--n-episodes", "3"]) == 2
+    assert "already exists" in capsys.readouterr().err
+    with pytest.raises(FileExistsError):  # --verbose 2: the traceback
+        main(["collect", "--dataset-id", "tests/cli/random-v0", "--env", "ToyWalk-v0", "--n-episodes", "3", "--verbose", "2"])
 
 
 def test_hyperparams_lookup_order(tmp_path):
@@ -211,5 +214,130 @@ def test_train_afu_online_only_from_the_cli(tmp_path):
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [30, 60]
     config = yaml.safe_load(open(run / "config.yml"))
     assert config["hyperparams_key"] == "Pendulum-v1" and config["dataset"] is None
-    with pytest.raises(SystemExit, match="--env"):
-        main(["train", "--algo", "afu", "-f", str(tmp_path)])
+    assert main(["train", "--algo", "afu", "-f", str(tmp_path)]) == 2
+
+
+def _error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err  # one line, no traceback
+    return err[0]
+
+
+def test_hyperparameters_are_checked_before_a_recipe_is_built(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "empty"))
+    recipe = ["train", "--algo", "iql", "--dataset", "sb3-offline/pendulum/medium-v0", "-f", str(tmp_path / "logs")]
+    assert main([*recipe, "-params", "betta:3.0"]) == 2
+    line = _error_line(capsys)
+    assert "-params: unknown hyperparameter(s) betta for IQL" in line and "Valid keys:" in line and "expectile" in line
+    assert main([*recipe, "-params", "gamma:1.5"]) == 2
+    assert "gamma=1.5 is not allowed" in _error_line(capsys)
+    assert main([*recipe, "-n", "-3"]) == 2
+    assert "n_timesteps=-3" in _error_line(capsys)
+    conf = tmp_path / "h.yml"
+    conf.write_text("default:\n  learning_rate: 3e-4\n")  # YAML 1.1: a string
+    assert main([*recipe, "-conf", str(conf)]) == 2
+    assert "YAML 1.1" in _error_line(capsys)
+    assert not (tmp_path / "empty").exists() and not (tmp_path / "logs").exists()  # nothing built, no run folder
+
+
+def test_params_values_and_errors_name_their_key(capsys):
+    from sb3_offline.cli import parse_value
+
+    assert parse_value("variant", "beta") == "beta"
+    assert parse_value("ent_coef", "auto_0.1") == "auto_0.1"
+    assert parse_value("beta", "3.0") == 3.0 and parse_value("mixing_ratio", "None") is None
+    assert parse_value("policy_kwargs", "dict(net_arch=[8], activation_fn=nn.Tanh)") == {
+        "net_arch": [8],
+        "activation_fn": nn.Tanh,
+    }
+    for key, value in (("replay_buffer_kwargs", "dict(x=os.sep)"), ("policy_kwargs", "dict(")):
+        with pytest.raises(SystemExit):
+            main(["train", "--algo", "afu", "--env", "Pendulum-v1", "-params", f"{key}:{value}"])
+        assert f"{key}:" in capsys.readouterr().err
+
+
+def test_train_without_a_dataset_runs_online_for_every_algorithm(tmp_path, capsys):
+    from sb3_offline.cli import ALGOS
+
+    for algo in ALGOS:  # each yml's Pendulum-v1 entry sets offline steps
+        args = ["train", "--algo", algo, "--env", "Pendulum-v1", "--online-steps", "40", "--eval-freq", "40",
+                "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress", "--threads", "1", "-params",
+                "batch_size:16", "learning_starts:20", "policy_kwargs:dict(net_arch=[8])"]  # fmt: skip
+        assert main(args) == 0, capsys.readouterr().err
+        result = json.load(open(tmp_path / algo / "Pendulum-v1_1" / "result.json"))
+        assert result["timesteps"] == 40
+    assert main(["train", "--algo", "iql", "--env", "Pendulum-v1", "--offline-steps", "10", "-f", str(tmp_path)]) == 2
+    assert "--offline-steps 10 needs --dataset" in _error_line(capsys)
+
+
+def test_zero_timesteps_means_zero(tmp_path, pendulum_small):
+    args = ["train", "--algo", "iql", "--dataset", pendulum_small.id, "-n", "0", "--eval-episodes", "1", "-f", str(tmp_path),
+            "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    assert json.load(open(tmp_path / "iql" / "tests-pendulum-random-v0_1" / "result.json"))["timesteps"] == 0
+
+
+def test_user_errors_print_one_line_and_exit_2(tmp_path, capsys, minari_root):
+    assert main(["evaluate", "--algo", "iql", "--model", "missing.zip"]) == 2
+    assert "--model missing.zip: no such file" in _error_line(capsys)
+    assert main(["train", "--algo", "iql", "--dataset", "nobody/nothing-v0", "-f", str(tmp_path)]) == 2
+    assert "'nobody/nothing-v0' is not on disk" in _error_line(capsys)
+    assert main(["collect", "--dataset-id", "../outside/random-v0", "--env", "Pendulum-v1"]) == 2
+    assert "Invalid dataset id '../outside/random-v0'" in _error_line(capsys)
+    assert main(["collect", "--dataset-id", "tests/cli/recipe-v0", "--recipe"]) == 2
+    assert "not a recipe id" in _error_line(capsys)
+    assert main(["collect", "--dataset-id", "tests/cli/policy-v0", "--env", "Pendulum-v1", "--policy", "gone.zip"]) == 2
+    assert "--policy gone.zip: no such file" in _error_line(capsys)
+    assert main(["collect", "--dataset-id", "tests/cli/refs-v0", "--env", "Pendulum-v1", "--ref-min-score", "1"]) == 2
+    assert "without ref_max_score" in _error_line(capsys)
+    with pytest.raises(ValueError, match="missing.zip"):  # --verbose 2: the traceback
+        main(["evaluate", "--algo", "iql", "--model", "missing.zip", "--verbose", "2"])
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="checks a machine without CUDA")
+def test_device_cuda_without_cuda_is_an_error(tmp_path, capsys):
+    assert main(["train", "--algo", "afu", "--env", "Pendulum-v1", "--device", "cuda", "-f", str(tmp_path)]) == 2
+    assert "CUDA is not available" in _error_line(capsys)
+    assert not (tmp_path / "afu").exists()
+
+
+def test_run_folders_are_race_free(tmp_path):
+    import threading
+
+    from sb3_offline.cli import run_folder
+
+    n = 8
+    barrier = threading.Barrier(n)
+    made, errors = [], []
+
+    def start():
+        barrier.wait()
+        try:
+            made.append(run_folder(str(tmp_path), "iql", "Pendulum-v1"))
+        except OSError as e:
+            errors.append(e)
+
+    for _ in range(5):
+        threads = [threading.Thread(target=start) for _ in range(n)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert errors == [] and len(set(made)) == 5 * n
+    assert sorted(os.listdir(tmp_path / "iql")) == sorted(f"Pendulum-v1_{k}" for k in range(1, 5 * n + 1))
+
+
+def test_building_a_recipe_evaluates_in_a_monitored_env(tmp_path, monkeypatch):
+    import warnings
+
+    from sb3_offline.datasets import recipes
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    sac = {"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}}
+    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=100, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+                             sac_kwargs=sac)  # fmt: skip
+    monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny-pendulum", tiny)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        recipes.train_behaviour("tiny-pendulum", seed=0, verbose=0)
+    assert not [w for w in caught if "Monitor" in str(w.message)]
