@@ -84,6 +84,21 @@ def _env_id_of(dataset: str) -> str | None:
     return env.spec.id if env.spec is not None else None
 
 
+def dataset_summary(data: Any) -> dict[str, Any] | None:
+    """The data a result was measured on: the dataset's id, fingerprint hash and size, and where its behaviour came
+    from (``None`` for an online-only run)."""
+    from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
+
+    if data is None:
+        return None
+    recorded = data.metadata.get(FINGERPRINT_KEY)
+    return {
+        "dataset": data.dataset_id,
+        **(summary(recorded) if recorded else {"sha256": None}),
+        "behaviour": data.metadata.get("sb3_offline_behaviour"),
+    }
+
+
 def check_device(device: str) -> None:
     import torch as th
 
@@ -168,6 +183,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     )
     mean, std = float(np.mean(returns)), float(np.std(returns))
     summary: dict[str, Any] = {"run_folder": folder, "timesteps": model.num_timesteps, "mean_return": mean, "std_return": std}
+    summary["dataset_fingerprint"] = dataset_summary(data)
     try:
         summary["normalized_score"] = float(normalized_score(data, mean)) if data is not None else None
     except ValueError:

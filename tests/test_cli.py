@@ -56,6 +56,9 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
     assert config["device"] == "cpu"
     result = json.load(open(run / "result.json"))
     assert result["timesteps"] == 50 and result["normalized_score"] is not None
+    recorded = pendulum_small.storage.metadata["sb3_offline_fingerprint"]  # the data the result was measured on
+    assert result["dataset_fingerprint"]["sha256"] == recorded["sha256"]
+    assert result["dataset_fingerprint"]["dataset"] == pendulum_small.id
     out = capsys.readouterr().out
     assert "normalized score" in out and str(run) in out
 
@@ -339,5 +342,5 @@ def test_building_a_recipe_evaluates_in_a_monitored_env(tmp_path, monkeypatch):
     monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny-pendulum", tiny)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        recipes.train_behaviour("tiny-pendulum", seed=0, verbose=0)
+        recipes.build_behaviour("tiny-pendulum", seed=0, verbose=0)
     assert not [w for w in caught if "Monitor" in str(w.message)]

@@ -227,3 +227,15 @@ def test_collect_checks_id_and_write_access_before_any_step(tmp_path, monkeypatc
     with pytest.raises(DatasetError, match="not writable"):
         collect_dataset("tests/ro/random-v0", "Pendulum-v1", policy, n_steps=10)
     assert steps == []
+
+
+def test_checkpoint_callback_files_go_through_the_atomic_save(tmp_path, pendulum_small):
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    model = SACN("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=10, batch_size=16, n_critics=2,
+                 policy_kwargs=dict(net_arch=[8]))  # fmt: skip
+    model.learn(callback=CheckpointCallback(save_freq=5, save_path=str(tmp_path), save_replay_buffer=True))
+    files = sorted(os.listdir(tmp_path))
+    assert files == ["rl_model_10_steps.zip", "rl_model_5_steps.zip", "rl_model_replay_buffer_10_steps.pkl",
+                     "rl_model_replay_buffer_5_steps.pkl"]  # fmt: skip
+    assert SACN.load(tmp_path / "rl_model_10_steps.zip").num_timesteps == 10

@@ -14,11 +14,13 @@ from typing import Any
 import gymnasium as gym
 import minari
 import numpy as np
+import torch as th
 from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 from minari.namespace import list_local_namespaces
 
 from sb3_offline.common.files import fsync_path, temp_tag
+from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, fingerprint
 from sb3_offline.datasets.loading import (
     DatasetError,
     check_not_broken,
@@ -55,12 +57,31 @@ def rollout_episodes(
     """Run ``policy`` in ``env`` for ``n_steps`` transitions or ``n_episodes`` episodes, as Minari episode buffers.
 
     The last episode is cut at ``n_steps`` and marked truncated. Episodes are seeded ``seed, seed + 1, ...``
-    so a collection is reproducible; the env's action space is seeded with ``seed`` for the random policy.
+    (the env's reset and torch's RNG, from which a stochastic SB3 policy samples) so a collection is reproducible
+    and its first episodes do not depend on its size; the env's action space is seeded with ``seed`` for the random
+    policy. Torch runs on one thread meanwhile, so that the policy's arithmetic does not depend on the core count.
     """
     if (n_steps is None) == (n_episodes is None):
         raise ValueError("Give exactly one of n_steps or n_episodes.")
     if (n_steps is not None and n_steps <= 0) or (n_episodes is not None and n_episodes <= 0):
         raise ValueError("n_steps / n_episodes must be positive.")
+    with _machine_independent_torch():
+        return _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episode_id)
+
+
+@contextlib.contextmanager
+def _machine_independent_torch():
+    """One torch thread (a reduction split over threads rounds differently) and a private RNG stream."""
+    threads = th.get_num_threads()
+    with th.random.fork_rng(devices=[]):
+        th.set_num_threads(1)
+        try:
+            yield
+        finally:
+            th.set_num_threads(threads)
+
+
+def _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episode_id) -> list[EpisodeBuffer]:
     act = make_actor(policy, env, deterministic)
     if seed is not None:
         env.action_space.seed(seed)
@@ -68,6 +89,8 @@ def rollout_episodes(
     total = 0
     while (n_steps is not None and total < n_steps) or (n_episodes is not None and len(episodes) < n_episodes):
         ep_seed = None if seed is None else seed + len(episodes)
+        if ep_seed is not None:
+            th.manual_seed(ep_seed)  # a stochastic SB3 policy samples its actions from torch's RNG
         obs, _ = env.reset(seed=ep_seed)
         observations, actions, rewards, terms, truncs = [obs], [], [], [], []
         while True:
@@ -176,8 +199,12 @@ def write_dataset(
     algorithm_name: str | None = None,
     description: str | None = None,
     overwrite: bool = False,
+    extra_metadata: dict[str, Any] | None = None,
 ) -> MinariDataset:
     """Write episodes as a local Minari dataset, atomically: built in a temporary folder, then moved in.
+
+    The dataset's metadata gets its fingerprint (``sb3_offline_fingerprint``: episode lengths and returns, shapes,
+    a sha256; see :mod:`sb3_offline.datasets.fingerprint`) and ``extra_metadata``.
 
     Refuses to replace an existing ``dataset_id`` (or a folder of it that holds files but does not load) unless
     ``overwrite=True``. A replaced dataset is moved into the writer's temporary folder (``.tmp-PID-...`` under the
@@ -211,6 +238,8 @@ def write_dataset(
                 **refs,
             )
         new = os.path.join(tmp_root, dataset_id)
+        written = MinariDataset(os.path.join(new, "data"))
+        written.storage.update_metadata({FINGERPRINT_KEY: fingerprint(episodes), **(extra_metadata or {})})
         for folder, _, files in os.walk(new):
             for name in files:
                 fsync_path(os.path.join(folder, name))

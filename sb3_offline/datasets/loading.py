@@ -15,6 +15,8 @@ import numpy as np
 from gymnasium import spaces
 from minari import MinariDataset
 
+from sb3_offline.common.files import pid_alive, writer_pid
+
 
 class DatasetError(ValueError):
     """A dataset that cannot be trained on: the message names the problem and the fix."""
@@ -251,8 +253,6 @@ def recover_interrupted_writes() -> list[str]:
     A writer killed between moving the old dataset aside and moving the new one in left the old one in its temporary
     folder: it is moved back when its place is still empty. Returns the ids restored.
     """
-    from sb3_offline.common.files import pid_alive, writer_pid
-
     root = datasets_root()
     restored = []
     try:

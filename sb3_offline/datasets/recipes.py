@@ -8,16 +8,28 @@ the *medium* policy (D4RL: "about 1/3 the performance of the expert"). Then, as 
 - ``medium-replay``: every transition of the SAC run up to the medium checkpoint;
 - ``medium-expert``: the medium and expert datasets together.
 
-Reference scores (for :func:`normalized_score`) are the random policy's and the expert's mean returns. The trained
-behaviour is cached beside the datasets, so building a second recipe of the same env costs only its collection.
+Reference scores (for :func:`normalized_score`) are the random policy's and the expert's mean returns.
+
+**Pinned recipes.** For ``pendulum`` and ``mountaincar-continuous`` the package ships what makes the data (under
+``sb3_offline/datasets/pinned/<env>/``): the medium and expert SAC checkpoints (SB3 zips), the transitions of the
+behaviour run that ``medium-replay`` holds, the reference scores and the reference fingerprint of every kind (see
+:mod:`sb3_offline.datasets.fingerprint`). Building one of these recipes with the default seed 0 is then only a seeded
+collection, the same on every machine up to float rounding. The build is checked against the reference, and a
+warning names both when they differ. ``make_dataset(..., train_behaviour=True)`` (or another seed) trains the
+behaviour locally instead, as ``halfcheetah`` always does: its checkpoints are not shipped. A dataset's metadata says
+which (``sb3_offline_behaviour``: ``"pinned"`` or ``"trained locally"``). A trained behaviour is cached beside the
+datasets, so building a second recipe of the same env costs only its collection.
 """
 
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import os
+import shutil
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,11 +38,14 @@ import numpy as np
 from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 
+from sb3_offline.datasets import fingerprint as fingerprints
 from sb3_offline.datasets.collect import mean_return, rollout_episodes, write_dataset
 from sb3_offline.datasets.loading import check_not_broken, dataset_exists, datasets_root
 
 KINDS = ("random", "medium", "expert", "medium-replay", "medium-expert")
 NAMESPACE = "sb3-offline"
+PINNED_DIR = os.path.join(os.path.dirname(__file__), "pinned")
+PINNED_FILES = ("medium.zip", "expert.zip", "replay.npz", "scores.json")
 
 
 @dataclass(frozen=True)
@@ -112,7 +127,74 @@ def _log(verbose: int, message: str) -> None:
         print(f"[sb3-offline] {message}", flush=True)
 
 
-def train_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
+def pinned_folder(env_key: str) -> str | None:
+    """The shipped behaviour of ``env_key`` (checkpoints, replay, scores, reference fingerprints), if any."""
+    folder = os.path.join(PINNED_DIR, env_key)
+    return folder if os.path.isfile(os.path.join(folder, "reference.json")) else None
+
+
+def _sha256(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _reference(folder: str) -> dict[str, Any]:
+    with open(os.path.join(folder, "reference.json")) as f:
+        return json.load(f)
+
+
+def check_pinned_files(folder: str) -> list[str]:
+    """Warn, naming both hashes, for each shipped file that is not the one the reference was made from."""
+    expected = _reference(folder)["files"]
+    changed = []
+    for name in PINNED_FILES:
+        actual = _sha256(os.path.join(folder, name))
+        if actual != expected[name]:
+            changed.append(name)
+            warnings.warn(
+                f"{os.path.join(folder, name)} is not the pinned file: sha256 {actual[:16]}... vs the reference "
+                f"{expected[name][:16]}... The recipe built from it will not be the published one.",
+                stacklevel=3,
+            )
+    return changed
+
+
+def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> str:
+    """Train the seed-0 behaviour of ``env_key`` (see :func:`build_behaviour`), copy what makes its recipes into
+    ``out_dir/<env_key>/`` and write their reference fingerprints (``reference.json``). Maintainers run this once
+    per env (``python scripts/pin_recipes.py``); users build from what it wrote."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as root:
+        old = os.environ.get("MINARI_DATASETS_PATH")
+        os.environ["MINARI_DATASETS_PATH"] = root
+        try:
+            folder = build_behaviour(env_key, 0, verbose)
+            target = os.path.join(out_dir, env_key)
+            os.makedirs(target, exist_ok=True)
+            for name in PINNED_FILES:
+                shutil.copy(os.path.join(folder, name), os.path.join(target, name))
+            reference: dict[str, Any] = {"files": {name: _sha256(os.path.join(target, name)) for name in PINNED_FILES}}
+            with open(os.path.join(target, "reference.json"), "w") as f:
+                json.dump(reference, f)
+            reference["fingerprints"] = {}
+            for kind in KINDS:
+                ds = make_dataset(f"{NAMESPACE}/{env_key}/{kind}-v0", verbose=verbose)
+                reference["fingerprints"][kind] = ds.storage.metadata[fingerprints.FINGERPRINT_KEY]
+            with open(os.path.join(target, "reference.json"), "w") as f:
+                json.dump(reference, f, indent=1)
+        finally:
+            if old is None:
+                del os.environ["MINARI_DATASETS_PATH"]
+            else:
+                os.environ["MINARI_DATASETS_PATH"] = old
+    return target
+
+
+def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     """Train (once) and cache the SAC behaviour policies of ``env_key``; returns the cache folder."""
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
@@ -149,12 +231,16 @@ def train_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     target = random_score + (expert_score - random_score) / 3.0
     medium = min(range(best + 1), key=lambda i: abs(checkpoints[i][1] - target))
     os.makedirs(folder + ".tmp", exist_ok=True)
+    medium_step = checkpoints[medium][0]
+    rb = model.replay_buffer
+    for optimizer in (model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer):
+        if optimizer is not None:
+            optimizer.state.clear()  # the checkpoints only act: no Adam moments (they would triple the file)
+    model.policy.load_state_dict(checkpoints[best][2])
     model.save(os.path.join(folder + ".tmp", "expert.zip"))
     model.policy.load_state_dict(checkpoints[medium][2])
     model.save(os.path.join(folder + ".tmp", "medium.zip"))
-    medium_step = checkpoints[medium][0]
-    rb = model.replay_buffer
-    np.savez(
+    np.savez_compressed(
         os.path.join(folder + ".tmp", "replay.npz"),
         observations=rb.observations[:medium_step, 0],
         next_observations=rb.next_observations[:medium_step, 0],
@@ -217,12 +303,33 @@ def _renumber(episodes: list[EpisodeBuffer], first: int) -> list[EpisodeBuffer]:
     return [EpisodeBuffer(**{**ep.__dict__, "id": first + i}) for i, ep in enumerate(episodes)]
 
 
-def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbose: int = 1) -> MinariDataset:
+def behaviour_folder(env_key: str, seed: int = 0, train_behaviour: bool = False, verbose: int = 1) -> tuple[str, bool]:
+    """Where the behaviour of ``env_key`` comes from: the pinned files (seed 0, unless ``train_behaviour``) or a
+    local SAC run (trained once, cached). Returns the folder and whether it is pinned."""
+    pinned = None if train_behaviour or seed != 0 else pinned_folder(env_key)
+    if pinned is not None:
+        check_pinned_files(pinned)
+        return pinned, True
+    return build_behaviour(env_key, seed, verbose), False
+
+
+def make_dataset(
+    dataset_id: str,
+    seed: int = 0,
+    overwrite: bool = False,
+    verbose: int = 1,
+    train_behaviour: bool = False,
+    n_steps: int | None = None,
+) -> MinariDataset:
     """Build one of this project's recipe datasets (``sb3-offline/<env>/<kind>-v0``), or return it if on disk.
 
     :param dataset_id: e.g. ``"sb3-offline/pendulum/medium-v0"``; see :func:`recipe_ids`.
-    :param seed: seed of the behaviour SAC run and of the collection; the same seed gives the same dataset.
+    :param seed: seed of the collection (and of the behaviour SAC run when it is trained here); the same seed gives
+        the same dataset. With seed 0 a pinned recipe uses the shipped behaviour.
     :param overwrite: rebuild an existing dataset.
+    :param train_behaviour: train the behaviour SAC here even where the package ships it.
+    :param n_steps: collect fewer transitions than the recipe's (``random``, ``medium``, ``expert``; tests): the
+        first episodes are those of the full build.
     """
     import minari
     from stable_baselines3 import SAC
@@ -232,27 +339,28 @@ def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbos
     if dataset_exists(dataset_id) and not overwrite:
         return minari.load_dataset(dataset_id, download=False)
     recipe = RECIPE_ENVS[env_key]
-    folder = train_behaviour(env_key, seed, verbose)
+    folder, pinned = behaviour_folder(env_key, seed, train_behaviour, verbose)
     with open(os.path.join(folder, "scores.json")) as f:
         scores = json.load(f)
     start = time.time()
     env = gym.make(recipe.env_id)
-    _log(verbose, f"collecting {dataset_id}")
+    _log(verbose, f"collecting {dataset_id}" + (" from the pinned behaviour" if pinned else ""))
+    steps = recipe.dataset_steps if n_steps is None else n_steps
     if kind == "random":
-        episodes = rollout_episodes(env, "random", n_steps=recipe.dataset_steps, seed=seed)
+        episodes = rollout_episodes(env, "random", n_steps=steps, seed=seed)
     elif kind in ("medium", "expert"):
         policy = SAC.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
-        episodes = rollout_episodes(
-            env, policy, n_steps=recipe.dataset_steps, seed=seed + (0 if kind == "medium" else 1_000_000)
-        )
+        episodes = rollout_episodes(env, policy, n_steps=steps, seed=seed + (0 if kind == "medium" else 1_000_000))
     elif kind == "medium-replay":
         with np.load(os.path.join(folder, "replay.npz")) as replay:
             episodes = replay_episodes(dict(replay))
     else:
-        medium = make_dataset(f"{NAMESPACE}/{env_key}/medium-v0", seed=seed, verbose=verbose)
-        expert = make_dataset(f"{NAMESPACE}/{env_key}/expert-v0", seed=seed, verbose=verbose)
+        parts = [
+            make_dataset(f"{NAMESPACE}/{env_key}/{part}-v0", seed, verbose=verbose, train_behaviour=train_behaviour)
+            for part in ("medium", "expert")
+        ]
         episodes = []
-        for ds in (medium, expert):
+        for ds in parts:
             for ep in ds.iterate_episodes():
                 episodes.append(
                     EpisodeBuffer(
@@ -264,6 +372,16 @@ def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbos
                         truncations=ep.truncations,
                     )
                 )
+    built = fingerprints.fingerprint(episodes)
+    reference = _reference(folder).get("fingerprints", {}).get(kind) if pinned else None  # none while pinning
+    if reference is not None:
+        problems = fingerprints.compare(built, reference)
+        if problems:
+            warnings.warn(
+                f"{dataset_id} as built here (sha256 {built['sha256'][:16]}...) differs from the pinned reference "
+                f"(sha256 {reference['sha256'][:16]}...): {'; '.join(problems)}.",
+                stacklevel=2,
+            )
     ds = write_dataset(
         dataset_id,
         episodes,
@@ -274,10 +392,11 @@ def make_dataset(dataset_id: str, seed: int = 0, overwrite: bool = False, verbos
         algorithm_name=f"SB3 SAC ({kind}), sb3-offline recipe",
         description=(
             f"D4RL-style {kind} dataset of {recipe.env_id} built by sb3-offline (seed {seed}): behaviour SAC trained "
-            f"{recipe.sac_steps} steps; reference scores random {scores['random_score']:.1f}, "
-            f"expert {scores['expert_score']:.1f}."
+            f"{recipe.sac_steps} steps ({'pinned' if pinned else 'trained locally'}); reference scores random "
+            f"{scores['random_score']:.1f}, expert {scores['expert_score']:.1f}."
         ),
         overwrite=overwrite,
+        extra_metadata={"sb3_offline_behaviour": "pinned" if pinned else "trained locally"},
     )
     env.close()
     _log(verbose, f"{dataset_id}: {ds.total_steps} transitions, {ds.total_episodes} episodes, {time.time() - start:.0f} s")

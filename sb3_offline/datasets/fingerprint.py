@@ -1,0 +1,96 @@
+"""Dataset fingerprints: what a dataset is, in a few numbers, so that two builds of one recipe can be compared.
+
+A fingerprint holds the episode lengths and returns, the array shapes and a sha256 of the data. Two builds match
+when the lengths and shapes are equal and every episode return agrees within :data:`RETURN_RTOL` /
+:data:`RETURN_ATOL`. Inference on another processor rounds differently, and Pendulum and MountainCar amplify the
+difference over an episode, so the hash alone would be too strict. A build at reduced size is compared with the
+first episodes of the reference (episode ``k`` is seeded with ``seed + k``, so the first episodes do not depend on
+the size); its last, cut episode is compared only in length.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+FINGERPRINT_KEY = "sb3_offline_fingerprint"
+RETURN_RTOL = 1e-3
+RETURN_ATOL = 1e-2
+FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
+
+
+def _as_dict(episode: Any) -> dict[str, np.ndarray]:
+    return {name: np.asarray(getattr(episode, name) if not isinstance(episode, dict) else episode[name]) for name in FIELDS}
+
+
+def fingerprint(episodes: Sequence[Any]) -> dict[str, Any]:
+    """The fingerprint of a list of episodes (Minari ``EpisodeBuffer`` / ``EpisodeData`` or dicts of arrays)."""
+    digest = hashlib.sha256()
+    lengths, returns = [], []
+    first = None
+    for episode in episodes:
+        ep = _as_dict(episode)
+        first = first or ep
+        lengths.append(len(ep["rewards"]))
+        returns.append(round(float(np.sum(ep["rewards"], dtype=np.float64)), 6))
+        for name in FIELDS:
+            digest.update(np.ascontiguousarray(ep[name], dtype=np.float32).tobytes())
+    if first is None:
+        raise ValueError("no episodes to fingerprint")
+    return {
+        "total_steps": int(sum(lengths)),
+        "n_episodes": len(lengths),
+        "observation_shape": list(first["observations"].shape[1:]),
+        "action_shape": list(first["actions"].shape[1:]),
+        "episode_lengths": lengths,
+        "episode_returns": returns,
+        "sha256": digest.hexdigest(),
+    }
+
+
+def dataset_fingerprint(dataset: Any) -> dict[str, Any]:
+    """The fingerprint of a ``MinariDataset`` (from its episodes)."""
+    return fingerprint(list(dataset.iterate_episodes()))
+
+
+def compare(built: dict[str, Any], reference: dict[str, Any]) -> list[str]:
+    """The differences between a build's fingerprint and the reference's; an empty list when they match."""
+    problems = []
+    for key in ("observation_shape", "action_shape"):
+        if built[key] != reference[key]:
+            problems.append(f"{key} {built[key]} vs {reference[key]}")
+    full = built["total_steps"] == reference["total_steps"]
+    lengths, ref_lengths = built["episode_lengths"], reference["episode_lengths"]
+    if len(lengths) > len(ref_lengths) or built["total_steps"] > reference["total_steps"]:
+        problems.append(
+            f"{built['total_steps']} steps in {len(lengths)} episodes vs {reference['total_steps']} in {len(ref_lengths)}"
+        )
+        return problems
+    whole = len(lengths) if full else len(lengths) - 1  # a reduced build cuts its last episode
+    if lengths[:whole] != ref_lengths[:whole] or (not full and lengths[-1] > ref_lengths[len(lengths) - 1]):
+        bad = next((k for k in range(len(lengths)) if lengths[k] != ref_lengths[k]), len(lengths) - 1)
+        problems.append(f"episode {bad} has {lengths[bad]} steps vs {ref_lengths[bad]}")
+    returns = np.asarray(built["episode_returns"][:whole])
+    ref_returns = np.asarray(reference["episode_returns"][:whole])
+    if len(returns) == len(ref_returns):
+        off = ~np.isclose(returns, ref_returns, rtol=RETURN_RTOL, atol=RETURN_ATOL)
+        if off.any():
+            k = int(np.flatnonzero(off)[0])
+            problems.append(
+                f"{int(off.sum())} of {len(returns)} episode returns differ beyond rtol {RETURN_RTOL} / atol {RETURN_ATOL} "
+                f"(first: episode {k}, {returns[k]:.6g} vs {ref_returns[k]:.6g})"
+            )
+    return problems
+
+
+def summary(fp: dict[str, Any]) -> dict[str, Any]:
+    """The short form results record: the hash, the size and the mean return."""
+    return {
+        "sha256": fp["sha256"],
+        "total_steps": fp["total_steps"],
+        "n_episodes": fp["n_episodes"],
+        "mean_return": float(np.mean(fp["episode_returns"])),
+    }
