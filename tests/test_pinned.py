@@ -1,0 +1,109 @@
+"""Pinned recipes: the same recipe id gives the same data on every machine, and a changed build is detected."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import warnings
+
+import numpy as np
+import pytest
+
+from sb3_offline.datasets import fingerprint as fp
+from sb3_offline.datasets import recipes
+from sb3_offline.datasets.loading import load_offline_data
+
+PINNED = [env for env in ("pendulum", "mountaincar-continuous") if recipes.pinned_folder(env)]
+
+
+def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a mismatch with the reference is a warning: fail on it
+        return recipes.make_dataset(f"sb3-offline/{env_key}/{kind}-v0", verbose=0, n_steps=n_steps, **kwargs)
+
+
+def test_the_pendulum_and_mountaincar_recipes_are_pinned():
+    assert PINNED == ["pendulum", "mountaincar-continuous"]
+    for env_key in PINNED:
+        folder = recipes.pinned_folder(env_key)
+        assert recipes.check_pinned_files(folder) == []
+        reference = json.load(open(os.path.join(folder, "reference.json")))
+        assert sorted(reference["fingerprints"]) == sorted(recipes.KINDS)
+        assert sum(os.path.getsize(os.path.join(folder, f)) for f in os.listdir(folder)) < 4_000_000
+
+
+@pytest.mark.parametrize("env_key", PINNED)
+def test_pinned_recipes_build_to_the_shipped_fingerprint(tmp_path, monkeypatch, env_key):
+    """Every kind, reduced where it is collected, twice: both builds match the reference, and each other."""
+    hashes = []
+    for name in ("a", "b"):
+        monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / name))
+        built = {}
+        for kind in ("random", "medium", "expert", "medium-replay"):
+            ds = _build(env_key, kind, n_steps=None if kind == "medium-replay" else 1_000)
+            built[kind] = ds.storage.metadata[fp.FINGERPRINT_KEY]
+            assert ds.storage.metadata["sb3_offline_behaviour"] == "pinned"
+        hashes.append({kind: f["sha256"] for kind, f in built.items()})
+        reference = json.load(open(os.path.join(recipes.pinned_folder(env_key), "reference.json")))["fingerprints"]
+        for kind, f in built.items():
+            assert fp.compare(f, reference[kind]) == [], kind
+    assert hashes[0] == hashes[1]
+    # the whole medium-replay is the shipped transitions: the same bytes
+    assert hashes[0]["medium-replay"] == reference["medium-replay"]["sha256"]
+
+
+def test_a_tampered_checkpoint_is_detected(tmp_path, monkeypatch):
+    from stable_baselines3 import SAC
+
+    shutil.copytree(recipes.PINNED_DIR, tmp_path / "pinned")
+    folder = tmp_path / "pinned" / "pendulum"
+    model = SAC.load(folder / "medium.zip", device="cpu")
+    with __import__("torch").no_grad():
+        model.actor.mu.bias.add_(0.3)  # a changed medium policy
+    model.save(folder / "medium.zip")
+    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
+    with pytest.warns(UserWarning) as caught:
+        recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=600)
+    messages = " ".join(str(w.message) for w in caught)
+    assert "medium.zip is not the pinned file: sha256" in messages
+    assert "differs from the pinned reference" in messages and "episode returns differ" in messages
+
+
+def test_a_changed_collection_is_detected(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    real = recipes.rollout_episodes
+    monkeypatch.setattr(recipes, "rollout_episodes", lambda *a, seed=0, **k: real(*a, seed=seed + 1, **k))
+    with pytest.warns(UserWarning, match="random-v0 as built here .* differs from the pinned reference"):
+        recipes.make_dataset("sb3-offline/pendulum/random-v0", verbose=0, n_steps=400)
+
+
+def test_fingerprint_compare_by_hand():
+    episodes = [{"observations": np.zeros((4, 3)), "actions": np.zeros((3, 1)), "rewards": np.full(3, -1.0),
+                 "terminations": np.zeros(3), "truncations": np.r_[0, 0, 1]} for _ in range(3)]  # fmt: skip
+    reference = fp.fingerprint(episodes)
+    assert reference["episode_returns"] == [-3.0] * 3 and reference["total_steps"] == 9
+    assert fp.compare(reference, reference) == []
+    reduced = fp.fingerprint([*episodes[:2], {**episodes[2], "rewards": np.full(2, -1.0), "actions": np.zeros((2, 1)),
+                                              "terminations": np.zeros(2), "truncations": np.r_[0, 1],
+                                              "observations": np.zeros((3, 3))}])  # fmt: skip
+    assert fp.compare(reduced, reference) == []  # a cut last episode
+    close = [{**ep, "rewards": ep["rewards"] + 1e-4} for ep in episodes]
+    assert fp.compare(fp.fingerprint(close), reference) == []  # rounding
+    assert fp.fingerprint(close)["sha256"] != reference["sha256"]
+    far = [{**ep, "rewards": ep["rewards"] + 0.5} for ep in episodes]
+    assert "3 of 3 episode returns differ" in fp.compare(fp.fingerprint(far), reference)[0]
+    wide = [{**ep, "observations": np.zeros((4, 5))} for ep in episodes]
+    assert "observation_shape [5] vs [3]" in fp.compare(fp.fingerprint(wide), reference)[0]
+
+
+def test_train_behaviour_locally_is_still_available(tmp_path, monkeypatch):
+    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=100, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+                             sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}})  # fmt: skip
+    monkeypatch.setitem(recipes.RECIPE_ENVS, "pendulum", tiny)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    ds = recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, train_behaviour=True)
+    assert ds.storage.metadata["sb3_offline_behaviour"] == "trained locally" and ds.total_steps == 100
+    assert os.path.isdir(recipes.behaviour_dir("pendulum", 0))
+    assert len(load_offline_data(ds.id)) == 100
