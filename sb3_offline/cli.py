@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from typing import Any
 
@@ -23,6 +24,12 @@ ALGOS = {
 
 class CLIError(ValueError):
     """A user error: printed as one line (a traceback with ``--verbose 2``), exit status 2."""
+
+
+# Step counts that a YAML file may write as integer-valued floats (1e6).
+INT_KEYS = ("offline_steps", "online_steps", "learning_starts", "buffer_size", "batch_size", "gradient_steps")
+# Evaluation envs are reset first with EVAL_SEED_OFFSET + --seed (apart from the training env's seed).
+EVAL_SEED_OFFSET = 10_000
 
 
 def algo_class(name: str):
@@ -132,12 +139,21 @@ def cmd_train(args: argparse.Namespace) -> int:
         params["online_steps"] = args.online_steps
     if args.dataset is None:
         if params.get("offline_steps"):
-            if args.offline_steps:
-                raise CLIError(f"--offline-steps {args.offline_steps} needs --dataset (offline steps train on a dataset)")
+            if args.offline_steps or "offline_steps" in (args.hyperparams or {}):
+                raise CLIError(f"offline_steps={params['offline_steps']} needs --dataset (offline steps train on a dataset)")
             if args.verbose:
                 print(f"no --dataset: online only ({key}'s offline_steps={params['offline_steps']} is not used)")
         params["offline_steps"] = 0
     n_timesteps = args.n_timesteps if args.n_timesteps is not None else special.get("n_timesteps")
+    for name in (*INT_KEYS, "n_timesteps"):  # RL Zoo's yml writes `n_timesteps: !!float 1e6`
+        value = n_timesteps if name == "n_timesteps" else params.get(name)
+        if isinstance(value, float) and value.is_integer():
+            if name == "n_timesteps":
+                n_timesteps = int(value)
+            else:
+                params[name] = int(value)
+    if args.dataset is None and n_timesteps is None and not params.get("online_steps"):
+        raise CLIError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
     check_hyperparameters(**params, n_timesteps=n_timesteps)
     data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
     name = (args.dataset or env_id).replace("/", "-")
@@ -166,6 +182,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     }
     write_run_file(os.path.join(folder, "config.yml"), config)
     eval_env = Monitor(gym.make(env_id))
+    eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)  # evaluation episodes are reproducible for a seed
+    eval_env.action_space.seed(EVAL_SEED_OFFSET + args.seed)
     callback = EvalCallback(
         eval_env,
         n_eval_episodes=args.eval_episodes,
@@ -176,6 +194,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         verbose=0,
         warn=False,
     )
+    args.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
     model.learn(n_timesteps, callback=callback, progress_bar=args.progress)
     model.save(os.path.join(folder, name))
     returns, _ = evaluate_policy(
@@ -203,13 +222,15 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from sb3_offline.datasets.collect import check_can_write, check_reference_scores
 
     # Everything is checked before the policy is loaded or a step is taken.
-    check_can_write(args.dataset_id, args.overwrite)
-    if args.recipe:
+    if args.recipe:  # an existing recipe dataset is returned as it is
+        from sb3_offline.datasets.collect import check_dataset_id
         from sb3_offline.datasets.recipes import parse_recipe_id
 
         parse_recipe_id(args.dataset_id)
+        check_dataset_id(args.dataset_id)
         ds = make_dataset(args.dataset_id, seed=args.seed, overwrite=args.overwrite)
     else:
+        check_can_write(args.dataset_id, args.overwrite)
         if not args.env:
             raise CLIError("give --env (or --recipe for one of the project's recipe datasets)")
         check_reference_scores(args.ref_min_score, args.ref_max_score)
@@ -258,8 +279,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     env_id = args.env or (_env_id_of(model.dataset) if model.dataset else None)
     if env_id is None:
         raise CLIError("give --env (the model does not name a dataset to recover it from)")
+    eval_env = Monitor(gym.make(env_id))
+    eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)
     returns, _ = evaluate_policy(
-        model, Monitor(gym.make(env_id)), n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
+        model, eval_env, n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
     )
     mean = float(np.mean(returns))
     result = {"mean_return": mean, "std_return": float(np.std(returns))}
@@ -274,15 +297,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def parse_value(key: str, value: str) -> Any:
-    """A ``-params`` value: a Python literal (or ``dict(...)`` / a named torch class), else the string itself;
-    ``*_kwargs`` values must parse."""
+    """A ``-params`` value: a Python literal (or ``dict(...)`` / a named torch class), else a plain word as a string
+    (``variant:beta``); anything else (``0.9x``, an unbalanced ``dict(``) is an error naming the key."""
     from sb3_offline.hyperparams.safe_eval import parse_kwargs
 
     try:
         return parse_kwargs(f"dict(v={value})", name=key)["v"]
     except ValueError:
-        if key.endswith("_kwargs"):
-            raise
+        if key.endswith("_kwargs") or not re.fullmatch(r"[A-Za-z_][\w.\-]*", value):
+            raise ValueError(f"{key}: {value!r} is neither a Python literal nor a plain word") from None
         return value
 
 
@@ -345,6 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--env")
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")
     evaluate.add_argument("--n-episodes", type=int, default=10)
+    evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
     evaluate.add_argument("--device", default="auto")
     evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     evaluate.set_defaults(func=cmd_evaluate)
@@ -360,6 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run a command; a user error (bad file, id, key or value) prints one line on stderr and returns 2, a diverged
     training returns 1; ``--verbose 2`` shows the traceback instead."""
     from sb3_offline.common.checks import TrainingDivergedError
+    from sb3_offline.datasets.loading import DatasetError
 
     args = build_parser().parse_args(argv)
     if getattr(args, "command", None) == "collect" and not args.recipe and args.n_steps is None and args.n_episodes is None:
@@ -368,7 +393,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (*user_errors, TrainingDivergedError) as e:
-        if getattr(args, "verbose", 0) >= 2:
+        library_error = isinstance(e, (ValueError, KeyError)) and not isinstance(e, (CLIError, DatasetError))
+        if getattr(args, "verbose", 0) >= 2 or (library_error and getattr(args, "training_started", False)):
             raise
         print(f"sb3-offline {args.command}: error: {_one_line(e)} (--verbose 2 shows the traceback)", file=sys.stderr)
         return 1 if isinstance(e, TrainingDivergedError) else 2

@@ -4,13 +4,16 @@ dataset's own behaviour score beside them.
     python scripts/main_job.py                       # iql on sb3-offline/pendulum/medium-v0, seeds 0 1 2
     python scripts/main_job.py --algo iql --dataset sb3-offline/pendulum/medium-v0 --seeds 0 1 2 --jobs 2
 
-Each seed is one ``sb3-offline train`` process with one torch thread; ``--jobs`` of them run at once (default:
-the number of cores). The dataset is built first, once. The figures in the README are printed by this script.
+Each seed is one ``sb3-offline train`` process, the README's command with ``--seed``; by default one at a time
+with torch's default threads, so each run's seconds are the README command's time. ``--jobs N`` runs N at once
+with one torch thread each (faster in all, but the float rounding, and so the scores, differ a little). The dataset
+is built first, once. The figures in the README are printed by this script.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -24,9 +27,13 @@ import numpy as np
 
 def run_seed(args: argparse.Namespace, seed: int, log_folder: str) -> dict:
     command = [sys.executable, "-m", "sb3_offline.cli", "train", "--algo", args.algo, "--dataset", args.dataset,
-               "--seed", str(seed), "--threads", "1", "--no-progress", "-f", log_folder, *args.extra]  # fmt: skip
+               "--seed", str(seed), "--no-progress", "-f", log_folder, *args.extra]  # fmt: skip
+    env = dict(os.environ)
+    if args.jobs > 1:  # several at once: one torch thread each (two multi-threaded torch processes stall each other)
+        command += ["--threads", "1"]
+        env["OMP_NUM_THREADS"] = "1"
     start = time.time()
-    out = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    out = subprocess.run(command, capture_output=True, text=True, env=env)
     if out.returncode != 0:
         raise RuntimeError(f"seed {seed} failed ({out.returncode}): {out.stderr[-2000:]}")
     folder = out.stdout.strip().splitlines()[-1].removeprefix("run folder: ")
@@ -47,7 +54,7 @@ def main() -> None:
     parser.add_argument("--algo", default="iql")
     parser.add_argument("--dataset", default="sb3-offline/pendulum/medium-v0")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--jobs", type=int, default=1, help="seeds at once (default 1: each run as the README's)")
     parser.add_argument("-f", "--log-folder", help="keep the run folders here (default: a temporary folder)")
     parser.add_argument("extra", nargs=argparse.REMAINDER, help="after --: more `sb3-offline train` arguments")
     args = parser.parse_args()
@@ -56,7 +63,8 @@ def main() -> None:
     from sb3_offline.datasets import load_offline_data, normalized_score
 
     start = time.time()
-    data = load_offline_data(args.dataset)  # builds a recipe once, before the seeds start
+    with contextlib.redirect_stdout(sys.stderr):  # a recipe's build log: stdout is the report
+        data = load_offline_data(args.dataset)  # builds a recipe once, before the seeds start
     build_seconds = time.time() - start
     behaviour = float(data.episode_returns().mean())
     with tempfile.TemporaryDirectory() as tmp:

@@ -344,3 +344,55 @@ def test_building_a_recipe_evaluates_in_a_monitored_env(tmp_path, monkeypatch):
         warnings.simplefilter("always")
         recipes.build_behaviour("tiny-pendulum", seed=0, verbose=0)
     assert not [w for w in caught if "Monitor" in str(w.message)]
+
+
+def test_a_run_is_reproducible_for_a_seed(tmp_path, pendulum_small):
+    """Training and evaluation episodes are seeded: the same command gives the same result on one machine."""
+    results = []
+    for _ in range(2):
+        args = ["train", "--algo", "iql", "--dataset", pendulum_small.id, "--env", "Pendulum-v1", "--offline-steps", "20",
+                "--online-steps", "10", "--eval-freq", "15", "--eval-episodes", "2", "-f", str(tmp_path), "--seed", "3",
+                "--no-progress", "--threads", "1", "-params", "batch_size:16", "policy_kwargs:dict(net_arch=[8])"]  # fmt: skip
+        assert main(args) == 0
+    for k in (1, 2):
+        run = tmp_path / "iql" / f"tests-pendulum-random-v0_{k}"
+        results.append((json.load(open(run / "result.json"))["mean_return"], np.load(run / "evaluations.npz")["results"]))
+    assert results[0][0] == results[1][0]
+    np.testing.assert_array_equal(results[0][1], results[1][1])
+
+
+def test_cli_review_cases(tmp_path, capsys, minari_root, monkeypatch):
+    from sb3_offline.cli import parse_value
+
+    for bad in ("0.9x", "1O.5", "dict("):
+        with pytest.raises(ValueError, match="expectile"):
+            parse_value("expectile", bad)
+    # no dataset and nothing to train online: said, not a silent zero-step run
+    conf = tmp_path / "h.yml"
+    conf.write_text("default:\n  offline_steps: 100\n  online_steps: 0\n")
+    assert main(["train", "--algo", "edac", "--env", "Pendulum-v1", "-conf", str(conf), "-f", str(tmp_path)]) == 2
+    assert "online_steps is 0" in _error_line(capsys)
+    assert main(["train", "--algo", "edac", "--env", "Pendulum-v1", "-params", "offline_steps:5", "-f", str(tmp_path)]) == 2
+    assert "needs --dataset" in _error_line(capsys)
+    # RL Zoo's integer-valued floats for step counts
+    conf.write_text("default:\n  online_steps: !!float 2e1\n  learning_starts: !!float 1e1\n  n_timesteps: !!float 2e1\n")
+    args = ["train", "--algo", "afu", "--env", "Pendulum-v1", "-conf", str(conf), "--eval-freq", "20", "--eval-episodes",
+            "1", "-f", str(tmp_path), "--no-progress", "-params", "batch_size:8",
+            "policy_kwargs:dict(net_arch=[8])"]  # fmt: skip
+    assert main(args) == 0
+    assert json.load(open(tmp_path / "afu" / "Pendulum-v1_1" / "result.json"))["timesteps"] == 20
+    # an error raised while training is not a user error: its traceback shows
+    from sb3_offline.afu import AFU
+
+    monkeypatch.setattr(AFU, "learn", lambda self, *a, **k: (_ for _ in ()).throw(ValueError("a bug inside learn")))
+    with pytest.raises(ValueError, match="a bug inside learn"):
+        main(args)
+
+
+def test_collect_recipe_returns_an_existing_dataset(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    from sb3_offline.datasets import recipes
+
+    recipes.make_dataset("sb3-offline/pendulum/random-v0", verbose=0, n_steps=200)
+    assert main(["collect", "--dataset-id", "sb3-offline/pendulum/random-v0", "--recipe"]) == 0
+    assert "200 transitions" in capsys.readouterr().out

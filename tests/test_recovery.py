@@ -146,9 +146,11 @@ def test_a_dataset_write_killed_between_its_two_moves_loses_nothing(minari_root)
 def test_leftover_temporary_folders_of_dead_writers_are_cleaned(minari_root):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    stale = os.path.join(minari_root, f".tmp-{dead.pid}-0123456789ab")
+    from sb3_offline.common.files import HOST
+
+    stale = os.path.join(minari_root, f".tmp-{dead.pid}-{HOST}-0123456789ab")
     os.makedirs(os.path.join(stale, "junk"))
-    mine = os.path.join(minari_root, f".tmp-{os.getpid()}-0123456789ab")  # a live writer's: kept
+    mine = os.path.join(minari_root, f".tmp-{os.getpid()}-{HOST}-0123456789ab")  # a live writer's: kept
     os.makedirs(mine)
     collect_dataset("tests/clean/random-v0", "Pendulum-v1", "random", n_steps=20, seed=0)
     assert not os.path.exists(stale) and os.path.exists(mine)
@@ -239,3 +241,30 @@ def test_checkpoint_callback_files_go_through_the_atomic_save(tmp_path, pendulum
     assert files == ["rl_model_10_steps.zip", "rl_model_5_steps.zip", "rl_model_replay_buffer_10_steps.pkl",
                      "rl_model_replay_buffer_5_steps.pkl"]  # fmt: skip
     assert SACN.load(tmp_path / "rl_model_10_steps.zip").num_timesteps == 10
+
+
+def test_an_error_between_the_two_moves_puts_the_old_dataset_back(minari_root, monkeypatch):
+    dataset_id = "tests/swaperror/random-v0"
+    collect_dataset(dataset_id, "Pendulum-v1", "random", n_steps=300, seed=0)
+    real = os.replace
+
+    def fail_second(src, dst):
+        if os.path.basename(src) == "random-v0" and ".tmp-" in src:  # the new dataset moving in
+            raise OSError("disk full")
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", fail_second)
+    with pytest.raises(OSError, match="disk full"):
+        collect_dataset(dataset_id, "Pendulum-v1", "random", n_steps=50, seed=1, overwrite=True)
+    monkeypatch.setattr(os, "replace", real)
+    assert _episode_steps(dataset_id) == 300
+    assert not [e for e in os.listdir(minari_root) if e.startswith(".tmp-")]
+
+
+def test_temporary_names_of_another_host_are_never_cleaned():
+    from sb3_offline.common import files
+
+    assert files.writer_pid(f".tmp-123-{files.HOST}-0123456789ab") == 123
+    other = "0" * 8 if files.HOST != "0" * 8 else "1" * 8
+    assert files.writer_pid(f".tmp-123-{other}-0123456789ab") is None
+    assert files.writer_pid(".tmp-0123456789abcdef") is None

@@ -45,7 +45,7 @@ def _ent_coef(v: Any) -> bool:
             return True
         head, _, init = v.partition("_")
         try:
-            return head == "auto" and float(init) > 0
+            return head == "auto" and "_" not in init and float(init) > 0
         except ValueError:
             return False
     return _is_number(v) and v > 0

@@ -1,20 +1,25 @@
 """Files that are whole or absent: written beside their target, fsynced, then moved over it with ``os.replace``.
 
 A writer killed part way leaves the previous file untouched and, at worst, a temporary sibling named after its
-process (``.NAME.tmp-PID-HEX...``), which the next write to the same target removes once that process is gone.
+process and host (``.NAME.tmp-PID-HOST-HEX...``), which the next write on that host to the same target removes once
+that process is gone.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import pathlib
 import re
+import socket
 import uuid
 from collections.abc import Iterator
 from typing import IO, Any
 
-_TEMP = re.compile(r"\.tmp-(\d+)-[0-9a-f]{8,32}")
+_TEMP = re.compile(r"\.tmp-(\d+)-([0-9a-f]{8})-[0-9a-f]{8,32}")
+# Writers are told apart by host and process: a folder shared between machines never has another host's files cleaned.
+HOST = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
 
 
 def pid_alive(pid: int) -> bool:
@@ -31,14 +36,15 @@ def pid_alive(pid: int) -> bool:
 
 
 def temp_tag() -> str:
-    """``.tmp-PID-HEX``: the mark of a temporary file or folder of this process."""
-    return f".tmp-{os.getpid()}-{uuid.uuid4().hex[:12]}"
+    """``.tmp-PID-HOST-HEX``: the mark of a temporary file or folder of this process on this host."""
+    return f".tmp-{os.getpid()}-{HOST}-{uuid.uuid4().hex[:12]}"
 
 
 def writer_pid(name: str) -> int | None:
-    """The process id in a temporary name made with :func:`temp_tag`, or ``None``."""
+    """The process id in a temporary name made with :func:`temp_tag` on this host, or ``None`` (not a temporary
+    name, or another host's: whether its writer lives cannot be known from here)."""
     match = _TEMP.search(name)
-    return int(match.group(1)) if match else None
+    return int(match.group(1)) if match and match.group(2) == HOST else None
 
 
 def fsync_path(path: str) -> None:

@@ -249,9 +249,15 @@ def write_dataset(
         fsync_path(tmp_root)
         target = dataset_folder(dataset_id)
         os.makedirs(os.path.dirname(target), exist_ok=True)
+        replaced = os.path.join(tmp_root, "replaced")
         if os.path.exists(target):
-            os.replace(target, os.path.join(tmp_root, "replaced"))
-        os.replace(new, target)
+            os.replace(target, replaced)
+        try:
+            os.replace(new, target)
+        except BaseException:
+            if os.path.isdir(replaced) and not os.path.exists(target):
+                os.replace(replaced, target)  # an error (not a kill) between the two moves: put the old one back
+            raise
         fsync_path(os.path.dirname(target))
         namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
         if namespace is not None and namespace not in list_local_namespaces():

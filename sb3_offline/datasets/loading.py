@@ -123,7 +123,7 @@ def check_action_bounds(actions: np.ndarray, action_space: spaces.Box, where: st
     """
     low = action_space.low.astype(np.float64)
     high = action_space.high.astype(np.float64)
-    width = high - low
+    width = np.where(high > low, high - low, 1.0)  # a zero-width dimension: compared in absolute terms
     count, largest, worst_ratio = 0, 0.0, 0.0
     for i in range(0, len(actions), 65536):
         block = actions[i : i + 65536].astype(np.float64)
@@ -264,15 +264,17 @@ def recover_interrupted_writes() -> list[str]:
         if not entry.startswith(".tmp-") or pid is None or pid_alive(pid):
             continue
         tmp = os.path.join(root, entry)
+        replaced = os.path.join(tmp, "replaced")
         try:
             with open(os.path.join(tmp, "target.json")) as f:
                 target = json.load(f)["dataset_id"]
-            replaced = os.path.join(tmp, "replaced")
             if os.path.isdir(replaced) and not os.path.exists(dataset_folder(target)):
                 os.replace(replaced, dataset_folder(target))
                 restored.append(target)
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            if os.path.isdir(replaced):
+                warnings.warn(f"{tmp} holds a dataset a killed writer moved aside; it could not be put back ({e}).")
+                continue
         shutil.rmtree(tmp, ignore_errors=True)
     return restored
 
@@ -307,7 +309,7 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariData
         )
     try:
         return minari.load_dataset(dataset, download=False)
-    except Exception as e:  # Minari's own errors on damaged metadata or data files differ by version
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:  # Minari's errors on damaged files
         raise corrupt_dataset_error(dataset, f"{type(e).__name__}: {e}") from e
 
 

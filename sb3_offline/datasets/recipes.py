@@ -168,9 +168,12 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> 
     per env (``python scripts/pin_recipes.py``); users build from what it wrote."""
     import tempfile
 
+    global PINNED_DIR
+    shipped = PINNED_DIR
     with tempfile.TemporaryDirectory() as root:
         old = os.environ.get("MINARI_DATASETS_PATH")
         os.environ["MINARI_DATASETS_PATH"] = root
+        PINNED_DIR = out_dir  # the recipes below are built from the files just written
         try:
             folder = build_behaviour(env_key, 0, verbose)
             target = os.path.join(out_dir, env_key)
@@ -187,6 +190,7 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> 
             with open(os.path.join(target, "reference.json"), "w") as f:
                 json.dump(reference, f, indent=1)
         finally:
+            PINNED_DIR = shipped
             if old is None:
                 del os.environ["MINARI_DATASETS_PATH"]
             else:
