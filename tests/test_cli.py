@@ -270,7 +270,7 @@ def test_train_without_a_dataset_runs_online_for_every_algorithm(tmp_path, capsy
         result = json.load(open(tmp_path / algo / "Pendulum-v1_1" / "result.json"))
         assert result["timesteps"] == 40
     assert main(["train", "--algo", "iql", "--env", "Pendulum-v1", "--offline-steps", "10", "-f", str(tmp_path)]) == 2
-    assert "--offline-steps 10 needs --dataset" in _error_line(capsys)
+    assert "offline_steps=10 needs --dataset" in _error_line(capsys)
 
 
 def test_zero_timesteps_means_zero(tmp_path, pendulum_small):
