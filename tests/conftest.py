@@ -43,7 +43,7 @@ def pendulum_small(minari_root):
 
 @pytest.fixture(scope="session")
 def pendulum_medium(minari_root):
-    """The project's Pendulum medium recipe (behaviour SAC trained on first use, about 2 minutes on 2 cores)."""
+    """The project's Pendulum medium recipe, collected from the pinned behaviour (about 20 s on 2 cores)."""
     from sb3_offline.datasets import make_dataset
 
     return make_dataset(PENDULUM_MEDIUM, verbose=0)

@@ -1,8 +1,10 @@
 """Learning checks: each algorithm, at a budget CI can afford, clearly beats the random reference.
 
-Normalized scores are on D4RL's scale (random 0, expert 100); the Pendulum medium recipe's own data scores about 22.
+Normalized scores are on D4RL's scale (random 0, expert 100); the pinned Pendulum medium recipe's own data scores 20.2
+(`python scripts/main_job.py` prints it).
 Thresholds sit well below what was measured (stated per test), so that a change that breaks learning fails while
-run-to-run noise does not.
+run-to-run noise does not. The figures in the docstrings were measured on earlier, unpinned builds of the recipes;
+every threshold also holds on the pinned data the recipes are built from now.
 """
 
 import gymnasium as gym
