@@ -145,13 +145,10 @@ def cmd_train(args: argparse.Namespace) -> int:
                 print(f"no --dataset: online only ({key}'s offline_steps={params['offline_steps']} is not used)")
         params["offline_steps"] = 0
     n_timesteps = args.n_timesteps if args.n_timesteps is not None else special.get("n_timesteps")
-    for name in (*INT_KEYS, "n_timesteps"):  # RL Zoo's yml writes `n_timesteps: !!float 1e6`
-        value = n_timesteps if name == "n_timesteps" else params.get(name)
-        if isinstance(value, float) and value.is_integer():
-            if name == "n_timesteps":
-                n_timesteps = int(value)
-            else:
-                params[name] = int(value)
+    # RL Zoo's yml writes step counts as integer-valued floats (`n_timesteps: !!float 1e6`)
+    params.update({k: int(v) for k, v in params.items() if k in INT_KEYS and isinstance(v, float) and v.is_integer()})
+    if isinstance(n_timesteps, float) and n_timesteps.is_integer():
+        n_timesteps = int(n_timesteps)
     if args.dataset is None and n_timesteps is None and not params.get("online_steps"):
         raise CLIError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
     check_hyperparameters(**params, n_timesteps=n_timesteps)

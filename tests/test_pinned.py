@@ -107,3 +107,17 @@ def test_train_behaviour_locally_is_still_available(tmp_path, monkeypatch):
     assert ds.storage.metadata["sb3_offline_behaviour"] == "trained locally" and ds.total_steps == 100
     assert os.path.isdir(recipes.behaviour_dir("pendulum", 0))
     assert len(load_offline_data(ds.id)) == 100
+
+
+def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monkeypatch):
+    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=200, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+                             sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}})  # fmt: skip
+    monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny", tiny)
+    folder = recipes.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
+    assert sorted(os.listdir(folder)) == sorted([*recipes.PINNED_FILES, "reference.json"])
+    assert recipes.PINNED_DIR != str(tmp_path / "pinned")  # restored
+    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
+    ds = _build("tiny", "medium")
+    assert ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"] == json.load(open(os.path.join(folder, "reference.json")))[
+        "fingerprints"]["medium"]["sha256"]  # fmt: skip

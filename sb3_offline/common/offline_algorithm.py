@@ -104,20 +104,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         seed: int | None = None,
         support_multi_env: bool = True,
     ):
-        check_hyperparameters(
-            learning_rate=learning_rate,
-            offline_steps=offline_steps,
-            online_steps=online_steps,
-            mixing_ratio=mixing_ratio,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
-            tau=tau,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            offline_log_interval=offline_log_interval,
-        )
+        check_hyperparameters(**locals())  # each algorithm checks its own first; this covers direct subclasses
         if isinstance(device, str) and device.startswith("cuda") and not th.cuda.is_available():
             warnings.warn(f"device={device!r} was asked for but CUDA is not available: the model runs on the CPU.")
         if isinstance(env, str):
@@ -149,7 +136,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self._log_keys: list[str] = []
         self._log_sums: th.Tensor | None = None
         self._log_count = 0
-        self._log_total = 0
         self._running_phase = "offline" if offline_steps > 0 else "online"
         rb_kwargs = {"mixing_ratio": mixing_ratio, "gamma": gamma, "seed": seed, **(replay_buffer_kwargs or {})}
         super().__init__(
@@ -209,7 +195,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
-            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "_log_total", "sampler_state", "_step_fn"),
+            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state", "_step_fn"),
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -318,7 +304,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             self._log_sums = th.zeros_like(stacked)
         self._log_sums += stacked
         self._log_count += 1
-        self._log_total += 1
 
     def _flush_logs(self) -> None:
         if self._log_sums is not None and self._log_count:
@@ -332,9 +317,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             self._log_count = 0
 
     def _diverged(self, what: str, when: str | None = None) -> None:
-        first = self._log_total - self._log_count + 1
+        last = self._n_updates  # the updates of the window being logged end here (SB3 counts them after train())
         phase = self._running_phase
-        when = when or f"in gradient steps {first}-{self._log_total} (timestep {self.num_timesteps}, {phase} phase)"
+        when = when or f"in gradient steps {last - self._log_count + 1}-{last} (timestep {self.num_timesteps}, {phase} phase)"
         lr = self.learning_rate if not callable(self.learning_rate) else "a schedule"
         causes = [f"a learning rate too high (learning_rate={lr})", f"a batch too small (batch_size={self.batch_size})"]
         if hasattr(self, "ent_coef"):

@@ -25,10 +25,9 @@ from sb3_offline.datasets.loading import (
     DatasetError,
     check_not_broken,
     check_spaces,
-    dataset_exists,
     dataset_folder,
+    dataset_state,
     datasets_root,
-    recover_interrupted_writes,
 )
 
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
@@ -182,8 +181,9 @@ def check_reference_scores(ref_min_score: float | None, ref_max_score: float | N
 def check_can_write(dataset_id: str, overwrite: bool) -> None:
     """A valid id, a writable root, and no dataset (or broken folder) in the way unless ``overwrite``."""
     check_dataset_id(dataset_id)
-    check_not_broken(dataset_id, overwrite)
-    if dataset_exists(dataset_id) and not overwrite:
+    state = dataset_state(dataset_id)  # also moves back a dataset a killed writer left aside
+    check_not_broken(dataset_id, overwrite, state)
+    if state == "ok" and not overwrite:
         raise FileExistsError(
             f"Dataset {dataset_id!r} already exists under {datasets_root()}; pass overwrite=True to replace it."
         )
@@ -215,7 +215,6 @@ def write_dataset(
         raise DatasetError(f"No episodes to write for {dataset_id!r}.")
     check_reference_scores(ref_min_score, ref_max_score)
     check_can_write(dataset_id, overwrite)
-    recover_interrupted_writes()
     root = datasets_root()
     tmp_root = os.path.join(root, temp_tag())
     # Minari stores ref_min_score only together with ref_max_score.

@@ -238,9 +238,9 @@ def corrupt_dataset_error(dataset_id: str, problem: str) -> DatasetError:
     )
 
 
-def check_not_broken(dataset_id: str, overwrite: bool) -> None:
+def check_not_broken(dataset_id: str, overwrite: bool, state: str | None = None) -> None:
     """Refuse to write over a folder that holds data but does not load, unless ``overwrite``."""
-    if not overwrite and dataset_state(dataset_id) == "broken":
+    if not overwrite and (state or dataset_state(dataset_id)) == "broken":
         raise DatasetError(
             f"Dataset folder {dataset_folder(dataset_id)} holds files but does not load "
             f"({_metadata_problem(dataset_id)}): it is kept as it is. Pass overwrite=True to replace it, or move it away."
@@ -331,16 +331,11 @@ def _episode_reader(dataset: MinariDataset):
 
 def _read_episodes(dataset: MinariDataset):
     """:func:`_episode_reader`, with a damaged data file reported as a :class:`DatasetError` naming it."""
-    reader = _episode_reader(dataset)
-    while True:
-        try:
-            episode = next(reader)
-        except StopIteration:
-            return
-        except (OSError, KeyError, ValueError, RuntimeError) as e:
-            file_path = getattr(dataset.storage, "_file_path", None) or dataset_folder(dataset.id)
-            raise corrupt_dataset_error(dataset.id, f"its data file {file_path} is damaged ({type(e).__name__}: {e})") from e
-        yield episode
+    try:
+        yield from _episode_reader(dataset)
+    except (OSError, KeyError, ValueError, RuntimeError) as e:
+        file_path = getattr(dataset.storage, "_file_path", None) or dataset_folder(dataset.id)
+        raise corrupt_dataset_error(dataset.id, f"its data file {file_path} is damaged ({type(e).__name__}: {e})") from e
 
 
 def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> OfflineData:

@@ -39,7 +39,7 @@ from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 
 from sb3_offline.datasets import fingerprint as fingerprints
-from sb3_offline.datasets.collect import mean_return, rollout_episodes, write_dataset
+from sb3_offline.datasets.collect import _datasets_path, mean_return, rollout_episodes, write_dataset
 from sb3_offline.datasets.loading import check_not_broken, dataset_exists, datasets_root
 
 KINDS = ("random", "medium", "expert", "medium-replay", "medium-expert")
@@ -170,9 +170,7 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> 
 
     global PINNED_DIR
     shipped = PINNED_DIR
-    with tempfile.TemporaryDirectory() as root:
-        old = os.environ.get("MINARI_DATASETS_PATH")
-        os.environ["MINARI_DATASETS_PATH"] = root
+    with tempfile.TemporaryDirectory() as root, _datasets_path(root):
         PINNED_DIR = out_dir  # the recipes below are built from the files just written
         try:
             folder = build_behaviour(env_key, 0, verbose)
@@ -191,10 +189,6 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> 
                 json.dump(reference, f, indent=1)
         finally:
             PINNED_DIR = shipped
-            if old is None:
-                del os.environ["MINARI_DATASETS_PATH"]
-            else:
-                os.environ["MINARI_DATASETS_PATH"] = old
     return target
 
 
