@@ -78,7 +78,8 @@ def test_conservative_term_against_brute_force(cls, pendulum_small):
 
 def test_calibration_floors_policy_actions_at_the_mc_return(pendulum_small):
     """With V_mu above every Q value, Cal-QL's penalty is exactly the one of max(Q, V_mu); CQL's does not move."""
-    calql, cql = (_model(cls, pendulum_small.id, n_actions=3) for cls in (CalQL, CQL))
+    # Same target rule for both (Cal-QL's default is the max backup), so both draw the same proposals.
+    calql, cql = (_model(cls, pendulum_small.id, n_actions=3, max_target_backup=True) for cls in (CalQL, CQL))
     cql.policy.load_state_dict(calql.policy.state_dict())
     batch = calql.replay_buffer.sample(8)
     state = calql.replay_buffer.generator.get_state()
@@ -122,7 +123,12 @@ def test_online_mc_returns_with_termination_and_truncation(pendulum_small):
 
 
 def test_offline_to_online_keeps_the_mixing_ratio_in_every_batch(pendulum_small):
-    model = CalQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=30, online_steps=40,
+    """Online rows come in whole episodes (complete MC returns): until the first one ends every batch is offline,
+    then half of each batch is online."""
+    import gymnasium as gym
+
+    env = gym.make("Pendulum-v1", max_episode_steps=20)
+    model = CalQL("MlpPolicy", env, dataset=pendulum_small.id, offline_steps=30, online_steps=50,
                   batch_size=32, cql_alpha=5.0, cql_alpha_online=1.0, seed=0, policy_kwargs={"net_arch": [16]})  # fmt: skip
     assert model.replay_buffer.mixing_ratio == 0.5
     seen = []
@@ -139,8 +145,12 @@ def test_offline_to_online_keeps_the_mixing_ratio_in_every_batch(pendulum_small)
 
     model.replay_buffer.sample_packed = spy
     model.learn()
-    assert model.replay_buffer.n_offline == n_offline and model.replay_buffer.n_online == 40
-    assert len(seen) == 40 and all(count == 16 and alpha == 1.0 for count, alpha in seen)
+    rb = model.replay_buffer
+    assert rb.n_offline == n_offline and rb.n_online == 40 and rb.n_pending == 10  # 2 whole episodes, 1 under way
+    assert len(seen) == 50 and all(alpha == 1.0 for _, alpha in seen)
+    assert [count for count, _ in seen] == [32] * 19 + [16] * 31  # the first episode ends at the 20th step
+    mc = rb.fields(rb.online[:40])["mc_returns"]
+    assert th.isfinite(mc).all()  # every sampleable online row has its complete return
     assert CQL("MlpPolicy", None, dataset=pendulum_small.id).replay_buffer.mixing_ratio is None
 
 
@@ -172,11 +182,12 @@ def test_cql_pushes_down_q_at_uniform_actions_on_a_narrow_dataset(minari_root):
 
 def test_lagrange_version_learns_alpha_prime(pendulum_small):
     model = _model(CQL, pendulum_small.id, lagrange=True, target_action_gap=1e6, n_actions=2)
+    assert model.log_alpha_prime.item() == 1.0  # where the authors' code and CORL start it
     model.learn(30)
-    assert model.log_alpha_prime.item() < 0.0  # the penalty is far below the target gap: alpha' shrinks
+    assert model.log_alpha_prime.item() < 1.0  # the penalty is far below the target gap: alpha' shrinks
     model = _model(CQL, pendulum_small.id, lagrange=True, target_action_gap=-1e6, n_actions=2)
     model.learn(30)
-    assert model.log_alpha_prime.item() > 0.0  # far above: alpha' grows, the penalty weighs more
+    assert model.log_alpha_prime.item() > 1.0  # far above: alpha' grows, the penalty weighs more
 
 
 def test_max_target_backup_takes_the_best_next_action(pendulum_small):

@@ -3,7 +3,6 @@ with a Polyak target, and SAC's tanh-Gaussian actor (with AFU-beta's extra head 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import torch as th
@@ -12,8 +11,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_offline.common.policies import OfflinePolicy, TanhGaussianActor
-from sb3_offline.common.torch_layers import EnsembleLinear, EnsembleMLP, NormalizedFlattenExtractor
+from sb3_offline.common.policies import OfflinePolicy, TanhGaussianActor, orthogonal_init_
+from sb3_offline.common.torch_layers import EnsembleMLP, NormalizedFlattenExtractor
 
 
 class AFUActor(TanhGaussianActor):
@@ -78,7 +77,7 @@ class AFUPolicy(OfflinePolicy):
         if orthogonal_init:
             heads = [self.actor.mu, self.actor.log_std, self.actor.mu_head, self.critic.q_net[-1], self.value_net[-1]]
             for module in (self.actor, self.critic, self.value_net):
-                _orthogonal_init(module, outputs=heads)
+                orthogonal_init_(module, outputs=heads)
         self.value_target = EnsembleMLP(2, dim, 1, arch["vf"], activation_fn)
         self.value_target.load_state_dict(self.value_net.state_dict())
         self.value_target.requires_grad_(False)
@@ -95,19 +94,6 @@ class AFUPolicy(OfflinePolicy):
         data = super()._get_constructor_parameters()
         data.pop("n_critics")
         return {**data, "orthogonal_init": self.orthogonal_init, "beta": self.beta}
-
-
-@th.no_grad()
-def _orthogonal_init(module: nn.Module, outputs: list[nn.Module | None]) -> None:
-    """Orthogonal weights (gain sqrt(2), 1 for the ``outputs`` layers; per member in an ensemble), zero biases."""
-    output_ids = {id(m) for m in outputs if m is not None}
-    for layer in module.modules():
-        if not isinstance(layer, (nn.Linear, EnsembleLinear)):
-            continue
-        gain = 1.0 if id(layer) in output_ids else math.sqrt(2.0)
-        for weight in layer.weight if isinstance(layer, EnsembleLinear) else [layer.weight]:
-            nn.init.orthogonal_(weight, gain)
-        nn.init.zeros_(layer.bias)
 
 
 MlpPolicy = AFUPolicy

@@ -40,10 +40,15 @@ class CQL(SACStyleAlgorithm):
     :param cql_alpha_online: the weight once online (default: ``cql_alpha``).
     :param n_actions: actions of each kind per state (10; the seed study: 4).
     :param cql_temperature: T of the logsumexp (1).
-    :param lagrange: learn ``alpha'`` so that ``L_con`` approaches ``target_action_gap`` (CQL's Lagrange version).
+    :param lagrange: learn ``alpha'`` so that ``L_con`` approaches ``target_action_gap`` (CQL's Lagrange version);
+        ``log alpha'`` starts at 1, as in the authors' code and CORL.
     :param target_action_gap: the Lagrange version's target for ``L_con``.
     :param backup_entropy: subtract ``alpha log pi(a'|s')`` in the TD target (the authors: no).
-    :param max_target_backup: the target takes the best of ``n_actions`` next actions (the authors' option).
+    :param max_target_backup: the target takes the best of ``n_actions`` next actions (the authors' option; off for
+        CQL as in CORL's offline configs, on for Cal-QL as in the authors' default and CORL's Cal-QL configs).
+    :param cql_clip_diff_min: lower clip of each row's ``logsumexp - Q(s, a)`` before the batch mean (the references'
+        ``cql_clip_diff_min``; CORL's Cal-QL configs: -200).
+    :param cql_clip_diff_max: upper clip of it.
     :param learning_rate: the critics' learning rate (3e-4; ``alpha'`` uses it too).
     :param actor_learning_rate: the actor's and temperature's learning rate (1e-4).
     :param n_critics: critics in the ensemble (2).
@@ -71,12 +76,17 @@ class CQL(SACStyleAlgorithm):
         target_action_gap: float = 1.0,
         backup_entropy: bool = False,
         max_target_backup: bool = False,
+        cql_clip_diff_min: float = -math.inf,
+        cql_clip_diff_max: float = math.inf,
         n_critics: int = 2,
         learning_rate: float | Schedule = 3e-4,
         actor_learning_rate: float | None = 1e-4,
         ent_coef: str | float = "auto",
         target_entropy: str | float = "auto",
-        normalize_observations: bool = False,
+        normalize_observations: bool | str = "auto",
+        normalize_reward: bool = False,
+        reward_scale: float = 1.0,
+        reward_bias: float = 0.0,
         mixing_ratio: float | None = None,
         buffer_size: int = 1_000_000,
         learning_starts: int = 0,
@@ -117,6 +127,9 @@ class CQL(SACStyleAlgorithm):
             online_steps=online_steps,
             mixing_ratio=mixing_ratio,
             normalize_observations=normalize_observations,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+            reward_bias=reward_bias,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
             batch_size=batch_size,
@@ -143,6 +156,7 @@ class CQL(SACStyleAlgorithm):
         self.target_action_gap = target_action_gap
         self.backup_entropy = backup_entropy
         self.max_target_backup = max_target_backup
+        self.cql_clip_diff_min, self.cql_clip_diff_max = cql_clip_diff_min, cql_clip_diff_max
         self.n_critics = n_critics
         self.log_alpha_prime: th.Tensor | None = None
         self.alpha_prime_optimizer: th.optim.Optimizer | None = None
@@ -152,7 +166,7 @@ class CQL(SACStyleAlgorithm):
     def _setup_model(self) -> None:
         super()._setup_model()
         if self.lagrange:
-            self.log_alpha_prime = th.zeros(1, device=self.device, requires_grad=True)
+            self.log_alpha_prime = th.ones(1, device=self.device, requires_grad=True)  # the references start at 1
             self.alpha_prime_optimizer = th.optim.Adam([self.log_alpha_prime], lr=self.lr_schedule(1))
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -235,7 +249,9 @@ class CQL(SACStyleAlgorithm):
         q_pi = self.calibrate(q_ood[:, n:], data.mc_returns.reshape(1, 1, batch))
         q_ood = th.cat([q_ood[:, :n], q_pi], dim=1)
         td = (q_data - target.view(1, batch)).square().mean(dim=1).sum()
-        gap = conservative_penalty(q_ood, log_density, q_data, self.cql_temperature)  # [N]
+        gap = conservative_penalty(
+            q_ood, log_density, q_data, self.cql_temperature, self.cql_clip_diff_min, self.cql_clip_diff_max
+        )  # [N]
         cql_alpha = self.current_cql_alpha
         if self.lagrange:
             assert self.log_alpha_prime is not None
@@ -297,9 +313,11 @@ class CalQL(CQL):
     returns and online fine-tuning does not start with an "unlearning" dip.
 
     ``V_mu(s)`` is the discounted return-to-go of the data from ``s``: computed per episode when the dataset is
-    loaded, and for online episodes when they end (calibration stays on online, as the authors do; rows of an
-    unfinished episode are not calibrated). Uniform actions are not calibrated. Online batches are half dataset,
-    half online (``mixing_ratio=0.5``).
+    loaded, and for online episodes when they end. Calibration stays on online, as the authors do, and as they add
+    whole trajectories to their buffer, an online episode's transitions are sampled only once it has ended, each with
+    its complete return (``complete_episodes`` of the replay buffer). Uniform actions are not calibrated. Online
+    batches are half dataset, half online (``mixing_ratio=0.5``). The target takes the best of ``n_actions`` next
+    actions by default (``max_target_backup=True``, the authors' default).
 
     :param sparse_reward: for sparse-reward tasks, the reward of failure (the paper's rule): an episode whose
         rewards all equal it gets the return ``sparse_reward / (1 - gamma)`` at every step, as if it went on failing
@@ -317,11 +335,14 @@ class CalQL(CQL):
         *args: Any,
         sparse_reward: float | None = None,
         mixing_ratio: float | None = 0.5,
+        max_target_backup: bool = True,
         **kwargs: Any,
     ):
-        kwargs["mixing_ratio"] = mixing_ratio
+        kwargs["mixing_ratio"], kwargs["max_target_backup"] = mixing_ratio, max_target_backup
+        buffer_kwargs = {"complete_episodes": True, **(kwargs.get("replay_buffer_kwargs") or {})}
         if sparse_reward is not None:
-            kwargs["replay_buffer_kwargs"] = {**(kwargs.get("replay_buffer_kwargs") or {}), "sparse_reward": sparse_reward}
+            buffer_kwargs["sparse_reward"] = sparse_reward
+        kwargs["replay_buffer_kwargs"] = buffer_kwargs
         self.sparse_reward = sparse_reward
         super().__init__(policy, env, *args, **kwargs)
 

@@ -56,6 +56,23 @@ def discounted_returns_to_go(
     return returns.astype(np.float32)
 
 
+BUFFER_STREAM = 0x5B3B  # the spawn key of the buffer's seeds: a stream of its own, apart from torch.manual_seed(seed)
+
+
+def buffer_seeds(seed: int | None) -> tuple[int, int]:
+    """The seeds of the buffer's batch and count generators: from ``seed`` through NumPy's ``SeedSequence`` with the
+    buffer's own spawn key, so they never equal the stream that ``torch.manual_seed(seed)`` starts for the weights;
+    ``seed=None`` draws fresh OS entropy."""
+    sequence = np.random.SeedSequence(seed, spawn_key=(BUFFER_STREAM,))
+    batches, counts = sequence.generate_state(2, dtype=np.uint64)
+    return int(batches), int(counts)
+
+
+def transform_rewards(rewards, scale: float, bias: float):
+    """``rewards * scale + bias`` (the stored reward; a no-op at scale 1, bias 0)."""
+    return rewards if (scale, bias) == (1.0, 0.0) else rewards * scale + bias
+
+
 class OfflineReplayBuffer(ReplayBuffer):
     """Offline dataset + online FIFO, both torch tensors on ``device``; ``sample()`` never touches numpy.
 
@@ -69,8 +86,17 @@ class OfflineReplayBuffer(ReplayBuffer):
     :param mixing_ratio: fraction of each batch drawn from the offline part once online data exists
         (Cal-QL: 0.5). ``None`` draws uniformly from the union of both parts (IQL and AFU fine-tuning).
     :param gamma: discount of the Monte-Carlo returns-to-go stored with every transition.
-    :param seed: seed of the buffer's own sampling generator (its state is saved with the model).
-    :param sparse_reward: Cal-QL's sparse-reward rule for the MC returns (see :func:`discounted_returns_to_go`).
+    :param seed: seed of the buffer's own generators (their state is saved with the model). They draw from a stream
+        derived from ``seed`` (see :func:`buffer_seeds`), never the one ``torch.manual_seed(seed)`` gives the weight
+        initialisation; ``None``: fresh entropy, so unseeded runs draw different batches.
+    :param sparse_reward: Cal-QL's sparse-reward rule for the MC returns (see :func:`discounted_returns_to_go`), in
+        the env's reward units (before ``reward_scale`` / ``reward_bias``).
+    :param reward_scale: every stored reward, offline and online, is ``reward * reward_scale + reward_bias``;
+        returns-to-go are computed from the stored rewards. Evaluation and episode statistics keep the env's rewards.
+    :param reward_bias: see ``reward_scale``.
+    :param complete_episodes: online rows become sampleable only once their episode ends, with its complete
+        Monte-Carlo returns (the Cal-QL authors add whole trajectories); otherwise each row is sampleable at once and
+        carries ``-inf`` until its episode ends.
     """
 
     def __init__(
@@ -87,6 +113,9 @@ class OfflineReplayBuffer(ReplayBuffer):
         gamma: float = 0.99,
         seed: int | None = None,
         sparse_reward: float | None = None,
+        reward_scale: float = 1.0,
+        reward_bias: float = 0.0,
+        complete_episodes: bool = False,
     ):
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage breaks episode boundaries of offline data; it is not supported.")
@@ -100,22 +129,26 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.mixing_ratio = mixing_ratio
         self.gamma = gamma
         self.sparse_reward = sparse_reward
+        self.reward_scale, self.reward_bias = float(reward_scale), float(reward_bias)
+        self.complete_episodes = complete_episodes
         self.width = packed_width(observation_space, action_space)
         self._obs_dim, self._act_dim = observation_space.shape[0], action_space.shape[0]
         self.generator = th.Generator(device=self.device)
         self.count_generator = th.Generator()
-        if seed is not None:
-            self.seed(seed)
+        self.seed(seed)
         self.offline = th.empty((0, self.width), dtype=th.float32, device=self.device)
         self.online: th.Tensor | None = None
         self.n_added = 0
         self._episode_rows: list[list[int]] = [[] for _ in range(n_envs)]
+        self._pending: list[list[np.ndarray]] = [[] for _ in range(n_envs)]  # complete_episodes: rows not yet added
         if offline_data is not None:
             self.set_offline_data(offline_data)
 
-    def seed(self, seed: int) -> None:
-        self.generator.manual_seed(seed)
-        self.count_generator.manual_seed(seed + 1)
+    def seed(self, seed: int | None) -> None:
+        """Seed both generators from ``seed``'s own stream (see :func:`buffer_seeds`); ``None``: fresh entropy."""
+        batches, counts = buffer_seeds(seed)
+        self.generator.manual_seed(batches)
+        self.count_generator.manual_seed(counts)
 
     # --- device handling: SB3's load_replay_buffer assigns ``buffer.device`` ---
     @property
@@ -152,6 +185,8 @@ class OfflineReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         gen_state, count_state = state.pop("generator"), state.pop("count_generator")
         device = state.pop("generator_device")
+        state = {"reward_scale": 1.0, "reward_bias": 0.0, "complete_episodes": False, **state}  # older buffers
+        state.setdefault("_pending", [[] for _ in range(state.get("n_envs", 1))])
         self.__dict__.update(state)
         self.generator = th.Generator(device=device)
         self.generator.set_state(gen_state)
@@ -160,11 +195,21 @@ class OfflineReplayBuffer(ReplayBuffer):
 
     # --- the offline part ---
     def set_offline_data(self, data: OfflineData) -> None:
-        """Put a dataset in the offline part (on CPU the tensor shares the dataset's memory)."""
+        """Put a copy of a dataset in the offline part, rewards transformed and returns-to-go filled in; ``data``
+        itself is left as it was, so one ``OfflineData`` can serve models with other discounts or reward settings."""
         if data.packed.shape[1] != self.width:
             raise ValueError(f"Dataset rows have {data.packed.shape[1]} columns, the buffer expects {self.width}.")
-        data.mc_returns[:] = discounted_returns_to_go(data.rewards, data.episode_ends, self.gamma, self.sparse_reward)
-        self.offline = th.from_numpy(data.packed).to(self.device)
+        packed = data.packed.copy()
+        columns = self.fields(packed)
+        columns["rewards"][:] = transform_rewards(columns["rewards"], self.reward_scale, self.reward_bias)
+        columns["mc_returns"][:] = self._returns_to_go(columns["rewards"], data.episode_ends)
+        self.offline = th.from_numpy(packed).to(self.device)
+
+    def _returns_to_go(self, rewards: np.ndarray, episode_ends: np.ndarray) -> np.ndarray:
+        sparse = self.sparse_reward
+        if sparse is not None:
+            sparse = float(transform_rewards(np.float32(sparse), self.reward_scale, self.reward_bias))
+        return discounted_returns_to_go(rewards, episode_ends, self.gamma, sparse)
 
     @property
     def n_offline(self) -> int:
@@ -201,28 +246,50 @@ class OfflineReplayBuffer(ReplayBuffer):
         cols["observations"][:] = np.asarray(obs).reshape(n, -1)
         cols["next_observations"][:] = np.asarray(next_obs).reshape(n, -1)
         cols["actions"][:] = np.asarray(action).reshape(n, -1)
-        cols["rewards"][:] = reward
+        cols["rewards"][:] = transform_rewards(np.asarray(reward, dtype=np.float32), self.reward_scale, self.reward_bias)
         cols["terminations"][:] = terminated
         cols["truncations"][:] = done & ~terminated
         cols["mc_returns"][:] = -np.inf
-        index = (self.pos + np.arange(n)) % self.buffer_size
-        self.online[th.as_tensor(index, device=self.device)] = th.from_numpy(rows).to(self.device)
+        if self.complete_episodes:
+            for env_idx in range(n):
+                self._pending[env_idx].append(rows[env_idx])
+                if done[env_idx]:
+                    episode = np.stack(self._pending[env_idx])
+                    self.fields(episode)["mc_returns"][:] = self._returns_to_go(
+                        self.fields(episode)["rewards"], np.array([len(episode)])
+                    )
+                    self._write_rows(episode)
+                    self._pending[env_idx].clear()
+            return
+        index = self._write_rows(rows)
         for env_idx in range(n):
             episode = self._episode_rows[env_idx]
             episode.append(int(index[env_idx]))
             if done[env_idx]:
                 self._close_episode(episode)
                 episode.clear()
+
+    def _write_rows(self, rows: np.ndarray) -> np.ndarray:
+        """Add packed rows to the online FIFO; returns the slots they took."""
+        n = len(rows)
+        index = (self.pos + np.arange(n)) % self.buffer_size
+        self.online[th.as_tensor(index, device=self.device)] = th.from_numpy(rows).to(self.device)
         self.pos = (self.pos + n) % self.buffer_size
         self.n_added += n
         self.full = self.n_added >= self.buffer_size
+        return index
+
+    @property
+    def n_pending(self) -> int:
+        """Online transitions held until their episode ends (``complete_episodes``)."""
+        return sum(len(rows) for rows in self._pending)
 
     def _close_episode(self, rows: list[int]) -> None:
         """Write the MC returns-to-go of an online episode that just ended."""
         index = th.as_tensor(rows, device=self.device)
         column = self.width - 1
         rewards = self.online[index, column - 3].cpu().numpy()
-        returns = discounted_returns_to_go(rewards, np.array([len(rows)]), self.gamma, self.sparse_reward)
+        returns = self._returns_to_go(rewards, np.array([len(rows)]))
         self.online[index, column] = th.from_numpy(returns).to(self.device)
 
     # --- sampling ---

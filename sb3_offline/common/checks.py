@@ -61,6 +61,10 @@ def _train_freq(v: Any) -> bool:
     return _is_int(v) and v >= 1
 
 
+def _not_nan(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and not math.isnan(float(v))
+
+
 _INF = float("inf")
 # name -> (check, allowed values as the error message says them)
 RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
@@ -82,6 +86,12 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "gradient_steps": (lambda v: _is_int(v) and v >= -1, "an int >= 0, or -1 (as many as env steps)"),
     "train_freq": (_train_freq, 'an int >= 1 or a pair (n >= 1, "step" or "episode")'),
     "mixing_ratio": (_optional(_number_in(0, 1, False, False)), "None or a number in [0, 1]"),
+    "reward_scale": (lambda v: _is_number(v) and v != 0, "a finite number other than 0"),
+    "reward_bias": (_is_number, "a finite number"),
+    "normalize_reward": (lambda v: isinstance(v, bool), "True or False"),
+    "normalize_observations": (lambda v: isinstance(v, bool) or v == "auto", '"auto", True or False'),
+    "cql_clip_diff_min": (_not_nan, "a number (-inf allowed)"),
+    "cql_clip_diff_max": (_not_nan, "a number (inf allowed)"),
 }
 
 

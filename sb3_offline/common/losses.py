@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch as th
 
 
@@ -36,7 +38,14 @@ def ensemble_diversity_loss(action_grads: th.Tensor, eps: float = 1e-10) -> th.T
     return off_diagonal.mean() / (n - 1)
 
 
-def conservative_penalty(q_ood: th.Tensor, log_density: th.Tensor, q_data: th.Tensor, temperature: float = 1.0) -> th.Tensor:
+def conservative_penalty(
+    q_ood: th.Tensor,
+    log_density: th.Tensor,
+    q_data: th.Tensor,
+    temperature: float = 1.0,
+    clip_min: float = -math.inf,
+    clip_max: float = math.inf,
+) -> th.Tensor:
     """CQL's conservative term per critic (Kumar et al., 2020, with importance sampling as in the authors' code).
 
     ``L_con = mean_B [T logsumexp_k ((Q(s, a_k) - log rho(a_k)) / T) - Q(s, a_data)]``
@@ -44,10 +53,15 @@ def conservative_penalty(q_ood: th.Tensor, log_density: th.Tensor, q_data: th.Te
     :param q_ood: Q values at the sampled actions, all at the batch's states: [N, K, B] (N critics, K actions).
     :param log_density: ``log rho(a_k)`` of each sampled action under its proposal, broadcastable to [N, K, B].
     :param q_data: Q values at the dataset actions, [N, B].
+    :param clip_min: each row's difference is clipped to ``[clip_min, clip_max]`` before the mean (the references'
+        ``cql_clip_diff_min`` / ``cql_clip_diff_max``; no clipping by default).
     :returns: [N], one term per critic.
     """
     soft_max = temperature * th.logsumexp((q_ood - log_density) / temperature, dim=1)
-    return (soft_max - q_data).mean(dim=-1)
+    diff = soft_max - q_data
+    if clip_min > -math.inf or clip_max < math.inf:
+        diff = diff.clamp(clip_min, clip_max)
+    return diff.mean(dim=-1)
 
 
 def afu_upsilon(values: th.Tensor, advantages: th.Tensor, target: th.Tensor, rho: float) -> th.Tensor:

@@ -50,6 +50,19 @@ def check_env_matches_dataset(env_obs: spaces.Space, env_act: spaces.Space, data
         )
 
 
+def reward_normalizer(data: OfflineData, episode_length: float = 1000.0) -> float:
+    """CORL's ``normalize_reward`` factor: ``1000 / (max - min)`` of the dataset's episode returns (1000: the D4RL
+    locomotion episode length, so an episode's return spans about 1000 units)."""
+    returns = data.episode_returns()
+    spread = float(returns.max() - returns.min()) if len(returns) else 0.0
+    if not spread > 0:
+        raise DatasetError(
+            f"normalize_reward=True needs episodes of different returns; every episode of {data.dataset_id!r} "
+            f"returns {returns[0] if len(returns) else 'nothing'}. Use reward_scale / reward_bias instead."
+        )
+    return episode_length / spread
+
+
 class OfflineAlgorithm(OffPolicyAlgorithm):
     """Base class of the offline algorithms: a dataset in an :class:`OfflineReplayBuffer`, ``offline_steps``
     gradient steps on it, then online interaction as in SB3's off-policy algorithms.
@@ -64,7 +77,15 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     :param online_steps: env steps after the offline phase; ``learn()`` with no argument runs
         ``offline_steps + online_steps``.
     :param mixing_ratio: fraction of offline rows in each online batch (``None``: uniform over dataset + online data).
-    :param normalize_observations: normalize observations by the dataset's mean and std (kept in the policy).
+    :param normalize_observations: normalize observations by the dataset's mean and std, kept in the policy (so
+        ``predict()`` takes raw observations). ``"auto"`` (default): on when the model has a dataset, off for
+        online-only runs. ``False`` reproduces references that do not normalize (CORL's EDAC, SAC-N, AFU).
+    :param normalize_reward: D4RL-style return normalization (CORL's ``normalize_reward``): every reward is
+        multiplied by ``1000 / (max - min)`` of the dataset's episode returns, offline and online rows alike. The
+        factor is computed once from the dataset and saved with the model (``reward_normalizer``).
+    :param reward_scale: stored rewards are ``reward * reward_scale + reward_bias`` (after ``normalize_reward``),
+        offline and online; evaluation and episode statistics keep the env's own rewards.
+    :param reward_bias: see ``reward_scale`` (e.g. IQL on AntMaze: -1; Cal-QL on AntMaze: scale 10, bias -5).
     :param offline_log_interval: gradient steps between two log dumps in the offline phase (online, SB3's
         ``log_interval`` counts episodes as usual).
     :param torch_compile: compile the gradient step (forward, backward, optimizer step, Polyak update) with
@@ -84,7 +105,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         offline_steps: int = 0,
         online_steps: int = 0,
         mixing_ratio: float | None = None,
-        normalize_observations: bool = False,
+        normalize_observations: bool | str = "auto",
+        normalize_reward: bool = False,
+        reward_scale: float = 1.0,
+        reward_bias: float = 0.0,
         buffer_size: int = 1_000_000,
         learning_starts: int = 0,
         batch_size: int = 256,
@@ -129,7 +153,18 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self.offline_steps = offline_steps
         self.online_steps = online_steps
         self.mixing_ratio = mixing_ratio
+        if normalize_observations == "auto":
+            normalize_observations = self._offline_data is not None
         self.normalize_observations = normalize_observations
+        self.normalize_reward, self.reward_scale, self.reward_bias = normalize_reward, reward_scale, reward_bias
+        self.reward_normalizer = 1.0
+        if normalize_reward:
+            if self._offline_data is None:
+                raise ValueError(
+                    "normalize_reward=True scales rewards by the dataset's range of episode returns, and there is no "
+                    "dataset: pass dataset=, or set reward_scale yourself."
+                )
+            self.reward_normalizer = reward_normalizer(self._offline_data)
         self.offline_log_interval = offline_log_interval
         self.torch_compile = torch_compile
         self._step_fn = None
@@ -137,7 +172,14 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self._log_sums: th.Tensor | None = None
         self._log_count = 0
         self._running_phase = "offline" if offline_steps > 0 else "online"
-        rb_kwargs = {"mixing_ratio": mixing_ratio, "gamma": gamma, "seed": seed, **(replay_buffer_kwargs or {})}
+        rb_kwargs = {
+            "mixing_ratio": mixing_ratio,
+            "gamma": gamma,
+            "seed": seed,
+            "reward_scale": self.reward_normalizer * reward_scale,
+            "reward_bias": reward_bias,
+            **(replay_buffer_kwargs or {}),
+        }
         super().__init__(
             policy,
             env,

@@ -13,7 +13,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_
 from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
-from sb3_offline.common.torch_layers import EnsembleMLP, NormalizedFlattenExtractor
+from sb3_offline.common.torch_layers import EnsembleLinear, EnsembleMLP, NormalizedFlattenExtractor
 
 
 class EnsembleCritic(BaseModel):
@@ -96,7 +96,13 @@ class TanhGaussianActor(BasePolicy):
     """SAC's actor: an MLP trunk, mean and log-std heads, ``a = tanh(mean + std * eps)`` in the scaled action space.
 
     The log-std is clipped to ``[log_std_min, log_std_max]`` (CORL's EDAC: [-5, 2]). The log-probability uses the
-    tanh change of variables in its stable form ``log(1 - tanh(z)^2) = 2 (log 2 - z - softplus(-2 z))``.
+    tanh change of variables in its stable form ``log(1 - tanh(z)^2) = 2 (log 2 - z - softplus(-2 z))``, exact where
+    CORL's EDAC and the official AFU add 1e-6 inside a ``log(1 - tanh(z)^2 + 1e-6)``.
+
+    :param log_std_offset: ``None``: the log-std is the head's output. A number: the log-std is
+        ``m * head(s) + c`` with a learned scalar multiplier ``m`` (initially 1) and offset ``c`` (initially this
+        number), the parameterisation of the Cal-QL authors and CORL's CQL / Cal-QL (offset -1, so the initial std is
+        near ``exp(-1)`` rather than 1).
     """
 
     def __init__(
@@ -110,6 +116,7 @@ class TanhGaussianActor(BasePolicy):
         log_std_min: float = -5.0,
         log_std_max: float = 2.0,
         normalize_images: bool = True,
+        log_std_offset: float | None = None,
     ):
         super().__init__(
             observation_space,
@@ -124,6 +131,17 @@ class TanhGaussianActor(BasePolicy):
         last = net_arch[-1] if net_arch else features_dim
         self.mu = nn.Linear(last, action_dim)
         self.log_std = nn.Linear(last, action_dim)
+        self.log_std_multiplier = self.log_std_offset = None
+        if log_std_offset is not None:
+            self.log_std_multiplier = nn.Parameter(th.ones(()))
+            self.log_std_offset = nn.Parameter(th.tensor(float(log_std_offset)))
+
+    def log_std_from_latent(self, latent: th.Tensor) -> th.Tensor:
+        """The clipped log-std of the Gaussian before the tanh."""
+        log_std = self.log_std(latent)
+        if self.log_std_multiplier is not None:
+            log_std = self.log_std_multiplier * log_std + self.log_std_offset
+        return log_std.clamp(self.log_std_min, self.log_std_max)
 
     def action_log_prob_from_features(
         self, features: th.Tensor, generator: th.Generator | None = None, n_samples: int | None = None
@@ -140,7 +158,7 @@ class TanhGaussianActor(BasePolicy):
     ) -> tuple[th.Tensor, th.Tensor]:
         """As :meth:`action_log_prob_from_features`, from the trunk's output (for losses that reuse the trunk)."""
         mean = self.mu(latent)
-        log_std = self.log_std(latent).clamp(self.log_std_min, self.log_std_max)
+        log_std = self.log_std_from_latent(latent)
         shape = mean.shape if n_samples is None else (n_samples, *mean.shape)
         noise = th.randn(shape, generator=generator, device=mean.device, dtype=mean.dtype)
         z = mean + log_std.exp() * noise
@@ -155,6 +173,20 @@ class TanhGaussianActor(BasePolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self(observation, deterministic)
+
+
+@th.no_grad()
+def orthogonal_init_(module: nn.Module, outputs: list[nn.Module | None], output_gain: float = 1.0) -> None:
+    """Orthogonal weights (gain sqrt(2); ``output_gain`` for the ``outputs`` layers; per member in an ensemble) and
+    zero biases, for every linear layer of ``module``."""
+    output_ids = {id(m) for m in outputs if m is not None}
+    for layer in module.modules():
+        if not isinstance(layer, (nn.Linear, EnsembleLinear)):
+            continue
+        gain = output_gain if id(layer) in output_ids else math.sqrt(2.0)
+        for weight in layer.weight if isinstance(layer, EnsembleLinear) else [layer.weight]:
+            nn.init.orthogonal_(weight, gain)
+        nn.init.zeros_(layer.bias)
 
 
 class OfflinePolicy(BasePolicy):

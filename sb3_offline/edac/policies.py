@@ -23,6 +23,8 @@ class EDACPolicy(OfflinePolicy):
     :param log_std_max: upper clip of the actor's log-std (2).
     :param corl_init: CORL's initialisation (hidden biases 0.1, output layers uniform in +-3e-3 for Q and +-1e-3
         for the actor's heads); otherwise PyTorch's ``nn.Linear`` defaults.
+    :param log_std_offset: ``None``: the log-std head as is; a number: a learned multiplier and offset on it (see
+        :class:`~sb3_offline.common.policies.TanhGaussianActor`).
     """
 
     actor: TanhGaussianActor
@@ -43,6 +45,7 @@ class EDACPolicy(OfflinePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        log_std_offset: float | None = None,
     ):
         net_arch = [256, 256, 256] if net_arch is None else net_arch
         super().__init__(
@@ -50,19 +53,24 @@ class EDACPolicy(OfflinePolicy):
             features_extractor_class, features_extractor_kwargs, normalize_images, optimizer_class, optimizer_kwargs,
         )  # fmt: skip
         arch = net_arch if isinstance(net_arch, dict) else {"pi": net_arch, "qf": net_arch}
-        self.corl_init = corl_init
+        self.corl_init, self.log_std_offset = corl_init, log_std_offset
         dim = self.features_extractor.features_dim
         self.actor = TanhGaussianActor(
-            observation_space, action_space, arch["pi"], self.features_extractor, dim, activation_fn, log_std_min, log_std_max
-        )
+            observation_space, action_space, arch["pi"], self.features_extractor, dim, activation_fn, log_std_min,
+            log_std_max, log_std_offset=log_std_offset,
+        )  # fmt: skip
         self.critic = self._make_critic(arch["qf"])
-        if corl_init:
-            self._corl_init()
+        self._init_weights()
         self.critic_target = self._make_target(self.critic, arch["qf"])
         self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
         self.critic.optimizer = self.optimizer_class(
             self.critic.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
+
+    def _init_weights(self) -> None:
+        """Before the target copies the critic: CORL's initialisation with ``corl_init``, else PyTorch's."""
+        if self.corl_init:
+            self._corl_init()
 
     @th.no_grad()
     def _corl_init(self) -> None:
@@ -79,7 +87,7 @@ class EDACPolicy(OfflinePolicy):
             nn.init.uniform_(head.bias, -1e-3, 1e-3)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "corl_init": self.corl_init}
+        return {**super()._get_constructor_parameters(), "corl_init": self.corl_init, "log_std_offset": self.log_std_offset}
 
 
 MlpPolicy = EDACPolicy

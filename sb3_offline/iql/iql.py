@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar, TypeVar
 
+import numpy as np
 import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
@@ -17,6 +18,22 @@ from sb3_offline.common.offline_algorithm import OfflineAlgorithm
 from sb3_offline.iql.policies import IQLActor, IQLPolicy, MlpPolicy
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
+
+
+class ClippedNormalActionNoise(ActionNoise):
+    """``clip(N(0, sigma^2), -clip, clip)`` per action dimension (CORL's exploration noise for IQL's deterministic
+    actor), drawn from NumPy's global generator as SB3's own action noises are."""
+
+    def __init__(self, action_dim: int, sigma: float, clip: float):
+        super().__init__()
+        self.action_dim, self.sigma, self.clip = action_dim, sigma, clip
+
+    def __call__(self) -> np.ndarray:
+        noise = np.random.normal(0.0, self.sigma, size=self.action_dim)
+        return np.clip(noise, -self.clip, self.clip).astype(np.float32)
+
+    def __repr__(self) -> str:
+        return f"ClippedNormalActionNoise(sigma={self.sigma}, clip={self.clip})"
 
 
 class IQL(OfflineAlgorithm):
@@ -37,14 +54,20 @@ class IQL(OfflineAlgorithm):
     :param online_steps: env steps after the offline phase (``learn()`` runs both).
     :param learning_rate: Q and V learning rate (schedule allowed, SB3-style, over the whole run).
     :param actor_learning_rate: the actor's initial learning rate (default: ``learning_rate``'s initial value).
-    :param actor_lr_schedule: ``"cosine"``: annealed to 0 over the offline steps (CORL), ``"constant"``: fixed.
-    :param online_actor_learning_rate: the actor's learning rate online, constant. The cosine schedule ends at the
-        switch and does not start over (CORL's keeps cycling); default: ``actor_learning_rate``.
+    :param actor_lr_schedule: ``"cosine"``: ``lr * (1 + cos(pi t / offline_steps)) / 2`` at every update ``t``, as
+        CORL's ``CosineAnnealingLR(T_max=offline_steps)`` stepped through both phases: annealed to 0 at the switch,
+        then rising back along the same cosine online, so fresh online data meets a small actor step at first
+        (CORL's fine-tuning script; a jump back to the full rate at the switch caused a dip). ``"constant"``: fixed.
+    :param online_actor_learning_rate: a constant actor learning rate for the whole online phase, in place of the
+        schedule's (default ``None``: the schedule goes on).
+    :param exploration_noise: with a deterministic actor (``policy_kwargs=dict(deterministic_actor=True)``), the std of
+        the Gaussian noise added to its actions online (CORL: 0.03), in the [-1, 1] action scale; ignored when
+        ``action_noise`` is given or the actor is Gaussian (it samples its own actions).
+    :param exploration_noise_clip: the noise is clipped to ``[-clip, clip]`` (CORL: 0.5).
     :param expectile: tau of the expectile loss (CORL MuJoCo 0.7; the seed study 0.9).
     :param beta: inverse temperature of the advantage weights (3.0).
     :param max_weight: clip of the advantage weights (100).
     :param nonpositive_advantage: use ``exp(beta * min(0, A))`` (the seed study's appendix C variant).
-    :param normalize_observations: normalize observations by the dataset's mean and std (CORL: yes).
     :param mixing_ratio: offline fraction of online batches; ``None`` (default) samples dataset and online data
         uniformly, as CORL appends online transitions to the same buffer.
 
@@ -66,11 +89,16 @@ class IQL(OfflineAlgorithm):
         actor_learning_rate: float | None = None,
         actor_lr_schedule: str = "cosine",
         online_actor_learning_rate: float | None = None,
+        exploration_noise: float = 0.03,
+        exploration_noise_clip: float = 0.5,
         expectile: float = 0.7,
         beta: float = 3.0,
         max_weight: float = 100.0,
         nonpositive_advantage: bool = False,
-        normalize_observations: bool = True,
+        normalize_observations: bool | str = "auto",
+        normalize_reward: bool = False,
+        reward_scale: float = 1.0,
+        reward_bias: float = 0.0,
         mixing_ratio: float | None = None,
         buffer_size: int = 1_000_000,
         learning_starts: int = 0,
@@ -96,6 +124,10 @@ class IQL(OfflineAlgorithm):
             raise ValueError(f"actor_lr_schedule must be 'cosine' or 'constant', not {actor_lr_schedule!r}")
         if not 0.0 < expectile < 1.0:
             raise ValueError(f"expectile must be in (0, 1), not {expectile}")
+        if not (exploration_noise >= 0 and exploration_noise_clip >= 0):
+            raise ValueError(
+                f"exploration_noise={exploration_noise} and exploration_noise_clip={exploration_noise_clip} must be >= 0"
+            )
         super().__init__(
             policy,
             env,
@@ -105,6 +137,9 @@ class IQL(OfflineAlgorithm):
             online_steps=online_steps,
             mixing_ratio=mixing_ratio,
             normalize_observations=normalize_observations,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+            reward_bias=reward_bias,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
             batch_size=batch_size,
@@ -126,6 +161,7 @@ class IQL(OfflineAlgorithm):
         self.actor_learning_rate = actor_learning_rate
         self.actor_lr_schedule = actor_lr_schedule
         self.online_actor_learning_rate = online_actor_learning_rate
+        self.exploration_noise, self.exploration_noise_clip = exploration_noise, exploration_noise_clip
         self.expectile = expectile
         self.beta = beta
         self.max_weight = max_weight
@@ -136,6 +172,9 @@ class IQL(OfflineAlgorithm):
     def _setup_model(self) -> None:
         super()._setup_model()
         self._create_aliases()
+        if self.actor.deterministic_actor and self.action_noise is None and self.exploration_noise > 0:
+            action_dim = int(self.action_space.shape[0])
+            self.action_noise = ClippedNormalActionNoise(action_dim, self.exploration_noise, self.exploration_noise_clip)
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -150,11 +189,11 @@ class IQL(OfflineAlgorithm):
         return [*super()._excluded_save_params(), *aliases]
 
     def actor_lr(self) -> float:
-        """The actor's learning rate at the current ``num_timesteps``: cosine over the offline steps, then constant."""
+        """The actor's learning rate at the current ``num_timesteps`` (see ``actor_lr_schedule``)."""
         base = self.actor_learning_rate if self.actor_learning_rate is not None else self.lr_schedule(1.0)
-        if self.phase == "online":
-            return self.online_actor_learning_rate if self.online_actor_learning_rate is not None else base
-        if self.actor_lr_schedule == "constant":
+        if self.phase == "online" and self.online_actor_learning_rate is not None:
+            return self.online_actor_learning_rate
+        if self.actor_lr_schedule == "constant" or self.offline_steps == 0:
             return base
         return base * 0.5 * (1.0 + math.cos(math.pi * self.num_timesteps / self.offline_steps))
 
