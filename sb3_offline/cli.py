@@ -7,10 +7,13 @@ import json
 import os
 import re
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 ALGOS = {
     "iql": "sb3_offline.iql:IQL",
@@ -91,6 +94,25 @@ def _env_id_of(dataset: str) -> str | None:
     return env.spec.id if env.spec is not None else None
 
 
+def make_env(env_id: str | None, dataset: str | None, eval_env: bool) -> gym.Env:
+    """``gym.make(env_id)`` when ``--env`` is given, else the dataset's own env as Minari recorded it (its env kwargs
+    and step limit; ``eval_env_spec`` for evaluation, ``env_spec`` for online steps), wrapped in a ``Monitor``."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_offline.datasets.loading import recover_env
+
+    if env_id is not None:
+        return Monitor(gym.make(env_id))
+    assert dataset is not None
+    return Monitor(recover_env(dataset, eval_env=eval_env))
+
+
+def _spec_summary(env: gym.Env) -> dict[str, Any]:
+    spec = env.unwrapped.spec if env.spec is None else env.spec
+    return {"id": spec.id, "kwargs": _yaml_safe(dict(spec.kwargs)), "max_episode_steps": spec.max_episode_steps}
+
+
 def dataset_summary(data: Any) -> dict[str, Any] | None:
     """The data a result was measured on: the dataset's id, fingerprint hash and size, and where its behaviour came
     from (``None`` for an online-only run)."""
@@ -114,11 +136,9 @@ def check_device(device: str) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    import gymnasium as gym
     import torch as th
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.common.checks import check_hyperparameters
     from sb3_offline.datasets.loading import load_offline_data, normalized_score
@@ -156,7 +176,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     name = (args.dataset or env_id).replace("/", "-")
     folder = run_folder(args.log_folder, args.algo, name)
     # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
-    env = Monitor(gym.make(env_id))
+    env = make_env(args.env, args.dataset, eval_env=False)
+    eval_env = make_env(args.env, args.dataset, eval_env=True)
     model = cls(
         special.get("policy", "MlpPolicy"),
         env,
@@ -171,6 +192,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         "algo": args.algo,
         "dataset": args.dataset,
         "env": env_id,
+        "env_spec": _spec_summary(env),
+        "eval_env_spec": _spec_summary(eval_env),
         "hyperparams_key": key,
         "seed": args.seed,
         "n_timesteps": n_timesteps,
@@ -178,7 +201,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         "hyperparams": _yaml_safe(params),
     }
     write_run_file(os.path.join(folder, "config.yml"), config)
-    eval_env = Monitor(gym.make(env_id))
     eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)  # evaluation episodes are reproducible for a seed
     eval_env.action_space.seed(EVAL_SEED_OFFSET + args.seed)
     callback = EvalCallback(
@@ -194,11 +216,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     args.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
     model.learn(n_timesteps, callback=callback, progress_bar=args.progress)
     model.save(os.path.join(folder, name))
-    returns, _ = evaluate_policy(
+    returns, lengths = evaluate_policy(
         model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True, return_episode_rewards=True
     )
     mean, std = float(np.mean(returns)), float(np.std(returns))
     summary: dict[str, Any] = {"run_folder": folder, "timesteps": model.num_timesteps, "mean_return": mean, "std_return": std}
+    summary["episode_lengths"] = [int(n) for n in lengths]
     summary["dataset_fingerprint"] = dataset_summary(data)
     try:
         summary["normalized_score"] = float(normalized_score(data, mean)) if data is not None else None
@@ -263,9 +286,7 @@ def _check_model_file(path: str, option: str) -> None:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    import gymnasium as gym
     from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.datasets.loading import normalized_score
 
@@ -273,16 +294,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     check_device(args.device)
     _check_model_file(args.model, "--model")
     model = cls.load(args.model, device=args.device)
-    env_id = args.env or (_env_id_of(model.dataset) if model.dataset else None)
-    if env_id is None:
+    if args.env is None and not model.dataset:
         raise CLIError("give --env (the model does not name a dataset to recover it from)")
-    eval_env = Monitor(gym.make(env_id))
+    eval_env = make_env(args.env, model.dataset, eval_env=True)
     eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)
-    returns, _ = evaluate_policy(
+    returns, lengths = evaluate_policy(
         model, eval_env, n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
     )
     mean = float(np.mean(returns))
-    result = {"mean_return": mean, "std_return": float(np.std(returns))}
+    result = {"mean_return": mean, "std_return": float(np.std(returns)), "episode_lengths": [int(n) for n in lengths]}
     dataset = args.dataset or model.dataset
     if dataset:
         try:

@@ -209,3 +209,44 @@ def test_arguments_are_checked(pendulum_small):
         CQL("MlpPolicy", None, dataset=pendulum_small.id, n_actions=0)
     with pytest.raises(ValueError, match="cql_temperature"):
         CalQL("MlpPolicy", None, dataset=pendulum_small.id, cql_temperature=0.0)
+
+
+def test_networks_are_built_as_the_references_build_them(pendulum_small):
+    """Orthogonal init (gain sqrt(2) hidden, 1e-2 output, zero biases) and a learned log-std multiplier and offset,
+    the offset starting at -1: the initial std is near exp(-1), not near 1."""
+    model = _model(CalQL, pendulum_small.id, policy_kwargs={"net_arch": [64, 64]})
+    actor, q_net = model.actor, model.critic.q_net
+    hidden = actor.latent_pi[2].weight  # [64, 64]
+    th.testing.assert_close(hidden @ hidden.T, 2.0 * th.eye(64), atol=1e-4, rtol=0)
+    th.testing.assert_close(actor.mu.weight @ actor.mu.weight.T, 1e-4 * th.eye(1), atol=1e-8, rtol=0)
+    for member in q_net[-1].weight:  # [64, 1] per critic
+        assert member.norm().item() == pytest.approx(1e-2, rel=1e-4)
+    assert all((layer.bias == 0).all() for layer in (actor.mu, actor.log_std, actor.latent_pi[0]))
+    assert (actor.log_std_multiplier.item(), actor.log_std_offset.item()) == (1.0, -1.0)
+    assert actor.log_std_multiplier.requires_grad and any(
+        p is actor.log_std_offset for p in actor.optimizer.param_groups[0]["params"]
+    )
+    batch = model.replay_buffer.sample(64)
+    log_std = actor.log_std_from_latent(actor.latent_pi(model.policy.features_extractor(batch.observations)))
+    assert log_std.mean().item() == pytest.approx(-1.0, abs=0.1)
+    plain = _model(CQL, pendulum_small.id, policy_kwargs={"net_arch": [64], "orthogonal_init": False, "log_std_offset": None})
+    assert plain.actor.log_std_multiplier is None and (plain.actor.mu.bias != 0).any()
+
+
+def test_calql_defaults_follow_the_authors_and_cql_follows_corl_offline(pendulum_small):
+    calql, cql = _model(CalQL, pendulum_small.id), _model(CQL, pendulum_small.id)
+    assert calql.max_target_backup and not cql.max_target_backup
+    assert calql.replay_buffer.complete_episodes and not cql.replay_buffer.complete_episodes
+    assert (cql.cql_clip_diff_min, cql.cql_clip_diff_max) == (-math.inf, math.inf)
+
+
+def test_conservative_difference_is_clipped_per_row():
+    g = th.Generator().manual_seed(1)
+    q_ood, log_rho, q_data = th.randn(2, 4, 6, generator=g) * 50, th.zeros(4, 6), th.randn(2, 6, generator=g) * 50
+    diff = th.logsumexp(q_ood - log_rho, dim=1) - q_data
+    got = conservative_penalty(q_ood, log_rho, q_data, 1.0, clip_min=-10.0, clip_max=20.0)
+    th.testing.assert_close(got, diff.clamp(-10.0, 20.0).mean(-1))
+    assert not th.allclose(got, diff.mean(-1))
+    model_kwargs = {"cql_clip_diff_min": float("nan")}
+    with pytest.raises(ValueError, match="cql_clip_diff_min"):
+        CQL("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=1, **model_kwargs)

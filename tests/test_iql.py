@@ -70,7 +70,40 @@ def test_one_update_moves_only_what_each_loss_owns(pendulum_small):
         assert touched and touched <= {id(q) for q in owned.parameters()}, name
 
 
-def test_cosine_actor_schedule_ends_at_the_switch(pendulum_small):
+def test_cosine_actor_schedule_goes_on_through_the_switch_as_corl_s(pendulum_small):
+    """CORL's CosineAnnealingLR(T_max=offline steps), stepped at every update of both phases: near 0 at the switch,
+    then rising back along the cosine online (no jump to the full rate on fresh online data)."""
+    model = IQL("MlpPolicy", gym.make("Pendulum-v1"), dataset=pendulum_small.id, offline_steps=40, online_steps=40,
+                seed=0, actor_learning_rate=1e-3, batch_size=16, policy_kwargs={"net_arch": [16]})  # fmt: skip
+    model.set_logger(configure(None, []))
+    for step in (0, 10, 39, 40, 41, 60, 79):
+        model.num_timesteps = step
+        assert model.actor_lr() == pytest.approx(1e-3 * 0.5 * (1 + math.cos(math.pi * step / 40)))
+    model.num_timesteps = 0
+    rates = []
+    model.learn(callback=lambda _locals, _globals: rates.append(model.policy.optimizer.param_groups[1]["lr"]) or True)
+    online = rates[40:]
+    assert online[0] < 0.01 * 1e-3 and online[-1] > 0.9e-3  # small at first, then growing
+    assert all(later >= earlier - 1e-15 for earlier, later in zip(online, online[1:]))
+
+
+def test_deterministic_actor_explores_with_corl_s_clipped_noise(pendulum_small):
+    from sb3_offline.iql.iql import ClippedNormalActionNoise
+
+    model = IQL("MlpPolicy", gym.make("Pendulum-v1"), dataset=pendulum_small.id, offline_steps=5, online_steps=5,
+                policy_kwargs={"deterministic_actor": True}, seed=0)  # fmt: skip
+    noise = model.action_noise
+    assert isinstance(noise, ClippedNormalActionNoise) and (noise.sigma, noise.clip) == (0.03, 0.5)
+    draws = np.stack([noise() for _ in range(4000)])
+    assert draws.std() == pytest.approx(0.03, rel=0.05) and abs(draws).max() <= 0.5
+    wide = ClippedNormalActionNoise(1, sigma=1.0, clip=0.5)
+    assert abs(np.stack([wide() for _ in range(200)])).max() == pytest.approx(0.5)
+    assert IQL("MlpPolicy", None, dataset=pendulum_small.id).action_noise is None  # a Gaussian actor samples itself
+    assert IQL("MlpPolicy", None, dataset=pendulum_small.id, exploration_noise=0.0,
+               policy_kwargs={"deterministic_actor": True}).action_noise is None  # fmt: skip
+
+
+def test_online_actor_learning_rate_replaces_the_schedule_online(pendulum_small):
     env = gym.make("Pendulum-v1")
     model = IQL(
         "MlpPolicy",

@@ -1,0 +1,191 @@
+"""The defaults and settings around the losses: random streams, a shared dataset left alone, observation
+normalization on with a dataset, reward scaling in the buffer, and the dataset's own env in the CLI."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.logger import configure
+
+from sb3_offline import CQL, IQL, CalQL
+from sb3_offline.common.buffers import OfflineReplayBuffer, discounted_returns_to_go
+from sb3_offline.common.offline_algorithm import reward_normalizer
+from sb3_offline.datasets import load_offline_data
+from tests.algorithms import MODEL_LIST
+
+IDS = [f"{cls.__name__}-{kw.get('variant', '')}" for cls, kw in MODEL_LIST]
+
+
+def _buffer(data, seed):
+    return OfflineReplayBuffer(10, data.observation_space, data.action_space, "cpu", offline_data=data, seed=seed)
+
+
+# --- 1. the buffer's random stream ---
+def test_unseeded_buffers_draw_different_batches(toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    draws = [th.randint(1000, (8,), generator=_buffer(data, None).generator).tolist() for _ in range(3)]
+    assert draws[0] != draws[1] != draws[2]
+
+
+def test_a_seeded_buffer_repeats_itself_and_does_not_share_the_weights_stream(toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    a, b = (th.randint(1000, (8,), generator=_buffer(data, 3).generator).tolist() for _ in range(2))
+    assert a == b
+    th.manual_seed(3)  # what SB3's set_random_seed(3) does before the weights are initialised
+    assert th.randint(1000, (8,)).tolist() != a
+    other = _buffer(data, 3)
+    assert th.randint(1000, (8,), generator=other.count_generator).tolist() != a
+
+
+@pytest.mark.parametrize(("cls", "kwargs"), MODEL_LIST, ids=IDS)
+def test_unseeded_models_sample_different_batches(cls, kwargs, toy_dataset):
+    batches = []
+    for _ in range(2):
+        model = cls("MlpPolicy", None, dataset=toy_dataset.id, offline_steps=1, **kwargs)
+        batches.append(model.replay_buffer.sample(16).observations)
+    assert not th.equal(*batches)
+
+
+# --- 2. a shared OfflineData is never written to ---
+def test_models_sharing_one_offline_data_keep_their_own_returns(toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    before = data.packed.copy()
+    far = CalQL("MlpPolicy", None, dataset=data, gamma=0.99, offline_steps=1, batch_size=8, n_actions=2)
+    near = CalQL("MlpPolicy", None, dataset=data, gamma=0.5, offline_steps=1, batch_size=8, n_actions=2,
+                 sparse_reward=0.0, reward_scale=2.0)  # fmt: skip
+    np.testing.assert_array_equal(data.packed[:, :-1], before[:, :-1])
+    assert np.isnan(data.mc_returns).all()  # the loader's placeholder: only the buffers fill returns in
+    for model, gamma, scale in ((far, 0.99, 1.0), (near, 0.5, 2.0)):
+        expected = discounted_returns_to_go(data.rewards * scale, data.episode_ends, gamma)
+        column = model.replay_buffer.fields(model.replay_buffer.offline)["mc_returns"].numpy()
+        np.testing.assert_allclose(column, expected, rtol=1e-6)
+    assert not np.shares_memory(far.replay_buffer.offline.numpy(), data.packed)
+
+
+# --- observation normalization: on when there is a dataset ---
+@pytest.mark.parametrize(("cls", "kwargs"), MODEL_LIST, ids=IDS)
+def test_observations_are_normalized_by_default_with_a_dataset(cls, kwargs, toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    model = cls("MlpPolicy", None, dataset=data, offline_steps=1, **kwargs)
+    assert model.normalize_observations is True
+    extractor = model.policy.features_extractor
+    mean, std = data.observation_stats()
+    np.testing.assert_allclose(extractor.obs_mean.cpu().numpy(), mean, rtol=1e-6)
+    np.testing.assert_allclose(extractor.obs_std.cpu().numpy(), std, rtol=1e-6)
+    off = cls("MlpPolicy", None, dataset=data, offline_steps=1, normalize_observations=False, **kwargs)
+    assert off.normalize_observations is False
+    assert th.equal(off.policy.features_extractor.obs_mean, th.zeros_like(off.policy.features_extractor.obs_mean))
+
+
+@pytest.mark.parametrize(("cls", "kwargs"), MODEL_LIST[:1] + MODEL_LIST[-1:], ids=IDS[:1] + IDS[-1:])
+def test_online_only_models_do_not_normalize(cls, kwargs):
+    model = cls("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=10, **kwargs)
+    assert model.normalize_observations is False
+
+
+def test_normalize_observations_is_checked(toy_dataset):
+    with pytest.raises(ValueError, match="normalize_observations"):
+        IQL("MlpPolicy", None, dataset=toy_dataset.id, normalize_observations="yes")
+
+
+# --- reward scaling, in the buffer, offline and online alike ---
+@pytest.mark.parametrize(("cls", "kwargs"), MODEL_LIST, ids=IDS)
+def test_reward_scale_and_bias_apply_to_offline_and_online_rows(cls, kwargs, toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    model = cls("MlpPolicy", None, dataset=data, offline_steps=1, reward_scale=10.0, reward_bias=-5.0, **kwargs)
+    rb = model.replay_buffer
+    np.testing.assert_allclose(rb.fields(rb.offline)["rewards"].numpy(), data.rewards * 10.0 - 5.0, rtol=1e-6)
+    rb.complete_episodes = False
+    obs = np.zeros((1, *data.observation_space.shape), np.float32)
+    rb.add(obs, obs, np.zeros((1, *data.action_space.shape), np.float32), np.array([2.0]), np.array([True]), [{}])
+    assert rb.fields(rb.online[:1])["rewards"].item() == pytest.approx(15.0)
+    assert rb.fields(rb.online[:1])["mc_returns"].item() == pytest.approx(15.0)  # returns from stored rewards
+
+
+def test_normalize_reward_is_corl_s_factor_and_is_saved(toy_dataset, tmp_path):
+    data = load_offline_data(toy_dataset.id)
+    returns = data.episode_returns()
+    factor = 1000.0 / (returns.max() - returns.min())
+    assert reward_normalizer(data) == pytest.approx(factor)
+    model = IQL("MlpPolicy", None, dataset=data, offline_steps=1, batch_size=8, normalize_reward=True, reward_bias=-1.0)
+    stored = model.replay_buffer.fields(model.replay_buffer.offline)["rewards"].numpy()
+    np.testing.assert_allclose(stored, data.rewards * factor - 1.0, rtol=1e-5)
+    model.set_logger(configure(None, []))
+    model.learn()
+    model.save(tmp_path / "m")
+    loaded = IQL.load(tmp_path / "m")
+    assert loaded.reward_normalizer == pytest.approx(factor) and loaded.reward_bias == -1.0
+    loaded._ensure_offline_data()
+    np.testing.assert_allclose(loaded.replay_buffer.fields(loaded.replay_buffer.offline)["rewards"].numpy(), stored)
+
+
+def test_normalize_reward_needs_a_dataset():
+    with pytest.raises(ValueError, match="normalize_reward"):
+        IQL("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=10, normalize_reward=True)
+
+
+def test_sparse_reward_rule_is_in_the_env_s_units(toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    rb = OfflineReplayBuffer(10, data.observation_space, data.action_space, "cpu", gamma=0.5, sparse_reward=0.0,
+                             reward_scale=10.0, reward_bias=-5.0)  # fmt: skip
+    obs = np.zeros((1, *data.observation_space.shape), np.float32)
+    act = np.zeros((1, *data.action_space.shape), np.float32)
+    for done in (False, True):  # an episode of failures (reward 0 in the env, -5 stored)
+        rb.add(obs, obs, act, np.array([0.0]), np.array([done]), [{}])
+    np.testing.assert_allclose(rb.fields(rb.online[:2])["mc_returns"].numpy(), [-10.0, -10.0])  # -5 / (1 - 0.5)
+
+
+# --- Cal-QL: online rows wait for their episode's end ---
+def test_calql_holds_online_rows_until_the_episode_ends(toy_dataset):
+    model = CalQL("MlpPolicy", None, dataset=toy_dataset.id, offline_steps=1, batch_size=8, n_actions=2, gamma=0.5)
+    rb = model.replay_buffer
+    obs = np.zeros((1, *rb.observation_space.shape), np.float32)
+    act = np.zeros((1, *rb.action_space.shape), np.float32)
+    for t, done in enumerate((False, False, True)):
+        rb.add(obs, obs, act, np.array([1.0]), np.array([done]), [{}])
+        assert rb.n_online == (3 if done else 0) and rb.n_pending == (0 if done else t + 1)
+    np.testing.assert_allclose(rb.fields(rb.online[:3])["mc_returns"].numpy(), [1.75, 1.5, 1.0])
+    assert all(rb.sample(8).mc_returns.isfinite())
+    assert CQL("MlpPolicy", None, dataset=toy_dataset.id, batch_size=8).replay_buffer.complete_episodes is False
+
+
+# --- 3. the CLI evaluates and fine-tunes in the dataset's own env ---
+def test_cli_uses_the_dataset_s_env_kwargs_and_step_limit(minari_root, tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    import yaml
+
+    from sb3_offline.datasets import collect_dataset
+
+    env = gym.make("Pendulum-v1", g=4.0, max_episode_steps=40)
+    ds = collect_dataset("tests/pendulum/g4-short-v0", env, "random", n_steps=400, seed=0, overwrite=True)
+    command = [sys.executable, "-m", "sb3_offline.cli", "train", "--algo", "iql", "--dataset", ds.id, "--threads", "1",
+               "--offline-steps", "20", "--online-steps", "45", "--eval-freq", "1000", "--eval-episodes", "2",
+               "--no-progress", "-f", str(tmp_path), "-params", "batch_size:16"]  # fmt: skip
+    out = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stderr
+    folder = out.stdout.strip().splitlines()[-1].removeprefix("run folder: ")
+    config = yaml.safe_load(open(f"{folder}/config.yml"))
+    for key in ("env_spec", "eval_env_spec"):
+        assert config[key]["kwargs"] == {"g": 4.0} and config[key]["max_episode_steps"] == 40
+    result = json.load(open(f"{folder}/result.json"))
+    assert result["episode_lengths"] == [40, 40]  # the dataset's limit (Pendulum-v1 alone: 200)
+    model_file = f"{folder}/{ds.id.replace('/', '-')}.zip"
+    evaluate = [
+        sys.executable,
+        "-m",
+        "sb3_offline.cli",
+        "evaluate",
+        "--algo",
+        "iql",
+        "--model",
+        model_file,
+        "--n-episodes",
+        "1",
+    ]
+    out = subprocess.run(evaluate, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1])["episode_lengths"] == [40]
