@@ -21,7 +21,7 @@ SelfAFU = TypeVar("SelfAFU", bound="AFU")
 
 
 class AFU(SACStyleAlgorithm):
-    """Actor-Free critic Updates, following the official code (perrin-isir/afu; ALGORITHMS.md):
+    """Actor-Free critic Updates, following the official code (perrin-isir/afu; docs/modules/afu.md):
 
     - ``y = r + gamma (1 - d) min_j Vbar_j(s')``; ``L_Q = mean_B (Q(s, a) - y)^2`` (no target network for Q)
     - ``A_i = -output_i`` of the advantage networks, ``I_i = 1[V_i(s) + A_i(s, a) < y]``,

@@ -22,7 +22,7 @@ SelfCQL = TypeVar("SelfCQL", bound="CQL")
 
 class CQL(SACStyleAlgorithm):
     """Conservative Q-Learning: SAC with twin critics whose TD loss is joined by a term that pushes Q down at
-    actions from a uniform proposal and from the policy, and up at the dataset's actions (ALGORITHMS.md):
+    actions from a uniform proposal and from the policy, and up at the dataset's actions (docs/modules/calql.md):
 
     - ``L_con_j = mean_B [T logsumexp_k ((Q_j(s, a_k) - log rho(a_k)) / T) - Q_j(s, a)]`` over ``n_actions`` uniform
       actions (``log rho = log 0.5^|A|``), ``n_actions`` from ``pi(.|s)`` and ``n_actions`` from ``pi(.|s')``

@@ -1,4 +1,4 @@
-"""Losses as pure functions of tensors, each tested alone against its formula (see ALGORITHMS.md)."""
+"""Losses as pure functions of tensors, each tested alone against its formula (the formulas: docs/modules/<algorithm>.md)."""
 
 from __future__ import annotations
 

@@ -299,6 +299,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         raise NotImplementedError
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        if self.replay_buffer.size() == 0:  # online only, rows held until their episode ends: nothing to learn from yet
+            return
         self.policy.set_training_mode(True)
         self._set_learning_rates()
         for _ in range(gradient_steps):

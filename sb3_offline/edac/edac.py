@@ -20,7 +20,7 @@ SelfEDAC = TypeVar("SelfEDAC", bound="EDAC")
 
 class EDAC(SACStyleAlgorithm):
     """Ensemble-Diversified Actor Critic: SAC with N critics, the minimum over the ensemble in the target and the
-    actor objective, and a term that keeps the critics' action gradients apart (ALGORITHMS.md):
+    actor objective, and a term that keeps the critics' action gradients apart (docs/modules/edac.md):
 
     - ``y = r + gamma (1 - d) (min_j Qbar_j(s', a') - alpha log pi(a'|s'))``, ``a' ~ pi(.|s')``
     - ``L_Q = sum_j mean_B (Q_j(s, a) - y)^2 + eta * L_div``, with ``L_div`` from the gradients

@@ -40,7 +40,7 @@ class IQL(OfflineAlgorithm):
     """Implicit Q-Learning: expectile regression of V onto Q, TD learning of Q onto V, and advantage-weighted
     regression of the actor, never querying Q at actions outside the data.
 
-    Per batch (ALGORITHMS.md):
+    Per batch (docs/modules/iql.md):
 
     - ``L_V = mean L2^tau(min_i Qbar_i(s, a) - V(s))`` with ``L2^tau(u) = |tau - 1(u < 0)| u^2``
     - ``L_Q = mean_i mean (Q_i(s, a) - r - gamma (1 - d) V(s'))^2``
