@@ -58,3 +58,33 @@ def test_ensemble_mlp_members_are_independent():
     assert out.shape == (2, 4, 1)
     out[0].sum().backward()
     assert all(p.grad[1].abs().sum() == 0 for p in mlp.parameters())
+
+
+def test_exact_tanh_log_density_beats_the_1e6_variant():
+    """The actor's log pi(a|s) uses the exact, stable ``log(1 - tanh(z)^2)``. CORL's EDAC and the official AFU write
+    ``log(1 - tanh(z)^2 + 1e-6)``, which in float32 is off by several nats once |z| passes about 5 (float32's tanh
+    saturates: 1 - tanh^2 becomes 0) and biases the entropy term there; the exact form stays within float32
+    rounding of the float64 truth."""
+    import gymnasium as gym
+
+    from sb3_offline.common.policies import TanhGaussianActor
+    from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
+
+    space = gym.spaces.Box(-1, 1, (1,))
+    extractor = NormalizedFlattenExtractor(space)
+    actor = TanhGaussianActor(space, space, [], extractor, 1)
+    with th.no_grad():
+        actor.mu.weight.fill_(1.0), actor.mu.bias.zero_(), actor.log_std.weight.zero_()
+        actor.log_std.bias.fill_(-5.0)  # a narrow Gaussian: z is close to the mean
+    means = th.linspace(-12, 12, 49).view(-1, 1)
+    _, log_prob = actor.action_log_prob_from_features(means, th.Generator().manual_seed(0))
+    # The same z, recomputed in float64: noise from the same generator.
+    noise = th.randn(means.shape, generator=th.Generator().manual_seed(0), dtype=th.float32).double()
+    z = means.double() + math.exp(-5.0) * noise
+    gauss = -0.5 * noise**2 - (-5.0) - 0.5 * math.log(2 * math.pi)
+    truth = gauss - 2 * (math.log(2) - z - nn.functional.softplus(-2 * z))  # log(1 - tanh^2), exact in float64
+    variant = (gauss.float() - th.log(1 - th.tanh(z.float()) ** 2 + 1e-6)).double()
+    exact_error = (log_prob.double() - truth).abs().max().item()
+    variant_error = (variant - truth).abs().max().item()
+    assert exact_error < 1e-3
+    assert variant_error > 5.0 and variant_error > 1000 * exact_error

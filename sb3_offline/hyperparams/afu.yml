@@ -17,18 +17,12 @@ sb3-offline/pendulum/random-v0: &afu_pendulum_o2o
   offline_steps: 20000
   online_steps: 10000
   learning_starts: 0
-  # Measured (seed 0, offline only, 1 thread): normalized 93.4 after 3k steps, 101.0 after 6k (broad coverage).
-  normalize_observations: true
-# The narrow recipes: plain AFU's actor follows Q's extrapolation away from the data (normalized about -40 from 1.5k
-# to 30k steps, alpha or beta, rho 0.2-0.5); bc_coef (a TD3+BC-style term, offline phase only; NOT part of AFU) keeps
-# it near the data. Measured on medium, offline only, 1 thread, seeds 0 / 1 / 2, after 2k..12k steps: 12.7-39.3,
-# 17.0-35.5, 18.2-28.1 (the data itself scores about 22); AFU-beta seed 0 13.5-27.1. On medium-replay (mostly the
-# early, poor transitions of the behaviour run) seed 0 gives -25 to -1: better than plain AFU's -36 to -41, still
-# below random. medium-expert and expert: not measured with bc_coef (plain AFU: about -40 there too). Online, AFU is
-# plain AFU again (bc_coef_online 0).
+  # Observations are normalized by the dataset's statistics (the class default with a dataset); the official AFU code
+  # does not normalize: add `normalize_observations: false` to reproduce it exactly.
+# The narrow recipes: plain AFU's actor follows Q's extrapolation away from the data; bc_coef (a TD3+BC-style term,
+# offline phase only; NOT part of AFU) keeps it near the data. Online, AFU is plain AFU again (bc_coef_online 0).
 sb3-offline/pendulum/medium-v0: &afu_pendulum_narrow
   <<: *afu_pendulum_o2o
-  normalize_observations: false
   bc_coef: 1.0
 sb3-offline/pendulum/medium-replay-v0: *afu_pendulum_narrow
 sb3-offline/pendulum/medium-expert-v0: *afu_pendulum_narrow

@@ -17,22 +17,13 @@ default: &calql_defaults
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256, 256])"
 
-mujoco/halfcheetah/medium-v0: &calql_mujoco
+# This project's HalfCheetah recipes: the default entry's values.
+sb3-offline/halfcheetah/medium-v0: &calql_sb3_halfcheetah
   <<: *calql_defaults
-mujoco/halfcheetah/medium-replay-v0: *calql_mujoco
-mujoco/halfcheetah/medium-expert-v0: *calql_mujoco
-mujoco/hopper/medium-v0: *calql_mujoco
-mujoco/hopper/medium-replay-v0: *calql_mujoco
-mujoco/hopper/medium-expert-v0: *calql_mujoco
-mujoco/walker2d/medium-v0: *calql_mujoco
-mujoco/walker2d/medium-replay-v0: *calql_mujoco
-mujoco/walker2d/medium-expert-v0: *calql_mujoco
-sb3-offline/halfcheetah/medium-v0: *calql_mujoco
-sb3-offline/halfcheetah/medium-replay-v0: *calql_mujoco
-sb3-offline/halfcheetah/medium-expert-v0: *calql_mujoco
+sb3-offline/halfcheetah/medium-replay-v0: *calql_sb3_halfcheetah
+sb3-offline/halfcheetah/medium-expert-v0: *calql_sb3_halfcheetah
 
 # The seed study's environments and values (alpha 5, n 4), at the scale of this project's Pendulum recipes.
-# Measured (Cal-QL offline on the medium recipe, seed 0): normalized 28.8 / 84.7 / 90.8 after 2k / 4k / 6k steps.
 sb3-offline/pendulum/medium-v0: &calql_pendulum
   <<: *calql_defaults
   cql_alpha: 5.0
@@ -53,3 +44,112 @@ LunarLanderContinuous-v3: &calql_seed_study
   offline_steps: 200000
   online_steps: 200000
 MountainCarContinuous-v0: *calql_seed_study
+
+# ---------------------------------------------------------------------------------------------------------------------
+# D4RL datasets, keyed by Minari dataset ids. CORL (github.com/tinkoff-ai/CORL) key -> ours: cql_alpha_online ->
+# cql_alpha_online, cql_n_actions -> n_actions, cql_temp -> cql_temperature, cql_lagrange -> lagrange,
+# cql_target_action_gap -> target_action_gap, cql_max_target_backup -> max_target_backup, policy_lr ->
+# actor_learning_rate, qf_lr -> learning_rate, soft_target_update_rate -> tau, discount -> gamma, normalize ->
+# normalize_observations, is_sparse_reward true -> sparse_reward 0.0 (AntMaze's failure reward, in env units),
+# offline_iterations / online_iterations -> offline_steps / online_steps, q_n_hidden_layers -> policy_kwargs net_arch qf
+# (CORL's actor has 3 hidden layers of 256). orthogonal_init true is CQLPolicy's default; our output layers use the
+# Cal-QL authors' gain 1e-2, CORL's sqrt(2). bc_steps 0, alpha_multiplier 1.0, target_update_period 1,
+# cql_importance_sample true and use_automatic_entropy_tuning true (every CORL Cal-QL file) are this package's
+# behaviour: no key.
+
+# Locomotion (Minari mujoco/<env>/<kind>-v0). CORL has no locomotion Cal-QL config (configs/finetune/cal_ql/ covers
+# AntMaze and Adroit only). These entries take CORL's offline CQL locomotion settings for what Cal-QL shares with CQL
+# (configs/offline/cql/<env>/<kind>_v2.yaml: policy_lr 3e-5 -> actor_learning_rate, normalize true), which is also
+# the policy_lr default of CORL's algorithms/finetune/cal_ql.py, and this file's Cal-QL defaults for the rest
+# (cql_alpha 10, 10 actions, 3x256, max target backup, 1M offline then 1M online steps, mixing_ratio 0.5).
+mujoco/halfcheetah/medium-v0: &calql_mujoco
+  <<: *calql_defaults
+  actor_learning_rate: 3.0e-5
+  normalize_observations: true
+mujoco/halfcheetah/medium-replay-v0: *calql_mujoco
+mujoco/halfcheetah/medium-expert-v0: *calql_mujoco
+mujoco/hopper/medium-v0: *calql_mujoco
+mujoco/hopper/medium-replay-v0: *calql_mujoco
+mujoco/hopper/medium-expert-v0: *calql_mujoco
+mujoco/walker2d/medium-v0: *calql_mujoco
+mujoco/walker2d/medium-replay-v0: *calql_mujoco
+mujoco/walker2d/medium-expert-v0: *calql_mujoco
+
+# AntMaze (Minari D4RL/antmaze/<maze>-v1). These datasets have dict observations (observation, achieved_goal,
+# desired_goal), which this package does not load yet (another issue adds it).
+# CORL configs/finetune/cal_ql/antmaze/umaze_v2.yaml (and, with the same values, umaze_diverse_v2.yaml,
+# medium_play_v2.yaml, medium_diverse_v2.yaml, large_play_v2.yaml, large_diverse_v2.yaml): cql_alpha 5.0,
+# cql_alpha_online 5.0, cql_lagrange true, cql_target_action_gap 0.8, cql_max_target_backup true,
+# cql_clip_diff_min -200, policy_lr 1e-4, qf_lr 3e-4, q_n_hidden_layers 5, normalize false, reward_scale 10.0,
+# reward_bias -5.0, is_sparse_reward true, mixing_ratio 0.5, 1M offline + 1M online iterations, batch_size 256.
+# CORL's normalize_reward true only makes its modify_reward run: that rescales locomotion returns only, then applies
+# reward * reward_scale + reward_bias, which is what reward_scale / reward_bias do here (so no normalize_reward).
+D4RL/antmaze/umaze-v1: &calql_corl_antmaze
+  <<: *calql_defaults
+  offline_steps: 1000000
+  online_steps: 1000000
+  mixing_ratio: 0.5
+  cql_alpha: 5.0
+  cql_alpha_online: 5.0
+  n_actions: 10
+  cql_temperature: 1.0
+  lagrange: true
+  target_action_gap: 0.8
+  max_target_backup: true
+  backup_entropy: false
+  cql_clip_diff_min: -200.0
+  learning_rate: 3.0e-4
+  actor_learning_rate: 1.0e-4
+  batch_size: 256
+  gamma: 0.99
+  tau: 0.005
+  normalize_observations: false
+  reward_scale: 10.0
+  reward_bias: -5.0
+  sparse_reward: 0.0
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256, 256], qf=[256, 256, 256, 256, 256]))"
+# CORL configs/finetune/cal_ql/antmaze/umaze_diverse_v2.yaml
+D4RL/antmaze/umaze-diverse-v1: *calql_corl_antmaze
+# CORL configs/finetune/cal_ql/antmaze/medium_play_v2.yaml
+D4RL/antmaze/medium-play-v1: *calql_corl_antmaze
+# CORL configs/finetune/cal_ql/antmaze/medium_diverse_v2.yaml
+D4RL/antmaze/medium-diverse-v1: *calql_corl_antmaze
+# CORL configs/finetune/cal_ql/antmaze/large_play_v2.yaml
+D4RL/antmaze/large-play-v1: *calql_corl_antmaze
+# CORL configs/finetune/cal_ql/antmaze/large_diverse_v2.yaml
+D4RL/antmaze/large-diverse-v1: *calql_corl_antmaze
+
+# Adroit (Minari D4RL/<task>/cloned-v2; CORL's files are the D4RL v1 datasets, and configs/finetune/cal_ql/ has
+# cloned only). CORL configs/finetune/cal_ql/pen/cloned_v1.yaml (and, with the same values, door/cloned_v1.yaml,
+# hammer/cloned_v1.yaml, relocate/cloned_v1.yaml): cql_alpha 1.0, cql_alpha_online 1.0, cql_lagrange false,
+# q_n_hidden_layers 3, normalize false, normalize_reward false, reward_scale 1.0, reward_bias 0.0,
+# is_sparse_reward false (no sparse_reward), and cql_clip_diff_min -200, cql_max_target_backup true, policy_lr 1e-4,
+# mixing_ratio 0.5, 1M offline + 1M online iterations as on AntMaze. cql_target_action_gap 0.8 only acts with
+# cql_lagrange, so it is left out.
+D4RL/pen/cloned-v2: &calql_corl_adroit
+  <<: *calql_defaults
+  offline_steps: 1000000
+  online_steps: 1000000
+  mixing_ratio: 0.5
+  cql_alpha: 1.0
+  cql_alpha_online: 1.0
+  n_actions: 10
+  cql_temperature: 1.0
+  lagrange: false
+  max_target_backup: true
+  backup_entropy: false
+  cql_clip_diff_min: -200.0
+  learning_rate: 3.0e-4
+  actor_learning_rate: 1.0e-4
+  batch_size: 256
+  gamma: 0.99
+  tau: 0.005
+  normalize_observations: false
+  normalize_reward: false
+  policy_kwargs: "dict(net_arch=[256, 256, 256])"
+# CORL configs/finetune/cal_ql/door/cloned_v1.yaml
+D4RL/door/cloned-v2: *calql_corl_adroit
+# CORL configs/finetune/cal_ql/hammer/cloned_v1.yaml
+D4RL/hammer/cloned-v2: *calql_corl_adroit
+# CORL configs/finetune/cal_ql/relocate/cloned_v1.yaml
+D4RL/relocate/cloned-v2: *calql_corl_adroit
