@@ -4,6 +4,7 @@ import pytest
 import torch as th
 from algorithms import MODEL_LIST
 
+from sb3_offline import CalQL
 from sb3_offline.datasets import DatasetError
 from sb3_offline.iql import IQL
 
@@ -25,7 +26,8 @@ def test_offline_then_online(cls, kwargs, pendulum_small):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=30, online_steps=40, **kwargs)
     model.learn()
     assert model.num_timesteps == 70
-    assert model.replay_buffer.n_online == 40 and model._n_updates == 70
+    rb = model.replay_buffer  # Cal-QL holds the rows of an unfinished episode until it ends (complete MC returns)
+    assert rb.n_online + rb.n_pending == 40 and rb.n_pending == (40 if cls is CalQL else 0) and model._n_updates == 70
     model.learn(20, reset_num_timesteps=False)
     assert model.num_timesteps == 90
 
