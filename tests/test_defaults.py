@@ -116,7 +116,11 @@ def test_normalize_reward_is_corl_s_factor_and_is_saved(toy_dataset, tmp_path):
     loaded = IQL.load(tmp_path / "m")
     assert loaded.reward_normalizer == pytest.approx(factor) and loaded.reward_bias == -1.0
     loaded._ensure_offline_data()
-    np.testing.assert_allclose(loaded.replay_buffer.fields(loaded.replay_buffer.offline)["rewards"].numpy(), stored)
+    rb = loaded.replay_buffer
+    np.testing.assert_allclose(rb.fields(rb.offline)["rewards"].numpy(), stored)
+    obs = np.zeros((1, *data.observation_space.shape), np.float32)
+    rb.add(obs, obs, np.zeros((1, *data.action_space.shape), np.float32), np.array([2.0]), np.array([False]), [{}])
+    assert rb.fields(rb.online[:1])["rewards"].item() == pytest.approx(2.0 * factor - 1.0, rel=1e-5)  # online rows too
 
 
 def test_normalize_reward_needs_a_dataset():
@@ -189,3 +193,74 @@ def test_cli_uses_the_dataset_s_env_kwargs_and_step_limit(minari_root, tmp_path)
     out = subprocess.run(evaluate, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.strip().splitlines()[-1])["episode_lengths"] == [40]
+
+
+def test_an_episode_cut_by_an_env_reset_ends_there(pendulum_small):
+    """A new ``learn()`` resets the env: the held rows of the interrupted episode are added as an episode that ends
+    there, and the next episode's rows never join it."""
+    env = gym.make("Pendulum-v1", max_episode_steps=10)
+    model = CalQL("MlpPolicy", env, dataset=pendulum_small.id, offline_steps=0, batch_size=8, n_actions=2, gamma=0.5,
+                  policy_kwargs={"net_arch": [8]})  # fmt: skip
+    model.learn(5)
+    rb = model.replay_buffer
+    assert (rb.n_online, rb.n_pending) == (0, 5)
+    model.learn(10)
+    assert (rb.n_online, rb.n_pending) == (15, 0)
+    rows = rb.fields(rb.online[:15])
+    rewards = rows["rewards"].numpy()
+    expected = np.r_[
+        discounted_returns_to_go(rewards[:5], np.array([5]), 0.5), discounted_returns_to_go(rewards[5:], np.array([10]), 0.5)
+    ]
+    np.testing.assert_allclose(rows["mc_returns"].numpy(), expected, rtol=1e-5)
+
+
+def test_held_episodes_of_several_envs_and_longer_than_the_buffer(toy_dataset):
+    data = load_offline_data(toy_dataset.id)
+    rb = OfflineReplayBuffer(4, data.observation_space, data.action_space, "cpu", n_envs=2, gamma=1.0,
+                             complete_episodes=True)  # fmt: skip
+    obs = np.zeros((2, *data.observation_space.shape), np.float32)
+    act = np.zeros((2, *data.action_space.shape), np.float32)
+    rb.add(obs, obs, act, np.array([1.0, 10.0]), np.array([False, False]), [{}, {}])
+    rb.add(obs, obs, act, np.array([2.0, 20.0]), np.array([True, False]), [{}, {}])
+    assert (rb.n_online, rb.n_pending) == (2, 2)
+    np.testing.assert_allclose(rb.fields(rb.online[:2])["mc_returns"].numpy(), [3.0, 2.0])  # env 0's episode alone
+    for step in range(4):  # env 1's episode reaches 6 rows, more than the 4 the FIFO holds: its last 4 stay
+        rb.add(obs, obs, act, np.array([0.0, 30.0 + step]), np.array([False, step == 3]), [{}, {}])
+    assert (rb.n_online, rb.n_pending, rb.n_added, rb.pos) == (4, 4, 8, 0)  # env 0's new episode is still held
+    stored = rb.fields(rb.online)
+    order = np.argsort(stored["rewards"].numpy())
+    np.testing.assert_allclose(stored["rewards"].numpy()[order], [30.0, 31.0, 32.0, 33.0])
+    np.testing.assert_allclose(stored["mc_returns"].numpy()[order], [126.0, 96.0, 65.0, 33.0])
+
+
+def test_a_cql_model_saved_before_the_reference_networks_still_loads(pendulum_small, tmp_path):
+    import json
+    import zipfile
+
+    old = CQL("MlpPolicy", None, dataset=pendulum_small.id, batch_size=8, n_actions=2, seed=0,
+              policy_kwargs={"net_arch": [16], "orthogonal_init": False, "log_std_offset": None})  # fmt: skip
+    old.save(tmp_path / "new-format.zip")
+    with zipfile.ZipFile(tmp_path / "new-format.zip") as source, zipfile.ZipFile(tmp_path / "old.zip", "w") as target:
+        for item in source.infolist():
+            content = source.read(item)
+            if item.filename == "data":  # as an earlier version wrote it: only the user's policy_kwargs
+                data = json.loads(content)
+                drop = ("orthogonal_init", "log_std_offset")
+                data["policy_kwargs"] = {k: v for k, v in data["policy_kwargs"].items() if k not in drop}
+                content = json.dumps(data)
+            target.writestr(item, content)
+    with pytest.warns(UserWarning, match="earlier sb3-offline"):
+        loaded = CQL.load(tmp_path / "old.zip")
+    assert loaded.actor.log_std_multiplier is None
+    obs = np.zeros((4, 3), np.float32)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], old.predict(obs, deterministic=True)[0])
+
+
+def test_afu_output_layers_keep_gain_one(toy_dataset):
+    from sb3_offline import AFU
+
+    model = AFU("MlpPolicy", None, dataset=toy_dataset.id, batch_size=8, policy_kwargs={"net_arch": [16, 16]})
+    for member in model.critic.q_net[-1].weight:  # [16, 1] per member, orthogonal with gain 1
+        assert member.norm().item() == pytest.approx(1.0, rel=1e-4)
+    hidden = model.actor.latent_pi[2].weight
+    th.testing.assert_close(hidden @ hidden.T, 2.0 * th.eye(16), atol=1e-4, rtol=0)

@@ -4,11 +4,13 @@ Cal-QL's Monte-Carlo calibration of the conservative term, offline and offline-t
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any, ClassVar, TypeVar
 
 import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_offline.calql.policies import CQLPolicy, MlpPolicy
@@ -114,6 +116,8 @@ class CQL(SACStyleAlgorithm):
             raise ValueError(f"cql_temperature must be > 0, not {cql_temperature}")
         if n_critics < 1:
             raise ValueError(f"n_critics must be >= 1, not {n_critics}")
+        if cql_clip_diff_min > cql_clip_diff_max:
+            raise ValueError(f"cql_clip_diff_min={cql_clip_diff_min} is above cql_clip_diff_max={cql_clip_diff_max}")
         policy_kwargs = {**(policy_kwargs or {}), "n_critics": n_critics}
         super().__init__(
             policy,
@@ -162,6 +166,28 @@ class CQL(SACStyleAlgorithm):
         self.alpha_prime_optimizer: th.optim.Optimizer | None = None
         if _init_setup_model:
             self._setup_model()
+
+    @classmethod
+    def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True, **kwargs):
+        """SB3's ``load``; a model saved before the networks followed the references (no learned log-std multiplier
+        and offset) is rebuilt with its own architecture, with a warning."""
+        try:
+            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except RuntimeError as error:
+            if "log_std_multiplier" not in str(error) or "policy_kwargs" in (custom_objects or {}):
+                raise
+        if hasattr(path, "seek"):
+            path.seek(0)
+        data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=custom_objects)
+        if hasattr(path, "seek"):
+            path.seek(0)
+        policy_kwargs = {**(data.get("policy_kwargs") or {}), "orthogonal_init": False, "log_std_offset": None}
+        warnings.warn(
+            f"{path} was saved by an earlier sb3-offline, whose {cls.__name__} actor had no learned log-std multiplier "
+            "and offset: it is loaded with that architecture (policy_kwargs orthogonal_init=False, log_std_offset=None)."
+        )
+        custom_objects = {**(custom_objects or {}), "policy_kwargs": policy_kwargs}
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _setup_model(self) -> None:
         super()._setup_model()

@@ -207,8 +207,8 @@ class OfflineReplayBuffer(ReplayBuffer):
 
     def _returns_to_go(self, rewards: np.ndarray, episode_ends: np.ndarray) -> np.ndarray:
         sparse = self.sparse_reward
-        if sparse is not None:
-            sparse = float(transform_rewards(np.float32(sparse), self.reward_scale, self.reward_bias))
+        if sparse is not None:  # in stored units, through the same float32 arithmetic as the rewards it is compared to
+            sparse = float(transform_rewards(np.array([sparse], np.float32), self.reward_scale, self.reward_bias)[0])
         return discounted_returns_to_go(rewards, episode_ends, self.gamma, sparse)
 
     @property
@@ -254,12 +254,7 @@ class OfflineReplayBuffer(ReplayBuffer):
             for env_idx in range(n):
                 self._pending[env_idx].append(rows[env_idx])
                 if done[env_idx]:
-                    episode = np.stack(self._pending[env_idx])
-                    self.fields(episode)["mc_returns"][:] = self._returns_to_go(
-                        self.fields(episode)["rewards"], np.array([len(episode)])
-                    )
-                    self._write_rows(episode)
-                    self._pending[env_idx].clear()
+                    self._add_episode(self._pending[env_idx])
             return
         index = self._write_rows(rows)
         for env_idx in range(n):
@@ -269,15 +264,37 @@ class OfflineReplayBuffer(ReplayBuffer):
                 self._close_episode(episode)
                 episode.clear()
 
+    def _add_episode(self, pending: list[np.ndarray]) -> None:
+        """Add an episode's held rows at once, each with its return-to-go; empties ``pending``."""
+        episode = np.stack(pending)
+        columns = self.fields(episode)
+        columns["mc_returns"][:] = self._returns_to_go(columns["rewards"], np.array([len(episode)]))
+        self._write_rows(episode)
+        pending.clear()
+
     def _write_rows(self, rows: np.ndarray) -> np.ndarray:
-        """Add packed rows to the online FIFO; returns the slots they took."""
+        """Add packed rows to the online FIFO; returns the slots they took. Of more rows than the FIFO holds, the last
+        ``buffer_size`` stay (one write per slot: duplicate indices in one write have no defined winner)."""
         n = len(rows)
-        index = (self.pos + np.arange(n)) % self.buffer_size
-        self.online[th.as_tensor(index, device=self.device)] = th.from_numpy(rows).to(self.device)
+        kept = rows[-self.buffer_size :]
+        index = (self.pos + (n - len(kept)) + np.arange(len(kept))) % self.buffer_size
+        self.online[th.as_tensor(index, device=self.device)] = th.from_numpy(np.ascontiguousarray(kept)).to(self.device)
         self.pos = (self.pos + n) % self.buffer_size
         self.n_added += n
         self.full = self.n_added >= self.buffer_size
         return index
+
+    def end_unfinished_episodes(self) -> None:
+        """The env is about to be reset mid-episode (a new ``learn()``, or the first after ``load()``): the rows of the
+        interrupted episodes are added as episodes that end there (returns-to-go up to their last row, as at a time
+        limit), so the next episode's rows never join them."""
+        for pending in self._pending:
+            if pending:
+                self._add_episode(pending)
+        for rows in self._episode_rows:
+            if rows:
+                self._close_episode(rows)
+                rows.clear()
 
     @property
     def n_pending(self) -> int:

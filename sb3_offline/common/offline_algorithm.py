@@ -414,6 +414,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
         if self.env is not None:
+            if reset_num_timesteps or self._last_obs is None:  # SB3 resets the env: unfinished episodes end here
+                assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+                self.replay_buffer.end_unfinished_episodes()
             return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         # No env: the same bookkeeping as SB3's, without the env reset.
         import time
