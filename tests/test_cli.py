@@ -192,7 +192,7 @@ def test_afu_hyperparams_every_entry_is_valid(pendulum_small):
     _, params, _ = load_hyperparams(cls, "afu", "sb3-offline/pendulum/medium-v0", None)
     assert params["bc_coef"] == 1.0 and "bc_coef_online" not in params  # BC offline only: plain AFU once online
     _, params, _ = load_hyperparams(cls, "afu", "sb3-offline/pendulum/random-v0", None)
-    assert "bc_coef" not in params and params["normalize_observations"] is True
+    assert "bc_coef" not in params and "normalize_observations" not in params  # the default: on with a dataset
     _, params, _ = load_hyperparams(cls, "afu", "Pendulum-v1", None)
     assert params["learning_starts"] == 10_000 and "bc_coef" not in params
 
