@@ -410,7 +410,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (*user_errors, TrainingDivergedError) as e:
-        library_error = isinstance(e, (ValueError, KeyError)) and not isinstance(e, (CLIError, DatasetError))
+        library_error = isinstance(e, (ValueError, KeyError)) and not isinstance(
+            e, (CLIError, DatasetError, TrainingDivergedError)
+        )
         if getattr(args, "verbose", 0) >= 2 or (library_error and getattr(args, "training_started", False)):
             raise
         print(f"sb3-offline {args.command}: error: {_one_line(e)} (--verbose 2 shows the traceback)", file=sys.stderr)

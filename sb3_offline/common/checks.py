@@ -8,8 +8,25 @@ from collections.abc import Callable
 from typing import Any
 
 
-class TrainingDivergedError(FloatingPointError):
-    """A loss or a parameter became NaN or infinite during training; the message names it and the likely causes."""
+class TrainingDivergedError(FloatingPointError, ValueError):
+    """A loss or a parameter became NaN or infinite during training; the message names it and the likely causes.
+
+    Also a ``ValueError``, as SB3 raises for NaN values: RL Zoo's ``-optimize`` prunes a trial that raises one."""
+
+
+def check_not_vec_normalized(env: Any) -> None:
+    """Refuse an env wrapped in SB3's ``VecNormalize``: its running statistics would change the observations (and
+    rewards) under a model whose offline rows are raw, so the model would train on one scale and act on another."""
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize, is_vecenv_wrapped
+
+    if isinstance(env, VecEnv) and is_vecenv_wrapped(env, VecNormalize):
+        raise ValueError(
+            "The env is wrapped in VecNormalize, whose running statistics would normalize the env's observations but "
+            "not the dataset's rows. sb3-offline normalizes observations itself, from the dataset's statistics, in "
+            "the policy (normalize_observations=True, the default with a dataset), and rewards with normalize_reward "
+            "/ reward_scale: remove the VecNormalize wrapper (with RL Zoo or sb3-offline train, remove `normalize` "
+            "from the hyperparameters)."
+        )
 
 
 def _is_int(value: Any) -> bool:

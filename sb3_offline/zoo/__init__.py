@@ -1,0 +1,42 @@
+"""RL Zoo drives sb3-offline: every algorithm registered in ``rl_zoo3.ALGOS``, with an Optuna sampler each.
+
+Needs the ``[zoo]`` extra (``pip install "sb3-offline[zoo]"``)::
+
+    python -m sb3_offline.zoo.train --algo iql --dataset sb3-offline/pendulum/medium-v0 -n 30000
+    python -m sb3_offline.zoo.enjoy --algo iql --env Pendulum-v1 -f logs --load-best --no-render
+
+Both run RL Zoo's own ``train`` / ``enjoy`` (its ``ExperimentManager``, log layout, callbacks, ``-optimize``) after
+:func:`register`. From Python, call :func:`register` once, then use ``rl_zoo3`` as usual.
+"""
+
+from __future__ import annotations
+
+from sb3_offline.cli import ALGOS as ALGO_PATHS
+from sb3_offline.cli import algo_class
+
+
+def _import_zoo():
+    try:
+        import rl_zoo3.hyperparams_opt
+        import rl_zoo3.utils
+    except ImportError as e:  # pragma: no cover - exercised only without the extra
+        raise ImportError(
+            "sb3_offline.zoo needs RL Zoo: pip install 'sb3-offline[zoo]' (or pip install rl_zoo3)"
+        ) from e
+    return rl_zoo3
+
+
+def register() -> dict[str, type]:
+    """Add every sb3-offline algorithm to RL Zoo's ``ALGOS`` and its samplers to ``HYPERPARAMS_SAMPLER`` /
+    ``HYPERPARAMS_CONVERTER`` (idempotent). Returns the algorithms added, by RL Zoo name."""
+    rl_zoo3 = _import_zoo()
+    from sb3_offline.zoo.hyperparams_opt import CONVERTERS, SAMPLERS
+
+    added = {name: algo_class(name) for name in ALGO_PATHS}
+    rl_zoo3.utils.ALGOS.update(added)
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER.update(SAMPLERS)
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update(CONVERTERS)
+    return added
+
+
+__all__ = ["register"]

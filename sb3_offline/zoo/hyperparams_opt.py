@@ -1,0 +1,90 @@
+"""Optuna samplers for RL Zoo's ``-optimize``, one per algorithm, in RL Zoo's form.
+
+Each sampler draws its values with ``trial.suggest_*`` and hands them to its converter, which turns them into
+constructor arguments; RL Zoo uses the converter alone to rebuild the hyperparameters of a stored trial
+(``--trial-id``). The dataset and the schedule (``offline_steps``, ``online_steps``) are not searched: they come
+from the hyperparameter file and ``-params``, the same for every trial.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+NET_ARCH = {"small": [64, 64], "medium": [256, 256], "big": [256, 256, 256]}
+
+
+def _common(trial, params: dict[str, Any]) -> dict[str, Any]:
+    params["learning_rate"] = trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True)
+    params["batch_size_pow"] = trial.suggest_int("batch_size_pow", 6, 8)  # 64 to 256: tiny datasets hold 256 rows
+    params["tau"] = trial.suggest_categorical("tau", [0.001, 0.005, 0.01])
+    params["net_arch"] = trial.suggest_categorical("net_arch", list(NET_ARCH))
+    return params
+
+
+def convert_common(params: dict[str, Any]) -> dict[str, Any]:
+    """The values every sampler draws, as constructor arguments (``batch_size_pow`` -> ``batch_size``,
+    ``net_arch`` name -> ``policy_kwargs``); the algorithm's own values pass through."""
+    out = dict(params)
+    if "batch_size_pow" in out:
+        out["batch_size"] = 2 ** out.pop("batch_size_pow")
+    if "net_arch" in out:
+        out["policy_kwargs"] = {"net_arch": NET_ARCH[out.pop("net_arch")]}
+    return out
+
+
+def sample_iql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """IQL: the expectile tau and the inverse temperature beta of the advantage weights."""
+    params = {
+        "expectile": trial.suggest_float("expectile", 0.5, 0.95),
+        "beta": trial.suggest_float("beta", 0.5, 10.0, log=True),
+    }
+    return convert_common(_common(trial, params))
+
+
+def sample_edac_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """EDAC: the ensemble size N and the diversity weight eta."""
+    params = {
+        "n_critics": trial.suggest_int("n_critics", 2, 20),
+        "eta": trial.suggest_float("eta", 0.1, 10.0, log=True),
+    }
+    return convert_common(_common(trial, params))
+
+
+def sample_sacn_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """SAC-N: the ensemble size N."""
+    return convert_common(_common(trial, {"n_critics": trial.suggest_int("n_critics", 2, 20)}))
+
+
+def sample_cql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """CQL: the penalty weight alpha and the number of sampled actions."""
+    params = {
+        "cql_alpha": trial.suggest_float("cql_alpha", 0.5, 20.0, log=True),
+        "n_actions": trial.suggest_categorical("n_actions", [4, 10]),
+    }
+    return convert_common(_common(trial, params))
+
+
+def sample_calql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """Cal-QL: CQL's values, plus the fraction of offline rows in online batches."""
+    params = {
+        "cql_alpha": trial.suggest_float("cql_alpha", 0.5, 20.0, log=True),
+        "n_actions": trial.suggest_categorical("n_actions", [4, 10]),
+        "mixing_ratio": trial.suggest_float("mixing_ratio", 0.25, 0.75),
+    }
+    return convert_common(_common(trial, params))
+
+
+def sample_afu_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """AFU: the gradient-stopping parameter rho."""
+    return convert_common(_common(trial, {"rho": trial.suggest_float("rho", 0.05, 0.9)}))
+
+
+SAMPLERS = {
+    "iql": sample_iql_params,
+    "edac": sample_edac_params,
+    "sacn": sample_sacn_params,
+    "cql": sample_cql_params,
+    "calql": sample_calql_params,
+    "afu": sample_afu_params,
+}
+CONVERTERS = dict.fromkeys(SAMPLERS, convert_common)

@@ -1,0 +1,140 @@
+"""RL Zoo drives sb3-offline (the ``[zoo]`` extra): its own train loop, ``-optimize`` with an sqlite storage,
+``enjoy --load-best``, ``--trained-agent`` continuation, and RL Zoo's ``normalize`` getting sb3-offline's answer."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import torch as th
+import yaml
+
+pytest.importorskip("rl_zoo3")
+optuna = pytest.importorskip("optuna")
+
+from sb3_offline.cli import algo_class  # noqa: E402
+from sb3_offline.zoo import register  # noqa: E402
+from sb3_offline.zoo.enjoy import main as enjoy  # noqa: E402
+from sb3_offline.zoo.train import main as train  # noqa: E402
+
+TINY = {
+    "iql": [],
+    "edac": ["n_critics:3"],
+    "sacn": ["n_critics:2"],
+    "cql": ["n_actions:2"],
+    "calql": ["n_actions:2"],
+    "afu": [],
+}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    th.set_num_threads(1)
+
+
+def _train(algo, dataset, folder, *extra, steps=("offline_steps:100", "online_steps:60")):
+    params = ["batch_size:32", "policy_kwargs:dict(net_arch=[32,32])", *steps, *TINY[algo]]
+    argv = ["--algo", algo, "--dataset", dataset, "-f", str(folder), "--seed", "3", "--eval-episodes", "1"]
+    train([*argv, "--eval-freq", "80", *extra, "-params", *params])
+
+
+def test_register_adds_every_algorithm_and_sampler():
+    import rl_zoo3
+    from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+
+    added = register()
+    assert set(added) == set(TINY)
+    for name, cls in added.items():
+        assert rl_zoo3.ALGOS[name] is cls is algo_class(name)
+        assert name in HYPERPARAMS_SAMPLER and name in HYPERPARAMS_CONVERTER
+
+
+@pytest.mark.parametrize("algo", list(TINY))
+def test_rl_zoo_s_train_loop_trains_and_saves(algo, pendulum_small, tmp_path):
+    _train(algo, pendulum_small.id, tmp_path)
+    run = tmp_path / algo / "Pendulum-v1_1"  # RL Zoo's layout: <algo>/<env>_<k>/<env>.zip, best_model.zip, ...
+    for name in ("Pendulum-v1.zip", "best_model.zip", "evaluations.npz", "Pendulum-v1/config.yml", "Pendulum-v1/args.yml"):
+        assert (run / name).is_file(), name
+    config = dict(yaml.unsafe_load((run / "Pendulum-v1" / "config.yml").read_text()))
+    assert config["dataset"] == pendulum_small.id and config["n_timesteps"] == 160 and config["offline_steps"] == 100
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [80, 160]  # one evaluation in each phase, on one x-axis
+    model = algo_class(algo).load(run / "Pendulum-v1.zip")
+    assert model.num_timesteps == 160 and model.offline_steps_done == 100 and model.dataset == pendulum_small.id
+
+
+def test_optimize_with_an_sqlite_storage_writes_the_study(pendulum_small, tmp_path):
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    argv = ["-optimize", "--n-trials", "2", "--storage", storage, "--study-name", "iql-test", "--no-optim-plots"]
+    argv += ["--sampler", "random", "--pruner", "none", "-n", "120"]
+    _train("iql", pendulum_small.id, tmp_path, *argv, steps=("offline_steps:80", "online_steps:40"))
+    study = optuna.load_study(study_name="iql-test", storage=storage)
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(complete) == 2
+    for trial in complete:
+        assert {"expectile", "beta", "learning_rate", "batch_size_pow", "tau", "net_arch"} <= set(trial.params)
+        assert np.isfinite(trial.value)
+    assert any(name.startswith("report_Pendulum-v1_2-trials-120") and name.endswith(".csv") for name in os.listdir(tmp_path / "iql"))
+
+
+def test_the_converter_rebuilds_a_trial_s_hyperparameters():
+    from sb3_offline.zoo.hyperparams_opt import CONVERTERS
+
+    params = {"cql_alpha": 5.0, "mixing_ratio": 0.5, "learning_rate": 1e-4, "batch_size_pow": 7, "tau": 0.005}
+    kwargs = CONVERTERS["calql"]({**params, "net_arch": "small"})
+    assert kwargs == {**{k: v for k, v in params.items() if k != "batch_size_pow"}, "batch_size": 128,
+                      "policy_kwargs": {"net_arch": [64, 64]}}  # fmt: skip
+    algo_class("calql")("MlpPolicy", "Pendulum-v1", **kwargs)  # constructor arguments as they are
+
+
+def test_enjoy_loads_the_best_model(pendulum_small, tmp_path, capsys):
+    _train("iql", pendulum_small.id, tmp_path)
+    capsys.readouterr()
+    enjoy(["--algo", "iql", "--env", "Pendulum-v1", "-f", str(tmp_path), "--load-best", "--no-render", "-n", "400"])
+    out = capsys.readouterr().out
+    assert "best_model.zip" in out and "Mean reward:" in out and "2 Episodes" in out
+
+
+def test_a_trained_agent_continues_without_a_second_offline_phase(pendulum_small, tmp_path, capsys):
+    _train("iql", pendulum_small.id, tmp_path)
+    capsys.readouterr()
+    first = tmp_path / "iql" / "Pendulum-v1_1" / "Pendulum-v1.zip"
+    _train("iql", pendulum_small.id, tmp_path, "-i", str(first), "-n", "40")
+    out = capsys.readouterr().out
+    assert "Loading pretrained agent" in out and "Offline phase" not in out
+    assert "Online phase from step 100 to 140" in out
+    model = algo_class("iql").load(tmp_path / "iql" / "Pendulum-v1_2" / "Pendulum-v1.zip")
+    assert model.num_timesteps == 140 and model.offline_steps_done == 100
+
+
+def test_rl_zoo_s_normalize_gets_sb3_offline_s_answer(pendulum_small, tmp_path):
+    with pytest.raises(ValueError, match="VecNormalize.*remove `normalize` from the hyperparameters"):
+        _train("iql", pendulum_small.id, tmp_path, steps=("offline_steps:10", "online_steps:0", "normalize:True"))
+
+
+def test_the_env_and_its_kwargs_come_from_the_dataset(tmp_path):
+    from sb3_offline.datasets import collect_dataset
+    from sb3_offline.zoo.train import prepare_argv
+
+    import gymnasium as gym
+
+    env = gym.make("Pendulum-v1", g=4.0, max_episode_steps=40)
+    collect_dataset("tests/pendulum-g4/random-v0", env, "random", n_steps=200, seed=0)
+    argv = prepare_argv(["--algo", "iql", "--dataset", "tests/pendulum-g4/random-v0"])
+    assert "--dataset" not in argv and argv[argv.index("--env") + 1] == "Pendulum-v1"
+    conf = yaml.safe_load(open(argv[argv.index("-conf") + 1]))
+    entry = conf["Pendulum-v1"]
+    assert entry["dataset"] == "tests/pendulum-g4/random-v0"
+    assert entry["env_kwargs"] == {"g": 4.0, "max_episode_steps": 40}
+    assert entry["n_timesteps"] == entry["offline_steps"] + entry["online_steps"]
+
+
+def test_no_dataset_means_online_only_and_offline_steps_need_one():
+    from sb3_offline.zoo.train import prepare_argv, zoo_hyperparams
+
+    argv = prepare_argv(["--algo", "iql", "--env", "Pendulum-v1"])
+    conf = yaml.safe_load(open(argv[argv.index("-conf") + 1]))["Pendulum-v1"]
+    assert conf["offline_steps"] == 0 and "dataset" not in conf and conf["n_timesteps"] == conf["online_steps"]
+    with pytest.raises(SystemExit, match="give --dataset"):
+        zoo_hyperparams("iql", None, "Pendulum-v1", {"offline_steps": 100})
