@@ -50,8 +50,13 @@ def run_folder(log_folder: str, algo: str, name: str) -> str:
     Race-free: a folder another process created first is skipped, so runs started at once get different folders."""
     base = os.path.join(log_folder, algo)
     os.makedirs(base, exist_ok=True)
-    taken = [d[len(name) + 1 :] for d in os.listdir(base) if d.startswith(name + "_")]
-    k = max([int(t) for t in taken if t.isdigit()], default=0) + 1
+    try:  # RL Zoo's own numbering when the [zoo] extra is installed; the loop below makes it race-free
+        from rl_zoo3.utils import get_latest_run_id
+
+        k = get_latest_run_id(base, name) + 1
+    except ImportError:
+        taken = [d[len(name) + 1 :] for d in os.listdir(base) if d.startswith(name + "_")]
+        k = max([int(t) for t in taken if t.isdigit()], default=0) + 1
     while True:
         path = os.path.join(base, f"{name}_{k}")
         try:
@@ -79,7 +84,9 @@ def _yaml_safe(value: Any) -> Any:
         return [_yaml_safe(v) for v in value]
     if isinstance(value, type):
         return f"{value.__module__}.{value.__qualname__}"
-    return value
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return repr(value)  # a schedule, an action noise...
 
 
 def _env_id_of(dataset: str) -> str | None:
@@ -94,18 +101,92 @@ def _env_id_of(dataset: str) -> str | None:
     return env.spec.id if env.spec is not None else None
 
 
-def make_env(env_id: str | None, dataset: str | None, eval_env: bool) -> gym.Env:
-    """``gym.make(env_id)`` when ``--env`` is given, else the dataset's own env as Minari recorded it (its env kwargs
-    and step limit; ``eval_env_spec`` for evaluation, ``env_spec`` for online steps), wrapped in a ``Monitor``."""
+def make_env(
+    env_id: str | None,
+    dataset: str | None,
+    eval_env: bool,
+    env_kwargs: dict[str, Any] | None = None,
+    wrapper: Any = None,
+    monitor_kwargs: dict[str, Any] | None = None,
+) -> gym.Env:
+    """``gym.make(env_id, **env_kwargs)`` when ``--env`` is given, else the dataset's own env as Minari recorded it
+    (its env kwargs and step limit; ``eval_env_spec`` for evaluation, ``env_spec`` for online steps; ``env_kwargs``
+    on top), in a ``Monitor``, then the yml's ``env_wrapper`` (SB3's ``make_vec_env`` order, as RL Zoo's)."""
     import gymnasium as gym
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.datasets.loading import recover_env
 
     if env_id is not None:
-        return Monitor(gym.make(env_id))
-    assert dataset is not None
-    return Monitor(recover_env(dataset, eval_env=eval_env))
+        env = gym.make(env_id, **(env_kwargs or {}))
+    else:
+        assert dataset is not None
+        env = recover_env(dataset, eval_env=eval_env, **(env_kwargs or {}))
+    env = Monitor(env, **(monitor_kwargs or {}))
+    return wrapper(env) if wrapper is not None else env
+
+
+def dataset_env(dataset: str) -> tuple[str, dict[str, Any]]:
+    """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env it was recorded in
+    (its own kwargs, and its step limit where that differs from the registered one); builds a recipe on first use."""
+    import gymnasium as gym
+
+    from sb3_offline.datasets.loading import open_dataset
+
+    spec = open_dataset(dataset).spec.env_spec
+    if spec is None:
+        raise CLIError(f"dataset {dataset!r} records no env: give --env")
+    kwargs = dict(spec.kwargs)
+    registered = gym.spec(spec.id) if spec.id in gym.registry else None
+    if spec.max_episode_steps is not None and (registered is None or registered.max_episode_steps != spec.max_episode_steps):
+        kwargs["max_episode_steps"] = spec.max_episode_steps
+    return spec.id, kwargs
+
+
+def zoo_function(name: str, key: str):
+    """One of RL Zoo's own helpers (``rl_zoo3.utils``), for the yml keys that RL Zoo defines: the [zoo] extra."""
+    try:
+        import rl_zoo3.utils
+    except ImportError:
+        raise CLIError(f"the yml key {key!r} is RL Zoo's: install the [zoo] extra (pip install 'sb3-offline[zoo]')") from None
+    return getattr(rl_zoo3.utils, name)
+
+
+def zoo_keys(special: dict[str, Any], dataset: str | None) -> dict[str, Any]:
+    """RL Zoo's env and run keys of a yml entry, applied as RL Zoo applies them, or refused with the reason.
+
+    :return: ``n_envs``, ``env_wrapper`` / ``vec_env_wrapper`` (classes or None), ``callbacks``, ``frame_stack``,
+        ``monitor_kwargs``, ``action_noise`` (a function of the number of actions, or None).
+    """
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    from sb3_offline.common.checks import VEC_NORMALIZE_FIX
+
+    if special.get("normalize"):
+        raise CLIError(f"normalize: {special['normalize']!r}: {VEC_NORMALIZE_FIX}")
+    n_envs = special.get("n_envs", 1)
+    if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
+        raise CLIError(f"n_envs must be an int >= 1, not {n_envs!r}")
+    frame_stack = special.get("frame_stack")
+    if frame_stack and dataset is not None:
+        raise CLIError(
+            f"frame_stack: {frame_stack}: a dataset's rows are single observations, so a model trained on them "
+            "cannot act on stacked frames. Stack the frames in the env the dataset is collected in, or drop frame_stack."
+        )
+    out: dict[str, Any] = {"n_envs": n_envs, "frame_stack": frame_stack, "monitor_kwargs": special.get("monitor_kwargs")}
+    for key in ("env_wrapper", "vec_env_wrapper"):
+        out[key] = zoo_function("get_wrapper_class", key)(special, key) if special.get(key) else None
+    out["callbacks"] = zoo_function("get_callback_list", "callback")(special) if special.get("callback") else []
+    noise_type, noise_std = special.get("noise_type"), special.get("noise_std")
+    out["action_noise"] = None
+    if noise_type is not None:
+        kinds = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
+        if str(noise_type).strip() not in kinds or not isinstance(noise_std, (int, float)):
+            raise CLIError(f"noise_type {noise_type!r} / noise_std {noise_std!r}: use {' or '.join(kinds)} with a number")
+        noise_cls = kinds[str(noise_type).strip()]
+        out["action_noise"] = lambda n: noise_cls(np.zeros(n), noise_std * np.ones(n))
+    return out
 
 
 def _spec_summary(env: gym.Env) -> dict[str, Any]:
@@ -136,8 +217,10 @@ def check_device(device: str) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    import importlib
+
     import torch as th
-    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.evaluation import evaluate_policy
 
     from sb3_offline.common.checks import check_hyperparameters
@@ -146,10 +229,14 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if args.threads:
         th.set_num_threads(args.threads)
+    for module in args.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
+        importlib.import_module(module)
     cls = algo_class(args.algo)
     check_device(args.device)
     if args.dataset is None and args.env is None:
         raise CLIError("give --dataset (offline, then online if configured) or --env (online only)")
+    if args.trained_agent:
+        _check_model_file(args.trained_agent, "--trained-agent")
     # Everything is checked before the dataset is read or a recipe built.
     env_id = args.env or _env_id_of(args.dataset)
     key, params, special = load_hyperparams(cls, args.algo, args.dataset, env_id, args.conf_file, args.hyperparams)
@@ -169,53 +256,88 @@ def cmd_train(args: argparse.Namespace) -> int:
     params.update({k: int(v) for k, v in params.items() if k in INT_KEYS and isinstance(v, float) and v.is_integer()})
     if isinstance(n_timesteps, float) and n_timesteps.is_integer():
         n_timesteps = int(n_timesteps)
-    if args.dataset is None and n_timesteps is None and not params.get("online_steps"):
+    if args.dataset is None and n_timesteps is None and not params.get("online_steps") and not args.trained_agent:
         raise CLIError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
     check_hyperparameters(**params, n_timesteps=n_timesteps)
+    env_kwargs = {**(special.get("env_kwargs") or {}), **(args.env_kwargs or {})}
+    zoo = zoo_keys(special, args.dataset)
     data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
-    name = (args.dataset or env_id).replace("/", "-")
-    folder = run_folder(args.log_folder, args.algo, name)
+    env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
+    folder = run_folder(args.log_folder, args.algo, env_name)
+
+    def one_env(eval_env: bool):
+        return make_env(args.env, args.dataset, eval_env, env_kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
+
+    def vectorized(env_fn, n: int):
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
+
+        venv = DummyVecEnv([env_fn] * n)
+        venv = zoo["vec_env_wrapper"](venv) if zoo["vec_env_wrapper"] is not None else venv
+        return VecFrameStack(venv, zoo["frame_stack"]) if zoo["frame_stack"] else venv
+
     # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
-    env = make_env(args.env, args.dataset, eval_env=False)
-    eval_env = make_env(args.env, args.dataset, eval_env=True)
-    model = cls(
-        special.get("policy", "MlpPolicy"),
-        env,
-        dataset=data,
-        seed=args.seed,
-        device=args.device,
-        verbose=args.verbose,
-        tensorboard_log=folder,
-        **params,
-    )
+    plain = zoo["n_envs"] == 1 and zoo["vec_env_wrapper"] is None and not zoo["frame_stack"]
+    env = one_env(False) if plain else vectorized(lambda: one_env(False), zoo["n_envs"])
+    eval_env = one_env(True) if plain else vectorized(lambda: one_env(True), 1)
+    tensorboard_log = os.path.join(args.tensorboard_log, env_name) if args.tensorboard_log else folder
+    if zoo["action_noise"] is not None:
+        params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
+    if args.trained_agent:  # RL Zoo's -i: go on from the saved model (never its offline phase again)
+        overrides = {k: v for k, v in params.items() if k in (args.hyperparams or {}) and k not in ("policy_kwargs",)}
+        overrides.update({k: getattr(args, k) for k in ("offline_steps", "online_steps") if getattr(args, k) is not None})
+        model = cls.load(
+            args.trained_agent, env=env, device=args.device, dataset=data, seed=args.seed, verbose=args.verbose,
+            tensorboard_log=tensorboard_log, **overrides,
+        )  # fmt: skip
+    else:
+        model = cls(
+            special.get("policy", "MlpPolicy"),
+            env,
+            dataset=data,
+            seed=args.seed,
+            device=args.device,
+            verbose=args.verbose,
+            tensorboard_log=tensorboard_log,
+            **params,
+        )
     config = {
         "algo": args.algo,
         "dataset": args.dataset,
         "env": env_id,
-        "env_spec": _spec_summary(env),
-        "eval_env_spec": _spec_summary(eval_env),
+        "env_spec": _spec_summary(_first_env(env)),
+        "eval_env_spec": _spec_summary(_first_env(eval_env)),
         "hyperparams_key": key,
         "seed": args.seed,
         "n_timesteps": n_timesteps,
         "device": str(model.device),
+        "trained_agent": args.trained_agent or None,
         "hyperparams": _yaml_safe(params),
     }
     write_run_file(os.path.join(folder, "config.yml"), config)
-    eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)  # evaluation episodes are reproducible for a seed
-    eval_env.action_space.seed(EVAL_SEED_OFFSET + args.seed)
-    callback = EvalCallback(
-        eval_env,
-        n_eval_episodes=args.eval_episodes,
-        eval_freq=args.eval_freq,
-        log_path=folder,
-        best_model_save_path=None,
-        deterministic=True,
-        verbose=0,
-        warn=False,
-    )
+    write_zoo_files(folder, env_name, args, params, special, env_kwargs, env_id)
+    if plain:
+        eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)  # evaluation episodes are reproducible for a seed
+        eval_env.action_space.seed(EVAL_SEED_OFFSET + args.seed)
+    else:
+        eval_env.seed(EVAL_SEED_OFFSET + args.seed)
+    callbacks = [
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=args.eval_episodes,
+            eval_freq=max(args.eval_freq // zoo["n_envs"], 1),
+            log_path=folder,
+            best_model_save_path=folder,
+            deterministic=True,
+            verbose=0,
+            warn=False,
+        ),
+        *zoo["callbacks"],
+    ]
+    if args.save_freq > 0:
+        callbacks.append(CheckpointCallback(max(args.save_freq // zoo["n_envs"], 1), folder, name_prefix="rl_model"))
     args.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
-    model.learn(n_timesteps, callback=callback, progress_bar=args.progress)
-    model.save(os.path.join(folder, name))
+    model.learn(n_timesteps, callback=callbacks, progress_bar=args.progress)
+    model.save(os.path.join(folder, env_name))
     returns, lengths = evaluate_policy(
         model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True, return_episode_rewards=True
     )
@@ -235,6 +357,29 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f", normalized score {score:.1f}" if score is not None else "", end="")
     print(f"\nrun folder: {folder}")
     return 0
+
+
+def _first_env(env: Any) -> Any:
+    return env.envs[0] if hasattr(env, "envs") else env
+
+
+def write_zoo_files(
+    folder: str, env_name: str, args: argparse.Namespace, params: dict, special: dict, env_kwargs: dict, env_id: str
+) -> None:
+    """RL Zoo's ``<run>/<env>/config.yml`` (the hyperparameters) and ``args.yml`` (the command's arguments), so that
+    RL Zoo's ``enjoy`` and ``plots`` read a run of ``sb3-offline train`` as one of their own."""
+    zoo_dir = os.path.join(folder, env_name)
+    os.makedirs(zoo_dir, exist_ok=True)
+    hyperparams = {**params, **special, "dataset": args.dataset}
+    hyperparams.pop("action_noise", None)
+    if args.env is None and args.dataset is not None:  # the dataset's env: its kwargs and step limit, for `enjoy`
+        env_kwargs = {**dataset_env(args.dataset)[1], **env_kwargs}
+    if env_kwargs:
+        hyperparams["env_kwargs"] = env_kwargs
+    write_run_file(os.path.join(zoo_dir, "config.yml"), _yaml_safe(dict(sorted(hyperparams.items()))))
+    arguments = {k: v for k, v in sorted(vars(args).items()) if k not in ("func", "training_started")}
+    arguments.update(env=env_id, env_kwargs=env_kwargs or None)
+    write_run_file(os.path.join(zoo_dir, "args.yml"), _yaml_safe(arguments))
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
@@ -357,10 +502,17 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--eval-episodes", type=int, default=10)
     train.add_argument("-f", "--log-folder", default="logs")
     train.add_argument("--device", default="auto")
-    train.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    train.add_argument("--threads", "--num-threads", type=int, default=0, help="torch threads (0: torch's default)")
     train.add_argument("--verbose", type=int, default=0, help="1: progress messages, 2: also tracebacks on errors")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
+    train.add_argument("-P", "--progress", dest="progress", action="store_true", default=True,
+                       help="show the progress bar (the default; RL Zoo's flag, accepted)")  # fmt: skip
     train.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="overrides, e.g. beta:3.0")
+    train.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard folder (default: the run folder)")
+    train.add_argument("-i", "--trained-agent", default="", help="a saved model zip to go on training (RL Zoo's -i)")
+    train.add_argument("--save-freq", type=int, default=-1, help="save a checkpoint every N steps (negative: none)")
+    train.add_argument("--env-kwargs", nargs="+", action=_ParseHyperparams, help="env constructor kwargs, e.g. g:4.0")
+    train.add_argument("--gym-packages", nargs="+", default=[], help="modules to import first (they register envs)")
     train.set_defaults(func=cmd_train)
 
     collect = sub.add_parser("collect", help="make a Minari dataset (a recipe, or a policy run in an env)")

@@ -152,3 +152,24 @@ def test_asking_for_cuda_without_it_warns():
     with pytest.warns(UserWarning, match="CUDA is not available"):
         model = IQL("MlpPolicy", "Pendulum-v1", device="cuda", **TINY)
     assert model.device.type == "cpu"
+
+
+def test_vec_normalize_is_refused_with_the_fix(pendulum_small, tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_offline import IQL
+
+    def normalized():
+        return VecNormalize(make_vec_env("Pendulum-v1", n_envs=1))
+
+    fix = r"VecNormalize.*normalize_observations=True.*remove the VecNormalize wrapper"
+    with pytest.raises(ValueError, match=fix):
+        IQL("MlpPolicy", normalized(), dataset=pendulum_small.id, offline_steps=10)
+    model = IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=10, batch_size=32)
+    with pytest.raises(ValueError, match=fix):
+        model.set_env(normalized())
+    model.save(tmp_path / "m")
+    with pytest.raises(ValueError, match=fix):
+        IQL.load(tmp_path / "m", env=normalized())
+    IQL.load(tmp_path / "m", env=make_vec_env("Pendulum-v1", n_envs=1))  # the same env without it loads

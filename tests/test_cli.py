@@ -41,13 +41,14 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
         ]
     )
     assert rc == 0
-    run = tmp_path / "iql" / "tests-pendulum-random-v0_1"
-    assert sorted(p for p in os.listdir(run) if not p.startswith("IQL_")) == [
-        "config.yml",
-        "evaluations.npz",
-        "result.json",
-        "tests-pendulum-random-v0.zip",
-    ]
+    run = tmp_path / "iql" / "Pendulum-v1_1"
+    assert sorted(p for p in os.listdir(run) if not p.startswith("IQL_")) == sorted(  # RL Zoo's layout, and ours
+        ["Pendulum-v1", "Pendulum-v1.zip", "best_model.zip", "config.yml", "evaluations.npz", "result.json"]
+    )
+    assert sorted(os.listdir(run / "Pendulum-v1")) == ["args.yml", "config.yml"]
+    zoo_config = yaml.safe_load(open(run / "Pendulum-v1" / "config.yml"))
+    assert zoo_config["dataset"] == pendulum_small.id and zoo_config["offline_steps"] == 30
+    assert yaml.safe_load(open(run / "Pendulum-v1" / "args.yml"))["seed"] == 1
     assert any(f.startswith("events.out.tfevents") for f in os.listdir(run / "IQL_1"))
     evaluations = np.load(run / "evaluations.npz")
     assert evaluations["timesteps"].tolist() == [25, 50] and evaluations["results"].shape == (2, 1)
@@ -63,7 +64,7 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
     assert "normalized score" in out and str(run) in out
 
     # evaluate the saved model, then a second run gets the next folder number
-    assert main(["evaluate", "--algo", "iql", "--model", str(run / "tests-pendulum-random-v0.zip"), "--n-episodes", "1"]) == 0
+    assert main(["evaluate", "--algo", "iql", "--model", str(run / "Pendulum-v1.zip"), "--n-episodes", "1"]) == 0
     assert "normalized_score" in json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     main(
         [
@@ -85,7 +86,7 @@ def test_train_end_to_end(tmp_path, pendulum_small, capsys):
             "--no-progress",
         ]
     )
-    assert (tmp_path / "iql" / "tests-pendulum-random-v0_2" / "config.yml").exists()
+    assert (tmp_path / "iql" / "Pendulum-v1_2" / "config.yml").exists()
 
 
 def test_collect_command(minari_root, capsys):
@@ -160,7 +161,7 @@ def test_train_edac_from_the_cli(tmp_path, pendulum_small):
         ]
     )
     assert rc == 0
-    run = tmp_path / "edac" / "tests-pendulum-random-v0_1"
+    run = tmp_path / "edac" / "Pendulum-v1_1"
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [10, 20]
     assert yaml.safe_load(open(run / "config.yml"))["hyperparams"]["n_critics"] == 10
 
@@ -202,7 +203,7 @@ def test_train_calql_offline_to_online_from_the_cli(tmp_path, pendulum_small):
             "--online-steps", "20", "--eval-freq", "20", "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress",
             "-params", "n_actions:2", "policy_kwargs:dict(net_arch=[32])"]  # fmt: skip
     assert main(args) == 0
-    run = tmp_path / "calql" / "tests-pendulum-random-v0_1"
+    run = tmp_path / "calql" / "Pendulum-v1_1"
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [20, 40]
     config = yaml.safe_load(open(run / "config.yml"))["hyperparams"]
     assert config["mixing_ratio"] == 0.5 and config["n_actions"] == 2
@@ -277,7 +278,7 @@ def test_zero_timesteps_means_zero(tmp_path, pendulum_small):
     args = ["train", "--algo", "iql", "--dataset", pendulum_small.id, "-n", "0", "--eval-episodes", "1", "-f", str(tmp_path),
             "--no-progress"]  # fmt: skip
     assert main(args) == 0
-    assert json.load(open(tmp_path / "iql" / "tests-pendulum-random-v0_1" / "result.json"))["timesteps"] == 0
+    assert json.load(open(tmp_path / "iql" / "Pendulum-v1_1" / "result.json"))["timesteps"] == 0
 
 
 def test_user_errors_print_one_line_and_exit_2(tmp_path, capsys, minari_root):
@@ -355,7 +356,7 @@ def test_a_run_is_reproducible_for_a_seed(tmp_path, pendulum_small):
                 "--no-progress", "--threads", "1", "-params", "batch_size:16", "policy_kwargs:dict(net_arch=[8])"]  # fmt: skip
         assert main(args) == 0
     for k in (1, 2):
-        run = tmp_path / "iql" / f"tests-pendulum-random-v0_{k}"
+        run = tmp_path / "iql" / f"Pendulum-v1_{k}"
         results.append((json.load(open(run / "result.json"))["mean_return"], np.load(run / "evaluations.npz")["results"]))
     assert results[0][0] == results[1][0]
     np.testing.assert_array_equal(results[0][1], results[1][1])

@@ -108,11 +108,12 @@ def test_unsupported_spaces_are_refused(minari_root):
 
     with pytest.raises(DatasetError, match="Discrete actions"):
         IQL("MlpPolicy", "CartPole-v1")
-    with pytest.raises(DatasetError, match="Dict observations"):
+    # Dict observations are flattened (tests/test_published.py); Tuple ones are still refused.
+    with pytest.raises(DatasetError, match="Tuple observations"):
         collect_dataset(
-            "tests/dict/none-v0",
+            "tests/tuple/none-v0",
             gym.wrappers.TransformObservation(
-                gym.make("Pendulum-v1"), lambda o: {"x": o}, gym.spaces.Dict({"x": gym.make("Pendulum-v1").observation_space})
+                gym.make("Pendulum-v1"), lambda o: (o,), gym.spaces.Tuple((gym.make("Pendulum-v1").observation_space,))
             ),
             n_steps=5,
         )

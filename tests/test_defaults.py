@@ -177,7 +177,7 @@ def test_cli_uses_the_dataset_s_env_kwargs_and_step_limit(minari_root, tmp_path)
         assert config[key]["kwargs"] == {"g": 4.0} and config[key]["max_episode_steps"] == 40
     result = json.load(open(f"{folder}/result.json"))
     assert result["episode_lengths"] == [40, 40]  # the dataset's limit (Pendulum-v1 alone: 200)
-    model_file = f"{folder}/{ds.id.replace('/', '-')}.zip"
+    model_file = f"{folder}/Pendulum-v1.zip"  # RL Zoo's naming: <env>.zip
     evaluate = [
         sys.executable,
         "-m",

@@ -91,3 +91,13 @@ def test_docs_build_without_warnings(tmp_path):
     docs = os.path.join(os.path.dirname(__file__), "..", "docs")
     result = subprocess.run([sys.executable, "-m", "sphinx", "-W", "-q", docs, str(tmp_path)], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-3000:]
+
+
+def test_pointmaze_dict_example(tmp_path):
+    pytest.importorskip("gymnasium_robotics")
+    out = _run(
+        "pointmaze_dict.py", "--collect-steps", "600", "--offline-steps", "30", "--eval-episodes", "1", cwd=tmp_path
+    )
+    assert "observations flattened as observation + desired_goal -> 6 columns" in out
+    assert "first action from the dict observation ['achieved_goal', 'desired_goal', 'observation']" in out
+    assert "mean return over 1 episodes" in out

@@ -75,7 +75,8 @@ def test_optimize_with_an_sqlite_storage_writes_the_study(pendulum_small, tmp_pa
     for trial in complete:
         assert {"expectile", "beta", "learning_rate", "batch_size_pow", "tau", "net_arch"} <= set(trial.params)
         assert np.isfinite(trial.value)
-    assert any(name.startswith("report_Pendulum-v1_2-trials-120") and name.endswith(".csv") for name in os.listdir(tmp_path / "iql"))
+    reports = [name for name in os.listdir(tmp_path / "iql") if name.startswith("report_Pendulum-v1_2-trials-120")]
+    assert any(name.endswith(".csv") for name in reports)
 
 
 def test_the_converter_rebuilds_a_trial_s_hyperparameters():
@@ -114,10 +115,10 @@ def test_rl_zoo_s_normalize_gets_sb3_offline_s_answer(pendulum_small, tmp_path):
 
 
 def test_the_env_and_its_kwargs_come_from_the_dataset(tmp_path):
+    import gymnasium as gym
+
     from sb3_offline.datasets import collect_dataset
     from sb3_offline.zoo.train import prepare_argv
-
-    import gymnasium as gym
 
     env = gym.make("Pendulum-v1", g=4.0, max_episode_steps=40)
     collect_dataset("tests/pendulum-g4/random-v0", env, "random", n_steps=200, seed=0)

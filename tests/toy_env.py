@@ -26,3 +26,52 @@ class ToyEnv(gym.Env):
         self.pos += 0.5 * float(np.clip(action[0], -3, 1))
         self.t += 1
         return self._obs(), self.pos, abs(self.pos) > 2.0, False, {}
+
+
+class ToyGoalEnv(gym.Env):
+    """A PointMaze-like goal-conditioned env: a point in the plane, pushed by 2-D actions, must reach a goal.
+
+    Dict observations as in gymnasium-robotics: ``observation`` = [x, y, vx, vy], ``achieved_goal`` = [x, y],
+    ``desired_goal`` = the goal; reward = -distance to the goal; terminates within 0.1 of it (registered with a
+    50-step limit). ``info["success"]`` at reset and at every step.
+    """
+
+    observation_space = spaces.Dict(
+        {
+            "observation": spaces.Box(-np.inf, np.inf, (4,), np.float64),
+            "achieved_goal": spaces.Box(-np.inf, np.inf, (2,), np.float64),
+            "desired_goal": spaces.Box(-np.inf, np.inf, (2,), np.float64),
+        }
+    )
+    action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos = self.np_random.uniform(-1, 1, 2)
+        self.vel = np.zeros(2)
+        self.goal = self.np_random.uniform(-1, 1, 2)
+        return self._obs(), {"success": False}
+
+    def _obs(self):
+        return {
+            "observation": np.concatenate([self.pos, self.vel]),
+            "achieved_goal": self.pos.copy(),
+            "desired_goal": self.goal.copy(),
+        }
+
+    def step(self, action):
+        self.vel = 0.5 * self.vel + 0.1 * np.clip(np.asarray(action, np.float64), -1, 1)
+        self.pos = self.pos + self.vel
+        distance = float(np.linalg.norm(self.pos - self.goal))
+        success = distance < 0.1
+        return self._obs(), -distance, success, False, {"success": success}
+
+
+class StepCounter(gym.Wrapper):
+    """Counts the steps of every env it wraps (a yml ``env_wrapper`` that tests can see at work)."""
+
+    steps = 0
+
+    def step(self, action):
+        StepCounter.steps += 1
+        return super().step(action)

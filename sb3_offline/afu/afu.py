@@ -54,7 +54,9 @@ class AFU(SACStyleAlgorithm):
     Other parameters as in SB3's SAC and :class:`~sb3_offline.common.sac_base.SACStyleAlgorithm`.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # "MultiInputPolicy" is the same MLP policy: dict observations are flattened (observation, desired_goal)
+    # before the MLP (see sb3_offline.datasets.wrappers), so SB3 users can keep the name they use for dict envs.
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "MultiInputPolicy": MlpPolicy}
     policy: AFUPolicy
 
     def __init__(

@@ -59,7 +59,9 @@ class CQL(SACStyleAlgorithm):
     Other parameters as in :class:`~sb3_offline.edac.EDAC` and SB3's SAC.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # "MultiInputPolicy" is the same MLP policy: dict observations are flattened (observation, desired_goal)
+    # before the MLP (see sb3_offline.datasets.wrappers), so SB3 users can keep the name they use for dict envs.
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "MultiInputPolicy": MlpPolicy}
     policy: CQLPolicy
     calibrated = False
 

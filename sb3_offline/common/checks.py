@@ -20,13 +20,15 @@ def check_not_vec_normalized(env: Any) -> None:
     from stable_baselines3.common.vec_env import VecEnv, VecNormalize, is_vecenv_wrapped
 
     if isinstance(env, VecEnv) and is_vecenv_wrapped(env, VecNormalize):
-        raise ValueError(
-            "The env is wrapped in VecNormalize, whose running statistics would normalize the env's observations but "
-            "not the dataset's rows. sb3-offline normalizes observations itself, from the dataset's statistics, in "
-            "the policy (normalize_observations=True, the default with a dataset), and rewards with normalize_reward "
-            "/ reward_scale: remove the VecNormalize wrapper (with RL Zoo or sb3-offline train, remove `normalize` "
-            "from the hyperparameters)."
-        )
+        raise ValueError(f"The env is wrapped in VecNormalize. {VEC_NORMALIZE_FIX}")
+
+
+VEC_NORMALIZE_FIX = (
+    "VecNormalize's running statistics would normalize the env's observations but not the dataset's rows. "
+    "sb3-offline normalizes observations itself, from the dataset's statistics, in the policy "
+    "(normalize_observations=True, the default with a dataset), and rewards with normalize_reward / reward_scale: "
+    "remove the VecNormalize wrapper (with RL Zoo or sb3-offline train, remove `normalize` from the hyperparameters)."
+)
 
 
 def _is_int(value: Any) -> bool:

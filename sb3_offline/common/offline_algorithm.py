@@ -17,12 +17,14 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import configure_logger
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_offline.common.buffers import OfflineReplayBuffer
 from sb3_offline.common.callbacks import ScheduleProgressBarCallback
-from sb3_offline.common.checks import TrainingDivergedError, check_hyperparameters
+from sb3_offline.common.checks import TrainingDivergedError, check_hyperparameters, check_not_vec_normalized
 from sb3_offline.common.files import atomic_path, sb3_path
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_spaces, load_offline_data
+from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_env, flatten_observation, observation_leaves
 
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
@@ -33,11 +35,23 @@ def _describe(space: spaces.Space) -> str:
     return repr(space)
 
 
-def check_env_matches_dataset(env_obs: spaces.Space, env_act: spaces.Space, data: OfflineData) -> None:
-    """The env must see the dataset's observations and take its actions with the same bounds."""
+def check_env_matches_dataset(
+    env_obs: spaces.Space, env_act: spaces.Space, data: OfflineData, env_dict_space: spaces.Dict | None = None
+) -> None:
+    """The env must see the dataset's observations and take its actions with the same bounds.
+
+    The spaces compared are the flat ones (a Dict env's and a Dict dataset's observations are flattened in the same
+    order); when both were Dict spaces (``env_dict_space`` and ``data.source_observation_space``), their flattened
+    entries must be the same keys with the same shapes too.
+    """
     problems = []
     if env_obs.shape != data.observation_space.shape:
         problems.append(f"observations: env {_describe(env_obs)} vs dataset {_describe(data.observation_space)}")
+    elif env_dict_space is not None and data.source_observation_space is not None:
+        env_entries = [("/".join(path), box.shape) for path, box in observation_leaves(env_dict_space)]
+        data_entries = [("/".join(path), box.shape) for path, box in observation_leaves(data.source_observation_space)]
+        if env_entries != data_entries:
+            problems.append(f"dict observations flattened: env {env_entries} vs dataset {data_entries}")
     same_bounds = env_act.shape == data.action_space.shape and (
         np.allclose(env_act.low, data.action_space.low) and np.allclose(env_act.high, data.action_space.high)
     )
@@ -133,13 +147,26 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             warnings.warn(f"device={device!r} was asked for but CUDA is not available: the model runs on the CPU.")
         if isinstance(env, str):
             env = gym.make(env)
+        check_not_vec_normalized(env)
+        # A Dict (goal-conditioned) env is wrapped so that its observations come flat, in the datasets' order; its
+        # own space is kept for predict() on dict observations.
+        self.source_observation_space: spaces.Dict | None = dict_observation_space(env)
+        env = flatten_dict_env(env)
         if env is not None:
             check_spaces(env.observation_space, env.action_space, f"Env {getattr(env, 'spec', None) and env.spec.id}")
         self._offline_data: OfflineData | None = None
         self.dataset: str | None = None
+        # Whether a loaded model can read its dataset again from ``dataset`` (an id, read whole), or was given rows
+        # that the id does not hold (an OfflineData filtered or built in code): those must be passed again.
+        self.dataset_reloadable = True
+        # Offline gradient steps done so far: a loaded model goes on from here and never reruns its offline phase.
+        self.offline_steps_done = 0
+        self.dataset_transitions: int | None = None
         if dataset is not None:
             self._offline_data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
             self.dataset = self._offline_data.dataset_id
+            self.dataset_reloadable = self._offline_data.from_id
+            self.dataset_transitions = len(self._offline_data)
             if offline_steps > 0 and batch_size > len(self._offline_data):
                 raise ValueError(
                     f"batch_size={batch_size} is not allowed: the offline phase samples batches from dataset "
@@ -204,8 +231,39 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             sde_support=False,
             supported_action_spaces=(spaces.Box,),
         )
+        if self.source_observation_space is None and self._offline_data is not None:
+            self.source_observation_space = self._offline_data.source_observation_space
         if self.env is not None and self._offline_data is not None:
-            check_env_matches_dataset(self.observation_space, self.action_space, self._offline_data)
+            check_env_matches_dataset(
+                self.observation_space, self.action_space, self._offline_data, dict_observation_space(self.env)
+            )
+
+    # --- dict (goal-conditioned) observations ---
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """SB3's wrapping, after a Dict-observation env (gymnasium or VecEnv) is wrapped to give flat observations
+        (:mod:`sb3_offline.datasets.wrappers`), so that ``load(path, env=dict_env)`` and ``set_env(dict_env)`` work."""
+        return OffPolicyAlgorithm._wrap_env(flatten_dict_env(env), verbose, monitor_wrapper)
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``. A dict observation, one as a gymnasium env gives it or a batch as a VecEnv gives them,
+        is flattened first (``observation`` then ``desired_goal``, as the model's dataset was), so
+        ``model.predict(env.reset()[0])`` and ``evaluate_policy(model, dict_env)`` take the env's own observations."""
+        if isinstance(observation, dict):
+            space = getattr(self, "source_observation_space", None) or dict_observation_space(self.env)
+            if space is None:
+                raise ValueError(
+                    f"This {type(self).__name__} was trained on flat observations {self.observation_space}, and got a "
+                    f"dict observation (keys {sorted(observation)}): pass the flat array."
+                )
+            observation = flatten_observation(space, observation)
+        return super().predict(observation, state, episode_start, deterministic)
 
     # --- setup ---
     def _setup_model(self) -> None:
@@ -224,9 +282,42 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     def _ensure_offline_data(self) -> None:
         """After ``load()`` the dataset is read again, lazily, the first time training needs it."""
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        if self.replay_buffer.n_offline == 0 and self.dataset is not None:
-            self._offline_data = load_offline_data(self.dataset)
-            self._attach_offline_data(self._offline_data, set_statistics=False)
+        if self.replay_buffer.n_offline > 0 or not self._trained_on_data():
+            return
+        if not getattr(self, "dataset_reloadable", True):
+            raise DatasetError(
+                f"This {type(self).__name__} was trained on an OfflineData that is not dataset {self.dataset!r} as stored "
+                "(its rows were filtered or built in code), so it cannot be read again from the id. Pass the same data "
+                f"again: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
+            )
+        data = load_offline_data(self.dataset)
+        expected = getattr(self, "dataset_transitions", None)
+        if expected is not None and len(data) != expected:
+            raise DatasetError(
+                f"This {type(self).__name__} was trained on {expected} transitions of {self.dataset!r}, and the dataset "
+                f"now holds {len(data)}: it was filtered before training, or it changed on disk. Pass the data it was "
+                f"trained on: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
+            )
+        self._offline_data = data
+        self._attach_offline_data(data, set_statistics=False)
+
+    def _trained_on_data(self) -> bool:
+        return self.dataset is not None or not getattr(self, "dataset_reloadable", True)
+
+    def set_dataset(self, dataset: Any) -> None:
+        """Give a loaded model its offline data (an id, a ``MinariDataset`` or an :class:`OfflineData`): the data it
+        was trained on, passed again (needed when that was an OfflineData filtered or built in code). The model's
+        observation statistics are kept as trained."""
+        if isinstance(dataset, str) and dataset == self.dataset:  # its own id: read again, checked as after load()
+            self._ensure_offline_data()
+            return
+        data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
+        dict_space = getattr(self, "source_observation_space", None)
+        check_env_matches_dataset(self.observation_space, self.action_space, data, dict_space)
+        self._offline_data = data
+        self.dataset, self.dataset_reloadable, self.dataset_transitions = data.dataset_id, data.from_id, len(data)
+        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
+        self._attach_offline_data(data, set_statistics=False)
 
     @property
     def phase(self) -> str:
@@ -283,13 +374,36 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             super().save_replay_buffer(tmp)
 
     @classmethod
-    def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True, **kwargs):
+    def load(
+        cls,
+        path,
+        env=None,
+        device="auto",
+        custom_objects=None,
+        print_system_info=False,
+        force_reset=True,
+        dataset=None,
+        **kwargs,
+    ):
+        """SB3's ``load``; ``dataset=`` gives the model its offline data again (see :meth:`set_dataset`): needed only
+        when it was trained on an OfflineData filtered or built in code, otherwise the dataset id is read again
+        when training needs it. The offline steps already done are never run again (see :meth:`learn`)."""
         if isinstance(env, str):
             env = gym.make(env)
+        check_not_vec_normalized(env)
         model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         if isinstance(getattr(model, "sampler_state", None), th.Tensor):
             model._restore_sampler_state(model.sampler_state)
+        # A zip saved before the count existed has none: its timesteps tell (they never run ahead of the offline phase).
+        model.offline_steps_done = max(model.offline_steps_done, min(model.num_timesteps, model.offline_steps))
+        if dataset is not None:
+            model.set_dataset(dataset)
         return model
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``; a ``VecNormalize`` env is refused (see :func:`check_not_vec_normalized`)."""
+        check_not_vec_normalized(env)
+        super().set_env(env, force_reset)
 
     # --- the gradient step ---
     def _gradient_step(self, data) -> dict[str, th.Tensor]:
@@ -452,9 +566,11 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             (``offline_steps + online_steps``, or what is left of it when ``reset_num_timesteps=False``).
         """
         schedule_end = self.offline_steps + self.online_steps
+        # With reset_num_timesteps (SB3's default), the count restarts where the offline phase stands: a model loaded
+        # after (part of) its offline phase goes on from there and never trains on the dataset's steps twice.
+        start = min(self.offline_steps_done, self.offline_steps) if reset_num_timesteps else self.num_timesteps
         if total_timesteps is None:
-            total_timesteps = schedule_end if reset_num_timesteps else max(0, schedule_end - self.num_timesteps)
-        start = 0 if reset_num_timesteps else self.num_timesteps
+            total_timesteps = max(0, schedule_end - start)
         if start + total_timesteps > self.offline_steps and self.env is None:
             raise ValueError(
                 f"learn({total_timesteps}) goes {start + total_timesteps - self.offline_steps} steps past the "
@@ -468,11 +584,14 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
                     f"{type(self).__name__} has {self.offline_steps - start} offline steps to run "
                     "but no dataset: pass dataset=."
                 )
-        elif self.dataset is not None:
+        elif self._trained_on_data():
             self._ensure_offline_data()
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
         )
+        if reset_num_timesteps and start:
+            self.num_timesteps = self._num_timesteps_at_start = start
+            total_timesteps = self._total_timesteps = start + total_timesteps
         callback.on_training_start(locals(), globals())
         if self._run_offline(min(total_timesteps, self.offline_steps), callback) and self.num_timesteps < total_timesteps:
             self._run_online(total_timesteps, callback, log_interval)
@@ -489,6 +608,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         while self.num_timesteps < until:
             self.train(gradient_steps=1, batch_size=self.batch_size)
             self.num_timesteps += 1
+            self.offline_steps_done = max(self.offline_steps_done, self.num_timesteps)
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             callback.update_locals({"phase": phase, "gradient_steps": 1})
             if not callback.on_step():
@@ -505,6 +625,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self._running_phase == "offline":
             self.logger.record("train/switch_to_online_at", self.num_timesteps)
         self._running_phase = "online"
+        callback.update_locals({"phase": "online"})  # SB3's loop adds its own locals to these, never this key
         while self.num_timesteps < total_timesteps:
             rollout = self.collect_rollouts(
                 self.env,

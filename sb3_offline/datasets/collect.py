@@ -52,8 +52,14 @@ def rollout_episodes(
     deterministic: bool = False,
     seed: int | None = 0,
     first_episode_id: int = 0,
+    record_infos: bool = False,
 ) -> list[EpisodeBuffer]:
     """Run ``policy`` in ``env`` for ``n_steps`` transitions or ``n_episodes`` episodes, as Minari episode buffers.
+
+    Dict observations are kept as Minari stores them: a dict of arrays (one row per observation) per episode.
+    With ``record_infos=True`` each episode's ``infos`` hold the reset's info then every step's, stacked per key
+    (one row per observation), as Minari's ``DataCollector(record_infos=True)`` records them; every info of an
+    episode must have the keys, types and shapes of the reset's.
 
     The last episode is cut at ``n_steps`` and marked truncated. Episodes are seeded ``seed, seed + 1, ...``
     (the env's reset and torch's RNG, from which a stochastic SB3 policy samples) so a collection is reproducible
@@ -65,7 +71,7 @@ def rollout_episodes(
     if (n_steps is not None and n_steps <= 0) or (n_episodes is not None and n_episodes <= 0):
         raise ValueError("n_steps / n_episodes must be positive.")
     with _machine_independent_torch():
-        return _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episode_id)
+        return _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episode_id, record_infos)
 
 
 @contextlib.contextmanager
@@ -80,7 +86,28 @@ def _machine_independent_torch():
             th.set_num_threads(threads)
 
 
-def _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episode_id) -> list[EpisodeBuffer]:
+def _stack(rows: list, what: str) -> Any:
+    """A list of per-step values (arrays, scalars, or dicts of them) as one array per leaf (a dict of them)."""
+    first = rows[0]
+    if isinstance(first, dict):
+        for row in rows[1:]:
+            if not isinstance(row, dict) or row.keys() != first.keys():
+                keys = sorted(row) if isinstance(row, dict) else type(row).__name__
+                raise DatasetError(
+                    f"{what}: the entries change within an episode ({sorted(first)} at its start, then {keys}); Minari "
+                    "stores one array per entry, so every step must give the same ones."
+                )
+        return {key: _stack([row[key] for row in rows], f"{what}[{key!r}]") for key in first}
+    try:
+        stacked = np.asarray(rows)
+    except ValueError as e:
+        raise DatasetError(f"{what}: the values cannot be stacked into one array ({e}).") from e
+    if stacked.dtype == object:
+        raise DatasetError(f"{what}: values of type {type(first).__name__} cannot be stored by Minari (not numeric).")
+    return stacked
+
+
+def _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episode_id, record_infos) -> list[EpisodeBuffer]:
     act = make_actor(policy, env, deterministic)
     if seed is not None:
         env.action_space.seed(seed)
@@ -90,11 +117,13 @@ def _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episod
         ep_seed = None if seed is None else seed + len(episodes)
         if ep_seed is not None:
             th.manual_seed(ep_seed)  # a stochastic SB3 policy samples its actions from torch's RNG
-        obs, _ = env.reset(seed=ep_seed)
-        observations, actions, rewards, terms, truncs = [obs], [], [], [], []
+        obs, info = env.reset(seed=ep_seed)
+        observations, actions, rewards, terms, truncs, infos = [obs], [], [], [], [], [info]
         while True:
             action = np.asarray(act(obs), dtype=env.action_space.dtype).reshape(env.action_space.shape)
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
+            if record_infos:  # without the legacy key RL Zoo's gym patch adds at the step limit (`truncations` holds it)
+                infos.append({k: v for k, v in info.items() if k != "TimeLimit.truncated"})
             total += 1
             cut = n_steps is not None and total >= n_steps
             observations.append(obs)
@@ -108,11 +137,14 @@ def _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episod
             EpisodeBuffer(
                 id=first_episode_id + len(episodes),
                 seed=ep_seed,
-                observations=np.asarray(observations),
+                observations=_stack(observations, "observations")
+                if isinstance(observations[0], dict)
+                else np.asarray(observations),
                 actions=np.asarray(actions),
                 rewards=np.asarray(rewards, dtype=np.float64),
                 terminations=np.asarray(terms),
                 truncations=np.asarray(truncs),
+                infos=_stack(infos, "infos") if record_infos else None,
             )
         )
     return episodes
@@ -292,6 +324,7 @@ def collect_dataset(
     algorithm_name: str | None = None,
     description: str | None = None,
     overwrite: bool = False,
+    record_infos: bool = False,
 ) -> MinariDataset:
     """Collect a local Minari dataset by running ``policy`` in ``env``.
 
@@ -299,7 +332,9 @@ def collect_dataset(
     wrapper, so collection runs at the speed of the env and the policy.
 
     :param dataset_id: ``namespace/env/name-vN``; must not exist unless ``overwrite=True``.
-    :param env: a gymnasium env or env id.
+    :param env: a gymnasium env or env id. Its observations may be a ``Dict`` of Box entries (goal-conditioned envs:
+        ``observation`` / ``achieved_goal`` / ``desired_goal``): they are stored as Minari stores dict observations
+        (one group per key) and flattened when loaded (see :mod:`sb3_offline.datasets.wrappers`).
     :param policy: ``"random"``, an SB3 model (its ``predict``), or a callable ``obs -> action``.
     :param n_steps: number of transitions (the last episode is cut and marked truncated), or
     :param n_episodes: number of whole episodes.
@@ -310,6 +345,9 @@ def collect_dataset(
         (computed only when ``ref_max_score`` is given).
     :param ref_max_score: D4RL's expert reference return; without it no reference scores are stored.
     :param overwrite: replace an existing dataset of the same id.
+    :param record_infos: store the step infos too (Minari's ``record_infos`` option: each episode's ``infos`` hold
+        the reset's info then every step's, one row per observation). Every info of an episode must have the same
+        keys, types and shapes as the reset's (MuJoCo v5 envs do not: their reset and step infos differ).
     """
     check_reference_scores(ref_min_score, ref_max_score)
     check_can_write(dataset_id, overwrite)
@@ -318,7 +356,13 @@ def collect_dataset(
     try:
         check_spaces(env.observation_space, env.action_space, f"Env {env.spec.id if env.spec else env}")
         episodes = rollout_episodes(
-            env, policy, n_steps=n_steps, n_episodes=n_episodes, deterministic=deterministic, seed=seed
+            env,
+            policy,
+            n_steps=n_steps,
+            n_episodes=n_episodes,
+            deterministic=deterministic,
+            seed=seed,
+            record_infos=record_infos,
         )
         if ref_max_score is not None and ref_min_score is None:
             ref_min_score = mean_return(env, "random", ref_episodes)

@@ -22,8 +22,17 @@ RETURN_ATOL = 1e-2
 FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 
+def _rows(value: Any) -> np.ndarray:
+    """A field as one array; a dict one (Dict observations) as its entries side by side, in sorted key order (the
+    order Minari's hdf5 files give them back in), one row per step."""
+    if isinstance(value, dict):
+        parts = [_rows(value[key]) for key in sorted(value)]
+        return np.concatenate([p.reshape(len(p), -1).astype(np.float64) for p in parts], axis=1)
+    return np.asarray(value)
+
+
 def _as_dict(episode: Any) -> dict[str, np.ndarray]:
-    return {name: np.asarray(getattr(episode, name) if not isinstance(episode, dict) else episode[name]) for name in FIELDS}
+    return {name: _rows(getattr(episode, name) if not isinstance(episode, dict) else episode[name]) for name in FIELDS}
 
 
 def fingerprint(episodes: Sequence[Any]) -> dict[str, Any]:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 import warnings
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -16,6 +18,7 @@ from gymnasium import spaces
 from minari import MinariDataset
 
 from sb3_offline.common.files import pid_alive, writer_pid
+from sb3_offline.datasets.wrappers import flat_observation_space, flatten_keys, leaf_columns, observation_leaves
 
 
 class DatasetError(ValueError):
@@ -58,6 +61,11 @@ class OfflineData:
     ``episode_ends[k]`` is one past the last transition of episode ``k``. All fields are column views of
     one packed float32 array (see :func:`packed_width`), so the replay buffer samples a batch with one gather;
     ``mc_returns`` is filled by the replay buffer, which knows the discount.
+
+    A dataset with ``Dict`` observations (goal-conditioned: PointMaze, AntMaze, Kitchen) is flattened when loaded
+    (see :mod:`sb3_offline.datasets.wrappers`): ``observation_space`` is then the flat float32 Box,
+    ``observation_keys`` the top-level keys its columns hold, in order (e.g. ``("observation", "desired_goal")``),
+    and ``source_observation_space`` the dataset's own Dict space. Both are ``None`` for a Box dataset.
     """
 
     packed: np.ndarray
@@ -66,6 +74,11 @@ class OfflineData:
     action_space: spaces.Box
     dataset_id: str | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    # True only for the rows of ``dataset_id`` as ``load_offline_data`` read them: a model trained on them can read
+    # them again from the id after ``load()``. Data filtered or built in code keeps False and must be passed again.
+    from_id: bool = False
+    observation_keys: tuple[str, ...] | None = None
+    source_observation_space: spaces.Dict | None = None
 
     def __post_init__(self):
         for name, view in split_packed(self.packed, self.observation_space, self.action_space).items():
@@ -150,10 +163,28 @@ def check_action_bounds(actions: np.ndarray, action_space: spaces.Box, where: st
 
 
 def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, where: str) -> None:
-    """Refuse the spaces this project does not support yet, with the reason."""
-    if isinstance(observation_space, (spaces.Dict, spaces.Tuple)):
+    """Refuse the spaces this project does not support yet, with the reason.
+
+    ``Dict`` observations are accepted when every entry a flat row holds is a flat Box: they are flattened (see
+    :mod:`sb3_offline.datasets.wrappers`) and the flat Box is checked like any other.
+    """
+    if isinstance(observation_space, spaces.Dict):
+        try:
+            leaves = observation_leaves(observation_space)
+        except ValueError as e:
+            raise DatasetError(f"{where} has Dict observations that cannot be flattened: {e}") from e
+        for path, box in leaves:
+            if len(box.shape) > 1:
+                raise DatasetError(
+                    f"{where} has Dict observations whose entry {'/'.join(path)!r} has shape {box.shape}: only flat "
+                    "(1-D) Box entries are supported yet (images need a convolutional policy)."
+                )
+        if not leaves:
+            raise DatasetError(f"{where} has Dict observations with no entry to train on ({observation_space}).")
+        observation_space = flat_observation_space(observation_space)
+    if isinstance(observation_space, spaces.Tuple):
         raise DatasetError(
-            f"{where} has {type(observation_space).__name__} observations: only Box observations are supported yet. "
+            f"{where} has Tuple observations: only Box (and Dict, flattened) observations are supported yet. "
             "Flatten them (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
         )
     if not isinstance(observation_space, spaces.Box):
@@ -279,10 +310,66 @@ def recover_interrupted_writes() -> list[str]:
     return restored
 
 
-def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariDataset:
+# Exceptions of the HTTP stacks Minari's remotes use (requests, urllib3, httpx, huggingface_hub, google-cloud): a
+# failure of one of them during a download means the server could not be reached (or answered with an error).
+_NETWORK_ERROR_NAMES = frozenset(
+    {
+        "ConnectError", "ConnectTimeout", "ConnectionError", "HTTPError", "HTTPException", "HTTPStatusError",
+        "MaxRetryError", "NetworkError", "NewConnectionError", "ProtocolError", "ProxyError", "ReadTimeout",
+        "RemoteDisconnected", "RequestError", "RequestException", "RetryError", "SSLError", "Timeout",
+        "TimeoutException", "TransportError", "URLError", "OfflineModeIsEnabled",
+    }
+)
+_NETWORK_MODULES = frozenset({"requests", "urllib3", "httpx", "httpx2", "httpcore", "huggingface_hub", "google", "aiohttp"})
+
+
+def is_network_error(error: BaseException) -> bool:
+    """Whether an exception (or one it was raised from) is a failure to reach or hear from a server."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, (ConnectionError, TimeoutError, socket.gaierror, socket.herror)):
+            return True
+        if type(error).__module__.split(".")[0] in _NETWORK_MODULES:
+            return True
+        if any(cls.__name__ in _NETWORK_ERROR_NAMES for cls in type(error).__mro__):
+            return True
+        error = error.__cause__ or error.__context__
+    return False
+
+
+def download_dataset(dataset_id: str) -> MinariDataset:
+    """Fetch ``dataset_id`` from Minari's server into ``MINARI_DATASETS_PATH`` (``minari.load_dataset(id,
+    download=True)``) and open it.
+
+    :raises DatasetError: the server could not be reached (what to do instead: copy the dataset folder into
+        ``MINARI_DATASETS_PATH``, or run ``minari download <id>`` where a network is available), or Minari refused
+        the id (not on the server, or no version compatible with the installed Minari).
+    """
+    try:
+        return minari.load_dataset(dataset_id, download=True)
+    except Exception as e:
+        root = datasets_root()
+        if is_network_error(e):
+            raise DatasetError(
+                f"Dataset {dataset_id!r} is not on disk under {root} and Minari's server could not be reached to "
+                f"download it ({type(e).__name__}: {e}). To get it: on a machine with a network run "
+                f"`minari download {dataset_id}`, then copy its folder (<datasets root>/{dataset_id}) into "
+                f"MINARI_DATASETS_PATH here ({os.path.join(root, dataset_id)}); or point MINARI_DATASETS_PATH at a "
+                "folder that already holds it."
+            ) from e
+        if isinstance(e, ValueError):  # Minari's refusals: unknown id, no compatible version
+            raise DatasetNotFoundError(f"Dataset {dataset_id!r} could not be downloaded: {e}") from e
+        raise
+
+
+def open_dataset(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> MinariDataset:
     """A :class:`MinariDataset` from an id (built first if it is one of this project's recipes) or as given.
 
-    Never downloads: a remote id that is not on disk is an error that says how to get it.
+    :param download: fetch an id that is neither on disk nor a recipe from Minari's server
+        (``minari.load_dataset(id, download=True)``). Off by default: a remote id that is not on disk is then an
+        error that says how to get it. When the server cannot be reached, a :class:`DatasetError` says how to get the
+        dataset another way.
     """
     if isinstance(dataset, MinariDataset):
         return dataset
@@ -296,6 +383,8 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariData
 
         if build and is_recipe_id(dataset):
             return make_dataset(dataset)
+        if download:
+            return download_dataset(dataset)
         from sb3_offline.datasets.recipes import recipe_ids
 
         local = list_local_ids()
@@ -305,7 +394,8 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariData
             f"Local datasets: {', '.join(local) if local else '(none)'}.\n"
             f"Datasets this project builds on first use: {', '.join(recipe_ids())}.\n"
             "Make your own with `sb3_offline.datasets.collect_dataset(...)` or `sb3-offline collect`, "
-            "or fetch a published one where a network is available with `minari download <id>`."
+            "or fetch a published one where a network is available with `minari download <id>` "
+            "(or load it with download=True)."
         )
     try:
         return minari.load_dataset(dataset, download=False)
@@ -313,58 +403,174 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True) -> MinariData
         raise corrupt_dataset_error(dataset, f"{type(e).__name__}: {e}") from e
 
 
-def _episode_reader(dataset: MinariDataset):
-    """Yield each episode's raw fields as numpy arrays, reading hdf5 directly when the storage is hdf5."""
-    storage = dataset.storage
-    indices = dataset.episode_indices
-    file_path = getattr(storage, "_file_path", None)
-    if file_path is not None and str(file_path).endswith(".hdf5"):
-        import h5py
+_EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 
-        with h5py.File(file_path, "r") as f:
-            for idx in indices:
-                group = f[f"episode_{idx}"]
-                yield {key: group[key][()] for key in ("observations", "actions", "rewards", "terminations", "truncations")}
+
+def _is_minari_hdf5_storage(storage) -> bool:
+    try:
+        from minari.dataset._storages.hdf5_storage import HDF5Storage
+    except ImportError:  # h5py (or pillow) missing: Minari could not have opened an hdf5 dataset either
+        return False
+    return isinstance(storage, HDF5Storage) and getattr(storage, "FORMAT", None) == "hdf5"
+
+
+def _hdf5_layout_problem(group, observation_space: spaces.Space, action_space: spaces.Space) -> str | None:
+    """Why one ``episode_{idx}`` group does not have the layout the fast path reads, or ``None`` when it does:
+    the five fields as datasets (a Dict space's observations as nested groups, ``observations/<key>``), one row
+    per observation / step, of the spaces' shapes."""
+    import h5py
+
+    for name in _EPISODE_FIELDS:
+        if name not in group:
+            return f"no {name!r} field"
+    if isinstance(observation_space, spaces.Dict):
+        if not isinstance(group["observations"], h5py.Group):
+            return "observations are not a group of the Dict space's keys"
+        needed = [("observations/" + "/".join(path), box.shape) for path, box in observation_leaves(observation_space)]
     else:
-        yield from storage.get_episodes(indices)
+        needed = [("observations", observation_space.shape)]
+    needed += [("actions", action_space.shape), ("rewards", ()), ("terminations", ()), ("truncations", ())]
+    for name, shape in needed:
+        node = group.get(name)
+        if not isinstance(node, h5py.Dataset):
+            return f"{name} is missing or not a dataset"
+        if tuple(node.shape[1:]) != tuple(shape):
+            return f"{name} has rows of shape {tuple(node.shape[1:])}, not {tuple(shape)}"
+    return None
+
+
+def _fast_path_file(dataset: MinariDataset) -> str | None:
+    """The hdf5 file the fast path may read, or ``None`` (then Minari's public API reads the episodes).
+
+    The fast path reads Minari's HDF5 storage directly (through its private ``_file_path``); it is used only when
+    the storage is Minari's ``HDF5Storage``, the file exists, every episode has its ``episode_{idx}`` group and the
+    first one has the expected layout (:func:`_hdf5_layout_problem`). Anything else, a later Minari that stores its
+    files differently included, goes through ``dataset.iterate_episodes()``.
+    """
+    storage = dataset.storage
+    file_path = getattr(storage, "_file_path", None)
+    if file_path is None or not _is_minari_hdf5_storage(storage) or not os.path.isfile(file_path):
+        return None
+    import h5py
+
+    indices = dataset.episode_indices
+    try:
+        with h5py.File(file_path, "r") as f:
+            names = set(f.keys())
+            if any(f"episode_{idx}" not in names for idx in indices):
+                return None
+            if len(indices) and _hdf5_layout_problem(
+                f[f"episode_{indices[0]}"], dataset.observation_space, dataset.action_space
+            ):
+                return None
+    except (OSError, KeyError, ValueError):  # unreadable: the public API reads it (and reports the damage)
+        return None
+    return str(file_path)
+
+
+def _hdf5_episodes(dataset: MinariDataset, file_path: str):
+    """The fast path: each episode's fields read straight from the hdf5 file, one bulk read per field. A Dict
+    space's observations come as a nested dict holding only the entries a flat row needs."""
+    import h5py
+
+    space = dataset.observation_space
+    paths = [path for path, _ in observation_leaves(space)] if isinstance(space, spaces.Dict) else None
+    with h5py.File(file_path, "r") as f:
+        for idx in dataset.episode_indices:
+            group = f[f"episode_{idx}"]
+            episode = {key: group[key][()] for key in _EPISODE_FIELDS if key != "observations"}
+            if paths is None:
+                episode["observations"] = group["observations"][()]
+            else:
+                observations: dict = {}
+                for path in paths:
+                    node = observations
+                    for key in path[:-1]:
+                        node = node.setdefault(key, {})
+                    node[path[-1]] = group["observations/" + "/".join(path)][()]
+                episode["observations"] = observations
+            yield episode
+
+
+def _public_episodes(dataset: MinariDataset):
+    """The fallback: Minari's public API (``iterate_episodes()``, ``EpisodeData`` fields)."""
+    for episode in dataset.iterate_episodes():
+        yield {key: getattr(episode, key) for key in _EPISODE_FIELDS}
+
+
+def _episode_reader(dataset: MinariDataset):
+    """Yield each episode's raw fields as numpy arrays (observations as a nested dict for a Dict space): straight
+    from the hdf5 file when :func:`_fast_path_file` allows it, else through Minari's public API."""
+    file_path = _fast_path_file(dataset)
+    if file_path is not None:
+        yield from _hdf5_episodes(dataset, file_path)
+    else:
+        yield from _public_episodes(dataset)
 
 
 def _read_episodes(dataset: MinariDataset):
     """:func:`_episode_reader`, with a damaged data file reported as a :class:`DatasetError` naming it."""
     try:
         yield from _episode_reader(dataset)
-    except (OSError, KeyError, ValueError, RuntimeError) as e:
+    except (OSError, KeyError, ValueError, RuntimeError, AssertionError) as e:  # Minari's decoder asserts its layout
         file_path = getattr(dataset.storage, "_file_path", None) or dataset_folder(dataset.id)
         raise corrupt_dataset_error(dataset.id, f"its data file {file_path} is damaged ({type(e).__name__}: {e})") from e
 
 
-def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> OfflineData:
+def _observation_columns(obs, columns: list[tuple[tuple[str, ...], slice]] | None, where: str, k: int):
+    """One episode's observations as ``(array or entry, columns)`` pairs: the whole array for a Box space, each
+    Box entry of a Dict space (nested dicts, as Minari stores them) with the flat row's columns it fills."""
+    if columns is None:
+        return [(np.asarray(obs), slice(None))]
+    pairs = []
+    for path, cols in columns:
+        node = obs
+        for key in path:
+            if not isinstance(node, dict) or key not in node:
+                raise DatasetError(f"{where}: episode {k}'s observations have no {'/'.join(path)!r} entry.")
+            node = node[key]
+        node = np.asarray(node)
+        pairs.append((node.reshape(len(node), -1), cols))
+    return pairs
+
+
+def load_offline_data(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> OfflineData:
     """Read a Minari dataset into :class:`OfflineData` (float32 transition arrays), validating it.
+
+    ``Dict`` observations (goal-conditioned datasets: PointMaze, AntMaze, Kitchen) are flattened into the same
+    packed float32 layout, ``observation`` then ``desired_goal`` (see :mod:`sb3_offline.datasets.wrappers`); the
+    result's ``observation_keys`` and ``source_observation_space`` record it.
 
     :param dataset: a dataset id (this project's recipes are built on first use) or a ``MinariDataset``.
     :param build: build a missing recipe dataset instead of raising.
+    :param download: download an id that is not on disk from Minari's server (see :func:`open_dataset`).
     :raises DatasetError: unsupported spaces, an empty dataset, NaN or inf values (field and count).
     """
-    ds = open_dataset(dataset, build=build)
+    ds = open_dataset(dataset, build=build, download=download)
     where = f"Dataset {ds.id!r}"
     check_spaces(ds.observation_space, ds.action_space, where)
+    source_space = ds.observation_space if isinstance(ds.observation_space, spaces.Dict) else None
+    observation_space = flat_observation_space(ds.observation_space)
+    columns = leaf_columns(source_space) if source_space is not None else None
     n = int(ds.total_steps)
     if n == 0 or ds.total_episodes == 0:
         raise DatasetError(f"{where} is empty (0 transitions): there is nothing to train on.")
-    packed = np.empty((n, packed_width(ds.observation_space, ds.action_space)), dtype=np.float32)
-    arrays = split_packed(packed, ds.observation_space, ds.action_space)
+    packed = np.empty((n, packed_width(observation_space, ds.action_space)), dtype=np.float32)
+    arrays = split_packed(packed, observation_space, ds.action_space)
     ends = np.empty(ds.total_episodes, dtype=np.int64)
     pos = 0
     for k, ep in enumerate(_read_episodes(ds)):
-        obs = ep["observations"]
+        obs = _observation_columns(ep["observations"], columns, where, k)
         t = len(ep["rewards"])
-        if len(obs) != t + 1:
-            raise DatasetError(f"{where}: episode {k} has {len(obs)} observations for {t} steps (expected {t + 1}).")
+        for values, _ in obs:
+            if len(values) != t + 1:
+                raise DatasetError(f"{where}: episode {k} has {len(values)} observations for {t} steps (expected {t + 1}).")
         end = pos + t
         if end > n:
             raise DatasetError(f"{where}: episodes hold more steps than the metadata's total_steps={n}.")
-        arrays["observations"][pos:end] = obs[:-1]
-        arrays["next_observations"][pos:end] = obs[1:]
+        for values, cols in obs:
+            arrays["observations"][pos:end, cols] = values[:-1]
+            arrays["next_observations"][pos:end, cols] = values[1:]
         arrays["actions"][pos:end] = ep["actions"]
         arrays["rewards"][pos:end] = ep["rewards"]
         arrays["terminations"][pos:end] = ep["terminations"]
@@ -386,10 +592,13 @@ def load_offline_data(dataset: str | MinariDataset, build: bool = True) -> Offli
     return OfflineData(
         packed=packed,
         episode_ends=ends,
-        observation_space=ds.observation_space,
+        observation_space=observation_space,
         action_space=ds.action_space,
         dataset_id=ds.id,
         metadata=metadata,
+        from_id=True,
+        observation_keys=flatten_keys(source_space) if source_space is not None else None,
+        source_observation_space=source_space,
     )
 
 
@@ -403,19 +612,32 @@ def recover_env(dataset: str | MinariDataset | OfflineData, eval_env: bool = Tru
 def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.ndarray | float:
     """D4RL's normalized score, ``100 * (R - ref_min) / (ref_max - ref_min)``, from the dataset's reference scores.
 
-    (``minari.get_normalized_score`` returns the 0-1 fraction; this is the 0-100 scale papers report.)
+    Computed by ``minari.get_normalized_score`` (which reads ``ref_min_score`` / ``ref_max_score`` from the
+    dataset's storage metadata and returns the 0-1 fraction), times 100: the 0-100 scale papers report.
+
+    :param dataset: a dataset id or ``MinariDataset`` (never built nor downloaded here), or :class:`OfflineData`:
+        its dataset is opened by id when it is on disk; otherwise (data built in code, or a dataset since removed)
+        Minari's function is applied to the reference scores the data was loaded with.
+    :param returns: one undiscounted episode return or an array of them.
+    :return: a float for a single return, an array otherwise.
+    :raises DatasetError: the dataset has no reference scores, or equal ones.
     """
     if isinstance(dataset, OfflineData):
-        metadata = dataset.metadata
         name = dataset.dataset_id
+        if name is not None and dataset_exists(name):
+            ds = open_dataset(name, build=False)
+        else:  # what get_normalized_score reads of a MinariDataset: its storage's metadata (and its id, for errors)
+            ds = SimpleNamespace(
+                storage=SimpleNamespace(metadata=dict(dataset.metadata)), spec=SimpleNamespace(dataset_id=name)
+            )
     else:
         ds = open_dataset(dataset, build=False)
-        metadata = ds.storage.metadata
         name = ds.id
+    metadata = ds.storage.metadata
     lo, hi = metadata.get("ref_min_score"), metadata.get("ref_max_score")
     if lo is None or hi is None:
         raise DatasetError(f"Dataset {name!r} has no reference scores (ref_min_score/ref_max_score) to normalize with.")
     if hi == lo:
         raise DatasetError(f"Dataset {name!r} has equal reference scores ({lo}): normalized scores would divide by zero.")
-    score = 100.0 * (np.asarray(returns, dtype=np.float64) - lo) / (hi - lo)
+    score = 100.0 * np.asarray(minari.get_normalized_score(ds, np.asarray(returns, dtype=np.float64)), dtype=np.float64)
     return float(score) if score.ndim == 0 else score

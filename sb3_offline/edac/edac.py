@@ -40,7 +40,9 @@ class EDAC(SACStyleAlgorithm):
     Other parameters as in :class:`~sb3_offline.iql.IQL` and SB3's SAC.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # "MultiInputPolicy" is the same MLP policy: dict observations are flattened (observation, desired_goal)
+    # before the MLP (see sb3_offline.datasets.wrappers), so SB3 users can keep the name they use for dict envs.
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "MultiInputPolicy": MlpPolicy}
     policy: EDACPolicy
     default_eta = 1.0
 

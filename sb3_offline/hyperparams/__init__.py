@@ -11,8 +11,37 @@ import yaml
 from sb3_offline.hyperparams.safe_eval import parse_kwargs
 
 HYPERPARAMS_DIR = os.path.dirname(__file__)
-# Keys of a YAML entry that are not constructor arguments.
-SPECIAL_KEYS = ("n_timesteps", "policy")
+# Keys of a YAML entry that are not constructor arguments: ours, then RL Zoo's keys for the env and the run, which
+# `sb3-offline train` applies as RL Zoo does (or refuses with the reason: see `sb3_offline.cli.zoo_keys`).
+ZOO_KEYS = (
+    "env_kwargs",
+    "env_wrapper",
+    "vec_env_wrapper",
+    "callback",
+    "n_envs",
+    "frame_stack",
+    "normalize",
+    "monitor_kwargs",
+    "noise_type",
+    "noise_std",
+)
+SPECIAL_KEYS = ("n_timesteps", "policy", *ZOO_KEYS)
+
+
+def parse_schedule(name: str, value: Any) -> Any:
+    """RL Zoo's ``lin_<x>``: a rate falling linearly from ``x`` to 0 over the run (SB3's ``LinearSchedule``); other
+    values as they are. Only ``learning_rate`` takes a schedule."""
+    if not (isinstance(value, str) and value.startswith("lin_")):
+        return value
+    if name != "learning_rate":
+        raise ValueError(f"{name}: {value!r}: only learning_rate takes a schedule (lin_<x>); give {name} a number")
+    try:
+        start = float(value[len("lin_") :])
+    except ValueError:
+        raise ValueError(f"{name}: {value!r} is not lin_<number> (e.g. lin_3e-4)") from None
+    from stable_baselines3.common.utils import LinearSchedule
+
+    return LinearSchedule(start, 0.0, 1.0)
 
 
 def read_yaml(path: str) -> dict[str, Any]:
@@ -74,4 +103,9 @@ def load_hyperparams(
     for name in list(params):
         if name.endswith("_kwargs") and params[name] is not None:
             params[name] = parse_kwargs(params[name], name)
+        elif name.endswith("learning_rate"):
+            params[name] = parse_schedule(name, params[name])
+    for name in ("env_kwargs", "monitor_kwargs"):
+        if special.get(name) is not None:
+            special[name] = parse_kwargs(special[name], name)
     return key, params, special

@@ -46,7 +46,8 @@ class IQL(OfflineAlgorithm):
     - ``L_Q = mean_i mean (Q_i(s, a) - r - gamma (1 - d) V(s'))^2``
     - ``L_pi = -mean min(exp(beta (Qbar(s, a) - V(s))), 100) log pi(a | s)`` at the dataset actions
 
-    :param policy: ``"MlpPolicy"`` or an :class:`IQLPolicy` subclass.
+    :param policy: ``"MlpPolicy"`` or an :class:`IQLPolicy` subclass; ``"MultiInputPolicy"`` is the same policy
+        (dict observations are flattened, ``observation`` then ``desired_goal``, before the MLP).
     :param env: the env for the online phase and for evaluation; ``None`` for pure offline training (spaces
         from the dataset).
     :param dataset: Minari dataset id, ``MinariDataset`` or :class:`OfflineData`; recipe ids are built on first use.
@@ -74,7 +75,9 @@ class IQL(OfflineAlgorithm):
     Other parameters as in SB3's SAC.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # "MultiInputPolicy" is the same MLP policy: dict observations are flattened (observation, desired_goal)
+    # before the MLP (see sb3_offline.datasets.wrappers), so SB3 users can keep the name they use for dict envs.
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "MultiInputPolicy": MlpPolicy}
     policy: IQLPolicy
     actor: IQLActor
 

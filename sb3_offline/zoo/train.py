@@ -22,7 +22,7 @@ from typing import Any
 import yaml
 
 # Step counts that a YAML file may write as integer-valued floats (1e6)
-from sb3_offline.cli import INT_KEYS
+from sb3_offline.cli import INT_KEYS, dataset_env
 
 
 class ZooArgumentError(SystemExit):
@@ -42,23 +42,6 @@ def _pre_parser() -> argparse.ArgumentParser:
     parser.add_argument("--env-kwargs", nargs="+", action=StoreDict)
     parser.add_argument("--gym-packages", nargs="+", default=[])
     return parser
-
-
-def _dataset_env(dataset: str) -> tuple[str, dict[str, Any]]:
-    """The dataset's env id and the env kwargs that make ``gym.make(id, **kwargs)`` the env it was recorded in
-    (its own kwargs, and its step limit where that differs from the registered one)."""
-    import gymnasium as gym
-
-    from sb3_offline.datasets.loading import open_dataset
-
-    spec = open_dataset(dataset).spec.env_spec  # builds a recipe dataset on first use
-    if spec is None:
-        raise ZooArgumentError(f"dataset {dataset!r} records no env: give --env")
-    kwargs = dict(spec.kwargs)
-    registered = gym.spec(spec.id) if spec.id in gym.registry else None
-    if spec.max_episode_steps is not None and (registered is None or registered.max_episode_steps != spec.max_episode_steps):
-        kwargs["max_episode_steps"] = spec.max_episode_steps
-    return spec.id, kwargs
 
 
 def zoo_hyperparams(algo: str, dataset: str | None, env_id: str, overrides: dict[str, Any]) -> tuple[str, dict[str, Any]]:
@@ -101,7 +84,7 @@ def prepare_argv(argv: list[str]) -> list[str]:
     dataset = known.dataset or known.hyperparams.get("dataset")
     env_id, env_kwargs = known.env, {}
     if dataset is not None and (env_id is None or known.conf_file is None):
-        dataset_env_id, dataset_kwargs = _dataset_env(dataset)
+        dataset_env_id, dataset_kwargs = dataset_env(dataset)
         if env_id is None:
             env_id, env_kwargs = dataset_env_id, dataset_kwargs
             argv += ["--env", env_id]
