@@ -73,6 +73,7 @@ def test_rl_zoo_keys_that_make_no_sense_here_are_refused(key, value, message, tm
 
 
 def test_env_wrapper_callback_and_monitor_kwargs_apply_as_in_rl_zoo(tmp_path, pendulum_small):
+    pytest.importorskip("rl_zoo3")  # RL Zoo's own get_wrapper_class / get_callback_list
     from toy_env import StepCounter
 
     checkpoints = tmp_path / "from-callback"
@@ -155,3 +156,36 @@ def test_rl_zoo_s_enjoy_plays_a_run_of_sb3_offline_train(tmp_path, pendulum_smal
     out = capsys.readouterr().out
     assert "best_model.zip" in out and "Mean reward:" in out
     assert np.isfinite(float(out.split("Mean reward:")[1].split("+/-")[0]))
+
+
+def test_rl_zoo_s_plots_read_the_runs_of_sb3_offline_train(tmp_path, pendulum_small, monkeypatch):
+    pytest.importorskip("seaborn")
+    import pickle
+
+    from rl_zoo3.plots.all_plots import all_plots
+
+    assert _train(tmp_path, pendulum_small.id, "--eval-episodes", "2") == 0  # RL Zoo's table fails on 1 run of 1 episode
+    out = tmp_path / "plots"
+    argv = ["all_plots", "-a", "iql", "-e", "Pendulum-v1", "-f", str(tmp_path / "logs"), "--no-display", "-o", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    all_plots()
+    results = pickle.load(open(f"{out}.pkl", "rb"))
+    (curves,) = results["Pendulum-v1"].values()  # one curve: the run of iql on Pendulum-v1
+    assert curves["timesteps"].tolist() == [15, 30] and np.isfinite(curves["mean"]).all()
+
+
+def test_frame_stack_applies_online_only(tmp_path):
+    argv = ["train", "--algo", "iql", "--env", "Pendulum-v1", "--online-steps", "20", "--eval-freq", "100", "--eval-episodes",
+            "1", "-f", str(tmp_path / "logs"), "--no-progress", "-params", *SMALL]  # fmt: skip
+    path = tmp_path / "conf.yml"
+    path.write_text(yaml.safe_dump({"Pendulum-v1": {"policy": "MlpPolicy", "frame_stack": 2}}))
+    assert main([*argv, "-conf", str(path)]) == 0
+    model = IQL.load(_run(tmp_path) / "Pendulum-v1.zip")
+    assert model.observation_space.shape == (6,)  # two Pendulum observations side by side
+
+
+def test_rl_zoo_keys_without_the_zoo_extra_say_how_to_get_it(tmp_path, pendulum_small, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "rl_zoo3", None)  # as if rl_zoo3 were not installed
+    monkeypatch.setitem(sys.modules, "rl_zoo3.utils", None)
+    assert _train(tmp_path, pendulum_small.id, conf={"policy": "MlpPolicy", "env_wrapper": "toy_env.StepCounter"}) == 2
+    assert "the yml key 'env_wrapper' is RL Zoo's: install the [zoo] extra" in _error(capsys)

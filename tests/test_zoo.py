@@ -139,3 +139,18 @@ def test_no_dataset_means_online_only_and_offline_steps_need_one():
     assert conf["offline_steps"] == 0 and "dataset" not in conf and conf["n_timesteps"] == conf["online_steps"]
     with pytest.raises(SystemExit, match="give --dataset"):
         zoo_hyperparams("iql", None, "Pendulum-v1", {"offline_steps": 100})
+
+
+def test_a_dict_observation_dataset_trains_through_rl_zoo(tmp_path):
+    from sb3_offline.datasets import collect_dataset
+
+    ds = collect_dataset("tests/toygoal/zoo-v0", "ToyGoal-v0", "random", n_steps=300, seed=0, overwrite=True)
+    argv = ["--algo", "iql", "--dataset", ds.id, "-f", str(tmp_path), "--eval-freq", "40", "--eval-episodes", "1"]
+    train([*argv, "-params", "offline_steps:40", "online_steps:40", "batch_size:32", "policy:'MultiInputPolicy'"])
+    run = tmp_path / "iql" / "ToyGoal-v0_1"
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [40, 80]
+    model = algo_class("iql").load(run / "ToyGoal-v0.zip")
+    import gymnasium as gym
+
+    obs, _ = gym.make("ToyGoal-v0").reset(seed=0)
+    assert isinstance(obs, dict) and model.predict(obs, deterministic=True)[0].shape == (2,)  # the env's own dicts

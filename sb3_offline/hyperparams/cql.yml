@@ -107,7 +107,7 @@ mujoco/walker2d/medium-expert-v0: *cql_corl_mujoco
 mujoco/walker2d/expert-v0: *cql_corl_mujoco
 
 # AntMaze (Minari D4RL/antmaze/<maze>-v1). These datasets have dict observations (observation, achieved_goal,
-# desired_goal), which this package does not load yet (another issue adds it).
+# desired_goal), flattened as observation then desired_goal (docs/guide/published.md); the env needs gymnasium-robotics.
 # CORL configs/offline/cql/antmaze/umaze_v2.yaml (and, with the same values, umaze_diverse_v2.yaml,
 # medium_play_v2.yaml, medium_diverse_v2.yaml, large_play_v2.yaml, large_diverse_v2.yaml): cql_alpha 5.0,
 # cql_lagrange true, cql_target_action_gap 0.8, cql_max_target_backup true, cql_clip_diff_min -200, policy_lr 1e-4,

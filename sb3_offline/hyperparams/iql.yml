@@ -109,7 +109,7 @@ mujoco/walker2d/medium-expert-v0: *iql_corl_mujoco
 mujoco/walker2d/expert-v0: *iql_corl_mujoco
 
 # AntMaze (Minari D4RL/antmaze/<maze>-v1). These datasets have dict observations (observation, achieved_goal,
-# desired_goal), which this package does not load yet (another issue adds it).
+# desired_goal), flattened as observation then desired_goal (docs/guide/published.md); the env needs gymnasium-robotics.
 # CORL configs/offline/iql/antmaze/umaze_v2.yaml (and, with the same values, umaze_diverse_v2.yaml,
 # medium_play_v2.yaml, medium_diverse_v2.yaml, large_play_v2.yaml, large_diverse_v2.yaml): iql_tau 0.9, beta 10.0,
 # normalize_reward true, which on AntMaze is CORL's reward - 1 -> reward_bias -1.0 (not our normalize_reward).

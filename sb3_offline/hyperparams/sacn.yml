@@ -81,7 +81,7 @@ mujoco/walker2d/medium-replay-v0: *sacn_corl_walker
 mujoco/walker2d/medium-expert-v0: *sacn_corl_walker
 
 # AntMaze (Minari D4RL/antmaze/<maze>-v1). These datasets have dict observations (observation, achieved_goal,
-# desired_goal), which this package does not load yet (another issue adds it). CORL's SAC-N leaves AntMaze rewards
+# desired_goal), flattened as observation then desired_goal (docs/guide/published.md). CORL's SAC-N leaves AntMaze rewards
 # as they are (normalize_reward false).
 # CORL configs/offline/sac_n/antmaze/umaze_v2.yaml (and, with the same values, umaze_diverse_v2.yaml,
 # medium_play_v2.yaml, medium_diverse_v2.yaml, large_play_v2.yaml, large_diverse_v2.yaml): num_critics 25.
