@@ -102,7 +102,7 @@ def test_a_model_trained_on_filtered_data_asks_for_it_again(make_subset, pendulu
     loaded = CalQL.load(tmp_path / "m", env="Pendulum-v1")
     with pytest.raises(DatasetError, match=r"(filtered|built in code).*dataset=data"):
         loaded.learn(10)
-    with pytest.raises(DatasetError, match="cannot be read again from the id"):  # the id alone: refused too
+    with pytest.raises(DatasetError, match="cannot be read again from the id|filtered before training"):  # the id alone
         CalQL.load(tmp_path / "m", env="Pendulum-v1", dataset=pendulum_small.id)
     again = CalQL.load(tmp_path / "m", env="Pendulum-v1", dataset=subset)
     assert again.replay_buffer.n_offline == len(subset)

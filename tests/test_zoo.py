@@ -33,10 +33,10 @@ def one_thread():
     th.set_num_threads(1)
 
 
-def _train(algo, dataset, folder, *extra, steps=("offline_steps:100", "online_steps:60")):
+def _train(algo, dataset, folder, *extra, steps=("offline_steps:200", "online_steps:100")):
     params = ["batch_size:32", "policy_kwargs:dict(net_arch=[32,32])", *steps, *TINY[algo]]
     argv = ["--algo", algo, "--dataset", dataset, "-f", str(folder), "--seed", "3", "--eval-episodes", "1"]
-    train([*argv, "--eval-freq", "80", *extra, "-params", *params])
+    train([*argv, "--eval-freq", "150", *extra, "-params", *params])
 
 
 def test_register_adds_every_algorithm_and_sampler():
@@ -57,11 +57,11 @@ def test_rl_zoo_s_train_loop_trains_and_saves(algo, pendulum_small, tmp_path):
     for name in ("Pendulum-v1.zip", "best_model.zip", "evaluations.npz", "Pendulum-v1/config.yml", "Pendulum-v1/args.yml"):
         assert (run / name).is_file(), name
     config = dict(yaml.unsafe_load((run / "Pendulum-v1" / "config.yml").read_text()))
-    assert config["dataset"] == pendulum_small.id and config["n_timesteps"] == 160 and config["offline_steps"] == 100
+    assert config["dataset"] == pendulum_small.id and config["n_timesteps"] == 300 and config["offline_steps"] == 200
     evaluations = np.load(run / "evaluations.npz")
-    assert evaluations["timesteps"].tolist() == [80, 160]  # one evaluation in each phase, on one x-axis
+    assert evaluations["timesteps"].tolist() == [150, 300]  # one evaluation in each phase, on one x-axis
     model = algo_class(algo).load(run / "Pendulum-v1.zip")
-    assert model.num_timesteps == 160 and model.offline_steps_done == 100 and model.dataset == pendulum_small.id
+    assert model.num_timesteps == 300 and model.offline_steps_done == 200 and model.dataset == pendulum_small.id
 
 
 def test_optimize_with_an_sqlite_storage_writes_the_study(pendulum_small, tmp_path):
@@ -104,9 +104,9 @@ def test_a_trained_agent_continues_without_a_second_offline_phase(pendulum_small
     _train("iql", pendulum_small.id, tmp_path, "-i", str(first), "-n", "40")
     out = capsys.readouterr().out
     assert "Loading pretrained agent" in out and "Offline phase" not in out
-    assert "Online phase from step 100 to 140" in out
+    assert "Online phase from step 200 to 240" in out
     model = algo_class("iql").load(tmp_path / "iql" / "Pendulum-v1_2" / "Pendulum-v1.zip")
-    assert model.num_timesteps == 140 and model.offline_steps_done == 100
+    assert model.num_timesteps == 240 and model.offline_steps_done == 200
 
 
 def test_rl_zoo_s_normalize_gets_sb3_offline_s_answer(pendulum_small, tmp_path):
