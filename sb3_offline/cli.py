@@ -50,13 +50,9 @@ def run_folder(log_folder: str, algo: str, name: str) -> str:
     Race-free: a folder another process created first is skipped, so runs started at once get different folders."""
     base = os.path.join(log_folder, algo)
     os.makedirs(base, exist_ok=True)
-    try:  # RL Zoo's own numbering when the [zoo] extra is installed; the loop below makes it race-free
-        from rl_zoo3.utils import get_latest_run_id
-
-        k = get_latest_run_id(base, name) + 1
-    except ImportError:
-        taken = [d[len(name) + 1 :] for d in os.listdir(base) if d.startswith(name + "_")]
-        k = max([int(t) for t in taken if t.isdigit()], default=0) + 1
+    # Not RL Zoo's get_latest_run_id: importing rl_zoo3 patches gymnasium's TimeLimit for the whole process.
+    taken = [d[len(name) + 1 :] for d in os.listdir(base) if d.startswith(name + "_")]
+    k = max([int(t) for t in taken if t.isdigit()], default=0) + 1
     while True:
         path = os.path.join(base, f"{name}_{k}")
         try:
@@ -126,14 +122,20 @@ def make_env(
     return wrapper(env) if wrapper is not None else env
 
 
-def dataset_env(dataset: str) -> tuple[str, dict[str, Any]]:
-    """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env it was recorded in
-    (its own kwargs, and its step limit where that differs from the registered one); builds a recipe on first use."""
+def dataset_env(dataset: str, eval_env: bool = False) -> tuple[str, dict[str, Any]]:
+    """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env Minari recorded
+    (``env_spec``, or ``eval_env_spec`` with ``eval_env=True``: its own kwargs, and its step limit where that differs
+    from the registered one); builds a recipe on first use."""
     import gymnasium as gym
 
-    from sb3_offline.datasets.loading import open_dataset
+    from sb3_offline.datasets.loading import recover_env
 
-    spec = open_dataset(dataset).spec.env_spec
+    try:
+        env = recover_env(dataset, eval_env=eval_env)
+    except ValueError as e:  # Minari: no env spec recorded
+        raise CLIError(f"dataset {dataset!r} records no env ({e}): give --env") from e
+    spec = env.spec
+    env.close()
     if spec is None:
         raise CLIError(f"dataset {dataset!r} records no env: give --env")
     kwargs = dict(spec.kwargs)
@@ -223,6 +225,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.evaluation import evaluate_policy
 
+    from sb3_offline.common.callbacks import OnTimesteps
     from sb3_offline.common.checks import check_hyperparameters
     from sb3_offline.datasets.loading import load_offline_data, normalized_score
     from sb3_offline.hyperparams import load_hyperparams
@@ -240,6 +243,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     # Everything is checked before the dataset is read or a recipe built.
     env_id = args.env or _env_id_of(args.dataset)
     key, params, special = load_hyperparams(cls, args.algo, args.dataset, env_id, args.conf_file, args.hyperparams)
+    if args.dataset is None and special.get("dataset"):  # a yml written for RL Zoo's train loop names its dataset
+        args.dataset = special["dataset"]
     if args.offline_steps is not None:
         params["offline_steps"] = args.offline_steps
     if args.online_steps is not None:
@@ -320,21 +325,20 @@ def cmd_train(args: argparse.Namespace) -> int:
         eval_env.action_space.seed(EVAL_SEED_OFFSET + args.seed)
     else:
         eval_env.seed(EVAL_SEED_OFFSET + args.seed)
-    callbacks = [
-        EvalCallback(
-            eval_env,
-            n_eval_episodes=args.eval_episodes,
-            eval_freq=max(args.eval_freq // zoo["n_envs"], 1),
-            log_path=folder,
-            best_model_save_path=folder,
-            deterministic=True,
-            verbose=0,
-            warn=False,
-        ),
-        *zoo["callbacks"],
-    ]
+    # Evaluations and checkpoints at multiples of num_timesteps, in both phases, whatever n_envs (see OnTimesteps).
+    evaluation = EvalCallback(
+        eval_env,
+        n_eval_episodes=args.eval_episodes,
+        eval_freq=1,
+        log_path=folder,
+        best_model_save_path=folder,
+        deterministic=True,
+        verbose=0,
+        warn=False,
+    )
+    callbacks = [*([OnTimesteps(args.eval_freq, evaluation)] if args.eval_freq > 0 else []), *zoo["callbacks"]]
     if args.save_freq > 0:
-        callbacks.append(CheckpointCallback(max(args.save_freq // zoo["n_envs"], 1), folder, name_prefix="rl_model"))
+        callbacks.append(OnTimesteps(args.save_freq, CheckpointCallback(1, folder, name_prefix="rl_model")))
     args.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
     model.learn(n_timesteps, callback=callbacks, progress_bar=args.progress)
     model.save(os.path.join(folder, env_name))

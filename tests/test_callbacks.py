@@ -84,3 +84,29 @@ def test_logger_records_phase_and_losses(cls, kwargs, pendulum_small, tmp_path):
     assert len(offline) == 2 and len(online) >= 1
     assert all(r["train/critic_loss"] not in ("", None) for r in offline + online)
     assert any(name.startswith("events.out.tfevents") for name in os.listdir(tmp_path / "csv"))
+
+
+def test_on_timesteps_fires_at_multiples_in_both_phases_whatever_the_number_of_envs(pendulum_small):
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_offline import IQL
+    from sb3_offline.common.callbacks import OnTimesteps
+
+    class Record(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.at = []
+
+        def _on_step(self):
+            self.at.append(self.num_timesteps)
+            return True
+
+    model = IQL("MlpPolicy", make_vec_env("Pendulum-v1", n_envs=3), dataset=pendulum_small.id, offline_steps=20,
+                online_steps=12, batch_size=32, policy_kwargs={"net_arch": [8]})  # fmt: skip
+    record = Record()
+    model.learn(callback=OnTimesteps(10, record))
+    assert record.at == [10, 20, 32]  # offline: every 10 gradient steps; online: 3 steps a call, next multiple crossed
+    record.at.clear()
+    model.learn(9, callback=OnTimesteps(10, record), reset_num_timesteps=False)
+    assert record.at == [41]  # goes on from 32: the next multiple is 40

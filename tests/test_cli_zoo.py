@@ -93,6 +93,8 @@ def test_n_envs_steps_several_envs_online(tmp_path, pendulum_small):
     assert _train(tmp_path, pendulum_small.id, conf={"policy": "MlpPolicy", "n_envs": 2}) == 0
     model = IQL.load(_run(tmp_path) / "Pendulum-v1.zip")
     assert model.n_envs == 2 and model.num_timesteps == 30  # 20 offline, then 5 steps of 2 envs
+    # --eval-freq 15 counts timesteps in both phases: one gradient step offline, two env steps online
+    assert np.load(_run(tmp_path) / "evaluations.npz")["timesteps"].tolist() == [15, 30]
 
 
 def test_noise_type_gives_sb3_s_action_noise(tmp_path, pendulum_small):
@@ -189,3 +191,10 @@ def test_rl_zoo_keys_without_the_zoo_extra_say_how_to_get_it(tmp_path, pendulum_
     monkeypatch.setitem(sys.modules, "rl_zoo3.utils", None)
     assert _train(tmp_path, pendulum_small.id, conf={"policy": "MlpPolicy", "env_wrapper": "toy_env.StepCounter"}) == 2
     assert "the yml key 'env_wrapper' is RL Zoo's: install the [zoo] extra" in _error(capsys)
+
+
+def test_a_yml_written_for_rl_zoo_names_its_dataset(tmp_path, pendulum_small):
+    conf = {"policy": "MlpPolicy", "dataset": pendulum_small.id, "n_timesteps": 30, "offline_steps": 20}
+    assert _train(tmp_path, None, "--env", "Pendulum-v1", conf=conf, steps=()) == 0
+    config = yaml.safe_load(open(_run(tmp_path) / "config.yml"))
+    assert config["dataset"] == pendulum_small.id and config["hyperparams"]["offline_steps"] == 20

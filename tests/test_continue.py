@@ -104,6 +104,8 @@ def test_a_model_trained_on_filtered_data_asks_for_it_again(make_subset, pendulu
         loaded.learn(10)
     with pytest.raises(DatasetError, match="cannot be read again from the id|filtered before training"):  # the id alone
         CalQL.load(tmp_path / "m", env="Pendulum-v1", dataset=pendulum_small.id)
+    with pytest.raises(DatasetError, match="cannot be read again from the id|filtered before training"):
+        CalQL.load(tmp_path / "m", env="Pendulum-v1", dataset=full)  # the id's whole rows, loaded: refused too
     again = CalQL.load(tmp_path / "m", env="Pendulum-v1", dataset=subset)
     assert again.replay_buffer.n_offline == len(subset)
     again.learn(10)
@@ -121,3 +123,14 @@ def test_the_whole_dataset_is_read_again_from_its_id(pendulum_small, tmp_path):
     loaded = IQL.load(tmp_path / "m", env="Pendulum-v1")
     loaded.learn(5)
     assert loaded.replay_buffer.n_offline == pendulum_small.total_steps
+
+
+def test_an_online_model_given_a_dataset_later_runs_its_offline_steps(pendulum_small, tmp_path):
+    online = IQL("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=30, **MODEL_LIST[0][1])
+    online.learn()
+    online.save(tmp_path / "online")
+    loaded = IQL.load(tmp_path / "online", env="Pendulum-v1", dataset=pendulum_small.id, offline_steps=20)
+    assert loaded.offline_steps_done == 0  # saved with the count: 0, whatever its 30 timesteps
+    counter = PhaseCounter()
+    loaded.learn(25, callback=counter)
+    assert counter.steps == {"offline": 20, "online": 5}

@@ -73,7 +73,8 @@ def test_optimize_with_an_sqlite_storage_writes_the_study(pendulum_small, tmp_pa
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     assert len(complete) == 2
     for trial in complete:
-        assert {"expectile", "beta", "learning_rate", "batch_size_pow", "tau", "net_arch"} <= set(trial.params)
+        searched = {"expectile", "beta", "learning_rate", "actor_learning_rate", "batch_size_pow", "tau", "net_arch"}
+        assert searched <= set(trial.params)
         assert np.isfinite(trial.value)
     reports = [name for name in os.listdir(tmp_path / "iql") if name.startswith("report_Pendulum-v1_2-trials-120")]
     assert any(name.endswith(".csv") for name in reports)
@@ -122,13 +123,39 @@ def test_the_env_and_its_kwargs_come_from_the_dataset(tmp_path):
 
     env = gym.make("Pendulum-v1", g=4.0, max_episode_steps=40)
     collect_dataset("tests/pendulum-g4/random-v0", env, "random", n_steps=200, seed=0)
-    argv = prepare_argv(["--algo", "iql", "--dataset", "tests/pendulum-g4/random-v0"])
+    argv = prepare_argv(["--algo", "iql", "--dataset", "tests/pendulum-g4/random-v0", "--env-kwargs", "g:5.0"])
     assert "--dataset" not in argv and argv[argv.index("--env") + 1] == "Pendulum-v1"
-    conf = yaml.safe_load(open(argv[argv.index("-conf") + 1]))
-    entry = conf["Pendulum-v1"]
+    # merged under the user's --env-kwargs, for the training env and (RL Zoo reads no yml kwargs there) the eval env
+    for option in ("--env-kwargs", "--eval-env-kwargs"):
+        i = argv.index(option)
+        assert argv[i + 1 : i + 3] == ["g:5.0", "max_episode_steps:40"]
+    entry = yaml.safe_load(open(argv[argv.index("-conf") + 1]))["Pendulum-v1"]
     assert entry["dataset"] == "tests/pendulum-g4/random-v0"
-    assert entry["env_kwargs"] == {"g": 4.0, "max_episode_steps": 40}
     assert entry["n_timesteps"] == entry["offline_steps"] + entry["online_steps"]
+    # end to end: the evaluation episodes end at the dataset's step limit, 40 (Pendulum-v1's own: 200)
+    train(["--algo", "iql", "--dataset", "tests/pendulum-g4/random-v0", "-f", str(tmp_path), "--eval-freq", "20",
+           "--eval-episodes", "1", "-params", "offline_steps:20", "online_steps:0", "batch_size:32"])  # fmt: skip
+    assert np.load(tmp_path / "iql" / "Pendulum-v1_1" / "evaluations.npz")["ep_lengths"].tolist() == [[40]]
+
+
+def test_a_dataset_beside_a_conf_file_goes_into_params(tmp_path, pendulum_small):
+    from sb3_offline.zoo.train import prepare_argv
+
+    conf = tmp_path / "iql.yml"
+    conf.write_text("Pendulum-v1: {policy: MlpPolicy, n_timesteps: 100, offline_steps: 100}\n")
+    argv = prepare_argv(["--algo", "iql", "--env", "Pendulum-v1", "--dataset", pendulum_small.id, "-conf", str(conf),
+                         "-params", "beta:2.0"])  # fmt: skip
+    i = argv.index("-params")
+    assert argv[i + 1 : i + 3] == [f"dataset:{pendulum_small.id!r}", "beta:2.0"] and argv.count("-params") == 1
+    assert argv[argv.index("-conf") + 1] == str(conf)
+
+
+def test_a_trained_agent_without_n_runs_what_is_left_of_its_schedule(pendulum_small, tmp_path, capsys):
+    _train("iql", pendulum_small.id, tmp_path)
+    first = tmp_path / "iql" / "Pendulum-v1_1" / "Pendulum-v1.zip"
+    capsys.readouterr()
+    _train("iql", pendulum_small.id, tmp_path, "-i", str(first))  # 200 offline + 100 online, all done: 100 online
+    assert "Online phase from step 200 to 300" in capsys.readouterr().out
 
 
 def test_no_dataset_means_online_only_and_offline_steps_need_one():

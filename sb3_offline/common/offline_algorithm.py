@@ -64,6 +64,21 @@ def check_env_matches_dataset(
         )
 
 
+def _saved_with(path: Any, key: str) -> bool:
+    """Whether the model zip at ``path`` saved the attribute ``key`` (reads only its small ``data`` entry; a file
+    object is taken as a current save)."""
+    import json
+    import zipfile
+
+    if not isinstance(path, (str, os.PathLike)):
+        return True
+    try:
+        with zipfile.ZipFile(sb3_path(path, "zip")) as archive:
+            return key in json.loads(archive.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return True
+
+
 def reward_normalizer(data: OfflineData, episode_length: float = 1000.0) -> float:
     """CORL's ``normalize_reward`` factor: ``1000 / (max - min)`` of the dataset's episode returns (1000: the D4RL
     locomotion episode length, so an episode's return spans about 1000 units)."""
@@ -285,21 +300,27 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self.replay_buffer.n_offline > 0 or not self._trained_on_data():
             return
         if not getattr(self, "dataset_reloadable", True):
-            raise DatasetError(
-                f"This {type(self).__name__} was trained on an OfflineData that is not dataset {self.dataset!r} as stored "
-                "(its rows were filtered or built in code), so it cannot be read again from the id. Pass the same data "
-                f"again: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
-            )
+            raise self._not_reloadable_error()
         data = load_offline_data(self.dataset)
         expected = getattr(self, "dataset_transitions", None)
         if expected is not None and len(data) != expected:
-            raise DatasetError(
-                f"This {type(self).__name__} was trained on {expected} transitions of {self.dataset!r}, and the dataset "
-                f"now holds {len(data)}: it was filtered before training, or it changed on disk. Pass the data it was "
-                f"trained on: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
-            )
+            raise self._changed_dataset_error(expected, len(data))
         self._offline_data = data
         self._attach_offline_data(data, set_statistics=False)
+
+    def _not_reloadable_error(self) -> DatasetError:
+        return DatasetError(
+            f"This {type(self).__name__} was trained on an OfflineData that is not dataset {self.dataset!r} as stored "
+            "(its rows were filtered or built in code), so it cannot be read again from the id. Pass the same data "
+            f"again: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
+        )
+
+    def _changed_dataset_error(self, expected: int, found: int) -> DatasetError:
+        return DatasetError(
+            f"This {type(self).__name__} was trained on {expected} transitions of {self.dataset!r}, and the dataset "
+            f"now holds {found}: it was filtered before training, or it changed on disk. Pass the data it was "
+            f"trained on: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
+        )
 
     def _trained_on_data(self) -> bool:
         return self.dataset is not None or not getattr(self, "dataset_reloadable", True)
@@ -312,6 +333,12 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             self._ensure_offline_data()
             return
         data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
+        if self._trained_on_data() and data.from_id and data.dataset_id == self.dataset:
+            if not getattr(self, "dataset_reloadable", True):  # the id's whole rows, for a model trained on others
+                raise self._not_reloadable_error()
+            expected = getattr(self, "dataset_transitions", None)
+            if expected is not None and len(data) != expected:
+                raise self._changed_dataset_error(expected, len(data))
         dict_space = getattr(self, "source_observation_space", None)
         check_env_matches_dataset(self.observation_space, self.action_space, data, dict_space)
         self._offline_data = data
@@ -394,8 +421,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         if isinstance(getattr(model, "sampler_state", None), th.Tensor):
             model._restore_sampler_state(model.sampler_state)
-        # A zip saved before the count existed has none: its timesteps tell (they never run ahead of the offline phase).
-        model.offline_steps_done = max(model.offline_steps_done, min(model.num_timesteps, model.offline_steps))
+        if not _saved_with(path, "offline_steps_done"):  # a zip from before the count: its timesteps tell
+            model.offline_steps_done = min(model.num_timesteps, model.offline_steps)
         if dataset is not None:
             model.set_dataset(dataset)
         return model

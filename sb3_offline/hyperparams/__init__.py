@@ -25,7 +25,8 @@ ZOO_KEYS = (
     "noise_type",
     "noise_std",
 )
-SPECIAL_KEYS = ("n_timesteps", "policy", *ZOO_KEYS)
+# `dataset` too: a yml written for RL Zoo's train loop names its dataset (`--dataset` / `-params dataset:` win).
+SPECIAL_KEYS = ("n_timesteps", "policy", "dataset", *ZOO_KEYS)
 
 
 def parse_schedule(name: str, value: Any) -> Any:

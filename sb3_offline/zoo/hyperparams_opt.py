@@ -13,6 +13,12 @@ from typing import Any
 NET_ARCH = {"small": [64, 64], "medium": [256, 256], "big": [256, 256, 256]}
 
 
+def _actor_rate(trial, params: dict[str, Any]) -> dict[str, Any]:
+    """The actor's own learning rate, for the algorithms that have one (IQL, CQL, Cal-QL)."""
+    params["actor_learning_rate"] = trial.suggest_float("actor_learning_rate", 1e-5, 1e-3, log=True)
+    return params
+
+
 def _common(trial, params: dict[str, Any]) -> dict[str, Any]:
     params["learning_rate"] = trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True)
     params["batch_size_pow"] = trial.suggest_int("batch_size_pow", 6, 8)  # 64 to 256: tiny datasets hold 256 rows
@@ -38,7 +44,7 @@ def sample_iql_params(trial, n_actions: int, n_envs: int, additional_args: dict)
         "expectile": trial.suggest_float("expectile", 0.5, 0.95),
         "beta": trial.suggest_float("beta", 0.5, 10.0, log=True),
     }
-    return convert_common(_common(trial, params))
+    return convert_common(_common(trial, _actor_rate(trial, params)))
 
 
 def sample_edac_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
@@ -61,7 +67,7 @@ def sample_cql_params(trial, n_actions: int, n_envs: int, additional_args: dict)
         "cql_alpha": trial.suggest_float("cql_alpha", 0.5, 20.0, log=True),
         "n_actions": trial.suggest_categorical("n_actions", [4, 10]),
     }
-    return convert_common(_common(trial, params))
+    return convert_common(_common(trial, _actor_rate(trial, params)))
 
 
 def sample_calql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
@@ -71,7 +77,7 @@ def sample_calql_params(trial, n_actions: int, n_envs: int, additional_args: dic
         "n_actions": trial.suggest_categorical("n_actions", [4, 10]),
         "mixing_ratio": trial.suggest_float("mixing_ratio", 0.25, 0.75),
     }
-    return convert_common(_common(trial, params))
+    return convert_common(_common(trial, _actor_rate(trial, params)))
 
 
 def sample_afu_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:

@@ -40,6 +40,9 @@ def _pre_parser() -> argparse.ArgumentParser:
     parser.add_argument("-conf", "--conf-file")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={})
     parser.add_argument("--env-kwargs", nargs="+", action=StoreDict)
+    parser.add_argument("--eval-env-kwargs", nargs="+", action=StoreDict)
+    parser.add_argument("-i", "--trained-agent", default="")
+    parser.add_argument("-n", "--n-timesteps", type=int, default=-1)
     parser.add_argument("--gym-packages", nargs="+", default=[])
     return parser
 
@@ -69,38 +72,86 @@ def zoo_hyperparams(algo: str, dataset: str | None, env_id: str, overrides: dict
     return key, params
 
 
+def _drop(argv: list[str], names: tuple[str, ...]) -> list[str]:
+    """``argv`` without the options ``names`` and their values (the words up to the next option)."""
+    out, skipping = [], False
+    for word in argv:
+        if word in names:
+            skipping = True
+            continue
+        if skipping and not word.startswith("-"):
+            continue
+        skipping = False
+        out.append(word)
+    return out
+
+
+def _as_store_dict(kwargs: dict[str, Any]) -> list[str]:
+    """``key:value`` words that RL Zoo's ``StoreDict`` evaluates back into ``kwargs``."""
+    return [f"{key}:{value!r}" for key, value in kwargs.items()]
+
+
+def _remaining_steps(model_path: str, offline_steps: int, online_steps: int) -> int:
+    """What is left of an ``offline_steps + online_steps`` schedule for the saved model at ``model_path``: its
+    offline phase goes on where it stopped (see ``OfflineAlgorithm.learn``), then ``online_steps``."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(model_path) as archive:
+        data = json.loads(archive.read("data"))
+    done = data.get("offline_steps_done", min(int(data.get("num_timesteps", 0)), int(data.get("offline_steps", 0))))
+    return max(0, offline_steps + online_steps - min(int(done), offline_steps))
+
+
 def prepare_argv(argv: list[str]) -> list[str]:
-    """RL Zoo's arguments for an sb3-offline run: ``--dataset`` taken out, ``--env`` and ``-conf`` filled in."""
-    known, _ = _pre_parser().parse_known_args(argv)
-    argv = list(argv)
-    if "--dataset" in argv:
-        i = argv.index("--dataset")
-        del argv[i : i + 2]
-    argv = [a for a in argv if not a.startswith("--dataset=")]
+    """RL Zoo's arguments for an sb3-offline run: ``--dataset`` taken out (into ``-conf`` or ``-params``), ``--env``
+    and ``-conf`` filled in, the dataset's env kwargs and step limit passed as ``--env-kwargs`` (and
+    ``--eval-env-kwargs``, from Minari's ``eval_env_spec``) merged under the user's, and, with ``-i`` and no ``-n``,
+    ``-n`` set to what is left of the model's schedule."""
     import importlib
 
+    known, _ = _pre_parser().parse_known_args(argv)
+    argv = _drop([a for a in argv if not a.startswith("--dataset=")], ("--dataset",))
     for module in known.gym_packages:
         importlib.import_module(module)
     dataset = known.dataset or known.hyperparams.get("dataset")
-    env_id, env_kwargs = known.env, {}
-    if dataset is not None and (env_id is None or known.conf_file is None):
-        dataset_env_id, dataset_kwargs = dataset_env(dataset)
+    env_id = known.env
+    if dataset is not None:
+        dataset_env_id, train_kwargs = dataset_env(dataset)
         if env_id is None:
-            env_id, env_kwargs = dataset_env_id, dataset_kwargs
+            env_id = dataset_env_id
             argv += ["--env", env_id]
-        elif env_id == dataset_env_id:
-            env_kwargs = dataset_kwargs
+        if env_id == dataset_env_id:  # RL Zoo's eval env takes only --eval-env-kwargs / --env-kwargs, not the yml's
+            eval_kwargs = dataset_env(dataset, eval_env=True)[1]
+            user = known.env_kwargs or {}
+            train_kwargs = {**train_kwargs, **user}
+            eval_kwargs = {**eval_kwargs, **(known.eval_env_kwargs if known.eval_env_kwargs is not None else user)}
+            argv = _drop(argv, ("--env-kwargs", "--eval-env-kwargs"))
+            argv += ["--env-kwargs", *_as_store_dict(train_kwargs)] if train_kwargs else []
+            argv += ["--eval-env-kwargs", *_as_store_dict(eval_kwargs)] if eval_kwargs else []
     if env_id is None:
         raise ZooArgumentError("give --dataset ID (the env is the dataset's) or --env ID")
     if known.conf_file is None:
         _, params = zoo_hyperparams(known.algo, dataset, env_id, known.hyperparams)
-        if env_kwargs and "env_kwargs" not in params:
-            params["env_kwargs"] = env_kwargs
         folder = tempfile.mkdtemp(prefix="sb3-offline-zoo-")
         conf = os.path.join(folder, f"{known.algo}.yml")
         with open(conf, "w") as f:
             yaml.safe_dump({env_id: params}, f, sort_keys=True)
         argv += ["-conf", conf]
+        schedule = (int(params.get("offline_steps", 0)), int(params.get("online_steps", 0)))
+    else:
+        if known.dataset is not None:  # into -params, beside the user's (a second -params would replace them)
+            at = next((i for i, a in enumerate(argv) if a in ("-params", "--hyperparams")), None)
+            item = f"dataset:{known.dataset!r}"
+            argv = [*argv[: at + 1], item, *argv[at + 1 :]] if at is not None else [*argv, "-params", item]
+        schedule = None
+    if known.trained_agent and known.n_timesteps <= 0 and schedule is not None:
+        overrides = known.hyperparams
+        left = _remaining_steps(known.trained_agent, overrides.get("offline_steps", schedule[0]),
+                                overrides.get("online_steps", schedule[1]))  # fmt: skip
+        if left == 0:
+            raise ZooArgumentError(f"{known.trained_agent} has run its whole schedule: give -n N for N more steps")
+        argv += ["-n", str(left)]
     return argv
 
 
