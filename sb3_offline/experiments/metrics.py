@@ -1,0 +1,86 @@
+"""The study's statistics across runs: IQM with stratified-bootstrap confidence intervals (rliable), Q1-Q3, the
+study's regret and a regret against a fixed reference, and the last evaluations for histograms.
+
+Needs the ``[experiments]`` extra (rliable). Scores are arrays of shape ``(runs, points)``: one row per seed, one
+column per evaluation point (or per task, for a table), each value the mean return of that evaluation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def _rliable():
+    try:
+        from rliable import library, metrics
+    except ImportError as e:  # pragma: no cover - exercised only without the extra
+        raise ImportError("IQM and its intervals come from rliable: pip install 'sb3-offline[experiments]'") from e
+    return library, metrics
+
+
+def iqm(scores) -> float:
+    """Interquartile mean of all the scores (rliable's ``aggregate_iqm``: the mean of the middle 50 %)."""
+    _, metrics = _rliable()
+    return float(metrics.aggregate_iqm(np.asarray(scores, dtype=np.float64)))
+
+
+def iqm_interval(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """(IQM, low, high): the IQM of ``(runs, tasks)`` scores and its stratified-bootstrap confidence interval
+    (rliable's ``get_interval_estimates``, runs resampled within each task)."""
+    library, metrics = _rliable()
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.ndim == 1:
+        scores = scores[:, None]
+    np.random.seed(seed)  # rliable's bootstrap draws from NumPy's global generator
+    point, interval = library.get_interval_estimates(
+        {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps, confidence_interval_size=confidence
+    )
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+def curve_statistics(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> dict[str, np.ndarray]:
+    """Per evaluation point of ``(runs, points)`` scores: the IQM across runs with its interval, and Q1 / Q3."""
+    scores = np.asarray(scores, dtype=np.float64)
+    rows = [iqm_interval(scores[:, [t]], confidence, reps, seed) for t in range(scores.shape[1])]
+    point, low, high = (np.array(v) for v in zip(*rows))
+    return {
+        "iqm": point,
+        "iqm_low": low,
+        "iqm_high": high,
+        "q1": np.percentile(scores, 25, axis=0),
+        "q3": np.percentile(scores, 75, axis=0),
+    }
+
+
+def study_regret(iqm_curve, q3_curve) -> float:
+    """The seed study's regret: the sum over the (online) evaluation points of ``max(Q3) - IQM_t``, where
+    ``max(Q3)`` is the algorithm's own best Q3 over those points."""
+    iqm_curve, q3_curve = np.asarray(iqm_curve, dtype=np.float64), np.asarray(q3_curve, dtype=np.float64)
+    return float(np.sum(q3_curve.max() - iqm_curve))
+
+
+def reference_regret(iqm_curve, reference: float) -> float:
+    """Regret against a fixed reference return (the same for every algorithm on an env): ``sum_t (ref - IQM_t)``."""
+    return float(np.sum(reference - np.asarray(iqm_curve, dtype=np.float64)))
+
+
+def last_evaluations(scores, fraction: float = 0.01) -> np.ndarray:
+    """The evaluations of the last ``fraction`` of the points (at least one), of every run, flattened: the study's
+    histograms of the last 1 %."""
+    scores = np.asarray(scores, dtype=np.float64)
+    k = max(1, int(round(fraction * scores.shape[1])))
+    return scores[:, -k:].ravel()
+
+
+def summary(scores, online_from: int = 0, reference: float | None = None, **kwargs: Any) -> dict[str, Any]:
+    """Curve statistics, the final IQM with its interval, and the regrets over the points from ``online_from`` on."""
+    stats = curve_statistics(scores, **kwargs)
+    final = iqm_interval(np.asarray(scores)[:, [-1]], **kwargs)
+    out: dict[str, Any] = {k: v.tolist() for k, v in stats.items()}
+    out["final_iqm"], out["final_iqm_low"], out["final_iqm_high"] = final
+    out["study_regret"] = study_regret(stats["iqm"][online_from:], stats["q3"][online_from:])
+    if reference is not None:
+        out["reference_regret"] = reference_regret(stats["iqm"][online_from:], reference)
+    return out

@@ -1,0 +1,60 @@
+"""The study's statistics against values computed by hand (IQM and intervals through rliable)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rliable")
+
+from sb3_offline.experiments.metrics import (  # noqa: E402
+    curve_statistics,
+    iqm,
+    iqm_interval,
+    last_evaluations,
+    reference_regret,
+    study_regret,
+    summary,
+)
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    assert iqm(np.arange(1.0, 9.0)[:, None]) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert iqm(np.array([[0.0], [0.0], [0.0], [100.0]])) == pytest.approx(0.0)  # the outlier is trimmed
+    assert iqm(np.array([[1.0], [2.0], [3.0], [1000.0]])) == pytest.approx(2.5)  # mean of 2, 3
+
+
+def test_the_interval_holds_the_iqm_and_is_reproducible():
+    rng = np.random.default_rng(0)
+    scores = rng.normal(10.0, 2.0, size=(10, 1))
+    point, low, high = iqm_interval(scores, reps=500, seed=1)
+    assert point == pytest.approx(iqm(scores)) and low < point < high
+    assert iqm_interval(scores, reps=500, seed=1) == (point, low, high)
+    _, low99, high99 = iqm_interval(scores, confidence=0.99, reps=500, seed=1)
+    assert low99 <= low and high99 >= high  # a wider confidence, a wider interval
+    _, low_many, high_many = iqm_interval(rng.normal(10.0, 2.0, size=(200, 1)), reps=500, seed=1)
+    assert high_many - low_many < high - low  # more runs, a narrower interval
+
+
+def test_quartiles_per_evaluation_point():
+    scores = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]])
+    stats = curve_statistics(scores, reps=200)
+    np.testing.assert_allclose(stats["q1"], [2.5, 3.5])  # 1 + 0.75 * 2, linear interpolation
+    np.testing.assert_allclose(stats["q3"], [5.5, 6.5])
+    np.testing.assert_allclose(stats["iqm"], [4.0, 5.0])  # the mean of the two middle runs
+
+
+def test_regrets():
+    assert study_regret([1.0, 2.0, 3.0], [2.0, 4.0, 3.0]) == pytest.approx(6.0)  # (4-1) + (4-2) + (4-3)
+    assert reference_regret([1.0, 2.0, 3.0], 5.0) == pytest.approx(9.0)
+    scores = np.array([[0.0, 1.0, 2.0, 3.0], [0.0, 1.0, 2.0, 3.0], [0.0, 1.0, 2.0, 3.0], [0.0, 1.0, 2.0, 3.0]])
+    out = summary(scores, online_from=2, reference=4.0, reps=200)
+    assert out["study_regret"] == pytest.approx(1.0)  # online points 2 and 3: (3-2) + (3-3)
+    assert out["reference_regret"] == pytest.approx(3.0)  # (4-2) + (4-3)
+    assert out["final_iqm"] == pytest.approx(3.0)
+
+
+def test_last_one_percent_of_the_evaluations():
+    scores = np.tile(np.arange(200.0), (3, 1))
+    np.testing.assert_array_equal(np.sort(last_evaluations(scores)), [198.0] * 3 + [199.0] * 3)
+    assert last_evaluations(np.ones((2, 10))).shape == (2,)  # at least one point per run
