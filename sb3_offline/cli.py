@@ -462,6 +462,36 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment(args: argparse.Namespace) -> int:
+    """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
+    from sb3_offline.experiments.runner import Cell, run_experiment
+
+    for name in args.algos:
+        if name not in ALGOS and name not in ("sac", "td3", "ddpg"):
+            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, 'sac', 'td3', 'ddpg'])}")
+    if args.protocol == "offline" and any(name in ("sac", "td3", "ddpg") for name in args.algos):
+        raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
+    targets = args.datasets if args.protocol == "offline" else [args.env]
+    key = "dataset" if args.protocol == "offline" else "env"
+    cells = [
+        Cell(args.protocol, algo, seed, args.steps, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+             hyperparams=dict(args.hyperparams or {}), **{key: target})  # fmt: skip
+        for target in targets
+        for algo in args.algos
+        for seed in range(args.seeds)
+    ]
+    folder = args.folder or os.path.join("experiments", f"{args.protocol}-{targets[0].replace('/', '-')}")
+    results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet)
+    for name, entry in results.items():
+        low, high = entry["final_iqm_low"], entry["final_iqm_high"]
+        line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
+        if "final_normalized_iqm" in entry:
+            line += f", normalized {entry['final_normalized_iqm'][0]:.1f}"
+        print(line + f", regret {entry['study_regret']:.1f}")
+    print(f"results: {os.path.join(folder, 'results.json')}")
+    return 0
+
+
 def parse_value(key: str, value: str) -> Any:
     """A ``-params`` value: a Python literal (or ``dict(...)`` / a named torch class), else a plain word as a string
     (``variant:beta``); anything else (``0.9x``, an unbalanced ``dict(``) is an error naming the key."""
@@ -545,6 +575,25 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--device", default="auto")
     evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     evaluate.set_defaults(func=cmd_evaluate)
+
+    experiment = sub.add_parser("experiment", help="several seeds of several algorithms (the seed study's protocols)")
+    protocols = experiment.add_subparsers(dest="protocol", required=True)
+    uniform = protocols.add_parser("uniform", help="off-policy from uniform (state, action) samples of a settable env")
+    uniform.add_argument("--env", required=True, help="Pendulum-v1, MountainCarContinuous-v0, LunarLanderContinuous-v3, ...")
+    offline = protocols.add_parser("offline", help="offline training on datasets: the D4RL-style table")
+    offline.add_argument("--datasets", nargs="+", required=True)
+    for protocol in (uniform, offline):
+        protocol.add_argument("--algos", nargs="+", required=True)
+        protocol.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
+        protocol.add_argument("--steps", type=int, required=True, help="env steps (uniform) or gradient steps (offline)")
+        protocol.add_argument("--eval-freq", type=int, default=1000)
+        protocol.add_argument("--eval-episodes", type=int, default=10)
+        protocol.add_argument("-f", "--folder", help="the run folder (default: experiments/<protocol>-<target>)")
+        protocol.add_argument("--jobs", type=int, help="cells at once (default: the number of cores; 0: in this process)")
+        protocol.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="for every algorithm")
+        protocol.add_argument("--quiet", action="store_true", help="no progress lines")
+        protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
+        protocol.set_defaults(func=cmd_experiment, command="experiment")
     return parser
 
 

@@ -1,0 +1,237 @@
+"""A multi-seed experiment runner: one cell per (algorithm, env or dataset, seed), run on local processes.
+
+A run folder holds ``experiment.json`` (what was asked), ``cells/<cell>/`` (each finished cell: ``evaluations.npz``
+in SB3's EvalCallback format and ``result.json``) and ``results.json`` (the statistics across seeds, from
+:mod:`sb3_offline.experiments.metrics`). A cell is written in a temporary folder and moved in when it ends, so a run
+killed part way loses at most the cells in progress, and running the same command again skips the finished cells.
+
+Cells run in parallel on local processes (``jobs``, default: the number of cores), each with one torch thread, so
+that the pool keeps the cores busy without oversubscribing them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sb3_offline.common.files import atomic_open, temp_tag, writer_pid
+
+SB3_ALGOS = {"sac": "SAC", "td3": "TD3", "ddpg": "DDPG"}
+# Evaluation envs are reset first with EVAL_SEED_OFFSET + seed (apart from the training env's seed), as in the CLI.
+EVAL_SEED_OFFSET = 10_000
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One training run of an experiment."""
+
+    protocol: str  # "uniform" (the study's off-policy protocol) or "offline" (offline steps on a dataset)
+    algo: str
+    seed: int
+    steps: int
+    env: str | None = None
+    dataset: str | None = None
+    eval_freq: int = 1000
+    eval_episodes: int = 10
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        target = (self.dataset or self.env or "").replace("/", "-")
+        return f"{self.algo}__{target}__seed{self.seed}"
+
+
+def algo_class(name: str):
+    """SB3's SAC / TD3 / DDPG, or one of this project's algorithms."""
+    if name in SB3_ALGOS:
+        import stable_baselines3
+
+        return getattr(stable_baselines3, SB3_ALGOS[name])
+    from sb3_offline.cli import algo_class as ours
+
+    return ours(name)
+
+
+def _build(cell: Cell):
+    """The model and the evaluation env of a cell."""
+    import copy
+
+    import gymnasium as gym
+
+    from sb3_offline.datasets import recover_env
+
+    cls = algo_class(cell.algo)
+    kwargs = copy.deepcopy(cell.hyperparams)  # SB3 writes into policy_kwargs: each cell its own copy
+    if cell.protocol == "uniform":
+        from sb3_offline.experiments.uniform import UniformTransitions, feed_uniform_transitions
+
+        assert cell.env is not None
+        if cell.algo not in SB3_ALGOS:
+            kwargs.setdefault("offline_steps", 0)
+        model = cls("MlpPolicy", UniformTransitions(gym.make(cell.env)), seed=cell.seed, **kwargs)
+        return feed_uniform_transitions(model), gym.make(cell.env)
+    if cell.protocol == "offline":
+        from sb3_offline.hyperparams import load_hyperparams
+
+        assert cell.dataset is not None
+        eval_env = recover_env(cell.dataset)
+        _, params, special = load_hyperparams(cls, cell.algo, cell.dataset, eval_env.spec.id, None, kwargs)
+        params.update(offline_steps=cell.steps, online_steps=0)
+        # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
+        env = recover_env(cell.dataset, eval_env=False)
+        model = cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
+        return model, eval_env
+    raise ValueError(f"unknown protocol {cell.protocol!r}: uniform or offline")
+
+
+def run_cell(cell: Cell, folder: str) -> dict[str, Any]:
+    """Train one cell with periodic deterministic evaluation; its files appear in ``folder/cells/<cell>/`` whole,
+    when it ends. Returns its ``result.json``."""
+    import torch as th
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_offline.common.callbacks import OnTimesteps
+
+    th.set_num_threads(1)
+    start = time.time()
+    cells = os.path.join(folder, "cells")
+    os.makedirs(cells, exist_ok=True)
+    tmp = os.path.join(cells, f".{cell.name}{temp_tag()}")
+    os.makedirs(tmp)
+    try:
+        model, eval_env = _build(cell)
+        eval_env = Monitor(eval_env)
+        eval_env.reset(seed=EVAL_SEED_OFFSET + cell.seed)
+        evaluation = EvalCallback(eval_env, n_eval_episodes=cell.eval_episodes, eval_freq=1, log_path=tmp,
+                                  deterministic=True, verbose=0, warn=False)  # fmt: skip
+        model.learn(cell.steps, callback=OnTimesteps(cell.eval_freq, evaluation))
+        evaluations = np.load(os.path.join(tmp, "evaluations.npz"))
+        result = {
+            "cell": asdict(cell),
+            "final_mean_return": float(np.mean(evaluations["results"][-1])),
+            "timesteps": int(model.num_timesteps),
+            "seconds": round(time.time() - start, 2),
+        }
+        if cell.dataset is not None:
+            from sb3_offline.datasets import normalized_score
+
+            try:
+                result["final_normalized_score"] = float(normalized_score(cell.dataset, result["final_mean_return"]))
+            except ValueError:
+                result["final_normalized_score"] = None
+        with atomic_open(os.path.join(tmp, "result.json")) as f:
+            json.dump(result, f, indent=2)
+        target = os.path.join(cells, cell.name)
+        shutil.rmtree(target, ignore_errors=True)
+        os.replace(tmp, target)
+        return result
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _one_thread_worker() -> None:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import torch as th
+
+    th.set_num_threads(1)
+
+
+def finished(folder: str, cell: Cell) -> bool:
+    return os.path.isfile(os.path.join(folder, "cells", cell.name, "result.json"))
+
+
+def clean_killed_cells(folder: str) -> list[str]:
+    """Remove the temporary folders of cells whose process died (a killed run); returns their names."""
+    cells = os.path.join(folder, "cells")
+    removed = []
+    for entry in os.listdir(cells) if os.path.isdir(cells) else []:
+        pid = writer_pid(entry)
+        if entry.startswith(".") and pid is not None and not _alive(pid):
+            shutil.rmtree(os.path.join(cells, entry), ignore_errors=True)
+            removed.append(entry)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    from sb3_offline.common.files import pid_alive
+
+    return pid_alive(pid)
+
+
+def run_experiment(cells: list[Cell], folder: str, jobs: int | None = None, progress: bool = True) -> dict[str, Any]:
+    """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
+    process), then write ``results.json``. Returns the results."""
+    import multiprocessing
+
+    os.makedirs(folder, exist_ok=True)
+    with atomic_open(os.path.join(folder, "experiment.json")) as f:
+        json.dump({"cells": [asdict(c) for c in cells]}, f, indent=2)
+    clean_killed_cells(folder)
+    todo = [c for c in cells if not finished(folder, c)]
+    jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    done = len(cells) - len(todo)
+
+    def report(running: int) -> None:
+        if progress:
+            print(f"cells: {done} done, {running} running, {len(cells) - done - running} left", file=sys.stderr, flush=True)
+
+    report(0)
+    if jobs == 0:
+        for cell in todo:
+            report(1)
+            run_cell(cell, folder)
+            done += 1
+    elif todo:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context, initializer=_one_thread_worker) as pool:
+            pending = {pool.submit(run_cell, cell, folder) for cell in todo}
+            report(min(jobs, len(pending)))
+            while pending:
+                finished_now, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in finished_now:
+                    future.result()  # a failed cell stops the experiment with its error
+                    done += 1
+                report(min(jobs, len(pending)))
+    results = collect_results(cells, folder)
+    with atomic_open(os.path.join(folder, "results.json")) as f:
+        json.dump(results, f, indent=2)
+    return results
+
+
+def collect_results(cells: list[Cell], folder: str) -> dict[str, Any]:
+    """Per (algorithm, env or dataset): the curves of every seed, and their statistics across seeds."""
+    from sb3_offline.experiments.metrics import summary
+
+    groups: dict[tuple[str, str], list[Cell]] = {}
+    for cell in cells:
+        groups.setdefault((cell.algo, cell.dataset or cell.env or ""), []).append(cell)
+    out: dict[str, Any] = {}
+    for (algo, target), members in sorted(groups.items()):
+        curves, timesteps, finals, normalized = [], None, [], []
+        for cell in sorted(members, key=lambda c: c.seed):
+            evaluations = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
+            curves.append(evaluations["results"].mean(axis=1))
+            timesteps = evaluations["timesteps"].tolist()
+            with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+                result = json.load(f)
+            finals.append(result["final_mean_return"])
+            normalized.append(result.get("final_normalized_score"))
+        length = min(len(c) for c in curves)
+        scores = np.array([c[:length] for c in curves])
+        entry = {"algo": algo, "target": target, "seeds": [c.seed for c in sorted(members, key=lambda c: c.seed)],
+                 "timesteps": timesteps[:length], "final_returns": finals, **summary(scores)}  # fmt: skip
+        if all(v is not None for v in normalized):
+            from sb3_offline.experiments.metrics import iqm_interval
+
+            entry["final_normalized_iqm"] = iqm_interval(np.array(normalized)[:, None])
+        out[f"{algo}/{target}"] = entry
+    return out

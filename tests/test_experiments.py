@@ -1,0 +1,94 @@
+"""The experiment runner: a tiny experiment end to end, the same results in a process pool and in one process,
+resuming after a kill, and the offline protocol's table."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rliable")
+
+from sb3_offline.cli import main  # noqa: E402
+from sb3_offline.common.files import HOST  # noqa: E402
+from sb3_offline.experiments import runner  # noqa: E402
+from sb3_offline.experiments.runner import Cell, run_experiment  # noqa: E402
+
+TINY = {"policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
+
+
+def _cells(steps=200):
+    return [Cell("uniform", algo, seed, steps, env="Pendulum-v1", eval_freq=100, eval_episodes=1, hyperparams=TINY)
+            for algo in ("sac", "afu") for seed in (0, 1)]  # fmt: skip
+
+
+def _without_seconds(results: dict) -> dict:
+    return json.loads(json.dumps(results))
+
+
+def test_a_tiny_experiment_from_the_command_line(tmp_path, capsys):
+    folder = tmp_path / "run"
+    argv = ["experiment", "uniform", "--env", "MountainCarContinuous-v0", "--algos", "sac", "ddpg", "--seeds", "2",
+            "--steps", "200", "--eval-freq", "100", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    assert main(argv) == 0
+    cells = sorted(os.listdir(folder / "cells"))
+    assert cells == [f"{a}__MountainCarContinuous-v0__seed{s}" for a in ("ddpg", "sac") for s in (0, 1)]
+    for cell in cells:
+        evaluations = np.load(folder / "cells" / cell / "evaluations.npz")
+        assert evaluations["timesteps"].tolist() == [100, 200] and evaluations["results"].shape == (2, 1)
+    results = json.load(open(folder / "results.json"))
+    entry = results["sac/MountainCarContinuous-v0"]
+    assert entry["seeds"] == [0, 1] and entry["timesteps"] == [100, 200] and len(entry["iqm"]) == 2
+    assert entry["final_iqm_low"] <= entry["final_iqm"] <= entry["final_iqm_high"]
+    assert "sac/MountainCarContinuous-v0: final IQM" in capsys.readouterr().out
+
+
+def test_a_process_pool_gives_the_results_of_one_process(tmp_path):
+    pooled = run_experiment(_cells(), str(tmp_path / "pool"), jobs=2, progress=False)
+    alone = run_experiment(_cells(), str(tmp_path / "alone"), jobs=0, progress=False)
+    assert _without_seconds(pooled) == _without_seconds(alone)  # seeded: the same numbers, whatever runs them
+    for cell in _cells():
+        a = np.load(tmp_path / "pool" / "cells" / cell.name / "evaluations.npz")
+        b = np.load(tmp_path / "alone" / "cells" / cell.name / "evaluations.npz")
+        np.testing.assert_array_equal(a["results"], b["results"])
+
+
+def test_resuming_after_a_kill_runs_only_the_unfinished_cells(tmp_path, monkeypatch):
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=100)
+    run_experiment(cells, folder, jobs=0, progress=False)
+    kept = os.path.join(folder, "cells", cells[0].name, "result.json")
+    stamp = os.stat(kept).st_mtime_ns
+    lost = cells[3]
+    # A kill: the cell in progress left only its temporary folder (written by a process that no longer lives).
+    killed = os.path.join(folder, "cells", f".{lost.name}.tmp-999999-{HOST}-{'0' * 12}")
+    os.rename(os.path.join(folder, "cells", lost.name), killed)
+    ran = []
+    real = runner.run_cell
+    monkeypatch.setattr(runner, "run_cell", lambda cell, f: ran.append(cell.name) or real(cell, f))
+    results = run_experiment(cells, folder, jobs=0, progress=False)
+    assert ran == [lost.name]
+    assert os.stat(kept).st_mtime_ns == stamp  # a finished cell is not run again
+    assert not [e for e in os.listdir(os.path.join(folder, "cells")) if e.startswith(".")]  # the killed one's files are gone
+    assert results["afu/Pendulum-v1"]["seeds"] == [0, 1]
+
+
+def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
+    cells = [Cell("offline", algo, 0, 60, dataset=pendulum_small.id, eval_freq=30, eval_episodes=1, hyperparams=TINY)
+             for algo in ("iql", "sacn")]  # fmt: skip
+    results = run_experiment(cells, str(tmp_path / "table"), jobs=0, progress=False)
+    for algo in ("iql", "sacn"):
+        entry = results[f"{algo}/{pendulum_small.id}"]
+        assert entry["timesteps"] == [30, 60]
+        point, low, high = entry["final_normalized_iqm"]
+        assert low <= point <= high and np.isfinite(point)
+
+
+def test_experiment_errors_are_one_line(tmp_path, capsys):
+    assert main(["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "ppo", "--steps", "10", "-f", str(tmp_path)]) == 2
+    assert "unknown algorithm 'ppo'" in capsys.readouterr().err
+    assert main(["experiment", "offline", "--datasets", "x/y-v0", "--algos", "sac", "--steps", "10", "-f", str(tmp_path)]) == 2
+    assert "cannot (use sacn" in capsys.readouterr().err
