@@ -481,7 +481,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         for seed in range(args.seeds)
     ]
     folder = args.folder or os.path.join("experiments", f"{args.protocol}-{targets[0].replace('/', '-')}")
-    results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet)
+    results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address)
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -590,6 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
         protocol.add_argument("--eval-episodes", type=int, default=10)
         protocol.add_argument("-f", "--folder", help="the run folder (default: experiments/<protocol>-<target>)")
         protocol.add_argument("--jobs", type=int, help="cells at once (default: the number of cores; 0: in this process)")
+        protocol.add_argument("--ray-address", help="run the cells on Ray: auto (this machine's cluster), ray://..., or local")
         protocol.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="for every algorithm")
         protocol.add_argument("--quiet", action="store_true", help="no progress lines")
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")

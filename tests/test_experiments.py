@@ -24,7 +24,7 @@ def _cells(steps=200):
             for algo in ("sac", "afu") for seed in (0, 1)]  # fmt: skip
 
 
-def _without_seconds(results: dict) -> dict:
+def _as_json(results: dict) -> dict:
     return json.loads(json.dumps(results))
 
 
@@ -49,9 +49,20 @@ def test_a_tiny_experiment_from_the_command_line(tmp_path, capsys):
 def test_a_process_pool_gives_the_results_of_one_process(tmp_path):
     pooled = run_experiment(_cells(), str(tmp_path / "pool"), jobs=2, progress=False)
     alone = run_experiment(_cells(), str(tmp_path / "alone"), jobs=0, progress=False)
-    assert _without_seconds(pooled) == _without_seconds(alone)  # seeded: the same numbers, whatever runs them
+    assert _as_json(pooled) == _as_json(alone)  # seeded: the same numbers, whatever runs them
     for cell in _cells():
         a = np.load(tmp_path / "pool" / "cells" / cell.name / "evaluations.npz")
+        b = np.load(tmp_path / "alone" / "cells" / cell.name / "evaluations.npz")
+        np.testing.assert_array_equal(a["results"], b["results"])
+
+
+def test_a_local_ray_instance_gives_the_same_results(tmp_path):
+    pytest.importorskip("ray")
+    on_ray = run_experiment(_cells(), str(tmp_path / "ray"), jobs=2, progress=False, ray_address="local")
+    alone = run_experiment(_cells(), str(tmp_path / "alone"), jobs=0, progress=False)
+    assert _as_json(on_ray) == _as_json(alone)
+    for cell in _cells():
+        a = np.load(tmp_path / "ray" / "cells" / cell.name / "evaluations.npz")
         b = np.load(tmp_path / "alone" / "cells" / cell.name / "evaluations.npz")
         np.testing.assert_array_equal(a["results"], b["results"])
 

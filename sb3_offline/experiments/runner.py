@@ -92,9 +92,12 @@ def _build(cell: Cell):
     raise ValueError(f"unknown protocol {cell.protocol!r}: uniform or offline")
 
 
-def run_cell(cell: Cell, folder: str) -> dict[str, Any]:
-    """Train one cell with periodic deterministic evaluation; its files appear in ``folder/cells/<cell>/`` whole,
-    when it ends. Returns its ``result.json``."""
+def train_cell(cell: Cell) -> dict[str, Any]:
+    """Train one cell with periodic deterministic evaluation, in a temporary folder of the process that runs it (a
+    local worker or a Ray node). Returns its ``result`` and its ``evaluations.npz`` as bytes, for the driver to
+    store: the run folder needs to be seen by the driver only."""
+    import tempfile
+
     import torch as th
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
@@ -103,39 +106,55 @@ def run_cell(cell: Cell, folder: str) -> dict[str, Any]:
 
     th.set_num_threads(1)
     start = time.time()
-    cells = os.path.join(folder, "cells")
-    os.makedirs(cells, exist_ok=True)
-    tmp = os.path.join(cells, f".{cell.name}{temp_tag()}")
-    os.makedirs(tmp)
-    try:
+    with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
         model, eval_env = _build(cell)
         eval_env = Monitor(eval_env)
         eval_env.reset(seed=EVAL_SEED_OFFSET + cell.seed)
         evaluation = EvalCallback(eval_env, n_eval_episodes=cell.eval_episodes, eval_freq=1, log_path=tmp,
                                   deterministic=True, verbose=0, warn=False)  # fmt: skip
         model.learn(cell.steps, callback=OnTimesteps(cell.eval_freq, evaluation))
-        evaluations = np.load(os.path.join(tmp, "evaluations.npz"))
-        result = {
+        path = os.path.join(tmp, "evaluations.npz")
+        evaluations = np.load(path)
+        result: dict[str, Any] = {
             "cell": asdict(cell),
             "final_mean_return": float(np.mean(evaluations["results"][-1])),
             "timesteps": int(model.num_timesteps),
             "seconds": round(time.time() - start, 2),
         }
-        if cell.dataset is not None:
-            from sb3_offline.datasets import normalized_score
+        with open(path, "rb") as f:
+            npz = f.read()
+    if cell.dataset is not None:
+        from sb3_offline.datasets import normalized_score
 
-            try:
-                result["final_normalized_score"] = float(normalized_score(cell.dataset, result["final_mean_return"]))
-            except ValueError:
-                result["final_normalized_score"] = None
-        with atomic_open(os.path.join(tmp, "result.json")) as f:
-            json.dump(result, f, indent=2)
+        try:
+            result["final_normalized_score"] = float(normalized_score(cell.dataset, result["final_mean_return"]))
+        except ValueError:
+            result["final_normalized_score"] = None
+    return {"result": result, "evaluations": npz}
+
+
+def store_cell(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any]:
+    """Write a trained cell's files into ``folder/cells/<cell>/``, whole: in a temporary folder moved in at once."""
+    cells = os.path.join(folder, "cells")
+    os.makedirs(cells, exist_ok=True)
+    tmp = os.path.join(cells, f".{cell.name}{temp_tag()}")
+    os.makedirs(tmp)
+    try:
+        with open(os.path.join(tmp, "evaluations.npz"), "wb") as f:
+            f.write(output["evaluations"])
+        with open(os.path.join(tmp, "result.json"), "w") as f:
+            json.dump(output["result"], f, indent=2)
         target = os.path.join(cells, cell.name)
         shutil.rmtree(target, ignore_errors=True)
         os.replace(tmp, target)
-        return result
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    return output["result"]
+
+
+def run_cell(cell: Cell, folder: str) -> dict[str, Any]:
+    """Train one cell here and store it in ``folder``; returns its ``result.json``."""
+    return store_cell(folder, cell, train_cell(cell))
 
 
 def _one_thread_worker() -> None:
@@ -167,9 +186,41 @@ def _alive(pid: int) -> bool:
     return pid_alive(pid)
 
 
-def run_experiment(cells: list[Cell], folder: str, jobs: int | None = None, progress: bool = True) -> dict[str, Any]:
+def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done) -> None:
+    """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
+
+    ``address``: ``"auto"`` (the cluster this machine belongs to), a ``ray://`` URL, or ``"local"`` (start a local
+    instance of ``jobs`` CPUs, as the tests do)."""
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError("--ray-address needs Ray: pip install 'sb3-offline[ray]'") from e
+    started = not ray.is_initialized()
+    if started:
+        runtime = {"env_vars": {"OMP_NUM_THREADS": "1"}}
+        if address == "local":
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False, runtime_env=runtime)
+        else:
+            ray.init(address=address, log_to_driver=False, runtime_env=runtime)
+    try:
+        remote = ray.remote(num_cpus=1)(train_cell)
+        pending = {remote.remote(cell): cell for cell in todo}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                cell = pending.pop(ref)
+                store_cell(folder, cell, ray.get(ref))
+                on_done(len(pending))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_experiment(
+    cells: list[Cell], folder: str, jobs: int | None = None, progress: bool = True, ray_address: str | None = None
+) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
-    process), then write ``results.json``. Returns the results."""
+    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results."""
     import multiprocessing
 
     os.makedirs(folder, exist_ok=True)
@@ -185,7 +236,16 @@ def run_experiment(cells: list[Cell], folder: str, jobs: int | None = None, prog
             print(f"cells: {done} done, {running} running, {len(cells) - done - running} left", file=sys.stderr, flush=True)
 
     report(0)
-    if jobs == 0:
+
+    def cell_done(still_pending: int) -> None:
+        nonlocal done
+        done += 1
+        report(min(jobs or 1, still_pending))
+
+    if ray_address is not None:
+        if todo:
+            _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done)
+    elif jobs == 0:
         for cell in todo:
             report(1)
             run_cell(cell, folder)
@@ -193,14 +253,14 @@ def run_experiment(cells: list[Cell], folder: str, jobs: int | None = None, prog
     elif todo:
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context, initializer=_one_thread_worker) as pool:
-            pending = {pool.submit(run_cell, cell, folder) for cell in todo}
+            pending = {pool.submit(train_cell, cell): cell for cell in todo}
             report(min(jobs, len(pending)))
             while pending:
-                finished_now, pending = wait(pending, return_when=FIRST_COMPLETED)
+                finished_now, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in finished_now:
-                    future.result()  # a failed cell stops the experiment with its error
-                    done += 1
-                report(min(jobs, len(pending)))
+                    cell = pending.pop(future)
+                    store_cell(folder, cell, future.result())  # a failed cell stops the experiment with its error
+                    cell_done(len(pending))
     results = collect_results(cells, folder)
     with atomic_open(os.path.join(folder, "results.json")) as f:
         json.dump(results, f, indent=2)
