@@ -492,6 +492,17 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``sb3-offline plot RUN_FOLDER``: an experiment's curves, histograms and regret bars, with CSV beside each."""
+    from sb3_offline.experiments.plots import plot_run
+
+    if not os.path.isfile(os.path.join(args.run_folder, "results.json")):
+        raise CLIError(f"{args.run_folder} holds no results.json: give the folder of an `sb3-offline experiment` run")
+    for path in plot_run(args.run_folder):
+        print(path)
+    return 0
+
+
 def parse_value(key: str, value: str) -> Any:
     """A ``-params`` value: a Python literal (or ``dict(...)`` / a named torch class), else a plain word as a string
     (``variant:beta``); anything else (``0.9x``, an unbalanced ``dict(``) is an error naming the key."""
@@ -595,6 +606,11 @@ def build_parser() -> argparse.ArgumentParser:
         protocol.add_argument("--quiet", action="store_true", help="no progress lines")
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
         protocol.set_defaults(func=cmd_experiment, command="experiment")
+
+    plot = sub.add_parser("plot", help="plot an experiment's run folder (PNG, with CSV beside each)")
+    plot.add_argument("run_folder")
+    plot.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
+    plot.set_defaults(func=cmd_plot)
     return parser
 
 

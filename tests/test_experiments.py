@@ -103,3 +103,22 @@ def test_experiment_errors_are_one_line(tmp_path, capsys):
     assert "unknown algorithm 'ppo'" in capsys.readouterr().err
     assert main(["experiment", "offline", "--datasets", "x/y-v0", "--algos", "sac", "--steps", "10", "-f", str(tmp_path)]) == 2
     assert "cannot (use sacn" in capsys.readouterr().err
+
+
+def test_plots_with_their_numbers_beside(tmp_path, capsys):
+    folder = tmp_path / "run"
+    run_experiment(_cells(), str(folder), jobs=0, progress=False)
+    assert main(["plot", str(folder)]) == 0
+    names = sorted(os.listdir(folder / "plots"))
+    assert names == sorted(f"{kind}-Pendulum-v1.{ext}" for kind in ("curves", "histogram", "regret") for ext in ("png", "csv"))
+    for name in names:
+        assert os.path.getsize(folder / "plots" / name) > 0
+    results = json.load(open(folder / "results.json"))
+    with open(folder / "plots" / "curves-Pendulum-v1.csv") as f:
+        rows = [line.strip().split(",") for line in f][1:]
+    sac = [r for r in rows if r[0] == "sac"]
+    assert [int(r[1]) for r in sac] == [100, 200]
+    np.testing.assert_allclose([float(r[2]) for r in sac], results["sac/Pendulum-v1"]["iqm"])
+    with open(folder / "plots" / "histogram-Pendulum-v1.csv") as f:
+        assert sum(1 for _ in f) == 1 + 2 * 2  # header, then the last point of each of 2 seeds, for 2 algorithms
+    assert main(["plot", str(tmp_path)]) == 2 and "holds no results.json" in capsys.readouterr().err
