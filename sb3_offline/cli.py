@@ -469,18 +469,32 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     for name in args.algos:
         if name not in ALGOS and name not in ("sac", "td3", "ddpg"):
             raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, 'sac', 'td3', 'ddpg'])}")
-    if args.protocol == "offline" and any(name in ("sac", "td3", "ddpg") for name in args.algos):
+    if args.protocol == "offline" and any(name in ("sac", "td3", "ddpg") for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
-    targets = args.datasets if args.protocol == "offline" else [args.env]
-    key = "dataset" if args.protocol == "offline" else "env"
+    hyperparams = dict(args.hyperparams or {})
+    if args.protocol == "offline-to-online":
+        from sb3_offline.experiments.offline_to_online import source_dataset, source_dataset_id
+
+        sources = tuple(args.sources)
+        source_steps = args.source_steps or args.offline_steps
+        dataset = source_dataset_id(args.env, sources, source_steps, args.eval_freq, args.eval_episodes)
+        if not args.quiet:
+            print(f"source dataset {dataset}: evaluation episodes of {', '.join(sources)} online runs", file=sys.stderr)
+        source_dataset(dataset, args.env, sources, source_steps, args.eval_freq, args.eval_episodes, jobs=args.jobs)
+        targets, key, args.steps = [dataset], "dataset", args.offline_steps + args.online_steps
+        hyperparams["offline_steps"] = args.offline_steps
+    else:
+        targets = args.datasets if args.protocol == "offline" else [args.env]
+        key = "dataset" if args.protocol == "offline" else "env"
     cells = [
         Cell(args.protocol, algo, seed, args.steps, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-             hyperparams=dict(args.hyperparams or {}), **{key: target})  # fmt: skip
+             hyperparams=hyperparams, **{key: target})  # fmt: skip
         for target in targets
         for algo in args.algos
         for seed in range(args.seeds)
     ]
-    folder = args.folder or os.path.join("experiments", f"{args.protocol}-{targets[0].replace('/', '-')}")
+    name = args.env if args.protocol != "offline" else targets[0]
+    folder = args.folder or os.path.join("experiments", f"{args.protocol}-{name.replace('/', '-')}")
     results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address)
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
@@ -593,10 +607,17 @@ def build_parser() -> argparse.ArgumentParser:
     uniform.add_argument("--env", required=True, help="Pendulum-v1, MountainCarContinuous-v0, LunarLanderContinuous-v3, ...")
     offline = protocols.add_parser("offline", help="offline training on datasets: the D4RL-style table")
     offline.add_argument("--datasets", nargs="+", required=True)
+    o2o = protocols.add_parser("offline-to-online", help="offline on the evaluation episodes of online runs, then online")
+    o2o.add_argument("--env", required=True)
+    o2o.add_argument("--offline-steps", type=int, required=True)
+    o2o.add_argument("--online-steps", type=int, required=True)
+    o2o.add_argument("--sources", nargs="+", default=["sac", "afu"], help="the online runs whose evaluations make the data")
+    o2o.add_argument("--source-steps", type=int, help="env steps of each source run (default: --offline-steps)")
     for protocol in (uniform, offline):
+        protocol.add_argument("--steps", type=int, required=True, help="env steps (uniform) or gradient steps (offline)")
+    for protocol in (uniform, offline, o2o):
         protocol.add_argument("--algos", nargs="+", required=True)
         protocol.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
-        protocol.add_argument("--steps", type=int, required=True, help="env steps (uniform) or gradient steps (offline)")
         protocol.add_argument("--eval-freq", type=int, default=1000)
         protocol.add_argument("--eval-episodes", type=int, default=10)
         protocol.add_argument("-f", "--folder", help="the run folder (default: experiments/<protocol>-<target>)")

@@ -122,3 +122,38 @@ def test_plots_with_their_numbers_beside(tmp_path, capsys):
     with open(folder / "plots" / "histogram-Pendulum-v1.csv") as f:
         assert sum(1 for _ in f) == 1 + 2 * 2  # header, then the last point of each of 2 seeds, for 2 algorithms
     assert main(["plot", str(tmp_path)]) == 2 and "holds no results.json" in capsys.readouterr().err
+
+
+def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, minari_root):
+    from sb3_offline.datasets import load_offline_data
+    from sb3_offline.experiments.offline_to_online import source_dataset, source_dataset_id
+
+    dataset = source_dataset_id("Pendulum-v1", ("sac", "afu"), 200, eval_freq=100, eval_episodes=1)
+    assert dataset == "experiments/pendulum/sac-afu-200-eval1x100-seed0-v0"
+    source_dataset(dataset, "Pendulum-v1", ("sac", "afu"), steps=200, eval_freq=100, eval_episodes=1, jobs=2)
+    data = load_offline_data(dataset)
+    # 2 runs x 2 evaluation points x 1 deterministic episode of 200 steps
+    assert data.n_episodes == 4 and len(data) == 800
+    cells = [Cell("offline-to-online", algo, 0, 100, dataset=dataset, eval_freq=50, eval_episodes=1,
+                  hyperparams={**TINY, "offline_steps": 60}) for algo in ("iql", "sac")]  # fmt: skip
+    folder = tmp_path / "o2o"
+    results = run_experiment(cells, str(folder), jobs=0, progress=False)
+    for algo in ("iql", "sac"):
+        assert results[f"{algo}/{dataset}"]["timesteps"] == [50, 100]
+        cell = folder / "cells" / f"{algo}__{dataset.replace('/', '-')}__seed0"
+        assert json.load(open(cell / "result.json"))["timesteps"] == 100
+    from sb3_offline.experiments.plots import _switch
+
+    assert _switch(str(folder)) == 60  # the curves mark the switch
+
+
+def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
+    folder = tmp_path / "run"
+    argv = ["experiment", "offline-to-online", "--env", "MountainCarContinuous-v0", "--algos", "iql", "--seeds", "1",
+            "--offline-steps", "50", "--online-steps", "50", "--source-steps", "100", "--sources", "sac",
+            "--eval-freq", "50", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    assert main(argv) == 0
+    dataset = "experiments/mountaincarcontinuous/sac-100-eval1x50-seed0-v0"
+    assert f"iql/{dataset}: final IQM" in capsys.readouterr().out
+    assert json.load(open(folder / "results.json"))[f"iql/{dataset}"]["timesteps"] == [50, 100]

@@ -33,7 +33,9 @@ EVAL_SEED_OFFSET = 10_000
 class Cell:
     """One training run of an experiment."""
 
-    protocol: str  # "uniform" (the study's off-policy protocol) or "offline" (offline steps on a dataset)
+    # "uniform" (the study's off-policy protocol), "offline" (offline steps on a dataset) or "offline-to-online"
+    # (hyperparams["offline_steps"] on the dataset, then the rest of ``steps`` online in the dataset's env)
+    protocol: str
     algo: str
     seed: int
     steps: int
@@ -89,7 +91,21 @@ def _build(cell: Cell):
         env = recover_env(cell.dataset, eval_env=False)
         model = cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
         return model, eval_env
-    raise ValueError(f"unknown protocol {cell.protocol!r}: uniform or offline")
+    if cell.protocol == "offline-to-online":
+        from sb3_offline.hyperparams import load_hyperparams
+
+        assert cell.dataset is not None
+        if cell.algo == "sac":  # SAC offline is SAC-N with 2 critics, on the same schedule
+            cls = algo_class("sacn")
+            kwargs.setdefault("n_critics", 2)
+        eval_env = recover_env(cell.dataset)
+        name = "sacn" if cell.algo == "sac" else cell.algo
+        _, params, special = load_hyperparams(cls, name, cell.dataset, eval_env.spec.id, None, kwargs)
+        params["online_steps"] = cell.steps - params.get("offline_steps", 0)
+        env = recover_env(cell.dataset, eval_env=False)
+        model = cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
+        return model, eval_env
+    raise ValueError(f"unknown protocol {cell.protocol!r}: uniform, offline or offline-to-online")
 
 
 def train_cell(cell: Cell) -> dict[str, Any]:
