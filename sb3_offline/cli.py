@@ -381,7 +381,7 @@ def write_zoo_files(
     if env_kwargs:
         hyperparams["env_kwargs"] = env_kwargs
     write_run_file(os.path.join(zoo_dir, "config.yml"), _yaml_safe(dict(sorted(hyperparams.items()))))
-    arguments = {k: v for k, v in sorted(vars(args).items()) if k not in ("func", "training_started")}
+    arguments = {k: v for k, v in sorted(vars(args).items()) if k not in ("func", "training_started", "argv")}
     arguments.update(env=env_id, env_kwargs=env_kwargs or None)
     write_run_file(os.path.join(zoo_dir, "args.yml"), _yaml_safe(arguments))
 
@@ -495,7 +495,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     ]
     name = args.env if args.protocol != "offline" else targets[0]
     folder = args.folder or os.path.join("experiments", f"{args.protocol}-{name.replace('/', '-')}")
-    results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address)
+    import shlex
+
+    command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
+    results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
+                             command=command)  # fmt: skip
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -647,6 +651,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_offline.datasets.loading import DatasetError
 
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command, as typed (kept by `experiment`)
     if getattr(args, "command", None) == "collect" and not args.recipe and args.n_steps is None and args.n_episodes is None:
         args.n_steps = 10_000
     user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError)

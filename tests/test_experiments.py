@@ -157,3 +157,25 @@ def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
     dataset = "experiments/mountaincarcontinuous/sac-100-eval1x50-seed0-v0"
     assert f"iql/{dataset}: final IQM" in capsys.readouterr().out
     assert json.load(open(folder / "results.json"))[f"iql/{dataset}"]["timesteps"] == [50, 100]
+
+
+def test_the_results_page_is_generated_from_run_folders(tmp_path):
+    import subprocess
+    import sys
+
+    folder = tmp_path / "run"
+    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--seeds", "2", "--steps", "100",
+            "--eval-freq", "50", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])"]  # fmt: skip
+    assert main(argv) == 0
+    command = json.load(open(folder / "experiment.json"))["command"]
+    assert command.startswith("sb3-offline experiment uniform") and "'policy_kwargs:dict(net_arch=[16])'" in command
+    page = tmp_path / "results.md"
+    script = os.path.join(os.path.dirname(__file__), "..", "scripts", "results_table.py")
+    subprocess.run([sys.executable, script, str(folder), "-o", str(page)], check=True, capture_output=True)
+    text = page.read_text()
+    entry = json.load(open(folder / "results.json"))["sac/Pendulum-v1"]
+    assert command in text and f"python scripts/results_table.py {folder} -o {page}" in text
+    row = f"| Pendulum-v1 | sac | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}] |"
+    assert row in text and "| -138.4 |" in text  # ours, and the study's SAC on Pendulum beside it
+    assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps." in text

@@ -233,15 +233,22 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done)
 
 
 def run_experiment(
-    cells: list[Cell], folder: str, jobs: int | None = None, progress: bool = True, ray_address: str | None = None
+    cells: list[Cell],
+    folder: str,
+    jobs: int | None = None,
+    progress: bool = True,
+    ray_address: str | None = None,
+    command: str | None = None,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
-    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results."""
+    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results.
+
+    ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it)."""
     import multiprocessing
 
     os.makedirs(folder, exist_ok=True)
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
-        json.dump({"cells": [asdict(c) for c in cells]}, f, indent=2)
+        json.dump({"command": command, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
