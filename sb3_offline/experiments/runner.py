@@ -78,6 +78,9 @@ def _build(cell: Cell):
         assert cell.env is not None
         if cell.algo not in SB3_ALGOS:
             kwargs.setdefault("offline_steps", 0)
+        # One gradient step per sample from the first on: the data are uniform already, so a random warm-up adds
+        # nothing (and AFU's 10,000-step default would leave short runs untrained).
+        kwargs.setdefault("learning_starts", 0)
         model = cls("MlpPolicy", UniformTransitions(gym.make(cell.env)), seed=cell.seed, **kwargs)
         return feed_uniform_transitions(model), gym.make(cell.env)
     if cell.protocol == "offline":
