@@ -499,7 +499,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
-                             command=command)  # fmt: skip
+                             command=command, reference=args.reference_return)  # fmt: skip
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -629,6 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
         protocol.add_argument("--ray-address", help="run the cells on Ray: auto (this machine's cluster), ray://..., or local")
         protocol.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="for every algorithm")
         protocol.add_argument("--quiet", action="store_true", help="no progress lines")
+        protocol.add_argument("--reference-return", type=float, help="a fixed return of the env: the regret against it")
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
         protocol.set_defaults(func=cmd_experiment, command="experiment")
 

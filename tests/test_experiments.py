@@ -46,6 +46,12 @@ def test_a_tiny_experiment_from_the_command_line(tmp_path, capsys):
     assert "sac/MountainCarContinuous-v0: final IQM" in capsys.readouterr().out
 
 
+def test_the_regret_against_a_reference_return(tmp_path):
+    results = run_experiment(_cells(steps=100), str(tmp_path / "run"), jobs=0, progress=False, reference=-100.0)
+    entry = results["sac/Pendulum-v1"]
+    assert entry["reference_regret"] == pytest.approx(-100.0 - entry["iqm"][0])  # one evaluation point, at 100
+
+
 def test_a_process_pool_gives_the_results_of_one_process(tmp_path):
     pooled = run_experiment(_cells(), str(tmp_path / "pool"), jobs=2, progress=False)
     alone = run_experiment(_cells(), str(tmp_path / "alone"), jobs=0, progress=False)
@@ -145,6 +151,9 @@ def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, m
     from sb3_offline.experiments.plots import _switch
 
     assert _switch(str(folder)) == 60  # the curves mark the switch
+    entry = results[f"iql/{dataset}"]
+    # The study's regret is over the online points only: here the one at 100 (the one at 50 is offline).
+    assert entry["regret_from_timestep"] == 60 and entry["study_regret"] == 0.0
 
 
 def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):

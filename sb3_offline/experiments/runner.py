@@ -242,16 +242,18 @@ def run_experiment(
     progress: bool = True,
     ray_address: str | None = None,
     command: str | None = None,
+    reference: float | None = None,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
     process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results.
 
-    ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it)."""
+    ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it).
+    ``reference``: a fixed reference return of the env, for the regret against it (``reference_regret``)."""
     import multiprocessing
 
     os.makedirs(folder, exist_ok=True)
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
-        json.dump({"command": command, "cells": [asdict(c) for c in cells]}, f, indent=2)
+        json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
@@ -287,14 +289,15 @@ def run_experiment(
                     cell = pending.pop(future)
                     store_cell(folder, cell, future.result())  # a failed cell stops the experiment with its error
                     cell_done(len(pending))
-    results = collect_results(cells, folder)
+    results = collect_results(cells, folder, reference)
     with atomic_open(os.path.join(folder, "results.json")) as f:
         json.dump(results, f, indent=2)
     return results
 
 
-def collect_results(cells: list[Cell], folder: str) -> dict[str, Any]:
-    """Per (algorithm, env or dataset): the curves of every seed, and their statistics across seeds."""
+def collect_results(cells: list[Cell], folder: str, reference: float | None = None) -> dict[str, Any]:
+    """Per (algorithm, env or dataset): the curves of every seed, and their statistics across seeds (with the regret
+    against ``reference``, a fixed return for the env, when given)."""
     from sb3_offline.experiments.metrics import summary
 
     groups: dict[tuple[str, str], list[Cell]] = {}
@@ -313,8 +316,12 @@ def collect_results(cells: list[Cell], folder: str) -> dict[str, Any]:
             normalized.append(result.get("final_normalized_score"))
         length = min(len(c) for c in curves)
         scores = np.array([c[:length] for c in curves])
+        # The study's regret sums over the online evaluation points: after the offline steps, when there are some.
+        offline = members[0].hyperparams.get("offline_steps", 0) if members[0].protocol == "offline-to-online" else 0
+        online_from = int(np.sum(np.asarray(timesteps[:length]) <= offline)) if offline else 0
         entry = {"algo": algo, "target": target, "seeds": [c.seed for c in sorted(members, key=lambda c: c.seed)],
-                 "timesteps": timesteps[:length], "final_returns": finals, **summary(scores)}  # fmt: skip
+                 "timesteps": timesteps[:length], "final_returns": finals, "regret_from_timestep": offline,
+                 **summary(scores, online_from=online_from, reference=reference)}  # fmt: skip
         if all(v is not None for v in normalized):
             from sb3_offline.experiments.metrics import iqm_interval
 
