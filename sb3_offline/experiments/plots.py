@@ -67,8 +67,8 @@ def plot_run(folder: str) -> list[str]:
         rows = []
         for entry in entries:
             t = np.array(entry["timesteps"])
-            ax.plot(t, entry["iqm"], label=entry["algo"])
-            ax.fill_between(t, entry["q1"], entry["q3"], alpha=0.2)
+            (line,) = ax.plot(t, entry["iqm"], label=entry["algo"])
+            ax.fill_between(t, entry["q1"], entry["q3"], alpha=0.2, color=line.get_color())
             rows += [[entry["algo"], int(t[i]), entry["iqm"][i], entry["q1"][i], entry["q3"][i]] for i in range(len(t))]
         if switch is not None:
             ax.axvline(switch, color="k", linestyle="--", linewidth=1, label="offline -> online")
