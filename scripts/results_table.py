@@ -57,7 +57,7 @@ def section(folder: str) -> list[str]:
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
     study = STUDY_UNIFORM if protocol == "uniform" else {}
-    header = "| target | algo | final IQM [95 % CI] | study's regret |"
+    header = "| target | algo | final IQM [95 % CI] | regret (the study's definition) |"
     if protocol == "offline":
         header += " normalized IQM [95 % CI] |"
     if study:
