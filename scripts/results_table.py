@@ -52,7 +52,7 @@ def section(folder: str) -> list[str]:
         results = json.load(f)
     cells = experiment["cells"]
     protocol = cells[0]["protocol"]
-    lines = [f"### {protocol}: {', '.join(sorted({e['target'] for e in results.values()}))}", ""]
+    lines = [f"## {protocol}: {', '.join(sorted({e['target'] for e in results.values()}))}", ""]
     lines += [f"Scale: {_scale(cells)}.", ""]
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
