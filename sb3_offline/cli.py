@@ -464,12 +464,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    from sb3_offline.experiments.runner import Cell, run_experiment
+    from sb3_offline.experiments.runner import SB3_ALGOS, Cell, run_experiment
 
     for name in args.algos:
-        if name not in ALGOS and name not in ("sac", "td3", "ddpg"):
-            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, 'sac', 'td3', 'ddpg'])}")
-    if args.protocol == "offline" and any(name in ("sac", "td3", "ddpg") for name in args.algos):  # o2o: sac is SAC-N 2
+        if name not in ALGOS and name not in SB3_ALGOS:
+            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *SB3_ALGOS])}")
+    if args.protocol == "offline" and any(name in SB3_ALGOS for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
     hyperparams = dict(args.hyperparams or {})
     if args.protocol == "offline-to-online":

@@ -98,7 +98,8 @@ def test_the_study_s_boxes():
     }
     for env_id, (low, high) in boxes.items():
         space = StateSettable(gym.make(env_id)).state_space
-        np.testing.assert_allclose(space.low, low) and np.testing.assert_allclose(space.high, high)
+        np.testing.assert_allclose(space.low, low)
+        np.testing.assert_allclose(space.high, high)
 
 
 def test_errors_name_the_problem():

@@ -108,3 +108,18 @@ def sb3_path(path: str | os.PathLike, suffix: str) -> str:
     """The file SB3's ``save`` writes for ``path``: ``.suffix`` added when the path has none."""
     path = pathlib.Path(path)
     return str(path if path.suffix else pathlib.Path(f"{path}.{suffix}"))
+
+
+def saved_model_data(path: Any) -> dict[str, Any] | None:
+    """The ``data`` entry (JSON) of an SB3 model zip, read alone (small, without the networks), or ``None`` when
+    ``path`` is a file object or not a readable SB3 zip."""
+    import json
+    import zipfile
+
+    if not isinstance(path, (str, os.PathLike)):
+        return None
+    try:
+        with zipfile.ZipFile(sb3_path(path, "zip")) as archive:
+            return json.loads(archive.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_offline.common.buffers import OfflineReplayBuffer
 from sb3_offline.common.callbacks import ScheduleProgressBarCallback
 from sb3_offline.common.checks import TrainingDivergedError, check_hyperparameters, check_not_vec_normalized
-from sb3_offline.common.files import atomic_path, sb3_path
+from sb3_offline.common.files import atomic_path, saved_model_data, sb3_path
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_spaces, load_offline_data
 from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_env, flatten_observation, observation_leaves
 
@@ -65,18 +65,9 @@ def check_env_matches_dataset(
 
 
 def _saved_with(path: Any, key: str) -> bool:
-    """Whether the model zip at ``path`` saved the attribute ``key`` (reads only its small ``data`` entry; a file
-    object is taken as a current save)."""
-    import json
-    import zipfile
-
-    if not isinstance(path, (str, os.PathLike)):
-        return True
-    try:
-        with zipfile.ZipFile(sb3_path(path, "zip")) as archive:
-            return key in json.loads(archive.read("data"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return True
+    """Whether the model zip at ``path`` saved the attribute ``key`` (a file object is taken as a current save)."""
+    data = saved_model_data(path)
+    return data is None or key in data
 
 
 def reward_normalizer(data: OfflineData, episode_length: float = 1000.0) -> float:

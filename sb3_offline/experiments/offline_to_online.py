@@ -24,7 +24,7 @@ def _source_run(env_id: str, algo: str, steps: int, eval_freq: int, eval_episode
 
     from sb3_offline.common.callbacks import OnTimesteps
     from sb3_offline.datasets import rollout_episodes
-    from sb3_offline.experiments.runner import algo_class
+    from sb3_offline.experiments.runner import SB3_ALGOS, algo_class
 
     th.set_num_threads(1)
     episodes: list[Any] = []
@@ -36,7 +36,7 @@ def _source_run(env_id: str, algo: str, steps: int, eval_freq: int, eval_episode
             episodes.extend(played)
             return True
 
-    kwargs: dict[str, Any] = {} if algo in ("sac", "td3", "ddpg") else {"offline_steps": 0}
+    kwargs: dict[str, Any] = {} if algo in SB3_ALGOS else {"offline_steps": 0}
     model = algo_class(algo)("MlpPolicy", gym.make(env_id), seed=seed, **kwargs)
     model.learn(steps, callback=OnTimesteps(eval_freq, Record()))
     return episodes

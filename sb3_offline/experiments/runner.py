@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.common.files import atomic_open, temp_tag, writer_pid
+from sb3_offline.common.files import atomic_open, pid_alive, temp_tag, writer_pid
 
 SB3_ALGOS = {"sac": "SAC", "td3": "TD3", "ddpg": "DDPG"}
 # Evaluation envs are reset first with EVAL_SEED_OFFSET + seed (apart from the training env's seed), as in the CLI.
@@ -193,16 +193,10 @@ def clean_killed_cells(folder: str) -> list[str]:
     removed = []
     for entry in os.listdir(cells) if os.path.isdir(cells) else []:
         pid = writer_pid(entry)
-        if entry.startswith(".") and pid is not None and not _alive(pid):
+        if entry.startswith(".") and pid is not None and not pid_alive(pid):
             shutil.rmtree(os.path.join(cells, entry), ignore_errors=True)
             removed.append(entry)
     return removed
-
-
-def _alive(pid: int) -> bool:
-    from sb3_offline.common.files import pid_alive
-
-    return pid_alive(pid)
 
 
 def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done) -> None:

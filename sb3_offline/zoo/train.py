@@ -94,11 +94,11 @@ def _as_store_dict(kwargs: dict[str, Any]) -> list[str]:
 def _remaining_steps(model_path: str, offline_steps: int, online_steps: int) -> int:
     """What is left of an ``offline_steps + online_steps`` schedule for the saved model at ``model_path``: its
     offline phase goes on where it stopped (see ``OfflineAlgorithm.learn``), then ``online_steps``."""
-    import json
-    import zipfile
+    from sb3_offline.common.files import saved_model_data
 
-    with zipfile.ZipFile(model_path) as archive:
-        data = json.loads(archive.read("data"))
+    data = saved_model_data(model_path)
+    if data is None:
+        raise ZooArgumentError(f"{model_path} is not a readable SB3 model zip")
     done = data.get("offline_steps_done", min(int(data.get("num_timesteps", 0)), int(data.get("offline_steps", 0))))
     return max(0, offline_steps + online_steps - min(int(done), offline_steps))
 
