@@ -486,9 +486,16 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     else:
         targets = args.datasets if args.protocol == "offline" else [args.env]
         key = "dataset" if args.protocol == "offline" else "env"
+    from sb3_offline.experiments.study import study_hyperparams
+
+    def algo_hyperparams(algo: str) -> dict[str, Any]:
+        if args.protocol == "offline" or not args.study_hyperparams:
+            return hyperparams
+        return {**study_hyperparams(algo), **hyperparams}
+
     cells = [
         Cell(args.protocol, algo, seed, args.steps, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-             hyperparams=hyperparams, **{key: target})  # fmt: skip
+             hyperparams=algo_hyperparams(algo), **{key: target})  # fmt: skip
         for target in targets
         for algo in args.algos
         for seed in range(args.seeds)
@@ -619,6 +626,12 @@ def build_parser() -> argparse.ArgumentParser:
     o2o.add_argument("--source-steps", type=int, help="env steps of each source run (default: --offline-steps)")
     for protocol in (uniform, offline):
         protocol.add_argument("--steps", type=int, required=True, help="env steps (uniform) or gradient steps (offline)")
+    for protocol in (uniform, o2o):
+        protocol.add_argument(
+            "--study-hyperparams", action=argparse.BooleanOptionalAction, default=True,
+            help="the seed study's settings (sb3_offline.experiments.study), under -params (default: on); "
+            "--no-study-hyperparams: the algorithms' defaults (uniform) or this project's yml (offline-to-online)",
+        )  # fmt: skip
     for protocol in (uniform, offline, o2o):
         protocol.add_argument("--algos", nargs="+", required=True)
         protocol.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")

@@ -116,7 +116,10 @@ def test_plots_with_their_numbers_beside(tmp_path, capsys):
     run_experiment(_cells(), str(folder), jobs=0, progress=False)
     assert main(["plot", str(folder)]) == 0
     names = sorted(os.listdir(folder / "plots"))
-    assert names == sorted(f"{kind}-Pendulum-v1.{ext}" for kind in ("curves", "histogram", "regret") for ext in ("png", "csv"))
+    kinds = ["curves", "histogram", "regret", "grid"]
+    expected = [f"{kind}-Pendulum-v1.{ext}" for kind in kinds[:3] for ext in ("png", "csv")]
+    expected += [f"grid-Pendulum-v1-{algo}.{ext}" for algo in ("afu", "sac") for ext in ("png", "csv")]
+    assert names == sorted(expected)
     for name in names:
         assert os.path.getsize(folder / "plots" / name) > 0
     results = json.load(open(folder / "results.json"))
@@ -188,3 +191,68 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     row = f"| Pendulum-v1 | sac | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}] |"
     assert row in text and "| -138.4 |" in text  # ours, and the study's SAC on Pendulum beside it
     assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps." in text
+
+
+def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):
+    """Figures 22-31 of the study: V over (theta, theta_dot) and the deterministic action; V is AFU's and IQL's own
+    state-value network, the critic at the policy's action for the others."""
+    import torch as th
+    from stable_baselines3 import DDPG, SAC
+
+    from sb3_offline import AFU, IQL
+    from sb3_offline.experiments.plots import pendulum_grid, plot_pendulum_grid
+
+    models = {
+        "sac": SAC("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [16]}, seed=0),
+        "ddpg": DDPG("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [16]}, seed=0),
+        "afu": AFU("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [16]}, seed=0),
+        "iql": IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small, policy_kwargs={"net_arch": [16]}, seed=0),
+    }
+    for name, model in models.items():
+        grid = pendulum_grid(model, resolution=5)
+        assert grid["value"].shape == grid["action"].shape == (5, 5)
+        assert grid["theta"][0].tolist() == pytest.approx(np.linspace(-np.pi, np.pi, 5).tolist())
+        assert grid["theta_dot"][:, 0].tolist() == pytest.approx([-8.0, -4.0, 0.0, 4.0, 8.0])
+        # the grid's centre is the upright pendulum at rest: observation (cos 0, sin 0, 0)
+        obs = np.array([[1.0, 0.0, 0.0]], dtype=np.float32)
+        action, _ = model.predict(obs, deterministic=True)
+        assert grid["action"][2, 2] == pytest.approx(float(action[0, 0]), abs=1e-5)
+        assert np.all(np.abs(grid["action"]) <= 2.0)
+        policy = model.policy
+        with th.no_grad():
+            tensor = th.as_tensor(obs)
+            if name in ("afu", "iql"):
+                expected = policy.value(tensor)
+            else:
+                expected = th.stack(policy.critic(tensor, policy._predict(tensor, deterministic=True))).min(dim=0).values
+        assert grid["value"][2, 2] == pytest.approx(float(expected), abs=1e-5)
+    with th.no_grad():  # AFU's V is not its critic's output at the policy's action
+        tensor = th.as_tensor(np.array([[1.0, 0.0, 0.0]], dtype=np.float32))
+        afu = models["afu"].policy
+        q_at_pi = th.stack(afu.critic(tensor, afu._predict(tensor, deterministic=True))).min(dim=0).values
+    assert float(q_at_pi) != pytest.approx(pendulum_grid(models["afu"], resolution=5)["value"][2, 2])
+    written = plot_pendulum_grid(models["sac"], str(tmp_path), "grid-sac", "sac", resolution=5)
+    assert sorted(os.path.basename(p) for p in written) == ["grid-sac.csv", "grid-sac.png"]
+    with open(tmp_path / "grid-sac.csv") as f:
+        assert next(f).strip() == "theta,theta_dot,value,action" and sum(1 for _ in f) == 25
+
+
+def test_the_study_s_protocols_use_its_hyperparameters_under_the_user_s(tmp_path):
+    from sb3_offline import AFU
+    from sb3_offline.experiments.study import study_hyperparams
+
+    folder = tmp_path / "run"
+    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "afu", "sac", "--seeds", "1", "--steps", "100",
+            "--eval-freq", "100", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    assert main(argv) == 0
+    cells = {c["algo"]: c["hyperparams"] for c in json.load(open(folder / "experiment.json"))["cells"]}
+    assert cells["afu"] == {**study_hyperparams("afu"), "policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
+    assert cells["afu"]["rho"] == 0.5 and "rho" not in cells["sac"] and cells["sac"]["tau"] == 0.01
+    model = AFU.load(folder / "cells" / "afu__Pendulum-v1__seed0" / "model.zip")
+    assert (model.rho, model.tau, model.batch_size, model.buffer_size) == (0.5, 0.01, 32, 200_000)
+    bare = tmp_path / "bare"
+    assert main([*argv[:-8], "-f", str(bare), "--jobs", "0", "--quiet", "--no-study-hyperparams"]) == 0
+    cells = {c["algo"]: c["hyperparams"] for c in json.load(open(bare / "experiment.json"))["cells"]}
+    assert cells == {"afu": {}, "sac": {}}
+    assert AFU.load(bare / "cells" / "afu__Pendulum-v1__seed0" / "model.zip").rho == 0.2  # AFU-alpha's default

@@ -2,8 +2,10 @@
 
 The study trained SAC and AFU online, kept every deterministic evaluation episode they played (about 200k
 transitions in all), and trained each algorithm on that data offline, then online. :func:`source_dataset` does the
-first part: it trains each source algorithm online for ``steps`` env steps, plays ``eval_episodes`` deterministic
-episodes every ``eval_freq`` steps, and writes all of them as one Minari dataset (through ``sb3_offline.datasets``).
+first part: it trains each source algorithm online for ``steps`` env steps (with the study's hyperparameters,
+:mod:`sb3_offline.experiments.study`, after ``min(10_000, steps // 10)`` random steps), plays ``eval_episodes``
+deterministic episodes every ``eval_freq`` steps, and writes all of them as one Minari dataset (through
+``sb3_offline.datasets``).
 The cells of the experiment then name it like any dataset (``Cell("offline-to-online", ...)``, see the runner).
 """
 
@@ -36,7 +38,12 @@ def _source_run(env_id: str, algo: str, steps: int, eval_freq: int, eval_episode
             episodes.extend(played)
             return True
 
-    kwargs: dict[str, Any] = {} if algo in SB3_ALGOS else {"offline_steps": 0}
+    from sb3_offline.experiments.study import study_hyperparams
+
+    # The study's settings, and the same random warm-up for every source: a tenth of the run, at most AFU's 10,000.
+    kwargs: dict[str, Any] = {**study_hyperparams(algo), "learning_starts": min(10_000, steps // 10)}
+    if algo not in SB3_ALGOS:
+        kwargs["offline_steps"] = 0
     model = algo_class(algo)("MlpPolicy", gym.make(env_id), seed=seed, **kwargs)
     model.learn(steps, callback=OnTimesteps(eval_freq, Record()))
     return episodes

@@ -5,6 +5,10 @@
 - ``histogram-<target>.png``: the evaluations of the last 1 % of the points, every seed (the study's histograms);
 - ``regret-<target>.png``: the study's regret per algorithm (sum over the points of its best Q3 minus its IQM).
 
+- ``grid-<target>-<algo>.png`` (Pendulum only): the learned value (left) and the deterministic policy's action
+  (right) over the (theta, theta_dot) grid, from the first seed's ``model.zip``, as in the seed study's figures
+  22-31 (:func:`pendulum_grid`).
+
 ``sb3-offline plot RUN_FOLDER`` writes them into ``RUN_FOLDER/plots/``.
 """
 
@@ -100,7 +104,78 @@ def plot_run(folder: str) -> list[str]:
         regret_rows = [list(r) for r in zip(algos, regrets)]
         _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), ["algo", "study_regret"], regret_rows)
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))
+        for entry in entries:
+            written += _grid_plots(folder, entry, out_dir)
     return written
+
+
+PENDULUM_ENVS = ("Pendulum-v1",)
+# The state box the study sampled Pendulum from (and its environment's limits): theta in [-pi, pi], theta_dot in [-8, 8].
+PENDULUM_MAX_SPEED = 8.0
+
+
+def state_values(model, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The learned value of each observation and the action the deterministic policy takes there (env units).
+
+    The value is the one the algorithm learns: ``V(s)`` where it has a state-value network (AFU: ``min(V1, V2)``;
+    IQL), otherwise the critic's ``min_i Q_i(s, pi(s))`` at the deterministic action (SAC, TD3, DDPG, SAC-N, EDAC,
+    CQL, Cal-QL)."""
+    import torch as th
+
+    policy = model.policy
+    policy.set_training_mode(False)
+    obs = th.as_tensor(np.asarray(observations, dtype=np.float32), device=policy.device)
+    with th.no_grad():
+        actions = policy._predict(obs, deterministic=True)
+        if callable(getattr(policy, "value", None)):
+            values = policy.value(obs)
+        else:
+            values = th.stack(policy.critic(obs, actions)).min(dim=0).values
+    return values.reshape(-1).cpu().numpy(), policy.unscale_action(actions.cpu().numpy())
+
+
+def pendulum_grid(model, resolution: int = 101) -> dict[str, np.ndarray]:
+    """``state_values`` over a ``resolution`` x ``resolution`` grid of theta in [-pi, pi] (0: upright) and theta_dot
+    in [-8, 8]; the arrays are indexed ``[theta_dot, theta]``."""
+    theta, theta_dot = np.meshgrid(
+        np.linspace(-np.pi, np.pi, resolution), np.linspace(-PENDULUM_MAX_SPEED, PENDULUM_MAX_SPEED, resolution)
+    )
+    observations = np.stack([np.cos(theta), np.sin(theta), theta_dot], axis=-1).reshape(-1, 3)
+    values, actions = state_values(model, observations)
+    shape = theta.shape
+    return {"theta": theta, "theta_dot": theta_dot, "value": values.reshape(shape), "action": actions[:, 0].reshape(shape)}
+
+
+def plot_pendulum_grid(model, out_dir: str, name: str, title: str, resolution: int = 101) -> list[str]:
+    """Write ``<name>.png`` (value left, action right) and ``<name>.csv`` (theta, theta_dot, value, action)."""
+    plt = _pyplot()
+    grid = pendulum_grid(model, resolution)
+    extent = (-np.pi, np.pi, -PENDULUM_MAX_SPEED, PENDULUM_MAX_SPEED)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, key, label in ((axes[0], "value", "learned value"), (axes[1], "action", "action (torque)")):
+        image = ax.imshow(grid[key], origin="lower", extent=extent, aspect="auto", cmap="viridis")
+        fig.colorbar(image, ax=ax, label=label)
+        ax.set(xlabel="theta (0: upright)", ylabel="theta_dot", title=f"{title}: {label}")
+    written = _save(fig, plt, out_dir, name)
+    rows = [[float(grid[k].flat[i]) for k in ("theta", "theta_dot", "value", "action")] for i in range(grid["theta"].size)]
+    _write_csv(os.path.join(out_dir, f"{name}.csv"), ["theta", "theta_dot", "value", "action"], rows)
+    return written + [os.path.join(out_dir, f"{name}.csv")]
+
+
+def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
+    """The Pendulum grid of an entry's first seed, when its env is Pendulum and the cell kept its model."""
+    from sb3_offline.experiments.runner import Cell, model_class
+
+    cell_dir = os.path.join(folder, "cells", f"{entry['algo']}__{entry['target'].replace('/', '-')}__seed{entry['seeds'][0]}")
+    with open(os.path.join(cell_dir, "result.json")) as f:
+        result = json.load(f)
+    env_id = result.get("env_id") or result["cell"].get("env")
+    if env_id not in PENDULUM_ENVS or not os.path.isfile(os.path.join(cell_dir, "model.zip")):
+        return []
+    cell = Cell(**result["cell"])
+    model = model_class(cell).load(os.path.join(cell_dir, "model.zip"), device="cpu")
+    name = f"grid-{entry['target'].replace('/', '-')}-{entry['algo']}"
+    return plot_pendulum_grid(model, out_dir, name, f"{entry['algo']} (seed {cell.seed})")
 
 
 def _seed_curves(folder: str, entry: dict[str, Any]) -> np.ndarray:

@@ -1,7 +1,7 @@
 """A multi-seed experiment runner: one cell per (algorithm, env or dataset, seed), run on local processes.
 
 A run folder holds ``experiment.json`` (what was asked), ``cells/<cell>/`` (each finished cell: ``evaluations.npz``
-in SB3's EvalCallback format and ``result.json``) and ``results.json`` (the statistics across seeds, from
+in SB3's EvalCallback format, ``model.zip``, the trained model, and ``result.json``) and ``results.json`` (the statistics across seeds, from
 :mod:`sb3_offline.experiments.metrics`). A cell is written in a temporary folder and moved in when it ends, so a run
 killed part way loses at most the cells in progress, and running the same command again skips the finished cells.
 
@@ -62,6 +62,11 @@ def algo_class(name: str):
     return ours(name)
 
 
+def model_class(cell: Cell):
+    """The class a cell trains (and its ``model.zip`` loads with): offline-to-online SAC is SAC-N."""
+    return algo_class("sacn" if cell.protocol == "offline-to-online" and cell.algo == "sac" else cell.algo)
+
+
 def _build(cell: Cell):
     """The model and the evaluation env of a cell."""
     import copy
@@ -70,7 +75,7 @@ def _build(cell: Cell):
 
     from sb3_offline.datasets import recover_env
 
-    cls = algo_class(cell.algo)
+    cls = model_class(cell)
     kwargs = copy.deepcopy(cell.hyperparams)  # SB3 writes into policy_kwargs: each cell its own copy
     if cell.protocol == "uniform":
         from sb3_offline.experiments.uniform import UniformTransitions, feed_uniform_transitions
@@ -98,8 +103,7 @@ def _build(cell: Cell):
         from sb3_offline.hyperparams import load_hyperparams
 
         assert cell.dataset is not None
-        if cell.algo == "sac":  # SAC offline is SAC-N with 2 critics, on the same schedule
-            cls = algo_class("sacn")
+        if cell.algo == "sac":  # SAC offline is SAC-N with 2 critics, on the same schedule (model_class)
             kwargs.setdefault("n_critics", 2)
         eval_env = recover_env(cell.dataset)
         name = "sacn" if cell.algo == "sac" else cell.algo
@@ -113,8 +117,8 @@ def _build(cell: Cell):
 
 def train_cell(cell: Cell) -> dict[str, Any]:
     """Train one cell with periodic deterministic evaluation, in a temporary folder of the process that runs it (a
-    local worker or a Ray node). Returns its ``result`` and its ``evaluations.npz`` as bytes, for the driver to
-    store: the run folder needs to be seen by the driver only."""
+    local worker or a Ray node). Returns its ``result``, its ``evaluations.npz`` and the trained ``model.zip`` as
+    bytes, for the driver to store: the run folder needs to be seen by the driver only."""
     import tempfile
 
     import torch as th
@@ -136,12 +140,16 @@ def train_cell(cell: Cell) -> dict[str, Any]:
         evaluations = np.load(path)
         result: dict[str, Any] = {
             "cell": asdict(cell),
+            "env_id": eval_env.spec.id if eval_env.spec is not None else cell.env,
             "final_mean_return": float(np.mean(evaluations["results"][-1])),
             "timesteps": int(model.num_timesteps),
             "seconds": round(time.time() - start, 2),
         }
         with open(path, "rb") as f:
             npz = f.read()
+        model.save(os.path.join(tmp, "model.zip"))
+        with open(os.path.join(tmp, "model.zip"), "rb") as f:
+            model_zip = f.read()
     if cell.dataset is not None:
         from sb3_offline.datasets import normalized_score
 
@@ -149,7 +157,7 @@ def train_cell(cell: Cell) -> dict[str, Any]:
             result["final_normalized_score"] = float(normalized_score(cell.dataset, result["final_mean_return"]))
         except ValueError:
             result["final_normalized_score"] = None
-    return {"result": result, "evaluations": npz}
+    return {"result": result, "evaluations": npz, "model": model_zip}
 
 
 def store_cell(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any]:
@@ -161,6 +169,9 @@ def store_cell(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any
     try:
         with open(os.path.join(tmp, "evaluations.npz"), "wb") as f:
             f.write(output["evaluations"])
+        if output.get("model") is not None:
+            with open(os.path.join(tmp, "model.zip"), "wb") as f:
+                f.write(output["model"])
         with open(os.path.join(tmp, "result.json"), "w") as f:
             json.dump(output["result"], f, indent=2)
         target = os.path.join(cells, cell.name)
