@@ -45,6 +45,46 @@ def _scale(cells: list[dict]) -> str:
     return f"{schedule}, {seeds} seeds, {first['eval_episodes']} evaluation episodes every {first['eval_freq']} steps"
 
 
+def _times(folder: str, cells: list[dict]) -> str:
+    """The cells' summed training time, and the wall time when timing.json covers every cell."""
+    seconds = 0.0
+    for entry in os.listdir(os.path.join(folder, "cells")):
+        path = os.path.join(folder, "cells", entry, "result.json")
+        if os.path.isfile(path):
+            with open(path) as f:
+                seconds += json.load(f)["seconds"]
+    text = f"Time: {seconds / 60:.1f} min of training over the {len(cells)} cells"
+    timing = os.path.join(folder, "timing.json")
+    if os.path.isfile(timing):
+        with open(timing) as f:
+            runs = json.load(f)
+        if sum(r["cells_run"] for r in runs) == len(cells):
+            how = sorted({"in one process" if r["jobs"] == 0 else f"{r['jobs']} cells at once" for r in runs})
+            wall = sum(r["wall_seconds"] for r in runs)
+            text += f", {wall / 60:.1f} min wall ({', '.join(how)})"
+    return text + "."
+
+
+def _offline_pivot(results: dict) -> list[str]:
+    """The D4RL-style table: a row per dataset, a column per algorithm, the final normalized IQM [95 % CI]; then the
+    same for the returns."""
+    algos = list(dict.fromkeys(e["algo"] for e in results.values()))
+    targets = list(dict.fromkeys(e["target"] for e in results.values()))
+    by = {(e["target"], e["algo"]): e for e in results.values()}
+    lines = []
+    for title, value in (
+        ("Normalized score (100: the dataset's expert reference, 0: its random one), final IQM [95 % CI]",
+         lambda e: "{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if e.get("final_normalized_iqm") else ""),
+        ("Return, final IQM [95 % CI]", _interval),
+    ):  # fmt: skip
+        lines += [f"{title}:", "", "| dataset | " + " | ".join(algos) + " |", "|" + "---|" * (len(algos) + 1)]
+        for target in targets:
+            row = [value(by[(target, a)]) if (target, a) in by else "" for a in algos]
+            lines.append(f"| {target} | " + " | ".join(row) + " |")
+        lines.append("")
+    return lines
+
+
 def section(folder: str) -> list[str]:
     with open(os.path.join(folder, "experiment.json")) as f:
         experiment = json.load(f)
@@ -52,22 +92,20 @@ def section(folder: str) -> list[str]:
         results = json.load(f)
     cells = experiment["cells"]
     protocol = cells[0]["protocol"]
-    lines = [f"## {protocol}: {', '.join(sorted({e['target'] for e in results.values()}))}", ""]
-    lines += [f"Scale: {_scale(cells)}.", ""]
+    targets = sorted({e["target"] for e in results.values()})
+    lines = [f"## {protocol}: {', '.join(targets) if len(targets) <= 2 else f'{len(targets)} datasets'}", ""]
+    lines += [f"Scale: {_scale(cells)}. {_times(folder, cells)}", ""]
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
+    if protocol == "offline":
+        return lines + _offline_pivot(results)
     study = STUDY_UNIFORM if protocol == "uniform" else {}
     header = "| target | algo | final IQM [95 % CI] | regret (the study's definition) |"
-    if protocol == "offline":
-        header += " normalized IQM [95 % CI] |"
     if study:
         header += " the study (200k steps, 5 seeds) |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
     for entry in results.values():
         row = f"| {entry['target']} | {entry['algo']} | {_interval(entry)} | {entry['study_regret']:.0f} |"
-        if protocol == "offline":
-            point, low, high = entry.get("final_normalized_iqm") or (float("nan"),) * 3
-            row += f" {point:.1f} [{low:.1f}, {high:.1f}] |"
         if study:
             theirs = study.get(entry["target"], {}).get(entry["algo"])
             row += f" {theirs} |" if theirs is not None else " |"

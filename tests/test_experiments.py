@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -102,6 +104,16 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
         assert entry["timesteps"] == [30, 60]
         point, low, high = entry["final_normalized_iqm"]
         assert low <= point <= high and np.isfinite(point)
+    # The results page shows it D4RL-style: a row per dataset, a column per algorithm, and the time it took.
+    timing = json.load(open(tmp_path / "table" / "timing.json"))
+    assert [(r["cells_run"], r["jobs"]) for r in timing] == [(2, 0)] and timing[0]["wall_seconds"] > 0
+    page = tmp_path / "results.md"
+    script = os.path.join(os.path.dirname(__file__), "..", "scripts", "results_table.py")
+    subprocess.run([sys.executable, script, str(tmp_path / "table"), "-o", str(page)], check=True, capture_output=True)
+    text = page.read_text()
+    cells_text = [("{:.1f} [{:.1f}, {:.1f}]".format(*results[f"{a}/{pendulum_small.id}"]["final_normalized_iqm"])) for a in ("iql", "sacn")]
+    assert "| dataset | iql | sacn |" in text and f"| {pendulum_small.id} | {' | '.join(cells_text)} |" in text
+    assert "min of training over the 2 cells" in text and "(in one process)" in text
 
 
 def test_experiment_errors_are_one_line(tmp_path, capsys):

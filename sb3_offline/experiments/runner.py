@@ -1,9 +1,10 @@
 """A multi-seed experiment runner: one cell per (algorithm, env or dataset, seed), run on local processes.
 
 A run folder holds ``experiment.json`` (what was asked), ``cells/<cell>/`` (each finished cell: ``evaluations.npz``
-in SB3's EvalCallback format, ``model.zip``, the trained model, and ``result.json``) and ``results.json`` (the statistics across seeds, from
-:mod:`sb3_offline.experiments.metrics`). A cell is written in a temporary folder and moved in when it ends, so a run
-killed part way loses at most the cells in progress, and running the same command again skips the finished cells.
+in SB3's EvalCallback format, ``model.zip``, the trained model, and ``result.json``), ``results.json`` (the
+statistics across seeds, from :mod:`sb3_offline.experiments.metrics`) and ``timing.json`` (each invocation's wall
+time). A cell is written in a temporary folder and moved in when it ends, so a run killed part way loses at most the
+cells in progress, and running the same command again skips the finished cells.
 
 Cells run in parallel on local processes (``jobs``, default: the number of cores), each with one torch thread, so
 that the pool keeps the cores busy without oversubscribing them.
@@ -256,6 +257,7 @@ def run_experiment(
     ``reference``: a fixed reference return of the env, for the regret against it (``reference_regret``)."""
     import multiprocessing
 
+    started = time.time()
     os.makedirs(folder, exist_ok=True)
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
         json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
@@ -297,7 +299,20 @@ def run_experiment(
     results = collect_results(cells, folder, reference)
     with atomic_open(os.path.join(folder, "results.json")) as f:
         json.dump(results, f, indent=2)
+    _record_timing(folder, {"cells_run": len(todo), "jobs": jobs, "ray": ray_address is not None,
+                            "wall_seconds": round(time.time() - started, 1)})  # fmt: skip
     return results
+
+
+def _record_timing(folder: str, run: dict[str, Any]) -> None:
+    """Append one invocation's wall time to ``timing.json`` (a resumed experiment has one entry per invocation)."""
+    path = os.path.join(folder, "timing.json")
+    runs = []
+    if os.path.isfile(path):
+        with open(path) as f:
+            runs = json.load(f)
+    with atomic_open(path) as f:
+        json.dump([*runs, run], f, indent=2)
 
 
 def collect_results(cells: list[Cell], folder: str, reference: float | None = None) -> dict[str, Any]:
