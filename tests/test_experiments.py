@@ -163,6 +163,11 @@ def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, m
         assert results[f"{algo}/{dataset}"]["timesteps"] == [50, 100]
         cell = folder / "cells" / f"{algo}__{dataset.replace('/', '-')}__seed0"
         assert json.load(open(cell / "result.json"))["timesteps"] == 100
+    from sb3_offline import SACN
+
+    # SAC offline is SAC-N with 2 critics; online training starts at the switch (no random warm-up)
+    sac = SACN.load(folder / "cells" / f"sac__{dataset.replace('/', '-')}__seed0" / "model.zip")
+    assert sac.policy.n_critics == 2 and sac.learning_starts == 0
     from sb3_offline.experiments.plots import _switch
 
     assert _switch(str(folder)) == 60  # the curves mark the switch

@@ -106,6 +106,9 @@ def _build(cell: Cell):
         assert cell.dataset is not None
         if cell.algo == "sac":  # SAC offline is SAC-N with 2 critics, on the same schedule (model_class)
             kwargs.setdefault("n_critics", 2)
+        # Online from the offline policy at once: no random warm-up (the yml's online-only entries for the env have
+        # one, e.g. AFU's 10,000 steps, which counted from step 0 would swallow a short online phase).
+        kwargs.setdefault("learning_starts", 0)
         eval_env = recover_env(cell.dataset)
         name = "sacn" if cell.algo == "sac" else cell.algo
         _, params, special = load_hyperparams(cls, name, cell.dataset, eval_env.spec.id, None, kwargs)
