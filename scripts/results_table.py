@@ -3,6 +3,8 @@
     python scripts/results_table.py RUN_FOLDER [RUN_FOLDER ...] -o docs/results.md
 
 Each run folder is one `sb3-offline experiment ...` (its command is in its experiment.json and goes into the page).
+The curves and Pendulum grids of the uniform and offline-to-online folders (``sb3-offline plot``) are copied into
+``figures/results/`` beside the page and shown under their tables (``--no-figures``: tables only).
 The seed study's own numbers (IQM, recomputed from its result files; ALGORITHMS.md, "The seed study's protocols") are
 put beside ours where the protocol and env match.
 """
@@ -13,6 +15,7 @@ import argparse
 import json
 import os
 import shlex
+import shutil
 import sys
 
 # The seed study (seed 001): off-policy from uniform samples, 200k steps, 5 seeds, final IQM.
@@ -85,7 +88,23 @@ def _offline_pivot(results: dict) -> list[str]:
     return lines
 
 
-def section(folder: str) -> list[str]:
+def _figures(folder: str, figures_dir: str, page_dir: str) -> list[str]:
+    """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids beside the page."""
+    from sb3_offline.experiments.plots import plot_run
+
+    os.makedirs(figures_dir, exist_ok=True)
+    lines = []
+    prefix = os.path.basename(os.path.normpath(folder))
+    for path in plot_run(folder):
+        name = os.path.basename(path)
+        if name.endswith(".png") and name.startswith(("curves-", "grid-")):
+            target = os.path.join(figures_dir, f"{prefix}-{name}")
+            shutil.copyfile(path, target)
+            lines += [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir)})", ""]
+    return lines
+
+
+def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") -> list[str]:
     with open(os.path.join(folder, "experiment.json")) as f:
         experiment = json.load(f)
     with open(os.path.join(folder, "results.json")) as f:
@@ -111,6 +130,8 @@ def section(folder: str) -> list[str]:
             row += f" {theirs} |" if theirs is not None else " |"
         lines.append(row)
     lines.append("")
+    if figures_dir is not None:
+        lines += _figures(folder, figures_dir, page_dir)
     return lines
 
 
@@ -118,7 +139,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", nargs="+")
     parser.add_argument("-o", "--output", default="docs/results.md")
+    parser.add_argument("--no-figures", action="store_true", help="tables only (no plots copied beside the page)")
     args = parser.parse_args()
+    page_dir = os.path.dirname(os.path.abspath(args.output))
+    figures_dir = None if args.no_figures else os.path.join(page_dir, "figures", "results")
     lines = [
         "# Results",
         "",
@@ -126,7 +150,8 @@ def main() -> None:
         "by hand. Regenerate with:",
         "",
         "```bash",
-        shlex.join(["python", "scripts/results_table.py", *args.folders, "-o", args.output]),
+        shlex.join(["python", "scripts/results_table.py", *args.folders, "-o", args.output]
+                   + (["--no-figures"] if args.no_figures else [])),
         "```",
         "",
         "Final IQM: the interquartile mean over seeds of the last evaluation (each the mean return of its episodes),",
@@ -135,7 +160,7 @@ def main() -> None:
         "",
     ]
     for folder in args.folders:
-        lines += section(folder)
+        lines += section(folder, figures_dir, page_dir)
     lines += [
         "## The seed study's offline-to-online numbers (LunarLander, 200k offline + 200k online, 5 seeds)",
         "",

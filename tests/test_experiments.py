@@ -208,6 +208,10 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     row = f"| Pendulum-v1 | sac | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}] |"
     assert row in text and "| -138.4 |" in text  # ours, and the study's SAC on Pendulum beside it
     assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps." in text
+    # the curves and the Pendulum grids are drawn and shown beside the page
+    figures = sorted(os.listdir(tmp_path / "figures" / "results"))
+    assert figures == ["run-curves-Pendulum-v1.png", "run-grid-Pendulum-v1-sac.png"]
+    assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in text
 
 
 def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):
