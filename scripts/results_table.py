@@ -45,7 +45,22 @@ def _scale(cells: list[dict]) -> str:
     if first["protocol"] == "offline-to-online":
         offline = first["hyperparams"].get("offline_steps", 0)
         schedule = f"{offline} offline + {first['steps'] - offline} online steps"
-    return f"{schedule}, {seeds} seeds, {first['eval_episodes']} evaluation episodes every {first['eval_freq']} steps"
+    return (f"{schedule}, {seeds} seeds, {first['eval_episodes']} evaluation episodes every {first['eval_freq']} steps; "
+            f"{_settings(cells)}")  # fmt: skip
+
+
+def _settings(cells: list[dict]) -> str:
+    """Which hyperparameters the cells ran with."""
+    from sb3_offline.experiments.study import study_hyperparams
+
+    protocol = cells[0]["protocol"]
+    if protocol == "offline":
+        return "hyperparameters: the packaged yml's for each dataset, offline steps from the command"
+    if all(all(c["hyperparams"].get(k) == v for k, v in study_hyperparams(c["algo"]).items()) for c in cells):
+        return "hyperparameters: the study's (sb3_offline.experiments.study)"
+    if protocol == "uniform" and all(not c["hyperparams"] for c in cells):
+        return "hyperparameters: each algorithm's defaults"
+    return "hyperparameters: see the command"
 
 
 def _times(folder: str, cells: list[dict]) -> str:

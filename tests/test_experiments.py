@@ -207,7 +207,7 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     assert command in text and f"python scripts/results_table.py {folder} -o {page}" in text
     row = f"| Pendulum-v1 | sac | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}] |"
     assert row in text and "| -138.4 |" in text  # ours, and the study's SAC on Pendulum beside it
-    assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps." in text
+    assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps; hyperparameters: see the command." in text
     # the curves and the Pendulum grids are drawn and shown beside the page
     figures = sorted(os.listdir(tmp_path / "figures" / "results"))
     assert figures == ["run-curves-Pendulum-v1.png", "run-grid-Pendulum-v1-sac.png"]
