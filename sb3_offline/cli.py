@@ -493,9 +493,16 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             return hyperparams
         return {**study_hyperparams(algo), **hyperparams}
 
+    def steps(algo: str, target: str) -> int:
+        if args.protocol == "offline" and args.steps is None:
+            from sb3_offline.experiments.runner import yml_offline_steps
+
+            return int(hyperparams["offline_steps"]) if "offline_steps" in hyperparams else yml_offline_steps(algo, target)
+        return args.steps
+
     cells = [
-        Cell(args.protocol, algo, seed, args.steps, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-             hyperparams=algo_hyperparams(algo), **{key: target})  # fmt: skip
+        Cell(args.protocol, algo, seed, steps(algo, target), eval_freq=args.eval_freq,
+             eval_episodes=args.eval_episodes, hyperparams=algo_hyperparams(algo), **{key: target})  # fmt: skip
         for target in targets
         for algo in args.algos
         for seed in range(args.seeds)
@@ -624,8 +631,10 @@ def build_parser() -> argparse.ArgumentParser:
     o2o.add_argument("--online-steps", type=int, required=True)
     o2o.add_argument("--sources", nargs="+", default=["sac", "afu"], help="the online runs whose evaluations make the data")
     o2o.add_argument("--source-steps", type=int, help="env steps of each source run (default: --offline-steps)")
-    for protocol in (uniform, offline):
-        protocol.add_argument("--steps", type=int, required=True, help="env steps (uniform) or gradient steps (offline)")
+    uniform.add_argument("--steps", type=int, required=True, help="env steps, one gradient step each")
+    offline.add_argument(
+        "--steps", type=int, help="offline gradient steps of every cell (default: each algorithm's yml for the dataset)"
+    )
     for protocol in (uniform, o2o):
         protocol.add_argument(
             "--study-hyperparams", action=argparse.BooleanOptionalAction, default=True,

@@ -277,3 +277,18 @@ def test_the_study_s_protocols_use_its_hyperparameters_under_the_user_s(tmp_path
     cells = {c["algo"]: c["hyperparams"] for c in json.load(open(bare / "experiment.json"))["cells"]}
     assert cells == {"afu": {}, "sac": {}}
     assert AFU.load(bare / "cells" / "afu__Pendulum-v1__seed0" / "model.zip").rho == 0.2  # AFU-alpha's default
+
+
+def test_the_offline_protocol_s_budget_defaults_to_the_yml_s(tmp_path, pendulum_small):
+    from sb3_offline.experiments.runner import yml_offline_steps
+
+    # by the dataset's env (Pendulum-v1) in iql.yml and edac.yml
+    assert yml_offline_steps("iql", pendulum_small.id) == 20_000 and yml_offline_steps("edac", pendulum_small.id) == 12_000
+    folder = tmp_path / "run"
+    argv = ["experiment", "offline", "--datasets", pendulum_small.id, "--algos", "iql", "--seeds", "1",
+            "--eval-freq", "30", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "offline_steps:60", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    assert main(argv) == 0  # no --steps: -params offline_steps, else the yml's
+    (cell,) = json.load(open(folder / "experiment.json"))["cells"]
+    assert cell["steps"] == 60
+    assert json.load(open(folder / "results.json"))[f"iql/{pendulum_small.id}"]["timesteps"] == [30, 60]

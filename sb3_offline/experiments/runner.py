@@ -68,6 +68,21 @@ def model_class(cell: Cell):
     return algo_class("sacn" if cell.protocol == "offline-to-online" and cell.algo == "sac" else cell.algo)
 
 
+def yml_offline_steps(algo: str, dataset: str) -> int:
+    """The packaged yml's ``offline_steps`` for ``algo`` on ``dataset`` (by dataset id, then its env's id): the
+    offline protocol's budget when none is given."""
+    from sb3_offline.datasets import open_dataset
+    from sb3_offline.hyperparams import load_hyperparams
+
+    spec = open_dataset(dataset).spec.env_spec
+    cls = algo_class(algo)
+    _, params, _ = load_hyperparams(cls, algo, dataset, spec.id if spec is not None else None, None, {})
+    steps = params.get("offline_steps")
+    if not steps:
+        raise ValueError(f"{algo}.yml gives no offline_steps for {dataset}: give --steps")
+    return int(steps)
+
+
 def _build(cell: Cell):
     """The model and the evaluation env of a cell."""
     import copy
