@@ -111,7 +111,8 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
     script = os.path.join(os.path.dirname(__file__), "..", "scripts", "results_table.py")
     subprocess.run([sys.executable, script, str(tmp_path / "table"), "-o", str(page)], check=True, capture_output=True)
     text = page.read_text()
-    cells_text = [("{:.1f} [{:.1f}, {:.1f}]".format(*results[f"{a}/{pendulum_small.id}"]["final_normalized_iqm"])) for a in ("iql", "sacn")]
+    cells_text = ["{:.1f} [{:.1f}, {:.1f}]".format(*results[f"{a}/{pendulum_small.id}"]["final_normalized_iqm"])
+                  for a in ("iql", "sacn")]  # fmt: skip
     assert "| dataset | iql | sacn |" in text and f"| {pendulum_small.id} | {' | '.join(cells_text)} |" in text
     assert "min of training over the 2 cells" in text and "(in one process)" in text
 
