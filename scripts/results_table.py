@@ -132,6 +132,12 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
     if protocol == "offline":
+        from sb3_offline.experiments.runner import yml_offline_steps
+
+        budgets = sorted({yml_offline_steps(c["algo"], c["dataset"]) for c in cells})
+        if budgets != sorted({c["steps"] for c in cells}):
+            lines += [f"The packaged yml's own budgets for these cells are {budgets[0]}-{budgets[-1]} offline steps "
+                      "(`experiment offline` without `--steps` runs them).", ""]  # fmt: skip
         return lines + _offline_pivot(results)
     study = STUDY_UNIFORM if protocol == "uniform" else {}
     header = "| target | algo | final IQM [95 % CI] | regret (the study's definition) |"
