@@ -134,8 +134,14 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     if protocol == "offline":
         from sb3_offline.experiments.runner import yml_offline_steps
 
-        budgets = sorted({yml_offline_steps(c["algo"], c["dataset"]) for c in cells})
-        if budgets != sorted({c["steps"] for c in cells}):
+        budgets = []
+        for c in cells:
+            try:
+                budgets.append(yml_offline_steps(c["algo"], c["dataset"]))
+            except ValueError:  # no yml budget for this (algorithm, dataset): the command had to give one
+                pass
+        budgets = sorted(set(budgets))
+        if budgets and budgets != sorted({c["steps"] for c in cells}):
             lines += [f"The packaged yml's own budgets for these cells are {budgets[0]}-{budgets[-1]} offline steps "
                       "(`experiment offline` without `--steps` runs them).", ""]  # fmt: skip
         return lines + _offline_pivot(results)
