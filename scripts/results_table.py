@@ -55,7 +55,7 @@ def _settings(cells: list[dict]) -> str:
 
     protocol = cells[0]["protocol"]
     if protocol == "offline":
-        return "hyperparameters: the packaged yml's for each dataset, offline steps from the command"
+        return "hyperparameters: the packaged yml's for each dataset"
     if all(all(c["hyperparams"].get(k) == v for k, v in study_hyperparams(c["algo"]).items()) for c in cells):
         return "hyperparameters: the study's (sb3_offline.experiments.study)"
     if protocol == "uniform" and all(not c["hyperparams"] for c in cells):

@@ -166,7 +166,7 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
     """The Pendulum grid of an entry's first seed, when its env is Pendulum and the cell kept its model."""
     from sb3_offline.experiments.runner import Cell, model_class
 
-    cell_dir = os.path.join(folder, "cells", f"{entry['algo']}__{entry['target'].replace('/', '-')}__seed{entry['seeds'][0]}")
+    cell_dir = _cell_dir(folder, entry, entry["seeds"][0])
     with open(os.path.join(cell_dir, "result.json")) as f:
         result = json.load(f)
     env_id = result.get("env_id") or result["cell"].get("env")
@@ -178,12 +178,19 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
     return plot_pendulum_grid(model, out_dir, name, f"{entry['algo']} (seed {cell.seed})")
 
 
+def _cell_dir(folder: str, entry: dict[str, Any], seed: int) -> str:
+    """The folder of a results entry's cell of ``seed`` (named as ``Cell.name``)."""
+    from sb3_offline.experiments.runner import Cell
+
+    name = Cell("", entry["algo"], seed, 0, dataset=entry["target"]).name
+    return os.path.join(folder, "cells", name)
+
+
 def _seed_curves(folder: str, entry: dict[str, Any]) -> np.ndarray:
     """The per-seed curves of a results entry, read back from its cells."""
-    target = entry["target"].replace("/", "-")
     curves = []
     for seed in entry["seeds"]:
-        evaluations = np.load(os.path.join(folder, "cells", f"{entry['algo']}__{target}__seed{seed}", "evaluations.npz"))
+        evaluations = np.load(os.path.join(_cell_dir(folder, entry, seed), "evaluations.npz"))
         curves.append(evaluations["results"].mean(axis=1)[: len(entry["timesteps"])])
     return np.array(curves)
 
