@@ -480,7 +480,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         dataset = source_dataset_id(args.env, sources, source_steps, args.eval_freq, args.eval_episodes)
         if not args.quiet:
             print(f"source dataset {dataset}: evaluation episodes of {', '.join(sources)} online runs", file=sys.stderr)
-        source_dataset(dataset, args.env, sources, source_steps, args.eval_freq, args.eval_episodes, jobs=args.jobs)
+        if not args.plan:
+            source_dataset(dataset, args.env, sources, source_steps, args.eval_freq, args.eval_episodes, jobs=args.jobs)
         targets, key, args.steps = [dataset], "dataset", args.offline_steps + args.online_steps
         hyperparams["offline_steps"] = args.offline_steps
     else:
@@ -512,8 +513,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     import shlex
 
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
+    if args.plan:
+        return print_plan(args, cells, folder)
     results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
-                             command=command, reference=args.reference_return)  # fmt: skip
+                             command=command, reference=args.reference_return,
+                             checkpoint_freq=args.checkpoint_freq)  # fmt: skip
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -521,6 +525,28 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             line += f", normalized {entry['final_normalized_iqm'][0]:.1f}"
         print(line + f", regret {entry['study_regret']:.1f}")
     print(f"results: {os.path.join(folder, 'results.json')}")
+    return 0
+
+
+def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
+    """``--plan``: the cells and their measured estimate, nothing run (see :mod:`sb3_offline.experiments.plan`)."""
+    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.experiments.plan import plan, source_plan
+
+    out = plan(cells, folder, env_id=getattr(args, "env", None))
+    if args.protocol == "offline-to-online" and not dataset_exists(cells[0].dataset):
+        source_steps = args.source_steps or args.offline_steps
+        out["source_runs"] = source_plan(args.env, tuple(args.sources), source_steps, args.eval_freq, args.eval_episodes)
+        out["core_hours"] = round(out["core_hours"] + out["source_runs"]["core_hours"], 2)
+    for row in out["cells"]:
+        state = "done" if row["done"] else f"{row['seconds'] / 3600:.2f} core-hours"
+        print(f"{row['cell']}: {row['steps']} steps, {state}")
+    if "source_runs" in out:
+        print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")
+    jobs = args.jobs or os.cpu_count() or 1
+    print(f"to run: {out['cells_to_run']} of {len(cells)} cells, about {out['core_hours']} core-hours "
+          f"({out['core_hours'] / jobs:.2f} hours on {jobs} jobs), measured on this machine; nothing was run")  # fmt: skip
+    print(json.dumps(out))
     return 0
 
 
@@ -651,6 +677,13 @@ def build_parser() -> argparse.ArgumentParser:
         protocol.add_argument("--ray-address", help="run the cells on Ray: auto (this machine's cluster), ray://..., or local")
         protocol.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="for every algorithm")
         protocol.add_argument("--quiet", action="store_true", help="no progress lines")
+        protocol.add_argument(
+            "--checkpoint-freq", type=int, default=5000,
+            help="save each running cell every N timesteps (model, buffer, evaluations, random states) into "
+            "<folder>/checkpoints/, and resume from there when the same command runs again (0: never)",
+        )  # fmt: skip
+        protocol.add_argument("--plan", action="store_true",
+                              help="print the cells and their core-hours, measured on this machine; run nothing")  # fmt: skip
         protocol.add_argument("--reference-return", type=float, help="a fixed return of the env: the regret against it")
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
         protocol.set_defaults(func=cmd_experiment, command="experiment")

@@ -87,7 +87,7 @@ def test_resuming_after_a_kill_runs_only_the_unfinished_cells(tmp_path, monkeypa
     os.rename(os.path.join(folder, "cells", lost.name), killed)
     ran = []
     real = runner.run_cell
-    monkeypatch.setattr(runner, "run_cell", lambda cell, f: ran.append(cell.name) or real(cell, f))
+    monkeypatch.setattr(runner, "run_cell", lambda cell, f, *a: ran.append(cell.name) or real(cell, f, *a))
     results = run_experiment(cells, folder, jobs=0, progress=False)
     assert ran == [lost.name]
     assert os.stat(kept).st_mtime_ns == stamp  # a finished cell is not run again

@@ -12,7 +12,6 @@ The cells of the experiment then name it like any dataset (``Cell("offline-to-on
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -75,13 +74,10 @@ def source_dataset(
 
     if dataset_exists(dataset_id):
         return dataset_id
-    import multiprocessing
-
-    from sb3_offline.experiments.runner import _one_thread_worker
+    from sb3_offline.experiments.runner import worker_pool
 
     jobs = min(len(sources), (os.cpu_count() or 1) if jobs is None else max(jobs, 1))
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_one_thread_worker) as pool:
+    with worker_pool(jobs) as pool:
         runs = list(pool.map(_source_run, *zip(*[(env_id, s, steps, eval_freq, eval_episodes, seed) for s in sources])))
     import dataclasses
 

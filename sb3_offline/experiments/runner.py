@@ -12,6 +12,7 @@ that the pool keeps the cores busy without oversubscribing them.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -83,61 +84,82 @@ def yml_offline_steps(algo: str, dataset: str) -> int:
     return int(steps)
 
 
-def _build(cell: Cell):
-    """The model and the evaluation env of a cell."""
-    import copy
-
+def _envs(cell: Cell) -> tuple[Any, Any]:
+    """The training and evaluation envs of a cell, each inside a :class:`ResumableEnv` (for mid-cell checkpoints)."""
     import gymnasium as gym
 
     from sb3_offline.datasets import recover_env
+    from sb3_offline.experiments.checkpoint import ResumableEnv
+
+    if cell.protocol == "uniform":
+        from sb3_offline.experiments.uniform import UniformTransitions
+
+        assert cell.env is not None
+        train_env, eval_env = UniformTransitions(gym.make(cell.env)), gym.make(cell.env)
+    elif cell.protocol in ("offline", "offline-to-online"):
+        assert cell.dataset is not None
+        eval_env = recover_env(cell.dataset)
+        # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
+        train_env = recover_env(cell.dataset, eval_env=False)
+    else:
+        raise ValueError(f"unknown protocol {cell.protocol!r}: uniform, offline or offline-to-online")
+    return ResumableEnv(train_env), ResumableEnv(eval_env)
+
+
+def _build(cell: Cell, env: Any, eval_env_id: str | None):
+    """The model of a cell, new, on its training env ``env``."""
+    import copy
 
     cls = model_class(cell)
     kwargs = copy.deepcopy(cell.hyperparams)  # SB3 writes into policy_kwargs: each cell its own copy
     if cell.protocol == "uniform":
-        from sb3_offline.experiments.uniform import UniformTransitions, feed_uniform_transitions
+        from sb3_offline.experiments.uniform import feed_uniform_transitions
 
-        assert cell.env is not None
         if cell.algo not in SB3_ALGOS:
             kwargs.setdefault("offline_steps", 0)
         # One gradient step per sample from the first on: the data are uniform already, so a random warm-up adds
         # nothing (and AFU's 10,000-step default would leave short runs untrained).
         kwargs.setdefault("learning_starts", 0)
-        model = cls("MlpPolicy", UniformTransitions(gym.make(cell.env)), seed=cell.seed, **kwargs)
-        return feed_uniform_transitions(model), gym.make(cell.env)
+        return feed_uniform_transitions(cls("MlpPolicy", env, seed=cell.seed, **kwargs))
+    from sb3_offline.hyperparams import load_hyperparams
+
+    assert cell.dataset is not None
     if cell.protocol == "offline":
-        from sb3_offline.hyperparams import load_hyperparams
-
-        assert cell.dataset is not None
-        eval_env = recover_env(cell.dataset)
-        _, params, special = load_hyperparams(cls, cell.algo, cell.dataset, eval_env.spec.id, None, kwargs)
+        _, params, special = load_hyperparams(cls, cell.algo, cell.dataset, eval_env_id, None, kwargs)
         params.update(offline_steps=cell.steps, online_steps=0)
-        # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
-        env = recover_env(cell.dataset, eval_env=False)
-        model = cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
-        return model, eval_env
-    if cell.protocol == "offline-to-online":
-        from sb3_offline.hyperparams import load_hyperparams
-
-        assert cell.dataset is not None
+    else:  # offline-to-online
         if cell.algo == "sac":  # SAC offline is SAC-N with 2 critics, on the same schedule (model_class)
             kwargs.setdefault("n_critics", 2)
         # Online from the offline policy at once: no random warm-up (the yml's online-only entries for the env have
         # one, e.g. AFU's 10,000 steps, which counted from step 0 would swallow a short online phase).
         kwargs.setdefault("learning_starts", 0)
-        eval_env = recover_env(cell.dataset)
         name = "sacn" if cell.algo == "sac" else cell.algo
-        _, params, special = load_hyperparams(cls, name, cell.dataset, eval_env.spec.id, None, kwargs)
+        _, params, special = load_hyperparams(cls, name, cell.dataset, eval_env_id, None, kwargs)
         params["online_steps"] = cell.steps - params.get("offline_steps", 0)
-        env = recover_env(cell.dataset, eval_env=False)
-        model = cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
-        return model, eval_env
-    raise ValueError(f"unknown protocol {cell.protocol!r}: uniform, offline or offline-to-online")
+    return cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
 
 
-def train_cell(cell: Cell) -> dict[str, Any]:
-    """Train one cell with periodic deterministic evaluation, in a temporary folder of the process that runs it (a
-    local worker or a Ray node). Returns its ``result``, its ``evaluations.npz`` and the trained ``model.zip`` as
-    bytes, for the driver to store: the run folder needs to be seen by the driver only."""
+def _resume(cell: Cell, checkpoint: str, env: Any):
+    """The model of a cell as its checkpoint left it: networks, optimizers, counts and replay buffer."""
+    cls = model_class(cell)
+    # force_reset=False: the env is put back where the checkpoint found it, not reset (restore_checkpoint)
+    model = cls.load(os.path.join(checkpoint, "model.zip"), env=env, force_reset=False)
+    if cell.protocol == "uniform":
+        from sb3_offline.experiments.uniform import feed_uniform_transitions
+
+        feed_uniform_transitions(model)  # before the buffer: its pickle names the uniform buffer class
+    model.load_replay_buffer(os.path.join(checkpoint, "replay_buffer.pkl"))
+    return model
+
+
+def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: int = 0) -> dict[str, Any]:
+    """Train one cell with periodic deterministic evaluation (and a final one, whatever ``eval_freq``), in a temporary
+    folder of the process that runs it (a local worker or a Ray node). Returns its ``result``, its
+    ``evaluations.npz`` and the trained ``model.zip`` as bytes, for the driver to store: the run folder needs to be
+    seen by the driver only.
+
+    ``checkpoint_dir`` and ``checkpoint_freq`` > 0: a checkpoint every ``checkpoint_freq`` timesteps in
+    ``checkpoint_dir`` (:mod:`sb3_offline.experiments.checkpoint`), and the cell goes on from the last one there."""
     import tempfile
 
     import torch as th
@@ -145,24 +167,45 @@ def train_cell(cell: Cell) -> dict[str, Any]:
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.common.callbacks import OnTimesteps
+    from sb3_offline.experiments import checkpoint as ckpt
 
     th.set_num_threads(1)
     start = time.time()
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
-        model, eval_env = _build(cell)
+        train_env, eval_env = _envs(cell)
+        eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
         eval_env = Monitor(eval_env)
-        eval_env.reset(seed=EVAL_SEED_OFFSET + cell.seed)
         evaluation = EvalCallback(eval_env, n_eval_episodes=cell.eval_episodes, eval_freq=1, log_path=tmp,
                                   deterministic=True, verbose=0, warn=False)  # fmt: skip
-        model.learn(cell.steps, callback=OnTimesteps(cell.eval_freq, evaluation))
+        checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
+        spent = 0.0
+        if checkpoint is not None:
+            model = _resume(cell, checkpoint, train_env)
+            state = ckpt.load_checkpoint_state(checkpoint)
+            ckpt.restore_checkpoint(model, state, evaluation, eval_env)
+            spent = float(state["extra"].get("seconds", 0.0))
+        else:
+            model = _build(cell, train_env, eval_env_id)
+            eval_env.reset(seed=EVAL_SEED_OFFSET + cell.seed)
+        callbacks: list[Any] = [OnTimesteps(cell.eval_freq, evaluation)]
+        if checkpoint_dir and checkpoint_freq > 0:
+            callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env,
+                                                 extra=lambda: {"seconds": spent + time.time() - start}))  # fmt: skip
+        if checkpoint is None:
+            model.learn(cell.steps, callback=callbacks)
+        elif model.num_timesteps < cell.steps:
+            model.learn(cell.steps - model.num_timesteps, callback=callbacks, reset_num_timesteps=False)
+        if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
+            evaluation.on_step()  # the final evaluation, at the end of training, whatever eval_freq
         path = os.path.join(tmp, "evaluations.npz")
         evaluations = np.load(path)
         result: dict[str, Any] = {
             "cell": asdict(cell),
-            "env_id": eval_env.spec.id if eval_env.spec is not None else cell.env,
+            "env_id": eval_env_id,
             "final_mean_return": float(np.mean(evaluations["results"][-1])),
             "timesteps": int(model.num_timesteps),
-            "seconds": round(time.time() - start, 2),
+            "seconds": round(spent + time.time() - start, 2),
+            "resumed_from": model_step(checkpoint),
         }
         with open(path, "rb") as f:
             npz = f.read()
@@ -177,6 +220,11 @@ def train_cell(cell: Cell) -> dict[str, Any]:
         except ValueError:
             result["final_normalized_score"] = None
     return {"result": result, "evaluations": npz, "model": model_zip}
+
+
+def model_step(checkpoint: str | None) -> int | None:
+    """The timestep of a checkpoint folder (``step-<N>``), or ``None``."""
+    return int(os.path.basename(checkpoint).split("-", 1)[1]) if checkpoint else None
 
 
 def store_cell(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any]:
@@ -201,16 +249,97 @@ def store_cell(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any
     return output["result"]
 
 
-def run_cell(cell: Cell, folder: str) -> dict[str, Any]:
-    """Train one cell here and store it in ``folder``; returns its ``result.json``."""
-    return store_cell(folder, cell, train_cell(cell))
+def checkpoint_folder(folder: str, cell: Cell) -> str:
+    """Where a cell of the run folder ``folder`` keeps its mid-cell checkpoints while it runs."""
+    return os.path.join(os.path.abspath(folder), "checkpoints", cell.name)
+
+
+def store_and_clean(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any]:
+    """:func:`store_cell`, then the cell's checkpoints go: the finished cell supersedes them."""
+    result = store_cell(folder, cell, output)
+    shutil.rmtree(checkpoint_folder(folder, cell), ignore_errors=True)
+    return result
+
+
+def run_cell(cell: Cell, folder: str, checkpoint_freq: int = 0) -> dict[str, Any]:
+    """Train one cell here (from its last checkpoint, if it has one) and store it in ``folder``; returns its
+    ``result.json``."""
+    return store_and_clean(folder, cell, train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq))
+
+
+def _exit_with_parent(parent: int, every: float = 0.5) -> None:
+    """Exit this process as soon as its parent is gone (re-parented: a killed driver's workers must not live on)."""
+    while True:
+        time.sleep(every)
+        if os.getppid() != parent:
+            os._exit(1)
 
 
 def _one_thread_worker() -> None:
+    """A pool worker's start: one torch thread, and a watch on the driver (see :func:`_exit_with_parent`)."""
+    import threading
+
     os.environ["OMP_NUM_THREADS"] = "1"
     import torch as th
 
     th.set_num_threads(1)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True, name="parent-watch").start()
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM (or SIGINT) to an experiment's driver: its workers are ended and the run folder stays resumable."""
+
+
+@contextlib.contextmanager
+def interrupts_end_workers():
+    """SIGTERM raises :class:`Interrupted` in the driver (as Ctrl-C raises KeyboardInterrupt), so that the code that
+    runs the workers ends them on the way out. A no-op outside the main thread."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Interrupted(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def end_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop a process pool now: its running tasks are killed, not waited for (their cells resume later)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.join(5)
+            if process.is_alive():
+                process.kill()
+
+
+@contextlib.contextmanager
+def worker_pool(jobs: int):
+    """A pool of ``jobs`` spawned one-thread processes that all end with the block, whatever ends it: an error, Ctrl-C
+    or SIGTERM kills the running tasks (see :func:`end_pool`); a killed driver's workers exit by themselves."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_one_thread_worker)
+    try:
+        with interrupts_end_workers():
+            yield pool
+    except BaseException:
+        end_pool(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def finished(folder: str, cell: Cell) -> bool:
@@ -229,7 +358,7 @@ def clean_killed_cells(folder: str) -> list[str]:
     return removed
 
 
-def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done) -> None:
+def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0) -> None:
     """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
 
     ``address``: ``"auto"`` (the cluster this machine belongs to), a ``ray://`` URL, or ``"local"`` (start a local
@@ -247,12 +376,12 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done)
             ray.init(address=address, log_to_driver=False, runtime_env=runtime)
     try:
         remote = ray.remote(num_cpus=1)(train_cell)
-        pending = {remote.remote(cell): cell for cell in todo}
+        pending = {remote.remote(c, checkpoint_folder(folder, c), checkpoint_freq): c for c in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
                 cell = pending.pop(ref)
-                store_cell(folder, cell, ray.get(ref))
+                store_and_clean(folder, cell, ray.get(ref))
                 on_done(len(pending))
     finally:
         if started:
@@ -267,14 +396,16 @@ def run_experiment(
     ray_address: str | None = None,
     command: str | None = None,
     reference: float | None = None,
+    checkpoint_freq: int = 0,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
     process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results.
 
+    ``checkpoint_freq`` > 0: each running cell saves a checkpoint every that many timesteps in
+    ``folder/checkpoints/<cell>/`` and a rerun goes on from there (on Ray, the nodes must see ``folder``).
+
     ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it).
     ``reference``: a fixed reference return of the env, for the regret against it (``reference_regret``)."""
-    import multiprocessing
-
     started = time.time()
     os.makedirs(folder, exist_ok=True)
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
@@ -297,22 +428,23 @@ def run_experiment(
 
     if ray_address is not None:
         if todo:
-            _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done)
+            _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done, checkpoint_freq)
     elif jobs == 0:
-        for cell in todo:
-            report(1)
-            run_cell(cell, folder)
-            done += 1
+        with interrupts_end_workers():
+            for cell in todo:
+                report(1)
+                run_cell(cell, folder, checkpoint_freq)
+                done += 1
     elif todo:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context, initializer=_one_thread_worker) as pool:
-            pending = {pool.submit(train_cell, cell): cell for cell in todo}
+        with worker_pool(min(jobs, len(todo))) as pool:
+            pending = {pool.submit(train_cell, c, checkpoint_folder(folder, c), checkpoint_freq): c for c in todo}
             report(min(jobs, len(pending)))
             while pending:
                 finished_now, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in finished_now:
                     cell = pending.pop(future)
-                    store_cell(folder, cell, future.result())  # a failed cell stops the experiment with its error
+                    # a failed cell stops the experiment with its error (the others' checkpoints stay)
+                    store_and_clean(folder, cell, future.result())
                     cell_done(len(pending))
     results = collect_results(cells, folder, reference)
     with atomic_open(os.path.join(folder, "results.json")) as f:

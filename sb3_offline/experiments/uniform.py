@@ -76,8 +76,9 @@ def _uniform_buffer_class(base: type) -> type:
                 action = np.stack([info[UNIFORM_ACTION] for info in infos]).reshape(np.shape(action))
             return base.add(self, obs, next_obs, action, reward, done, infos)
 
-        _BUFFER_CLASSES[base] = type(f"Uniform{base.__name__}", (base,), {"add": add, "__module__": __name__})
-    return _BUFFER_CLASSES[base]
+        name = f"Uniform{base.__name__}"
+        _BUFFER_CLASSES[base] = globals()[name] = type(name, (base,), {"add": add, "__module__": __name__})
+    return _BUFFER_CLASSES[base]  # a module attribute of its name: a checkpoint's pickled buffer finds its class
 
 
 def feed_uniform_transitions(model):

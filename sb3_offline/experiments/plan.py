@@ -1,0 +1,118 @@
+"""``--plan``: an experiment's cells and what they will cost on this machine, measured, before anything runs.
+
+For each (protocol, algorithm, target) the plan times a short run of the cell's own model on one torch thread (a few
+warm-up steps, then ``n`` timed steps in each phase the cell has), and one evaluation step of its policy in the
+evaluation env. A cell's estimate is its steps at those rates plus its evaluations at the env's longest episode (an
+upper bound: early episodes often end sooner). The cells still to run and the finished ones are told apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from typing import Any
+
+from sb3_offline.experiments.runner import Cell, _build, _envs, finished
+
+
+def _timed_learn(model: Any, steps: int) -> float:
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return (time.perf_counter() - start) / steps
+
+
+def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, float]:
+    """Seconds per timestep of ``cell``'s model in each of its phases (``offline``, ``online``) and per step of a
+    deterministic evaluation (``evaluation``), on this process's torch threads."""
+    import numpy as np
+
+    rates: dict[str, float] = {}
+    if cell.protocol == "offline-to-online":  # one model through both phases: offline_steps = warmup + steps
+        hyperparams = {**cell.hyperparams, "offline_steps": warmup + steps}
+        probe = dataclasses.replace(cell, steps=2 * (warmup + steps), hyperparams=hyperparams)
+    else:
+        probe = dataclasses.replace(cell, steps=warmup + steps)
+    train_env, eval_env = _envs(probe)
+    model = _build(probe, train_env, eval_env.spec.id if eval_env.spec is not None else cell.env)
+    model.learn(warmup)
+    phase = "online" if cell.protocol == "uniform" else "offline"
+    rates[phase] = _timed_learn(model, steps)
+    if cell.protocol == "offline-to-online":
+        model.learn(warmup, reset_num_timesteps=False)
+        rates["online"] = _timed_learn(model, steps)
+    obs, _ = eval_env.reset(seed=0)
+    start, n = time.perf_counter(), 0
+    while n < steps:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, _ = eval_env.step(np.asarray(action))
+        n += 1
+        if terminated or truncated:
+            obs, _ = eval_env.reset()
+    rates["evaluation"] = (time.perf_counter() - start) / n
+    return rates
+
+
+def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int) -> float:
+    """The estimated seconds of one cell at ``rates`` (see :func:`measure_rates`)."""
+    offline = min(cell.steps, int(cell.hyperparams.get("offline_steps", 0))) if cell.protocol == "offline-to-online" else 0
+    if cell.protocol == "offline":
+        offline = cell.steps
+    evaluations = cell.steps // max(cell.eval_freq, 1) + 1
+    return (
+        offline * rates.get("offline", 0.0)
+        + (cell.steps - offline) * rates.get("online", 0.0)
+        + evaluations * cell.eval_episodes * episode_steps * rates["evaluation"]
+    )
+
+
+def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = None) -> dict[str, Any]:
+    """The plan of an experiment: per cell its estimate (and whether it is finished in ``folder``), and the total
+    core-hours of the cells still to run. Measures each (protocol, algorithm, target) once.
+
+    A cell whose dataset is not made yet (an offline-to-online source) is measured as the uniform protocol's steps of
+    its algorithm on ``env_id``, for both phases: an upper bound, as an offline step makes no env step."""
+    import torch as th
+
+    from sb3_offline.datasets.loading import dataset_exists
+
+    th.set_num_threads(1)
+    measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
+    rows = []
+    for cell in cells:
+        key = (cell.protocol, cell.algo, cell.dataset or cell.env or "")
+        if key not in measured:
+            probe = cell
+            if cell.dataset is not None and not dataset_exists(cell.dataset) and env_id is not None:
+                probe = Cell("uniform", "sac" if cell.algo == "sacn" else cell.algo, cell.seed, cell.steps, env=env_id)
+            _, eval_env = _envs(probe)
+            limit = eval_env.spec.max_episode_steps if eval_env.spec is not None else None
+            rates = measure_rates(probe, steps)
+            if probe is not cell:
+                rates["offline"] = rates["online"]
+            measured[key] = (rates, int(limit or 1000))
+        rates, episode_steps = measured[key]
+        rows.append({
+            "cell": cell.name, "steps": cell.steps, "done": finished(folder, cell),
+            "seconds": round(cell_seconds(cell, rates, episode_steps), 1),
+        })  # fmt: skip
+    todo = sum(r["seconds"] for r in rows if not r["done"])
+    return {
+        "folder": os.path.abspath(folder),
+        "cells": rows,
+        "rates": {"/".join(k): v[0] for k, v in measured.items()},
+        "cells_to_run": sum(not r["done"] for r in rows),
+        "core_hours": round(todo / 3600, 2),
+    }
+
+
+def source_plan(env_id: str, sources: tuple[str, ...], steps: int, eval_freq: int, eval_episodes: int) -> dict[str, Any]:
+    """The estimate of an offline-to-online experiment's source runs (online, measured as the uniform protocol's steps
+    of the same algorithm: one env step and one gradient step each)."""
+    seconds = 0.0
+    for algo in sources:
+        cell = Cell("uniform", algo, 0, steps, env=env_id, eval_freq=eval_freq, eval_episodes=eval_episodes)
+        _, eval_env = _envs(cell)
+        limit = int((eval_env.spec.max_episode_steps if eval_env.spec is not None else None) or 1000)
+        seconds += cell_seconds(cell, measure_rates(cell), limit)
+    return {"sources": list(sources), "steps": steps, "core_hours": round(seconds / 3600, 2)}

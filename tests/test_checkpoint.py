@@ -1,0 +1,132 @@
+"""Mid-cell checkpoints: a cell killed part way (SIGKILL or SIGTERM of the driver) resumes to the evaluations of an
+uninterrupted run, bit for bit on CPU, and a killed driver leaves no process of the run behind."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rliable")
+
+from sb3_offline.experiments.runner import Cell, train_cell  # noqa: E402
+
+TINY = {"policy_kwargs": {"net_arch": [32]}, "batch_size": 32}
+CELLS = {
+    # SB3's SAC under the uniform protocol: every step an episode of one step
+    "uniform": dict(protocol="uniform", algo="sac", env="Pendulum-v1", steps=400),
+    # offline steps, then online ones whose checkpoints wait for an episode's end (Pendulum: 200 steps)
+    "offline-to-online": dict(protocol="offline-to-online", algo="afu", dataset="tests/pendulum/random-v0", steps=560,
+                              hyperparams={**TINY, "offline_steps": 150}),  # fmt: skip
+}
+
+
+def _cell(kind: str) -> Cell:
+    spec = dict(CELLS[kind])
+    return Cell(spec.pop("protocol"), spec.pop("algo"), 3, spec.pop("steps"), eval_freq=100, eval_episodes=2,
+                hyperparams=spec.pop("hyperparams", TINY), **spec)  # fmt: skip
+
+
+def _children(pid: int) -> list[int]:
+    """Every descendant of ``pid``, from /proc."""
+    parents: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            parents.setdefault(ppid, []).append(int(entry))
+    out, todo = [], [pid]
+    while todo:
+        kids = parents.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _driver(folder: str, kind: str) -> list[str]:
+    code = textwrap.dedent(f"""
+        from sb3_offline.experiments.runner import Cell, run_experiment
+        from tests.test_checkpoint import _cell
+        run_experiment([_cell({kind!r})], {folder!r}, jobs=1, progress=False, checkpoint_freq=100)
+    """)
+    return [sys.executable, "-c", code]
+
+
+@pytest.mark.parametrize("kind,signum", [("uniform", signal.SIGKILL), ("offline-to-online", signal.SIGKILL),
+                                         ("offline-to-online", signal.SIGTERM)])  # fmt: skip
+def test_a_cell_killed_mid_run_resumes_to_the_same_evaluations(tmp_path, pendulum_small, kind, signum):
+    import torch as th
+
+    th.set_num_threads(1)
+    cell = _cell(kind)
+    uninterrupted = np.load(io.BytesIO(train_cell(cell)["evaluations"]))
+    folder = str(tmp_path / "run")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": root}
+    driver = subprocess.Popen(_driver(folder, kind), env=env, cwd=root)
+    latest = os.path.join(folder, "checkpoints", cell.name, "latest.json")
+    deadline = time.time() + 240
+    while not os.path.isfile(latest) and driver.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    assert driver.poll() is None, "the cell ended before its first checkpoint: nothing was interrupted"
+    workers = _children(driver.pid)
+    assert workers, "the driver runs its cell in a worker process"
+    os.kill(driver.pid, signum)
+    driver.wait(30)
+    deadline = time.time() + 10
+    while any(_alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in workers if _alive(p)], "processes of the killed run are still alive"
+    assert not os.path.exists(os.path.join(folder, "cells", cell.name))  # the cell did not finish
+    with open(latest) as f:
+        interrupted_at = int(json.load(f)["step"].split("-")[1])
+    assert 0 < interrupted_at < cell.steps
+
+    rerun = subprocess.run(_driver(folder, kind), env=env, cwd=root, timeout=300)
+    assert rerun.returncode == 0
+    resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
+    with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+        assert json.load(f)["resumed_from"] >= interrupted_at
+    assert resumed["timesteps"].tolist() == uninterrupted["timesteps"].tolist()
+    np.testing.assert_array_equal(resumed["results"], uninterrupted["results"])  # bit for bit
+    assert not os.path.exists(os.path.join(folder, "checkpoints", cell.name))  # a finished cell drops its checkpoints
+
+
+def test_a_checkpoint_due_mid_episode_waits_for_the_episode_s_end(pendulum_small, tmp_path):
+    """Online, a checkpoint is taken only after an episode's last step (the env's state is then what a reset made)."""
+    from sb3_offline.experiments import checkpoint
+
+    saved = []
+    real = checkpoint.save_checkpoint
+    checkpoint.save_checkpoint = lambda folder, model, *a: saved.append(model.num_timesteps) or real(folder, model, *a)
+    try:
+        train_cell(_cell("offline-to-online"), str(tmp_path / "ck"), 100)
+    finally:
+        checkpoint.save_checkpoint = real
+    # offline (0-150): at 100; online episodes of 200 steps end at 350 and 550
+    assert saved == [100, 350, 550]
+
+
+def test_the_final_evaluation_comes_whatever_eval_freq(pendulum_small):
+    cell = Cell("uniform", "sac", 0, 150, env="Pendulum-v1", eval_freq=1000, eval_episodes=1, hyperparams=TINY)
+    evaluations = np.load(io.BytesIO(train_cell(cell)["evaluations"]))
+    assert evaluations["timesteps"].tolist() == [150]
