@@ -11,7 +11,8 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_offline.datasets.loading import OfflineData, packed_width
+from sb3_offline.datasets.layout import PackedLayout
+from sb3_offline.datasets.loading import OfflineData
 
 OBS_DIM, ACT_DIM = 17, 6
 
@@ -21,7 +22,7 @@ def synthetic_data(n: int = 100_000, episode_len: int = 1000, seed: int = 0) -> 
     rng = np.random.default_rng(seed)
     obs_space = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
     act_space = spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
-    packed = np.zeros((n, packed_width(obs_space, act_space)), np.float32)
+    packed = np.zeros((n, PackedLayout.of(obs_space, act_space).width), np.float32)
     data = OfflineData(
         packed=packed,
         episode_ends=np.arange(episode_len, n + 1, episode_len),

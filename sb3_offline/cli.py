@@ -12,36 +12,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
+from sb3_offline.registry import ALGOS, SB3_ALGOS, algo_class
+from sb3_offline.run import dataset_env, make_env
+
 if TYPE_CHECKING:
     import gymnasium as gym
 
-ALGOS = {
-    "iql": "sb3_offline.iql:IQL",
-    "edac": "sb3_offline.edac:EDAC",
-    "sacn": "sb3_offline.edac:SACN",
-    "cql": "sb3_offline.calql:CQL",
-    "calql": "sb3_offline.calql:CalQL",
-    "afu": "sb3_offline.afu:AFU",
-}
-
-
 class CLIError(ValueError):
     """A user error: printed as one line (a traceback with ``--verbose 2``), exit status 2."""
-
-
-# Step counts that a YAML file may write as integer-valued floats (1e6).
-INT_KEYS = ("offline_steps", "online_steps", "learning_starts", "buffer_size", "batch_size", "gradient_steps")
-# Evaluation envs are reset first with EVAL_SEED_OFFSET + --seed (apart from the training env's seed).
-EVAL_SEED_OFFSET = 10_000
-
-
-def algo_class(name: str):
-    import importlib
-
-    if name not in ALGOS:
-        raise CLIError(f"unknown --algo {name!r}; available: {', '.join(ALGOS)}")
-    module, _, attr = ALGOS[name].partition(":")
-    return getattr(importlib.import_module(module), attr)
 
 
 def run_folder(log_folder: str, algo: str, name: str) -> str:
@@ -64,7 +42,7 @@ def run_folder(log_folder: str, algo: str, name: str) -> str:
 
 def write_run_file(path: str, content: Any) -> None:
     """``config.yml`` / ``result.json`` of a run folder, written atomically (whole or not at all)."""
-    from sb3_offline.common.files import atomic_open
+    from sb3_offline.files import atomic_open
 
     with atomic_open(path, "w") as f:
         if path.endswith(".json"):
@@ -87,7 +65,8 @@ def _yaml_safe(value: Any) -> Any:
 
 def _env_id_of(dataset: str) -> str | None:
     """The env id of a dataset, without building a recipe that is not on disk yet."""
-    from sb3_offline.datasets.loading import dataset_exists, open_dataset
+    from sb3_offline.datasets.ids import open_dataset
+    from sb3_offline.datasets.loading import dataset_exists
     from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
 
     if is_recipe_id(dataset) and not dataset_exists(dataset):
@@ -95,54 +74,6 @@ def _env_id_of(dataset: str) -> str | None:
     env = open_dataset(dataset, build=False).recover_environment(eval_env=True)
     env.close()
     return env.spec.id if env.spec is not None else None
-
-
-def make_env(
-    env_id: str | None,
-    dataset: str | None,
-    eval_env: bool,
-    env_kwargs: dict[str, Any] | None = None,
-    wrapper: Any = None,
-    monitor_kwargs: dict[str, Any] | None = None,
-) -> gym.Env:
-    """``gym.make(env_id, **env_kwargs)`` when ``--env`` is given, else the dataset's own env as Minari recorded it
-    (its env kwargs and step limit; ``eval_env_spec`` for evaluation, ``env_spec`` for online steps; ``env_kwargs``
-    on top), in a ``Monitor``, then the yml's ``env_wrapper`` (SB3's ``make_vec_env`` order, as RL Zoo's)."""
-    import gymnasium as gym
-    from stable_baselines3.common.monitor import Monitor
-
-    from sb3_offline.datasets.loading import recover_env
-
-    if env_id is not None:
-        env = gym.make(env_id, **(env_kwargs or {}))
-    else:
-        assert dataset is not None
-        env = recover_env(dataset, eval_env=eval_env, **(env_kwargs or {}))
-    env = Monitor(env, **(monitor_kwargs or {}))
-    return wrapper(env) if wrapper is not None else env
-
-
-def dataset_env(dataset: str, eval_env: bool = False) -> tuple[str, dict[str, Any]]:
-    """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env Minari recorded
-    (``env_spec``, or ``eval_env_spec`` with ``eval_env=True``: its own kwargs, and its step limit where that differs
-    from the registered one); builds a recipe on first use."""
-    import gymnasium as gym
-
-    from sb3_offline.datasets.loading import recover_env
-
-    try:
-        env = recover_env(dataset, eval_env=eval_env)
-    except ValueError as e:  # Minari: no env spec recorded
-        raise CLIError(f"dataset {dataset!r} records no env ({e}): give --env") from e
-    spec = env.spec
-    env.close()
-    if spec is None:
-        raise CLIError(f"dataset {dataset!r} records no env: give --env")
-    kwargs = dict(spec.kwargs)
-    registered = gym.spec(spec.id) if spec.id in gym.registry else None
-    if spec.max_episode_steps is not None and (registered is None or registered.max_episode_steps != spec.max_episode_steps):
-        kwargs["max_episode_steps"] = spec.max_episode_steps
-    return spec.id, kwargs
 
 
 def zoo_function(name: str, key: str):
@@ -196,45 +127,38 @@ def _spec_summary(env: gym.Env) -> dict[str, Any]:
     return {"id": spec.id, "kwargs": _yaml_safe(dict(spec.kwargs)), "max_episode_steps": spec.max_episode_steps}
 
 
-def dataset_summary(data: Any) -> dict[str, Any] | None:
-    """The data a result was measured on: the dataset's id, fingerprint hash and size, and where its behaviour came
-    from (``None`` for an online-only run)."""
-    from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
-
-    if data is None:
-        return None
-    recorded = data.metadata.get(FINGERPRINT_KEY)
-    return {
-        "dataset": data.dataset_id,
-        **(summary(recorded) if recorded else {"sha256": None}),
-        "behaviour": data.metadata.get("sb3_offline_behaviour"),
-    }
-
-
 def check_device(device: str) -> None:
+    """``--device``: ``auto``, or a torch device this machine has (``cpu``, ``cuda``, ``cuda:N``, ``mps``)."""
     import torch as th
 
-    if device.startswith("cuda") and not th.cuda.is_available():
+    if device == "auto":
+        return
+    try:
+        kind = th.device(device).type
+    except RuntimeError:
+        raise CLIError(f"--device {device}: not a torch device; use auto, cpu, cuda or cuda:N") from None
+    if kind == "cuda" and not th.cuda.is_available():
         raise CLIError(f"--device {device}: CUDA is not available on this machine (use --device cpu or auto)")
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``sb3-offline train``: RL Zoo's options read into one run of :mod:`sb3_offline.run`'s path, in a run folder of
+    RL Zoo's layout. Ctrl-C stops the training and keeps the run (its model, a final evaluation and result.json)."""
     import importlib
 
     import torch as th
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.callbacks import CheckpointCallback
 
     from sb3_offline.common.callbacks import OnTimesteps
     from sb3_offline.common.checks import check_hyperparameters
-    from sb3_offline.datasets.loading import load_offline_data, normalized_score
-    from sb3_offline.hyperparams import load_hyperparams
+    from sb3_offline.datasets.ids import load_offline_data
+    from sb3_offline.run import evaluation_callback, hyperparams_for, seed_eval_env, summarize, train_and_evaluate
 
     if args.threads:
         th.set_num_threads(args.threads)
     for module in args.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
         importlib.import_module(module)
-    cls = algo_class(args.algo)
+    cls = algo_class(args.algo, sb3=False)
     check_device(args.device)
     if args.dataset is None and args.env is None:
         raise CLIError("give --dataset (offline, then online if configured) or --env (online only)")
@@ -242,7 +166,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         _check_model_file(args.trained_agent, "--trained-agent")
     # Everything is checked before the dataset is read or a recipe built.
     env_id = args.env or _env_id_of(args.dataset)
-    key, params, special = load_hyperparams(cls, args.algo, args.dataset, env_id, args.conf_file, args.hyperparams)
+    key, params, special = hyperparams_for(args.algo, args.dataset, env_id, args.hyperparams, args.conf_file)
     if args.dataset is None and special.get("dataset"):  # a yml written for RL Zoo's train loop names its dataset
         args.dataset = special["dataset"]
     if args.offline_steps is not None:
@@ -257,10 +181,6 @@ def cmd_train(args: argparse.Namespace) -> int:
                 print(f"no --dataset: online only ({key}'s offline_steps={params['offline_steps']} is not used)")
         params["offline_steps"] = 0
     n_timesteps = args.n_timesteps if args.n_timesteps is not None else special.get("n_timesteps")
-    # RL Zoo's yml writes step counts as integer-valued floats (`n_timesteps: !!float 1e6`)
-    params.update({k: int(v) for k, v in params.items() if k in INT_KEYS and isinstance(v, float) and v.is_integer()})
-    if isinstance(n_timesteps, float) and n_timesteps.is_integer():
-        n_timesteps = int(n_timesteps)
     if args.dataset is None and n_timesteps is None and not params.get("online_steps") and not args.trained_agent:
         raise CLIError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
     check_hyperparameters(**params, n_timesteps=n_timesteps)
@@ -268,7 +188,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     zoo = zoo_keys(special, args.dataset)
     data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
     env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
-    folder = run_folder(args.log_folder, args.algo, env_name)
 
     def one_env(eval_env: bool):
         return make_env(args.env, args.dataset, eval_env, env_kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
@@ -284,27 +203,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     plain = zoo["n_envs"] == 1 and zoo["vec_env_wrapper"] is None and not zoo["frame_stack"]
     env = one_env(False) if plain else vectorized(lambda: one_env(False), zoo["n_envs"])
     eval_env = one_env(True) if plain else vectorized(lambda: one_env(True), 1)
-    tensorboard_log = os.path.join(args.tensorboard_log, env_name) if args.tensorboard_log else folder
     if zoo["action_noise"] is not None:
         params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
     if args.trained_agent:  # RL Zoo's -i: go on from the saved model (never its offline phase again)
         overrides = {k: v for k, v in params.items() if k in (args.hyperparams or {}) and k not in ("policy_kwargs",)}
         overrides.update({k: getattr(args, k) for k in ("offline_steps", "online_steps") if getattr(args, k) is not None})
-        model = cls.load(
-            args.trained_agent, env=env, device=args.device, dataset=data, seed=args.seed, verbose=args.verbose,
-            tensorboard_log=tensorboard_log, **overrides,
-        )  # fmt: skip
+        model = cls.load(args.trained_agent, env=env, device=args.device, dataset=data, seed=args.seed,
+                         verbose=args.verbose, **overrides)  # fmt: skip
     else:
-        model = cls(
-            special.get("policy", "MlpPolicy"),
-            env,
-            dataset=data,
-            seed=args.seed,
-            device=args.device,
-            verbose=args.verbose,
-            tensorboard_log=tensorboard_log,
-            **params,
-        )
+        policy = special.get("policy", "MlpPolicy")
+        model = cls(policy, env, dataset=data, seed=args.seed, device=args.device, verbose=args.verbose, **params)
+    # The run folder is made once the model stands: a run refused on its input leaves no folder behind.
+    folder = run_folder(args.log_folder, args.algo, env_name)
+    model.tensorboard_log = os.path.join(args.tensorboard_log, env_name) if args.tensorboard_log else folder
     config = {
         "algo": args.algo,
         "dataset": args.dataset,
@@ -320,47 +231,30 @@ def cmd_train(args: argparse.Namespace) -> int:
     }
     write_run_file(os.path.join(folder, "config.yml"), config)
     write_zoo_files(folder, env_name, args, params, special, env_kwargs, env_id)
-    if plain:
-        eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)  # evaluation episodes are reproducible for a seed
-        eval_env.action_space.seed(EVAL_SEED_OFFSET + args.seed)
-    else:
-        eval_env.seed(EVAL_SEED_OFFSET + args.seed)
+    seed_eval_env(eval_env, args.seed)
     # Evaluations and checkpoints at multiples of num_timesteps, in both phases, whatever n_envs (see OnTimesteps).
-    evaluation = EvalCallback(
-        eval_env,
-        n_eval_episodes=args.eval_episodes,
-        eval_freq=1,
-        log_path=folder,
-        best_model_save_path=folder,
-        deterministic=True,
-        verbose=0,
-        warn=False,
-    )
-    callbacks = [*([OnTimesteps(args.eval_freq, evaluation)] if args.eval_freq > 0 else []), *zoo["callbacks"]]
+    evaluation = evaluation_callback(eval_env, args.eval_episodes, log_path=folder, best_model_save_path=folder)
+    callbacks = list(zoo["callbacks"])
     if args.save_freq > 0:
         callbacks.append(OnTimesteps(args.save_freq, CheckpointCallback(1, folder, name_prefix="rl_model")))
     args.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
-    model.learn(n_timesteps, callback=callbacks, progress_bar=args.progress)
+    interrupted = train_and_evaluate(model, n_timesteps, evaluation, args.eval_freq, callbacks,
+                                     progress_bar=args.progress, stop_on_interrupt=True)  # fmt: skip
     model.save(os.path.join(folder, env_name))
-    returns, lengths = evaluate_policy(
-        model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True, return_episode_rewards=True
-    )
-    mean, std = float(np.mean(returns)), float(np.std(returns))
-    summary: dict[str, Any] = {"run_folder": folder, "timesteps": model.num_timesteps, "mean_return": mean, "std_return": std}
-    summary["episode_lengths"] = [int(n) for n in lengths]
-    summary["dataset_fingerprint"] = dataset_summary(data)
-    try:
-        summary["normalized_score"] = float(normalized_score(data, mean)) if data is not None else None
-    except ValueError:
-        summary["normalized_score"] = None
+    summary: dict[str, Any] = {"run_folder": folder, **summarize(model, evaluation, data)}
+    if interrupted:
+        summary["interrupted_at"] = model.num_timesteps
     write_run_file(os.path.join(folder, "result.json"), summary)
-    score = summary["normalized_score"]
+    mean, std, score = summary["mean_return"], summary["std_return"], summary["normalized_score"]
+    if interrupted:
+        model_path = os.path.join(folder, env_name + ".zip")
+        print(f"interrupted at step {model.num_timesteps}: the model is saved ({model_path}); go on with -i {model_path}")
     print(
         f"{args.algo} on {args.dataset or env_id}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} episodes", end=""
     )
     print(f", normalized score {score:.1f}" if score is not None else "", end="")
     print(f"\nrun folder: {folder}")
-    return 0
+    return 130 if interrupted else 0
 
 
 def _first_env(env: Any) -> Any:
@@ -437,43 +331,57 @@ def _check_model_file(path: str, option: str) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from sb3_offline.datasets.loading import normalized_score
+    from sb3_offline.run import normalized, seed_eval_env
 
-    cls = algo_class(args.algo)
+    cls = algo_class(args.algo, sb3=False)
     check_device(args.device)
     _check_model_file(args.model, "--model")
     model = cls.load(args.model, device=args.device)
     if args.env is None and not model.dataset:
         raise CLIError("give --env (the model does not name a dataset to recover it from)")
     eval_env = make_env(args.env, model.dataset, eval_env=True)
-    eval_env.reset(seed=EVAL_SEED_OFFSET + args.seed)
+    seed_eval_env(eval_env, args.seed)
     returns, lengths = evaluate_policy(
         model, eval_env, n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
     )
     mean = float(np.mean(returns))
     result = {"mean_return": mean, "std_return": float(np.std(returns)), "episode_lengths": [int(n) for n in lengths]}
-    dataset = args.dataset or model.dataset
-    if dataset:
-        try:
-            result["normalized_score"] = float(normalized_score(dataset, mean))
-        except (ValueError, FileNotFoundError):
-            pass
+    score = normalized(args.dataset or model.dataset or None, mean)
+    if score is not None:
+        result["normalized_score"] = score
     print(json.dumps(result))
     return 0
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    from sb3_offline.experiments.runner import SB3_ALGOS, Cell, run_experiment
+    import importlib.util
 
+    from sb3_offline.experiments.runner import Cell, run_experiment
+
+    missing = [m for m in ("rliable", "matplotlib") if importlib.util.find_spec(m) is None]
+    if missing:  # before the first cell, not after the last: the statistics and plots need them
+        raise CLIError(f"sb3-offline experiment needs {' and '.join(missing)}: pip install 'sb3-offline[experiments]'")
     for name in args.algos:
         if name not in ALGOS and name not in SB3_ALGOS:
             raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *SB3_ALGOS])}")
     if args.protocol == "offline" and any(name in SB3_ALGOS for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
     hyperparams = dict(args.hyperparams or {})
-    if args.protocol == "offline-to-online":
+    schedules: dict[tuple[str, str], tuple[int, int]] = {}
+    if args.protocol == "offline-to-online" and args.datasets:  # given datasets: no source runs
+        if args.env is not None:
+            raise CLIError("give --env (the source runs' env) or --datasets (datasets of your own), not both")
+        for target in args.datasets:
+            for algo in args.algos:
+                schedules[(algo, target)] = _o2o_schedule(algo, target, args, hyperparams)
+        targets, key = args.datasets, "dataset"
+    elif args.protocol == "offline-to-online":
         from sb3_offline.experiments.offline_to_online import source_dataset, source_dataset_id
+
+        if args.env is None or args.offline_steps is None or args.online_steps is None:
+            raise CLIError("give --env, --offline-steps and --online-steps (the source runs' env and the schedule), "
+                           "or --datasets to train on datasets of your own")  # fmt: skip
 
         sources = tuple(args.sources)
         source_steps = args.source_steps or args.offline_steps
@@ -489,12 +397,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         key = "dataset" if args.protocol == "offline" else "env"
     from sb3_offline.experiments.study import study_hyperparams
 
-    def algo_hyperparams(algo: str) -> dict[str, Any]:
+    def algo_hyperparams(algo: str, target: str) -> dict[str, Any]:
+        own = {**hyperparams, "offline_steps": schedules[(algo, target)][0]} if (algo, target) in schedules else hyperparams
         if args.protocol == "offline" or not args.study_hyperparams:
-            return hyperparams
-        return {**study_hyperparams(algo), **hyperparams}
+            return own
+        return {**study_hyperparams(algo), **own}
 
     def steps(algo: str, target: str) -> int:
+        if (algo, target) in schedules:
+            return sum(schedules[(algo, target)])
         if args.protocol == "offline" and args.steps is None:
             from sb3_offline.experiments.runner import yml_offline_steps
 
@@ -503,12 +414,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     cells = [
         Cell(args.protocol, algo, seed, steps(algo, target), eval_freq=args.eval_freq,
-             eval_episodes=args.eval_episodes, hyperparams=algo_hyperparams(algo), **{key: target})  # fmt: skip
+             eval_episodes=args.eval_episodes, hyperparams=algo_hyperparams(algo, target), **{key: target})  # fmt: skip
         for target in targets
+        for seed in range(args.seeds)  # seed by seed: a run cut short has every algorithm's first seeds
         for algo in args.algos
-        for seed in range(args.seeds)
     ]
-    name = args.env if args.protocol != "offline" else targets[0]
+    name = args.env if args.protocol != "offline" and args.env else targets[0]
     folder = args.folder or os.path.join("experiments", f"{args.protocol}-{name.replace('/', '-')}")
     import shlex
 
@@ -528,13 +439,27 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams: dict[str, Any]) -> tuple[int, int]:
+    """The (offline, online) steps of an offline-to-online cell on a given dataset: ``--offline-steps`` /
+    ``--online-steps``, else ``-params``, else the packaged yml's for the dataset (``sac`` is ``sacn``'s entry)."""
+    from sb3_offline.run import hyperparams_for
+
+    _, params, _ = hyperparams_for(algo, dataset, _env_id_of(dataset), name="sacn" if algo == "sac" else None)
+    params.update({k: v for k, v in hyperparams.items() if k in ("offline_steps", "online_steps")})
+    offline = args.offline_steps if args.offline_steps is not None else int(params.get("offline_steps", 0))
+    online = args.online_steps if args.online_steps is not None else int(params.get("online_steps", 0))
+    if offline + online == 0:
+        raise CLIError(f"{algo} on {dataset}: the yml gives no offline_steps nor online_steps; give --offline-steps N")
+    return offline, online
+
+
 def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
     """``--plan``: the cells and their measured estimate, nothing run (see :mod:`sb3_offline.experiments.plan`)."""
     from sb3_offline.datasets.loading import dataset_exists
     from sb3_offline.experiments.plan import plan, source_plan
 
     out = plan(cells, folder, env_id=getattr(args, "env", None))
-    if args.protocol == "offline-to-online" and not dataset_exists(cells[0].dataset):
+    if args.protocol == "offline-to-online" and not args.datasets and not dataset_exists(cells[0].dataset):
         source_steps = args.source_steps or args.offline_steps
         out["source_runs"] = source_plan(args.env, tuple(args.sources), source_steps, args.eval_freq, args.eval_episodes)
         out["core_hours"] = round(out["core_hours"] + out["source_runs"]["core_hours"], 2)
@@ -558,6 +483,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
         raise CLIError(f"{args.run_folder} holds no results.json: give the folder of an `sb3-offline experiment` run")
     for path in plot_run(args.run_folder):
         print(path)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``sb3-offline report RUN_FOLDER... -o PAGE``: the results page (see :mod:`sb3_offline.experiments.report`)."""
+    from sb3_offline.experiments.report import write_page
+
+    print(write_page(args.folders, args.output, figures=not args.no_figures))
     return 0
 
 
@@ -588,6 +521,22 @@ class _ParseHyperparams(argparse.Action):
         setattr(namespace, self.dest, out)
 
 
+def _count(minimum: int):
+    """An argparse type: an int of at least ``minimum``, else the option's own error (no traceback)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{value} is below {minimum}")
+        return value
+
+    parse.__name__ = f"int >= {minimum}"
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sb3-offline", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -602,10 +551,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--online-steps", type=int)
     train.add_argument("-n", "--n-timesteps", type=int, help="offline + online steps (default: the configured schedule)")
     train.add_argument("--eval-freq", type=int, default=5000, help="evaluate every N steps (both phases)")
-    train.add_argument("--eval-episodes", type=int, default=10)
+    train.add_argument("--eval-episodes", type=_count(1), default=10)
     train.add_argument("-f", "--log-folder", default="logs")
     train.add_argument("--device", default="auto")
-    train.add_argument("--threads", "--num-threads", type=int, default=0, help="torch threads (0: torch's default)")
+    train.add_argument("--threads", "--num-threads", type=_count(0), default=0, help="torch threads (0: torch's default)")
     train.add_argument("--verbose", type=int, default=0, help="1: progress messages, 2: also tracebacks on errors")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
     train.add_argument("-P", "--progress", dest="progress", action="store_true", default=True,
@@ -639,7 +588,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--model", required=True, help="path of the saved model zip")
     evaluate.add_argument("--env")
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")
-    evaluate.add_argument("--n-episodes", type=int, default=10)
+    evaluate.add_argument("--n-episodes", type=_count(1), default=10)
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
     evaluate.add_argument("--device", default="auto")
     evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
@@ -652,14 +601,15 @@ def build_parser() -> argparse.ArgumentParser:
     offline = protocols.add_parser("offline", help="offline training on datasets: the D4RL-style table")
     offline.add_argument("--datasets", nargs="+", required=True)
     o2o = protocols.add_parser("offline-to-online", help="offline on the evaluation episodes of online runs, then online")
-    o2o.add_argument("--env", required=True)
-    o2o.add_argument("--offline-steps", type=int, required=True)
-    o2o.add_argument("--online-steps", type=int, required=True)
+    o2o.add_argument("--env", help="the env of the source runs, whose evaluation episodes make the dataset")
+    o2o.add_argument("--datasets", nargs="+", help="datasets of your own instead of source runs (the yml's schedule)")
+    o2o.add_argument("--offline-steps", type=_count(0), help="offline steps (with --datasets: default the yml's)")
+    o2o.add_argument("--online-steps", type=_count(0), help="online steps (with --datasets: default the yml's)")
     o2o.add_argument("--sources", nargs="+", default=["sac", "afu"], help="the online runs whose evaluations make the data")
     o2o.add_argument("--source-steps", type=int, help="env steps of each source run (default: --offline-steps)")
-    uniform.add_argument("--steps", type=int, required=True, help="env steps, one gradient step each")
+    uniform.add_argument("--steps", type=_count(1), required=True, help="env steps, one gradient step each")
     offline.add_argument(
-        "--steps", type=int, help="offline gradient steps of every cell (default: each algorithm's yml for the dataset)"
+        "--steps", type=_count(1), help="offline gradient steps of every cell (default: each algorithm's yml for the dataset)"
     )
     for protocol in (uniform, o2o):
         protocol.add_argument(
@@ -669,16 +619,16 @@ def build_parser() -> argparse.ArgumentParser:
         )  # fmt: skip
     for protocol in (uniform, offline, o2o):
         protocol.add_argument("--algos", nargs="+", required=True)
-        protocol.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
-        protocol.add_argument("--eval-freq", type=int, default=1000)
-        protocol.add_argument("--eval-episodes", type=int, default=10)
+        protocol.add_argument("--seeds", type=_count(1), default=3, help="seeds 0 .. N-1")
+        protocol.add_argument("--eval-freq", type=_count(1), default=1000)
+        protocol.add_argument("--eval-episodes", type=_count(1), default=10)
         protocol.add_argument("-f", "--folder", help="the run folder (default: experiments/<protocol>-<target>)")
-        protocol.add_argument("--jobs", type=int, help="cells at once (default: the number of cores; 0: in this process)")
+        protocol.add_argument("--jobs", type=_count(0), help="cells at once (default: the cores; 0: in this process)")
         protocol.add_argument("--ray-address", help="run the cells on Ray: auto (this machine's cluster), ray://..., or local")
         protocol.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="for every algorithm")
         protocol.add_argument("--quiet", action="store_true", help="no progress lines")
         protocol.add_argument(
-            "--checkpoint-freq", type=int, default=5000,
+            "--checkpoint-freq", type=_count(0), default=5000,
             help="save each running cell every N timesteps (model, buffer, evaluations, random states) into "
             "<folder>/checkpoints/, and resume from there when the same command runs again (0: never)",
         )  # fmt: skip
@@ -692,6 +642,13 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("run_folder")
     plot.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     plot.set_defaults(func=cmd_plot)
+
+    report = sub.add_parser("report", help="write the results page from run folders (or from results/, all of them)")
+    report.add_argument("folders", nargs="+", help="run folders, or folders of run folders (results)")
+    report.add_argument("-o", "--output", default="docs/results.md")
+    report.add_argument("--no-figures", action="store_true", help="tables only (no plots copied beside the page)")
+    report.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
+    report.set_defaults(func=cmd_report)
     return parser
 
 

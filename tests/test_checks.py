@@ -100,19 +100,30 @@ def test_a_healthy_run_is_not_stopped(pendulum_small):
     assert model.num_timesteps == 20
 
 
-def _actions_dataset(dataset_id: str, bad_rows: int, value: float, n_steps: int = 400) -> str:
+def _actions_dataset(dataset_id: str, bad_rows: int, value: float, n_steps: int = 400, checked: bool = True) -> str:
+    """A Pendulum dataset whose first ``bad_rows`` actions are ``value``: collected (``checked``: refused before it
+    is written when the loader would refuse it) or written as it is (``write_dataset``), for the loader to judge."""
     count = [0]
 
     def policy(obs):
         count[0] += 1
         return np.array([value if count[0] <= bad_rows else 0.5], dtype=np.float32)
 
-    collect_dataset(dataset_id, "Pendulum-v1", policy, n_steps=n_steps, seed=0, overwrite=True)
+    if checked:
+        collect_dataset(dataset_id, "Pendulum-v1", policy, n_steps=n_steps, seed=0, overwrite=True)
+    else:
+        import gymnasium as gym
+
+        from sb3_offline.datasets import rollout_episodes, write_dataset
+
+        episodes = rollout_episodes(gym.make("Pendulum-v1"), policy, n_steps=n_steps, seed=0)
+        write_dataset(dataset_id, episodes, "Pendulum-v1", overwrite=True)
     return dataset_id
 
 
 def test_out_of_bounds_actions_are_counted_and_clipped_with_a_warning(minari_root):
-    dataset_id = _actions_dataset("tests/oob/small-v0", bad_rows=2, value=2.5)
+    with pytest.warns(UserWarning, match=r"2 of 400 transitions .* \(the first at episode 0, step 0\)"):
+        dataset_id = _actions_dataset("tests/oob/small-v0", bad_rows=2, value=2.5)  # collect warns as the loader will
     with pytest.warns(UserWarning, match=r"2 of 400 transitions \(0.50%\) have actions outside .* by up to 0.5"):
         data = load_offline_data(dataset_id)
     assert data.actions.max() == 1.0
@@ -123,7 +134,10 @@ def test_out_of_bounds_actions_are_counted_and_clipped_with_a_warning(minari_roo
 
 @pytest.mark.parametrize("bad_rows, value", [(40, 2.5), (1, 1e30)])
 def test_many_or_wild_out_of_bounds_actions_are_refused(minari_root, bad_rows, value):
-    dataset_id = _actions_dataset(f"tests/oob/bad{bad_rows}-v0", bad_rows=bad_rows, value=value)
+    dataset_id = f"tests/oob/bad{bad_rows}-v0"
+    with pytest.raises(DatasetError, match=rf"{bad_rows} of 400 transitions.*episode 0, step 0.*Refused.*Nothing was written"):
+        _actions_dataset(dataset_id, bad_rows=bad_rows, value=value)  # collect refuses what the loader would refuse
+    _actions_dataset(dataset_id, bad_rows=bad_rows, value=value, checked=False)
     with pytest.raises(DatasetError, match=rf"{bad_rows} of 400 transitions.*Refused"):
         load_offline_data(dataset_id)
 

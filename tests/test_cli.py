@@ -130,7 +130,7 @@ def test_policy_kwargs_are_parsed_safely():
 
 @pytest.mark.parametrize("algo", ["edac", "sacn"])
 def test_edac_and_sacn_hyperparams(algo):
-    from sb3_offline.cli import algo_class
+    from sb3_offline.registry import algo_class
 
     cls = algo_class(algo)
     _, params, _ = load_hyperparams(cls, algo, "mujoco/hopper/medium-v0", None)
@@ -167,7 +167,7 @@ def test_train_edac_from_the_cli(tmp_path, pendulum_small):
 
 
 def test_cql_and_calql_hyperparams():
-    from sb3_offline.cli import algo_class
+    from sb3_offline.registry import algo_class
 
     for algo in ("cql", "calql"):
         cls = algo_class(algo)
@@ -181,8 +181,8 @@ def test_cql_and_calql_hyperparams():
 
 
 def test_afu_hyperparams_every_entry_is_valid(pendulum_small):
-    from sb3_offline.cli import algo_class
     from sb3_offline.hyperparams import HYPERPARAMS_DIR, read_yaml
+    from sb3_offline.registry import algo_class
 
     cls = algo_class("afu")
     entries = read_yaml(f"{HYPERPARAMS_DIR}/afu.yml")
@@ -261,7 +261,7 @@ def test_params_values_and_errors_name_their_key(capsys):
 
 
 def test_train_without_a_dataset_runs_online_for_every_algorithm(tmp_path, capsys):
-    from sb3_offline.cli import ALGOS
+    from sb3_offline.registry import ALGOS
 
     for algo in ALGOS:  # each yml's Pendulum-v1 entry sets offline steps
         args = ["train", "--algo", algo, "--env", "Pendulum-v1", "--online-steps", "40", "--eval-freq", "40",

@@ -82,8 +82,9 @@ def test_env_wrapper_callback_and_monitor_kwargs_apply_as_in_rl_zoo(tmp_path, pe
     conf["monitor_kwargs"] = "dict(info_keywords=())"
     StepCounter.steps = 0
     assert _train(tmp_path, pendulum_small.id, conf=conf) == 0
-    # 10 online steps, and 3 evaluations of one 200-step episode (at 15 and 30, then the final one): every env wrapped
-    assert StepCounter.steps == 10 + 3 * 200
+    # 10 online steps, and 2 evaluations of one 200-step episode (at 15, and at 30: the final one, which result.json
+    # reports, not played twice): every env wrapped
+    assert StepCounter.steps == 10 + 2 * 200
     assert sorted(os.listdir(checkpoints)) == ["rl_model_20_steps.zip"]
     zoo_config = yaml.safe_load(open(_run(tmp_path) / "Pendulum-v1" / "config.yml"))
     assert zoo_config["env_wrapper"] == conf["env_wrapper"]  # for RL Zoo's enjoy

@@ -186,3 +186,44 @@ def test_recipes_are_deterministic_for_a_seed(tmp_path, monkeypatch):
         np.testing.assert_array_equal(built[0][kind].packed[:, :-1], built[1][kind].packed[:, :-1])
         assert built[0][kind].metadata["ref_max_score"] == built[1][kind].metadata["ref_max_score"]
     assert len(built[0]["medium-expert"]) == 400  # medium + expert, 200 each
+
+
+class _Broken(gym.Wrapper):
+    """ToyWalk whose reward (or observation) is NaN at step 3 of episode 1."""
+
+    def __init__(self, field):
+        super().__init__(gym.make("ToyWalk-v0"))
+        self.field, self.episode = field, -1
+
+    def reset(self, **kwargs):
+        self.episode, self.t = self.episode + 1, 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.t += 1
+        if self.episode == 1 and self.t == 3:
+            if self.field == "rewards":
+                reward = np.nan
+            else:
+                obs = np.array([np.inf, 0.0], np.float32)
+        return obs, reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize("field", ["rewards", "observations"])
+def test_collect_refuses_nan_or_inf_values_before_writing(minari_root, field):
+    from sb3_offline.datasets.loading import dataset_state
+
+    dataset_id = f"tests/toywalk/broken-{field}-v0"
+    step = 2 if field == "rewards" else 3  # transition 2's reward, or the observation after 3 steps (transition 3's)
+    with pytest.raises(DatasetError, match=rf"field '{field}' holds 1 NaN or inf values.*episode 1, step {step}"):
+        collect_dataset(dataset_id, _Broken(field), lambda obs: np.array([0.5], np.float32), n_episodes=3, seed=0)
+    assert dataset_state(dataset_id) == "absent"
+
+
+def test_collect_refuses_actions_outside_the_action_space_before_writing(minari_root):
+    from sb3_offline.datasets.loading import dataset_state
+
+    with pytest.raises(DatasetError, match=r"30 of 30 transitions .* outside the action space.*episode 0, step 0"):
+        collect_dataset("tests/toywalk/wild-v0", "ToyWalk-v0", lambda obs: np.array([5.0], np.float32), n_steps=30)
+    assert dataset_state("tests/toywalk/wild-v0") == "absent"

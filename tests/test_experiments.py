@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,9 +13,9 @@ import pytest
 pytest.importorskip("rliable")
 
 from sb3_offline.cli import main  # noqa: E402
-from sb3_offline.common.files import HOST  # noqa: E402
 from sb3_offline.experiments import runner  # noqa: E402
 from sb3_offline.experiments.runner import Cell, run_experiment  # noqa: E402
+from sb3_offline.files import HOST  # noqa: E402
 
 TINY = {"policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
 
@@ -108,13 +107,15 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
     timing = json.load(open(tmp_path / "table" / "timing.json"))
     assert [(r["cells_run"], r["jobs"]) for r in timing] == [(2, 0)] and timing[0]["wall_seconds"] > 0
     page = tmp_path / "results.md"
-    script = os.path.join(os.path.dirname(__file__), "..", "scripts", "results_table.py")
-    subprocess.run([sys.executable, script, str(tmp_path / "table"), "-o", str(page)], check=True, capture_output=True)
+    assert main(["report", str(tmp_path / "table"), "-o", str(page), "--no-figures"]) == 0
     text = page.read_text()
-    cells_text = ["{:.1f} [{:.1f}, {:.1f}]".format(*results[f"{a}/{pendulum_small.id}"]["final_normalized_iqm"])
-                  for a in ("iql", "sacn")]  # fmt: skip
+    from sb3_offline.experiments.report import flattened
+
+    entries = [results[f"{a}/{pendulum_small.id}"] for a in ("iql", "sacn")]
+    cells_text = ["{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if flattened(e) else "not flattened"
+                  for e in entries]  # fmt: skip
     assert "| dataset | iql | sacn |" in text and f"| {pendulum_small.id} | {' | '.join(cells_text)} |" in text
-    assert "min of training over the 2 cells" in text and "(in one process)" in text
+    assert "core-hours) over its finished cells" in text and "(in one process)" in text
 
 
 def test_experiment_errors_are_one_line(tmp_path, capsys):
@@ -190,8 +191,6 @@ def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
 
 
 def test_the_results_page_is_generated_from_run_folders(tmp_path):
-    import subprocess
-    import sys
 
     folder = tmp_path / "run"
     argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--seeds", "2", "--steps", "100",
@@ -201,11 +200,10 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     command = json.load(open(folder / "experiment.json"))["command"]
     assert command.startswith("sb3-offline experiment uniform") and "'policy_kwargs:dict(net_arch=[16])'" in command
     page = tmp_path / "results.md"
-    script = os.path.join(os.path.dirname(__file__), "..", "scripts", "results_table.py")
-    subprocess.run([sys.executable, script, str(folder), "-o", str(page)], check=True, capture_output=True)
+    assert main(["report", str(folder), "-o", str(page)]) == 0
     text = page.read_text()
     entry = json.load(open(folder / "results.json"))["sac/Pendulum-v1"]
-    assert command in text and f"python scripts/results_table.py {folder} -o {page}" in text
+    assert command in text and f"sb3-offline report {folder} -o {page}" in text
     row = f"| Pendulum-v1 | sac | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}] |"
     assert row in text and "| -138.4 |" in text  # ours, and the study's SAC on Pendulum beside it
     assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps; hyperparameters: see the command." in text
@@ -293,3 +291,58 @@ def test_the_offline_protocol_s_budget_defaults_to_the_yml_s(tmp_path, pendulum_
     (cell,) = json.load(open(folder / "experiment.json"))["cells"]
     assert cell["steps"] == 60
     assert json.load(open(folder / "results.json"))[f"iql/{pendulum_small.id}"]["timesteps"] == [30, 60]
+
+
+def test_the_flattened_rule_of_the_page():
+    from sb3_offline.experiments.report import flattened
+
+    entry = {"final_iqm": -150.0, "final_iqm_low": -160.0, "final_iqm_high": -140.0}
+    assert flattened({**entry, "iqm": [-1500.0, -900.0, -400.0, -200.0, -155.0, -152.0, -149.0, -151.0, -148.0, -150.0]})
+    assert not flattened({**entry, "iqm": [-1500.0, -1400.0, -1300.0, -1200.0, -1100.0, -900.0, -700.0, -500.0,
+                                           -300.0, -150.0]})  # fmt: skip
+    assert not flattened({**entry, "iqm": [-150.0]})  # one point says nothing of a curve
+
+
+def test_a_run_in_progress_is_reported_from_its_finished_cells(tmp_path):
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=100)
+    run_experiment(cells[:2], folder, jobs=0, progress=False)  # the sac cells only
+    with open(os.path.join(folder, "experiment.json")) as f:
+        experiment = json.load(f)
+    experiment["cells"] = [runner.asdict(c) for c in cells]  # as the whole command left it, killed after two cells
+    with open(os.path.join(folder, "experiment.json"), "w") as f:
+        json.dump(experiment, f)
+    page = tmp_path / "page.md"
+    assert main(["report", folder, "-o", str(page), "--no-figures"]) == 0
+    text = page.read_text()
+    assert "In progress: 2 of its 4 cells have finished" in text
+    assert "| Pendulum-v1 | sac |" in text and "| Pendulum-v1 | afu |" not in text
+
+
+def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page(tmp_path):
+    """``results/`` (committed): under 20 MB, no model zips or checkpoints, and the page generator reads all of it."""
+    store = os.path.join(os.path.dirname(__file__), "..", "results")
+    sizes, names = 0, []
+    for root, _, files in os.walk(store):
+        for name in files:
+            sizes += os.path.getsize(os.path.join(root, name))
+            names.append(name)
+    assert sizes < 20 * 2**20
+    tracked = subprocess.run(["git", "ls-files", "results"], capture_output=True, text=True,
+                             cwd=os.path.join(store, "..")).stdout.split()  # fmt: skip
+    assert tracked, "the results store is empty"
+    assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t]
+    from sb3_offline.experiments.report import folder_results, run_folders
+
+    for folder in run_folders([store]):
+        experiment, results, done = folder_results(folder)
+        assert done >= 1 and results, f"{folder}: no finished cell"
+    assert main(["report", store, "-o", str(tmp_path / "page.md"), "--no-figures"]) == 0
+
+
+def test_plot_run_names_a_results_json_that_is_not_json(tmp_path):
+    from sb3_offline.experiments.plots import plot_run
+
+    (tmp_path / "results.json").write_text('{"sac/Pendulum-v1": {"iqm": [1.0,')  # cut short
+    with pytest.raises(ValueError, match=r"results\.json is not valid JSON.*rerun the experiment command"):
+        plot_run(str(tmp_path))

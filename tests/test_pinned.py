@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from sb3_offline.datasets import fingerprint as fp
-from sb3_offline.datasets import recipes
-from sb3_offline.datasets.loading import load_offline_data
+from sb3_offline.datasets import load_offline_data, recipes
 
 PINNED = [env for env in ("pendulum", "mountaincar-continuous") if recipes.pinned_folder(env)]
 

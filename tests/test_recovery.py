@@ -14,10 +14,10 @@ import h5py
 import numpy as np
 import pytest
 
-from sb3_offline.common.files import atomic_open
 from sb3_offline.datasets import collect_dataset, load_offline_data
 from sb3_offline.datasets.loading import DatasetError, dataset_exists
 from sb3_offline.edac import SACN
+from sb3_offline.files import atomic_open
 
 HERE = os.path.dirname(__file__)
 
@@ -146,7 +146,7 @@ def test_a_dataset_write_killed_between_its_two_moves_loses_nothing(minari_root)
 def test_leftover_temporary_folders_of_dead_writers_are_cleaned(minari_root):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    from sb3_offline.common.files import HOST
+    from sb3_offline.files import HOST
 
     stale = os.path.join(minari_root, f".tmp-{dead.pid}-{HOST}-0123456789ab")
     os.makedirs(os.path.join(stale, "junk"))
@@ -262,7 +262,7 @@ def test_an_error_between_the_two_moves_puts_the_old_dataset_back(minari_root, m
 
 
 def test_temporary_names_of_another_host_are_never_cleaned():
-    from sb3_offline.common import files
+    from sb3_offline import files
 
     assert files.writer_pid(f".tmp-123-{files.HOST}-0123456789ab") == 123
     other = "0" * 8 if files.HOST != "0" * 8 else "1" * 8

@@ -42,3 +42,38 @@ def test_load_with_env_and_predict(cls, kwargs, pendulum_small, tmp_path):
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     loaded.learn(10, reset_num_timesteps=False)
     assert loaded.num_timesteps == 40 and loaded.replay_buffer.n_offline == len(model.replay_buffer.offline)
+
+
+def _tiny(cls, **kwargs):
+    th.set_num_threads(1)
+    return cls("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=0, policy_kwargs={"net_arch": [8]}, **kwargs)
+
+
+def test_load_refuses_a_zip_saved_by_another_class_before_building_anything(tmp_path):
+    from sb3_offline import AFU, CQL, EDAC, IQL
+
+    _tiny(IQL).save(tmp_path / "iql_model")
+    with pytest.raises(ValueError, match=r"saved by IQL \(policy IQLPolicy\): load it with IQL\.load, not AFU\.load"):
+        AFU.load(tmp_path / "iql_model.zip")
+    _tiny(CQL, lagrange=True).save(tmp_path / "cql_model")  # CQLPolicy is an EDACPolicy, but not EDAC's
+    with pytest.raises(ValueError, match=r"saved by CQL or CalQL \(policy CQLPolicy\).*not EDAC\.load"):
+        EDAC.load(tmp_path / "cql_model")
+
+
+def test_classes_that_share_a_policy_load_each_other_s_zips(tmp_path):
+    from sb3_offline import CQL, EDAC, SACN, CalQL
+
+    for saver, loader in ((EDAC, SACN), (SACN, EDAC), (CQL, CalQL), (CalQL, CQL)):
+        _tiny(saver).save(tmp_path / saver.__name__)
+        assert isinstance(loader.load(tmp_path / saver.__name__), loader)
+
+
+def test_load_of_a_missing_file_names_the_path_given_and_the_file_looked_for(tmp_path):
+    from sb3_offline import AFU
+
+    for given in (tmp_path / "nope", tmp_path / "nope.zip"):
+        with pytest.raises(FileNotFoundError) as info:
+            AFU.load(given)
+        message = str(info.value)
+        assert f"AFU.load({str(given)!r})" in message and "nope.zip.zip" not in message
+        assert message.count(str(tmp_path / "nope.zip")) == 1

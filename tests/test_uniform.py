@@ -110,3 +110,13 @@ def test_lunar_lander_keeps_its_terrain_across_one_step_episodes():
     assert model.env.envs[0].unwrapped.moon is moon  # reset once: SB3's reset after each transition is free
     obs, *_ = _stored(model)
     assert len(obs) == 65 and np.abs(obs[:, :6]).max() > 2.0  # states from the whole box, not one trajectory
+
+
+def test_the_uniform_protocol_refuses_discrete_actions_and_names_the_continuous_cartpole():
+    with pytest.raises(ValueError, match=r"CartPole-v1 has Discrete\(2\) actions.*continuous") as info:
+        UniformTransitions(gym.make("CartPole-v1"))
+    assert CONTINUOUS_CARTPOLE_ID in str(info.value)
+    # An env without a state adapter: the settable CartPole named is the continuous one.
+    with pytest.raises(ValueError, match="ToyEnv has no state adapter") as info:
+        UniformTransitions(gym.make("ToyWalk-v0"))
+    assert CONTINUOUS_CARTPOLE_ID in str(info.value) and "CartPole-v1" not in str(info.value)

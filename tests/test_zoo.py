@@ -13,7 +13,7 @@ import yaml
 pytest.importorskip("rl_zoo3")
 optuna = pytest.importorskip("optuna")
 
-from sb3_offline.cli import algo_class  # noqa: E402
+from sb3_offline.registry import algo_class  # noqa: E402
 from sb3_offline.zoo import register  # noqa: E402
 from sb3_offline.zoo.enjoy import main as enjoy  # noqa: E402
 from sb3_offline.zoo.train import main as train  # noqa: E402

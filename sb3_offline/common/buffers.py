@@ -10,7 +10,8 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_offline.datasets.loading import OfflineData, packed_width, split_packed
+from sb3_offline.datasets.layout import PackedLayout
+from sb3_offline.datasets.loading import OfflineData
 
 
 class OfflineReplayBufferSamples(NamedTuple):
@@ -77,7 +78,7 @@ class OfflineReplayBuffer(ReplayBuffer):
     """Offline dataset + online FIFO, both torch tensors on ``device``; ``sample()`` never touches numpy.
 
     Transitions are stored packed, one row of [obs, next_obs, action, reward, terminated, truncated, mc_return]
-    each (see :func:`sb3_offline.datasets.loading.packed_width`), so a batch is one ``torch.randint`` and one
+    each (see :class:`sb3_offline.datasets.layout.PackedLayout`), so a batch is one ``torch.randint`` and one
     row gather per part. The offline part is the dataset as loaded (actions already in [-1, 1]); the online part
     is filled by SB3's ``collect_rollouts`` through :meth:`add` and holds up to ``buffer_size`` transitions.
 
@@ -131,8 +132,8 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.sparse_reward = sparse_reward
         self.reward_scale, self.reward_bias = float(reward_scale), float(reward_bias)
         self.complete_episodes = complete_episodes
-        self.width = packed_width(observation_space, action_space)
-        self._obs_dim, self._act_dim = observation_space.shape[0], action_space.shape[0]
+        self.layout = PackedLayout.of(observation_space, action_space)
+        self.width = self.layout.width
         self.generator = th.Generator(device=self.device)
         self.count_generator = th.Generator()
         self.seed(seed)
@@ -188,6 +189,8 @@ class OfflineReplayBuffer(ReplayBuffer):
         state = {"reward_scale": 1.0, "reward_bias": 0.0, "complete_episodes": False, **state}  # older buffers
         state.setdefault("_pending", [[] for _ in range(state.get("n_envs", 1))])
         self.__dict__.update(state)
+        if "layout" not in state:  # a buffer pickled before the layout object
+            self.layout = PackedLayout.of(self.observation_space, self.action_space)
         self.generator = th.Generator(device=device)
         self.generator.set_state(gen_state)
         self.count_generator = th.Generator()
@@ -223,7 +226,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         return self.n_offline + self.n_online
 
     def fields(self, packed: th.Tensor) -> dict[str, th.Tensor]:
-        return split_packed(packed, self.observation_space, self.action_space)
+        return self.layout.fields(packed)
 
     # --- the online part, fed by SB3's collect_rollouts ---
     def add(
@@ -304,10 +307,10 @@ class OfflineReplayBuffer(ReplayBuffer):
     def _close_episode(self, rows: list[int]) -> None:
         """Write the MC returns-to-go of an online episode that just ended."""
         index = th.as_tensor(rows, device=self.device)
-        column = self.width - 1
-        rewards = self.online[index, column - 3].cpu().numpy()
+        slices = self.layout.slices
+        rewards = self.online[index, slices["rewards"].start].cpu().numpy()
         returns = self._returns_to_go(rewards, np.array([len(rows)]))
-        self.online[index, column] = th.from_numpy(returns).to(self.device)
+        self.online[index, slices["mc_returns"].start] = th.from_numpy(returns).to(self.device)
 
     # --- sampling ---
     def _offline_count(self, batch_size: int) -> int:
@@ -344,15 +347,14 @@ class OfflineReplayBuffer(ReplayBuffer):
             rows = self.offline.index_select(0, idx)
         else:
             rows = self.sample_packed(batch_size)
-        d, a = self._obs_dim, self._act_dim
-        r = 2 * d + a
+        c = self.layout.columns(rows)
         return OfflineReplayBufferSamples(
-            observations=rows[:, :d],
-            actions=rows[:, 2 * d : r],
-            next_observations=rows[:, d : 2 * d],
-            dones=rows[:, r + 1 : r + 2],
-            rewards=rows[:, r : r + 1],
-            mc_returns=rows[:, r + 3 : r + 4],
+            observations=c["observations"],
+            actions=c["actions"],
+            next_observations=c["next_observations"],
+            dones=c["terminations"],
+            rewards=c["rewards"],
+            mc_returns=c["mc_returns"],
         )
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:

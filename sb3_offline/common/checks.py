@@ -7,6 +7,8 @@ import numbers
 from collections.abc import Callable
 from typing import Any
 
+import torch as th
+
 
 class TrainingDivergedError(FloatingPointError, ValueError):
     """A loss or a parameter became NaN or infinite during training; the message names it and the likely causes.
@@ -145,3 +147,64 @@ def check_hyperparameters(**values: Any) -> None:
         elif isinstance(value, bool):
             message += " (got a bool)"
         raise ValueError(message)
+
+
+class TrainingMonitor:
+    """An offline algorithm's training statistics, summed on the device and read once per log dump, and the
+    divergence checks on them and on the parameters (:class:`TrainingDivergedError`). One of
+    :class:`~sb3_offline.common.offline_algorithm.OfflineAlgorithm`'s bases."""
+
+    def _accumulate_logs(self, **values: th.Tensor) -> None:
+        """Running sums of scalar training statistics, on the device; read once per log dump."""
+        stacked = th.stack([v.detach().float() for v in values.values()])
+        if self._log_sums is None or self._log_keys != list(values):
+            self._flush_logs()
+            self._log_keys = list(values)
+            self._log_sums = th.zeros_like(stacked)
+        self._log_sums += stacked
+        self._log_count += 1
+
+    def _flush_logs(self) -> None:
+        if self._log_sums is not None and self._log_count:
+            means = (self._log_sums / self._log_count).tolist()
+            bad = [f"{key}={value}" for key, value in zip(self._log_keys, means) if not math.isfinite(value)]
+            if bad:
+                self._diverged(f"{', '.join(bad)} (mean over the window)")
+            for key, value in zip(self._log_keys, means):
+                self.logger.record(f"train/{key}", value)
+            self._log_sums.zero_()
+            self._log_count = 0
+
+    def _diverged(self, what: str, when: str | None = None) -> None:
+        last = self._n_updates  # the updates of the window being logged end here (SB3 counts them after train())
+        phase = self._running_phase
+        when = when or f"in gradient steps {last - self._log_count + 1}-{last} (timestep {self.num_timesteps}, {phase} phase)"
+        lr = self.learning_rate if not callable(self.learning_rate) else "a schedule"
+        causes = [f"a learning rate too high (learning_rate={lr})", f"a batch too small (batch_size={self.batch_size})"]
+        if hasattr(self, "ent_coef"):
+            causes.insert(1, f"the entropy coefficient (ent_coef={self.ent_coef!r})")
+        raise TrainingDivergedError(
+            f"{type(self).__name__} diverged: {what} {when}. Training was stopped before a broken model could be saved. "
+            f"Likely causes: {'; '.join(causes)}; or rewards on a large scale. Lower the learning rate first."
+        )
+
+    def _check_finite_parameters(self, when: str) -> None:
+        """One device sync: every parameter and tensor of the saved state is finite, or TrainingDivergedError."""
+        tensors = {name: p for name, p in self.policy.named_parameters()}
+        for name in self._get_torch_save_params()[1]:
+            value = getattr(self, name, None)
+            if isinstance(value, th.Tensor) and value.is_floating_point():
+                tensors[name] = value
+        if not tensors:
+            return
+        finite = th.stack([th.isfinite(t).all() for t in tensors.values()]).tolist()
+        bad = [name for name, ok in zip(tensors, finite) if not ok]
+        if bad:
+            self._diverged(f"parameters {', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''} hold NaN or inf", f"({when})")
+
+    def dump_logs(self) -> None:
+        self._flush_logs()
+        self._check_finite_parameters(f"checked at timestep {self.num_timesteps}, {self._running_phase} phase")
+        self.logger.record("train/phase", self._running_phase, exclude="tensorboard")
+        self.logger.record("train/online", float(self._running_phase == "online"))
+        super().dump_logs()

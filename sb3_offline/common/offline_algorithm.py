@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import os
 import warnings
 from typing import Any, TypeVar
 
@@ -21,69 +19,34 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_offline.common.buffers import OfflineReplayBuffer
 from sb3_offline.common.callbacks import ScheduleProgressBarCallback
-from sb3_offline.common.checks import TrainingDivergedError, check_hyperparameters, check_not_vec_normalized
-from sb3_offline.common.files import atomic_path, saved_model_data, sb3_path
-from sb3_offline.datasets.loading import DatasetError, OfflineData, check_spaces, load_offline_data
-from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_env, flatten_observation, observation_leaves
+from sb3_offline.common.checks import TrainingMonitor, check_hyperparameters, check_not_vec_normalized
+from sb3_offline.common.dataset_binding import DatasetBinding, check_env_matches_dataset, reward_normalizer
+from sb3_offline.common.persistence import Persistence
+from sb3_offline.datasets.loading import DatasetError, check_spaces
+from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_env, flatten_observation
 
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 
-def _describe(space: spaces.Space) -> str:
-    if isinstance(space, spaces.Box):
-        return f"Box(shape={space.shape}, low={np.round(space.low, 3).tolist()}, high={np.round(space.high, 3).tolist()})"
-    return repr(space)
 
 
-def check_env_matches_dataset(
-    env_obs: spaces.Space, env_act: spaces.Space, data: OfflineData, env_dict_space: spaces.Dict | None = None
-) -> None:
-    """The env must see the dataset's observations and take its actions with the same bounds.
-
-    The spaces compared are the flat ones (a Dict env's and a Dict dataset's observations are flattened in the same
-    order); when both were Dict spaces (``env_dict_space`` and ``data.source_observation_space``), their flattened
-    entries must be the same keys with the same shapes too.
-    """
-    problems = []
-    if env_obs.shape != data.observation_space.shape:
-        problems.append(f"observations: env {_describe(env_obs)} vs dataset {_describe(data.observation_space)}")
-    elif env_dict_space is not None and data.source_observation_space is not None:
-        env_entries = [("/".join(path), box.shape) for path, box in observation_leaves(env_dict_space)]
-        data_entries = [("/".join(path), box.shape) for path, box in observation_leaves(data.source_observation_space)]
-        if env_entries != data_entries:
-            problems.append(f"dict observations flattened: env {env_entries} vs dataset {data_entries}")
-    same_bounds = env_act.shape == data.action_space.shape and (
-        np.allclose(env_act.low, data.action_space.low) and np.allclose(env_act.high, data.action_space.high)
-    )
-    if not same_bounds:
-        problems.append(f"actions: env {_describe(env_act)} vs dataset {_describe(data.action_space)}")
-    if problems:
-        raise DatasetError(
-            f"The env does not match dataset {data.dataset_id!r}:\n  " + "\n  ".join(problems) + "\n"
-            "Pass the env the dataset was collected in (sb3_offline.datasets.recover_env(dataset) rebuilds it)."
-        )
 
 
-def _saved_with(path: Any, key: str) -> bool:
-    """Whether the model zip at ``path`` saved the attribute ``key`` (a file object is taken as a current save)."""
-    data = saved_model_data(path)
-    return data is None or key in data
 
 
-def reward_normalizer(data: OfflineData, episode_length: float = 1000.0) -> float:
-    """CORL's ``normalize_reward`` factor: ``1000 / (max - min)`` of the dataset's episode returns (1000: the D4RL
-    locomotion episode length, so an episode's return spans about 1000 units)."""
-    returns = data.episode_returns()
-    spread = float(returns.max() - returns.min()) if len(returns) else 0.0
-    if not spread > 0:
-        raise DatasetError(
-            f"normalize_reward=True needs episodes of different returns; every episode of {data.dataset_id!r} "
-            f"returns {returns[0] if len(returns) else 'nothing'}. Use reward_scale / reward_bias instead."
-        )
-    return episode_length / spread
 
 
-class OfflineAlgorithm(OffPolicyAlgorithm):
+
+
+
+
+
+
+
+
+
+
+class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAlgorithm):
     """Base class of the offline algorithms: a dataset in an :class:`OfflineReplayBuffer`, ``offline_steps``
     gradient steps on it, then online interaction as in SB3's off-policy algorithms.
 
@@ -160,29 +123,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         env = flatten_dict_env(env)
         if env is not None:
             check_spaces(env.observation_space, env.action_space, f"Env {getattr(env, 'spec', None) and env.spec.id}")
-        self._offline_data: OfflineData | None = None
-        self.dataset: str | None = None
-        # Whether a loaded model can read its dataset again from ``dataset`` (an id, read whole), or was given rows
-        # that the id does not hold (an OfflineData filtered or built in code): those must be passed again.
-        self.dataset_reloadable = True
-        # Offline gradient steps done so far: a loaded model goes on from here and never reruns its offline phase.
-        self.offline_steps_done = 0
-        self.dataset_transitions: int | None = None
-        if dataset is not None:
-            self._offline_data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
-            self.dataset = self._offline_data.dataset_id
-            self.dataset_reloadable = self._offline_data.from_id
-            self.dataset_transitions = len(self._offline_data)
-            if offline_steps > 0 and batch_size > len(self._offline_data):
-                raise ValueError(
-                    f"batch_size={batch_size} is not allowed: the offline phase samples batches from dataset "
-                    f"{self.dataset!r}, which holds {len(self._offline_data)} transitions; batch_size must be an int "
-                    f"in [1, {len(self._offline_data)}]."
-                )
-            if env is None:
-                self.observation_space = self._offline_data.observation_space
-                self.action_space = self._offline_data.action_space
-                self.n_envs = 1
+        self._bind_dataset(dataset, env, offline_steps, batch_size)
         self.offline_steps = offline_steps
         self.online_steps = online_steps
         self.mixing_ratio = mixing_ratio
@@ -279,144 +220,23 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self._offline_data is not None:
             self._attach_offline_data(self._offline_data, set_statistics=self.normalize_observations)
 
-    def _attach_offline_data(self, data: OfflineData, set_statistics: bool) -> None:
-        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        self.replay_buffer.set_offline_data(data)
-        if set_statistics:
-            self.policy.set_observation_statistics(*data.observation_stats())
 
-    def _ensure_offline_data(self) -> None:
-        """After ``load()`` the dataset is read again, lazily, the first time training needs it."""
-        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        if self.replay_buffer.n_offline > 0 or not self._trained_on_data():
-            return
-        if not getattr(self, "dataset_reloadable", True):
-            raise self._not_reloadable_error()
-        data = load_offline_data(self.dataset)
-        expected = getattr(self, "dataset_transitions", None)
-        if expected is not None and len(data) != expected:
-            raise self._changed_dataset_error(expected, len(data))
-        self._offline_data = data
-        self._attach_offline_data(data, set_statistics=False)
 
-    def _not_reloadable_error(self) -> DatasetError:
-        return DatasetError(
-            f"This {type(self).__name__} was trained on an OfflineData that is not dataset {self.dataset!r} as stored "
-            "(its rows were filtered or built in code), so it cannot be read again from the id. Pass the same data "
-            f"again: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
-        )
 
-    def _changed_dataset_error(self, expected: int, found: int) -> DatasetError:
-        return DatasetError(
-            f"This {type(self).__name__} was trained on {expected} transitions of {self.dataset!r}, and the dataset "
-            f"now holds {found}: it was filtered before training, or it changed on disk. Pass the data it was "
-            f"trained on: {type(self).__name__}.load(path, env, dataset=data), or model.set_dataset(data)."
-        )
 
-    def _trained_on_data(self) -> bool:
-        return self.dataset is not None or not getattr(self, "dataset_reloadable", True)
 
-    def set_dataset(self, dataset: Any) -> None:
-        """Give a loaded model its offline data (an id, a ``MinariDataset`` or an :class:`OfflineData`): the data it
-        was trained on, passed again (needed when that was an OfflineData filtered or built in code). The model's
-        observation statistics are kept as trained."""
-        if isinstance(dataset, str) and dataset == self.dataset:  # its own id: read again, checked as after load()
-            self._ensure_offline_data()
-            return
-        data = dataset if isinstance(dataset, OfflineData) else load_offline_data(dataset)
-        if self._trained_on_data() and data.from_id and data.dataset_id == self.dataset:
-            if not getattr(self, "dataset_reloadable", True):  # the id's whole rows, for a model trained on others
-                raise self._not_reloadable_error()
-            expected = getattr(self, "dataset_transitions", None)
-            if expected is not None and len(data) != expected:
-                raise self._changed_dataset_error(expected, len(data))
-        dict_space = getattr(self, "source_observation_space", None)
-        check_env_matches_dataset(self.observation_space, self.action_space, data, dict_space)
-        self._offline_data = data
-        self.dataset, self.dataset_reloadable, self.dataset_transitions = data.dataset_id, data.from_id, len(data)
-        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        self._attach_offline_data(data, set_statistics=False)
 
     @property
     def phase(self) -> str:
         """``"offline"`` while ``num_timesteps < offline_steps``, then ``"online"``."""
         return "offline" if self.num_timesteps < self.offline_steps else "online"
 
-    # --- save / load ---
-    def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state", "_step_fn"),
-        ]
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "policy.optimizer"], ["sampler_state"]
 
-    def _sampler_state(self) -> th.Tensor:
-        """The replay buffer's two generators as one uint8 tensor (a torch variable of the saved model). They are the
-        source of all training randomness (batches, and the policy noise inside updates), so a loaded model draws
-        the same batches and noise as one that never stopped."""
-        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        states = [self.replay_buffer.generator.get_state(), self.replay_buffer.count_generator.get_state()]
-        return th.cat([th.tensor([len(states[0])], dtype=th.int64).view(th.uint8), *states])
 
-    def _restore_sampler_state(self, state: th.Tensor) -> None:
-        assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        state = state.cpu()
-        n = int(state[:8].view(th.int64))
-        self.replay_buffer.count_generator.set_state(state[8 + n :].clone())
-        try:
-            self.replay_buffer.generator.set_state(state[8 : 8 + n].clone())
-        except RuntimeError:  # saved on another kind of device: continue from the count generator
-            self.replay_buffer.generator.manual_seed(
-                int(th.randint(2**62, (1,), generator=self.replay_buffer.count_generator))
-            )
 
-    def save(self, path, exclude=None, include=None) -> None:
-        """SB3's ``save``, atomically: the zip is written beside ``path``, fsynced, then moved over it, so a save
-        killed part way leaves the previous file whole. Refuses a model whose parameters are NaN or infinite."""
-        self._check_finite_parameters("saving the model")
-        self.sampler_state = self._sampler_state()
-        if not isinstance(path, (str, os.PathLike)):  # a file object: SB3 writes to it as given
-            super().save(path, exclude, include)
-            return
-        with atomic_path(sb3_path(path, "zip")) as tmp:
-            super().save(tmp, exclude, include)
 
-    def save_replay_buffer(self, path) -> None:
-        """SB3's ``save_replay_buffer``, atomically (see :meth:`save`)."""
-        if not isinstance(path, (str, os.PathLike)):
-            super().save_replay_buffer(path)
-            return
-        with atomic_path(sb3_path(path, "pkl")) as tmp:
-            super().save_replay_buffer(tmp)
 
-    @classmethod
-    def load(
-        cls,
-        path,
-        env=None,
-        device="auto",
-        custom_objects=None,
-        print_system_info=False,
-        force_reset=True,
-        dataset=None,
-        **kwargs,
-    ):
-        """SB3's ``load``; ``dataset=`` gives the model its offline data again (see :meth:`set_dataset`): needed only
-        when it was trained on an OfflineData filtered or built in code, otherwise the dataset id is read again
-        when training needs it. The offline steps already done are never run again (see :meth:`learn`)."""
-        if isinstance(env, str):
-            env = gym.make(env)
-        check_not_vec_normalized(env)
-        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        if isinstance(getattr(model, "sampler_state", None), th.Tensor):
-            model._restore_sampler_state(model.sampler_state)
-        if not _saved_with(path, "offline_steps_done"):  # a zip from before the count: its timesteps tell
-            model.offline_steps_done = min(model.num_timesteps, model.offline_steps)
-        if dataset is not None:
-            model.set_dataset(dataset)
-        return model
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's ``set_env``; a ``VecNormalize`` env is refused (see :func:`check_not_vec_normalized`)."""
@@ -470,61 +290,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         else:
             group["lr"] = value
 
-    # --- logging without a device sync per step ---
-    def _accumulate_logs(self, **values: th.Tensor) -> None:
-        """Running sums of scalar training statistics, on the device; read once per log dump."""
-        stacked = th.stack([v.detach().float() for v in values.values()])
-        if self._log_sums is None or self._log_keys != list(values):
-            self._flush_logs()
-            self._log_keys = list(values)
-            self._log_sums = th.zeros_like(stacked)
-        self._log_sums += stacked
-        self._log_count += 1
 
-    def _flush_logs(self) -> None:
-        if self._log_sums is not None and self._log_count:
-            means = (self._log_sums / self._log_count).tolist()
-            bad = [f"{key}={value}" for key, value in zip(self._log_keys, means) if not math.isfinite(value)]
-            if bad:
-                self._diverged(f"{', '.join(bad)} (mean over the window)")
-            for key, value in zip(self._log_keys, means):
-                self.logger.record(f"train/{key}", value)
-            self._log_sums.zero_()
-            self._log_count = 0
 
-    def _diverged(self, what: str, when: str | None = None) -> None:
-        last = self._n_updates  # the updates of the window being logged end here (SB3 counts them after train())
-        phase = self._running_phase
-        when = when or f"in gradient steps {last - self._log_count + 1}-{last} (timestep {self.num_timesteps}, {phase} phase)"
-        lr = self.learning_rate if not callable(self.learning_rate) else "a schedule"
-        causes = [f"a learning rate too high (learning_rate={lr})", f"a batch too small (batch_size={self.batch_size})"]
-        if hasattr(self, "ent_coef"):
-            causes.insert(1, f"the entropy coefficient (ent_coef={self.ent_coef!r})")
-        raise TrainingDivergedError(
-            f"{type(self).__name__} diverged: {what} {when}. Training was stopped before a broken model could be saved. "
-            f"Likely causes: {'; '.join(causes)}; or rewards on a large scale. Lower the learning rate first."
-        )
 
-    def _check_finite_parameters(self, when: str) -> None:
-        """One device sync: every parameter and tensor of the saved state is finite, or TrainingDivergedError."""
-        tensors = {name: p for name, p in self.policy.named_parameters()}
-        for name in self._get_torch_save_params()[1]:
-            value = getattr(self, name, None)
-            if isinstance(value, th.Tensor) and value.is_floating_point():
-                tensors[name] = value
-        if not tensors:
-            return
-        finite = th.stack([th.isfinite(t).all() for t in tensors.values()]).tolist()
-        bad = [name for name, ok in zip(tensors, finite) if not ok]
-        if bad:
-            self._diverged(f"parameters {', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''} hold NaN or inf", f"({when})")
 
-    def dump_logs(self) -> None:
-        self._flush_logs()
-        self._check_finite_parameters(f"checked at timestep {self.num_timesteps}, {self._running_phase} phase")
-        self.logger.record("train/phase", self._running_phase, exclude="tensorboard")
-        self.logger.record("train/online", float(self._running_phase == "online"))
-        super().dump_logs()
 
     # --- the schedule ---
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:

@@ -1,16 +1,8 @@
 """Minari datasets in and out: loading into arrays, collecting from SB3 agents, D4RL-style recipes."""
 
 from sb3_offline.datasets.collect import collect_dataset, rollout_episodes, write_dataset
-from sb3_offline.datasets.loading import (
-    DatasetError,
-    DatasetNotFoundError,
-    OfflineData,
-    download_dataset,
-    load_offline_data,
-    normalized_score,
-    open_dataset,
-    recover_env,
-)
+from sb3_offline.datasets.ids import load_offline_data, open_dataset, recover_env
+from sb3_offline.datasets.loading import DatasetError, DatasetNotFoundError, OfflineData, download_dataset, normalized_score
 from sb3_offline.datasets.recipes import RECIPE_ENVS, make_dataset, recipe_ids
 from sb3_offline.datasets.wrappers import (
     FlattenGoalObservation,

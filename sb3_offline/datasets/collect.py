@@ -19,16 +19,17 @@ from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 from minari.namespace import list_local_namespaces
 
-from sb3_offline.common.files import fsync_path, temp_tag
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, fingerprint
 from sb3_offline.datasets.loading import (
     DatasetError,
+    check_episodes,
     check_not_broken,
     check_spaces,
     dataset_folder,
     dataset_state,
     datasets_root,
 )
+from sb3_offline.files import fsync_path, temp_tag
 
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
 
@@ -329,7 +330,9 @@ def collect_dataset(
     """Collect a local Minari dataset by running ``policy`` in ``env``.
 
     The episodes go to Minari through its buffer API (``create_dataset_from_buffers``), not a per-step
-    wrapper, so collection runs at the speed of the env and the policy.
+    wrapper, so collection runs at the speed of the env and the policy. Episodes the loader would refuse (NaN or
+    inf values, actions outside the action space: see :func:`~sb3_offline.datasets.loading.check_transitions`) are
+    refused before anything is written.
 
     :param dataset_id: ``namespace/env/name-vN``; must not exist unless ``overwrite=True``.
     :param env: a gymnasium env or env id. Its observations may be a ``Dict`` of Box entries (goal-conditioned envs:
@@ -354,7 +357,8 @@ def collect_dataset(
     own_env = isinstance(env, str)
     env = gym.make(env) if own_env else env
     try:
-        check_spaces(env.observation_space, env.action_space, f"Env {env.spec.id if env.spec else env}")
+        where = f"Env {env.spec.id if env.spec else env}"
+        check_spaces(env.observation_space, env.action_space, where)
         episodes = rollout_episodes(
             env,
             policy,
@@ -364,6 +368,8 @@ def collect_dataset(
             seed=seed,
             record_infos=record_infos,
         )
+        # The loader's checks (finite values, actions within bounds), before anything is written.
+        check_episodes(episodes, env.observation_space, env.action_space, f"{where}, collecting {dataset_id!r}")
         if ref_max_score is not None and ref_min_score is None:
             ref_min_score = mean_return(env, "random", ref_episodes)
         return write_dataset(

@@ -7,18 +7,19 @@ import os
 import shutil
 import socket
 import warnings
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
 
-import gymnasium as gym
 import minari
 import numpy as np
 from gymnasium import spaces
 from minari import MinariDataset
 
-from sb3_offline.common.files import pid_alive, writer_pid
+from sb3_offline.datasets.layout import PackedLayout
 from sb3_offline.datasets.wrappers import flat_observation_space, flatten_keys, leaf_columns, observation_leaves
+from sb3_offline.files import pid_alive, writer_pid
 
 
 class DatasetError(ValueError):
@@ -32,25 +33,6 @@ class DatasetNotFoundError(DatasetError, FileNotFoundError):
 FIELDS = ("observations", "actions", "rewards", "next_observations", "terminations", "truncations")
 
 
-def packed_width(observation_space: spaces.Box, action_space: spaces.Box) -> int:
-    """Columns of the packed transition layout: obs, next_obs, action, reward, terminated, truncated, MC return."""
-    return 2 * observation_space.shape[0] + action_space.shape[0] + 4
-
-
-def split_packed(packed, observation_space: spaces.Box, action_space: spaces.Box) -> dict:
-    """Named column views of a packed transition array (numpy or torch): one row gather fetches every field."""
-    d, a = observation_space.shape[0], action_space.shape[0]
-    return {
-        "observations": packed[:, :d],
-        "next_observations": packed[:, d : 2 * d],
-        "actions": packed[:, 2 * d : 2 * d + a],
-        "rewards": packed[:, 2 * d + a],
-        "terminations": packed[:, 2 * d + a + 1],
-        "truncations": packed[:, 2 * d + a + 2],
-        "mc_returns": packed[:, 2 * d + a + 3],
-    }
-
-
 @dataclass
 class OfflineData:
     """A dataset as flat transition arrays, in the order of its episodes.
@@ -59,7 +41,7 @@ class OfflineData:
     observations; actions are scaled to [-1, 1] with the dataset's action space (as SB3 stores them);
     ``terminations`` and ``truncations`` are kept apart (a truncation bootstraps, a termination does not).
     ``episode_ends[k]`` is one past the last transition of episode ``k``. All fields are column views of
-    one packed float32 array (see :func:`packed_width`), so the replay buffer samples a batch with one gather;
+    one packed float32 array (see :class:`.layout.PackedLayout`), so the replay buffer samples a batch with one gather;
     ``mc_returns`` is filled by the replay buffer, which knows the discount.
 
     A dataset with ``Dict`` observations (goal-conditioned: PointMaze, AntMaze, Kitchen) is flattened when loaded
@@ -81,7 +63,7 @@ class OfflineData:
     source_observation_space: spaces.Dict | None = None
 
     def __post_init__(self):
-        for name, view in split_packed(self.packed, self.observation_space, self.action_space).items():
+        for name, view in PackedLayout.of(self.observation_space, self.action_space).fields(self.packed).items():
             setattr(self, name, view)
 
     def __len__(self) -> int:
@@ -127,9 +109,25 @@ def scale_actions(actions: np.ndarray, action_space: spaces.Box) -> np.ndarray:
 MAX_OUT_OF_BOUNDS_FRACTION = 0.01
 
 
-def check_action_bounds(actions: np.ndarray, action_space: spaces.Box, where: str) -> int:
+def _first_at(row: int, episode_ends: np.ndarray | None) -> str:
+    """`` (the first at episode k, step t)`` of a transition row, or nothing without the episode ends."""
+    if episode_ends is None:
+        return ""
+    k = int(np.searchsorted(episode_ends, row, side="right"))
+    return f" (the first at episode {k}, step {row - (int(episode_ends[k - 1]) if k else 0)})"
+
+
+def check_action_bounds(
+    actions: np.ndarray,
+    action_space: spaces.Box,
+    where: str,
+    episode_ends: np.ndarray | None = None,
+    fix: str = "Clean the actions (or fix the dataset's action space).",
+) -> int:
     """Count the actions outside the action space (beyond a 1e-5 relative tolerance); warn or refuse.
 
+    :param episode_ends: the transitions' episode ends (see :class:`OfflineData`): the message then names the
+        episode and step of the first action out of bounds.
     :return: the number of transitions whose action is out of bounds (they are clipped when scaled).
     :raises DatasetError: more than :data:`MAX_OUT_OF_BOUNDS_FRACTION` of them, or one farther outside than the
         box's width.
@@ -137,29 +135,69 @@ def check_action_bounds(actions: np.ndarray, action_space: spaces.Box, where: st
     low = action_space.low.astype(np.float64)
     high = action_space.high.astype(np.float64)
     width = np.where(high > low, high - low, 1.0)  # a zero-width dimension: compared in absolute terms
-    count, largest, worst_ratio = 0, 0.0, 0.0
+    count, largest, worst_ratio, first = 0, 0.0, 0.0, None
     for i in range(0, len(actions), 65536):
         block = actions[i : i + 65536].astype(np.float64)
         over = np.maximum(block - high, low - block)
         out = over > 1e-5 * width
-        count += int(out.any(axis=1).sum())
+        rows = out.any(axis=1)
+        count += int(rows.sum())
         if out.any():
             largest = max(largest, float(over[out].max()))
             worst_ratio = max(worst_ratio, float((over / width).max()))
+            first = i + int(np.argmax(rows)) if first is None else first
     if count == 0:
         return 0
     fraction = count / len(actions)
     message = (
         f"{where}: {count} of {len(actions)} transitions ({fraction:.2%}) have actions outside the action space "
-        f"[{np.round(low, 4).tolist()}, {np.round(high, 4).tolist()}], by up to {largest:.4g}"
+        f"[{np.round(low, 4).tolist()}, {np.round(high, 4).tolist()}], by up to {largest:.4g}{_first_at(first, episode_ends)}"
     )
     if fraction > MAX_OUT_OF_BOUNDS_FRACTION or worst_ratio > 1.0:
         raise DatasetError(
             f"{message}. Refused: more than {MAX_OUT_OF_BOUNDS_FRACTION:.0%} of the transitions, or an action farther "
-            "outside than the width of the box, is not rounding. Clean the actions (or fix the dataset's action space)."
+            f"outside than the width of the box, is not rounding. {fix}"
         )
-    warnings.warn(f"{message}; they are clipped to the bounds.", stacklevel=3)
+    warnings.warn(f"{message}; they are clipped to the bounds when loaded.", stacklevel=4)
     return count
+
+
+def check_transitions(
+    packed: np.ndarray,
+    episode_ends: np.ndarray,
+    observation_space: spaces.Box,
+    action_space: spaces.Box,
+    where: str,
+    fix: str | None = None,
+) -> int:
+    """The rule a dataset's transitions must pass, applied when one is loaded (:func:`read_offline_data`) and
+    before one is collected is written (:func:`check_episodes`): every value of :data:`FIELDS` finite, then the
+    actions within the action space (:func:`check_action_bounds`: a few near misses are clipped, with a warning).
+
+    :param packed: the transitions in the packed layout (see :func:`pack_episodes`), actions not yet scaled.
+    :param observation_space: the flat observation Box.
+    :param fix: what to do, at the end of an error (default: clean the dataset).
+    :return: the number of transitions whose action is out of bounds (clipped when loaded).
+    :raises DatasetError: naming the field, the count of bad values and the episode and step of the first.
+    """
+    layout = PackedLayout.of(observation_space, action_space)
+    arrays = layout.fields(packed)
+    stored = layout.slices["mc_returns"].start  # the columns before the MC returns, which the buffer fills later
+    n = len(packed)
+    # Checked in blocks (a mask of the whole array would cost a byte per value); counted per field only on failure.
+    if not all(np.isfinite(packed[i : i + 65536, :stored]).all() for i in range(0, n, 65536)):
+        for name in FIELDS:
+            finite = np.isfinite(arrays[name])
+            bad = int(finite.size - np.count_nonzero(finite))
+            if bad:
+                first = int(np.argmin(finite.reshape(n, -1).all(axis=1)))
+                raise DatasetError(
+                    f"{where}: field {name!r} holds {bad} NaN or inf values{_first_at(first, episode_ends)}; "
+                    f"{fix or 'clean the dataset first.'}"
+                )
+    if fix is None:
+        return check_action_bounds(arrays["actions"], action_space, where, episode_ends)
+    return check_action_bounds(arrays["actions"], action_space, where, episode_ends, fix[:1].upper() + fix[1:])
 
 
 def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, where: str) -> None:
@@ -248,10 +286,12 @@ def dataset_exists(dataset_id: str) -> bool:
     return dataset_state(dataset_id) == "ok"
 
 
-def _fix_hint(dataset_id: str) -> str:
-    from sb3_offline.datasets.recipes import is_recipe_id
+# This project's own datasets (its recipes) live under this namespace.
+NAMESPACE = "sb3-offline"
 
-    if is_recipe_id(dataset_id):
+
+def _fix_hint(dataset_id: str) -> str:
+    if dataset_id.startswith(f"{NAMESPACE}/"):
         return (
             f"rebuild it with make_dataset({dataset_id!r}, overwrite=True) or "
             f"`sb3-offline collect --recipe --dataset-id {dataset_id} --overwrite`"
@@ -363,13 +403,11 @@ def download_dataset(dataset_id: str) -> MinariDataset:
         raise
 
 
-def open_dataset(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> MinariDataset:
-    """A :class:`MinariDataset` from an id (built first if it is one of this project's recipes) or as given.
+def open_stored(dataset: str | MinariDataset, download: bool = False, missing_hint: str = "") -> MinariDataset:
+    """A :class:`MinariDataset` that is on disk (or, with ``download``, fetched from Minari's server), or as given.
+    Builds nothing: ids are resolved, recipes included, by :func:`sb3_offline.datasets.ids.open_dataset`.
 
-    :param download: fetch an id that is neither on disk nor a recipe from Minari's server
-        (``minari.load_dataset(id, download=True)``). Off by default: a remote id that is not on disk is then an
-        error that says how to get it. When the server cannot be reached, a :class:`DatasetError` says how to get the
-        dataset another way.
+    :param missing_hint: a line added to the error for an id that is not on disk (the resolver names its recipes).
     """
     if isinstance(dataset, MinariDataset):
         return dataset
@@ -379,21 +417,14 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True, download: boo
     if state == "broken":
         raise corrupt_dataset_error(dataset, _metadata_problem(dataset) or "its metadata does not read")
     if state == "absent":
-        from sb3_offline.datasets.recipes import is_recipe_id, make_dataset
-
-        if build and is_recipe_id(dataset):
-            return make_dataset(dataset)
         if download:
             return download_dataset(dataset)
-        from sb3_offline.datasets.recipes import recipe_ids
-
         local = list_local_ids()
-
         raise DatasetNotFoundError(
             f"Dataset {dataset!r} is not on disk under {datasets_root()}.\n"
             f"Local datasets: {', '.join(local) if local else '(none)'}.\n"
-            f"Datasets this project builds on first use: {', '.join(recipe_ids())}.\n"
-            "Make your own with `sb3_offline.datasets.collect_dataset(...)` or `sb3-offline collect`, "
+            + (f"{missing_hint}\n" if missing_hint else "")
+            + "Make your own with `sb3_offline.datasets.collect_dataset(...)` or `sb3-offline collect`, "
             "or fetch a published one where a network is available with `minari download <id>` "
             "(or load it with download=True)."
         )
@@ -534,32 +565,25 @@ def _observation_columns(obs, columns: list[tuple[tuple[str, ...], slice]] | Non
     return pairs
 
 
-def load_offline_data(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> OfflineData:
-    """Read a Minari dataset into :class:`OfflineData` (float32 transition arrays), validating it.
-
-    ``Dict`` observations (goal-conditioned datasets: PointMaze, AntMaze, Kitchen) are flattened into the same
-    packed float32 layout, ``observation`` then ``desired_goal`` (see :mod:`sb3_offline.datasets.wrappers`); the
-    result's ``observation_keys`` and ``source_observation_space`` record it.
-
-    :param dataset: a dataset id (this project's recipes are built on first use) or a ``MinariDataset``.
-    :param build: build a missing recipe dataset instead of raising.
-    :param download: download an id that is not on disk from Minari's server (see :func:`open_dataset`).
-    :raises DatasetError: unsupported spaces, an empty dataset, NaN or inf values (field and count).
-    """
-    ds = open_dataset(dataset, build=build, download=download)
-    where = f"Dataset {ds.id!r}"
-    check_spaces(ds.observation_space, ds.action_space, where)
-    source_space = ds.observation_space if isinstance(ds.observation_space, spaces.Dict) else None
-    observation_space = flat_observation_space(ds.observation_space)
+def pack_episodes(
+    episodes: Iterable[dict[str, Any]],
+    observation_space: spaces.Space,
+    action_space: spaces.Box,
+    n: int,
+    n_episodes: int,
+    where: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Episodes' raw fields (``observations``, one row more than the steps, nested dicts for a Dict space;
+    ``actions``, ``rewards``, ``terminations``, ``truncations``) as one packed float32 array (actions not scaled,
+    MC returns not filled) and the episode ends: ``n`` transitions in ``n_episodes`` episodes."""
+    source_space = observation_space if isinstance(observation_space, spaces.Dict) else None
     columns = leaf_columns(source_space) if source_space is not None else None
-    n = int(ds.total_steps)
-    if n == 0 or ds.total_episodes == 0:
-        raise DatasetError(f"{where} is empty (0 transitions): there is nothing to train on.")
-    packed = np.empty((n, packed_width(observation_space, ds.action_space)), dtype=np.float32)
-    arrays = split_packed(packed, observation_space, ds.action_space)
-    ends = np.empty(ds.total_episodes, dtype=np.int64)
+    layout = PackedLayout.of(flat_observation_space(observation_space), action_space)
+    packed = np.empty((n, layout.width), dtype=np.float32)
+    arrays = layout.fields(packed)
+    ends = np.empty(n_episodes, dtype=np.int64)
     pos = 0
-    for k, ep in enumerate(_read_episodes(ds)):
+    for k, ep in enumerate(episodes):
         obs = _observation_columns(ep["observations"], columns, where, k)
         t = len(ep["rewards"])
         for values, _ in obs:
@@ -579,13 +603,42 @@ def load_offline_data(dataset: str | MinariDataset, build: bool = True, download
         pos = end
     if pos != n:
         raise DatasetError(f"{where}: episodes hold {pos} steps but the metadata says total_steps={n}.")
-    # Checked in blocks (a mask of the whole array would cost a byte per value); counted per field only on failure.
-    if not all(np.isfinite(packed[i : i + 65536, :-1]).all() for i in range(0, n, 65536)):
-        for name in FIELDS:
-            bad = int(arrays[name].size - np.count_nonzero(np.isfinite(arrays[name])))
-            if bad:
-                raise DatasetError(f"{where}: field {name!r} holds {bad} NaN or inf values; clean the dataset first.")
-    check_action_bounds(arrays["actions"], ds.action_space, where)
+    return packed, ends
+
+
+def check_episodes(episodes: Sequence[Any], observation_space: spaces.Space, action_space: spaces.Box, where: str) -> int:
+    """The loader's rule (:func:`check_transitions`) on episodes about to be written (Minari ``EpisodeBuffer``
+    objects): a dataset that would not load is refused before anything is written. Returns the count of actions out
+    of bounds (a few near misses, clipped when loaded)."""
+    fields = [{key: getattr(ep, key) for key in _EPISODE_FIELDS} for ep in episodes]
+    n = sum(len(ep["rewards"]) for ep in fields)
+    packed, ends = pack_episodes(fields, observation_space, action_space, n, len(fields), where)
+    fix = "nothing was written: fix the env or the policy that gave them."
+    return check_transitions(packed, ends, flat_observation_space(observation_space), action_space, where, fix)
+
+
+def read_offline_data(ds: MinariDataset) -> OfflineData:
+    """Read a Minari dataset into :class:`OfflineData` (float32 transition arrays), validating it.
+
+    ``Dict`` observations (goal-conditioned datasets: PointMaze, AntMaze, Kitchen) are flattened into the same
+    packed float32 layout, ``observation`` then ``desired_goal`` (see :mod:`sb3_offline.datasets.wrappers`); the
+    result's ``observation_keys`` and ``source_observation_space`` record it.
+
+    Ids are resolved (and recipes built) by :func:`sb3_offline.datasets.load_offline_data`, which calls this.
+
+    :raises DatasetError: unsupported spaces, an empty dataset, NaN or inf values or actions out of bounds (see
+        :func:`check_transitions`: the field, the count and the episode and step of the first).
+    """
+    where = f"Dataset {ds.id!r}"
+    check_spaces(ds.observation_space, ds.action_space, where)
+    source_space = ds.observation_space if isinstance(ds.observation_space, spaces.Dict) else None
+    observation_space = flat_observation_space(ds.observation_space)
+    n = int(ds.total_steps)
+    if n == 0 or ds.total_episodes == 0:
+        raise DatasetError(f"{where} is empty (0 transitions): there is nothing to train on.")
+    packed, ends = pack_episodes(_read_episodes(ds), ds.observation_space, ds.action_space, n, ds.total_episodes, where)
+    check_transitions(packed, ends, observation_space, ds.action_space, where)
+    arrays = PackedLayout.of(observation_space, ds.action_space).fields(packed)
     scale_actions(arrays["actions"], ds.action_space)
     metadata = dict(ds.storage.metadata)
     arrays["mc_returns"][:] = np.nan
@@ -600,13 +653,6 @@ def load_offline_data(dataset: str | MinariDataset, build: bool = True, download
         observation_keys=flatten_keys(source_space) if source_space is not None else None,
         source_observation_space=source_space,
     )
-
-
-def recover_env(dataset: str | MinariDataset | OfflineData, eval_env: bool = True, **kwargs) -> gym.Env:
-    """The (evaluation) environment stored with a dataset."""
-    if isinstance(dataset, OfflineData):
-        dataset = dataset.dataset_id
-    return open_dataset(dataset).recover_environment(eval_env=eval_env, **kwargs)
 
 
 def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.ndarray | float:
@@ -625,13 +671,13 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     if isinstance(dataset, OfflineData):
         name = dataset.dataset_id
         if name is not None and dataset_exists(name):
-            ds = open_dataset(name, build=False)
+            ds = open_stored(name)
         else:  # what get_normalized_score reads of a MinariDataset: its storage's metadata (and its id, for errors)
             ds = SimpleNamespace(
                 storage=SimpleNamespace(metadata=dict(dataset.metadata)), spec=SimpleNamespace(dataset_id=name)
             )
     else:
-        ds = open_dataset(dataset, build=False)
+        ds = open_stored(dataset)
         name = ds.id
     metadata = ds.storage.metadata
     lo, hi = metadata.get("ref_min_score"), metadata.get("ref_max_score")

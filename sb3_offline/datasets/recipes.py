@@ -40,10 +40,9 @@ from minari.data_collector import EpisodeBuffer
 
 from sb3_offline.datasets import fingerprint as fingerprints
 from sb3_offline.datasets.collect import _datasets_path, mean_return, rollout_episodes, write_dataset
-from sb3_offline.datasets.loading import check_not_broken, dataset_exists, datasets_root
+from sb3_offline.datasets.loading import NAMESPACE, check_not_broken, dataset_exists, datasets_root
 
 KINDS = ("random", "medium", "expert", "medium-replay", "medium-expert")
-NAMESPACE = "sb3-offline"
 PINNED_DIR = os.path.join(os.path.dirname(__file__), "pinned")
 PINNED_FILES = ("medium.zip", "expert.zip", "replay.npz", "scores.json")
 

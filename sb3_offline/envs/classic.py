@@ -63,6 +63,7 @@ class PendulumAdapter(StateAdapter):
     """Pendulum's state (theta, theta_dot); the observation is (cos theta, sin theta, theta_dot)."""
 
     env_class = PendulumEnv
+    env_id = "Pendulum-v1"
     state_space = _box([-math.pi, -8.0], [math.pi, 8.0])
 
     def get_state(self, env) -> np.ndarray:
@@ -78,6 +79,7 @@ class MountainCarAdapter(StateAdapter):
     """MountainCarContinuous's state (position, velocity), which is its observation."""
 
     env_class = Continuous_MountainCarEnv
+    env_id = "MountainCarContinuous-v0"
     state_space = _box([-1.2, -0.07], [0.6, 0.07])
 
     def get_state(self, env) -> np.ndarray:
@@ -92,6 +94,7 @@ class CartPoleAdapter(StateAdapter):
     """CartPole's state (x, x_dot, theta, theta_dot), which is its observation (continuous or discrete actions)."""
 
     env_class = CartPoleEnv
+    env_id = CONTINUOUS_CARTPOLE_ID  # CartPole-v1 is settable too, but its actions are discrete
     state_space = _box([-4.8, -8.0, -0.418, -8.0], [4.8, 8.0, 0.418, 8.0])
 
     def get_state(self, env) -> np.ndarray:

@@ -56,6 +56,7 @@ class LunarLanderAdapter(StateAdapter):
     [-2 pi, 2 pi], angular velocity in [-10, 10] (observation units)."""
 
     env_class = ll.LunarLander
+    env_id = "LunarLanderContinuous-v3"
     state_space = _box([-2.5, -2.5, -10.0, -10.0, -2 * math.pi, -10.0], [2.5, 2.5, 10.0, 10.0, 2 * math.pi, 10.0])
 
     def get_state(self, env) -> np.ndarray:

@@ -19,6 +19,8 @@ class StateAdapter:
 
     env_class: type
     state_space: spaces.Box
+    # The env id to name for it (for CartPole the continuous-action one: the protocols need Box actions).
+    env_id: str | None = None
 
     def get_state(self, env: gym.Env) -> np.ndarray:
         raise NotImplementedError
@@ -29,6 +31,9 @@ class StateAdapter:
 
 # Filled by the adapters' modules: unwrapped env class -> adapter.
 STATE_ADAPTERS: dict[type, StateAdapter] = {}
+# Adapters whose module needs an optional package, imported by name on first use (their module registers them): the
+# adapters sit above this interface, and no import runs back down to them.
+LAZY_ADAPTERS = {"LunarLander": "sb3_offline.envs.lunar_lander"}  # box2d
 
 
 def register_adapter(adapter: StateAdapter) -> StateAdapter:
@@ -38,14 +43,24 @@ def register_adapter(adapter: StateAdapter) -> StateAdapter:
 
 def adapter_for(env: gym.Env) -> StateAdapter:
     """The adapter of ``env``'s unwrapped class (LunarLander's is loaded on first use: it needs box2d)."""
+    import importlib
+
     unwrapped = env.unwrapped
-    if type(unwrapped).__name__ == "LunarLander" and type(unwrapped) not in STATE_ADAPTERS:
-        import sb3_offline.envs.lunar_lander  # noqa: F401  (registers its adapter)
+    module = LAZY_ADAPTERS.get(type(unwrapped).__name__)
+    if module is not None and type(unwrapped) not in STATE_ADAPTERS:
+        importlib.import_module(module)  # registers its adapter
     for cls in type(unwrapped).__mro__:
         if cls in STATE_ADAPTERS:
             return STATE_ADAPTERS[cls]
-    names = ", ".join(sorted(cls.__name__ for cls in STATE_ADAPTERS)) or "(none)"
-    raise ValueError(f"{type(unwrapped).__name__} has no state adapter: the state-settable envs are {names}")
+    raise ValueError(f"{type(unwrapped).__name__} has no state adapter: the state-settable envs are {settable_envs()}")
+
+
+def settable_envs() -> str:
+    """The state-settable envs, by id and class, for messages (LunarLander's even before its adapter is loaded)."""
+    names = [f"{a.env_id} ({cls.__name__})" if a.env_id else cls.__name__ for cls, a in STATE_ADAPTERS.items()]
+    if not any(cls.__name__ == "LunarLander" for cls in STATE_ADAPTERS):
+        names.append("LunarLanderContinuous-v3 (LunarLander, with box2d)")
+    return ", ".join(names)
 
 
 class StateSettable(gym.Wrapper):

@@ -38,7 +38,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-from sb3_offline.common.files import atomic_open, fsync_path, temp_tag
+from sb3_offline.files import atomic_open, fsync_path, temp_tag
 
 # Plain attributes of env layers that a reset does not make again: UniformTransitions' last observation, TimeLimit's
 # step count (kept as they were, after the replayed resets).

@@ -25,7 +25,7 @@ def _source_run(env_id: str, algo: str, steps: int, eval_freq: int, eval_episode
 
     from sb3_offline.common.callbacks import OnTimesteps
     from sb3_offline.datasets import rollout_episodes
-    from sb3_offline.experiments.runner import SB3_ALGOS, algo_class
+    from sb3_offline.registry import SB3_ALGOS, algo_class
 
     th.set_num_threads(1)
     episodes: list[Any] = []

@@ -50,13 +50,26 @@ def _switch(folder: str) -> int | None:
     return switches.pop() if len(switches) == 1 else None
 
 
-def plot_run(folder: str) -> list[str]:
-    """Write the plots and their CSV files of the run folder ``folder``; returns the paths written."""
+def _read_results(path: str) -> dict[str, Any]:
+    """A run folder's ``results.json``; one that does not parse is a ValueError naming it."""
+    with open(path) as f:
+        try:
+            return json.load(f)
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(
+                f"{path} is not valid JSON ({e}): rerun the experiment command to rewrite it (its finished cells are "
+                "kept and not run again)."
+            ) from e
+
+
+def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
+    """Write the plots and their CSV files of the run folder ``folder`` (from its ``results.json``, or from
+    ``results``: the statistics of its finished cells, for a run in progress); returns the paths written."""
     from sb3_offline.experiments.metrics import last_evaluations
 
     plt = _pyplot()
-    with open(os.path.join(folder, "results.json")) as f:
-        results = json.load(f)
+    if results is None:
+        results = _read_results(os.path.join(folder, "results.json"))
     out_dir = os.path.join(folder, "plots")
     os.makedirs(out_dir, exist_ok=True)
     by_target: dict[str, list[dict[str, Any]]] = {}

@@ -24,11 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.common.files import atomic_open, pid_alive, temp_tag, writer_pid
-
-SB3_ALGOS = {"sac": "SAC", "td3": "TD3", "ddpg": "DDPG"}
-# Evaluation envs are reset first with EVAL_SEED_OFFSET + seed (apart from the training env's seed), as in the CLI.
-EVAL_SEED_OFFSET = 10_000
+from sb3_offline.files import atomic_open, pid_alive, temp_tag, writer_pid
+from sb3_offline.registry import SB3_ALGOS, algo_class
 
 
 @dataclass(frozen=True)
@@ -53,17 +50,6 @@ class Cell:
         return f"{self.algo}__{target}__seed{self.seed}"
 
 
-def algo_class(name: str):
-    """SB3's SAC / TD3 / DDPG, or one of this project's algorithms."""
-    if name in SB3_ALGOS:
-        import stable_baselines3
-
-        return getattr(stable_baselines3, SB3_ALGOS[name])
-    from sb3_offline.cli import algo_class as ours
-
-    return ours(name)
-
-
 def model_class(cell: Cell):
     """The class a cell trains (and its ``model.zip`` loads with): offline-to-online SAC is SAC-N."""
     return algo_class("sacn" if cell.protocol == "offline-to-online" and cell.algo == "sac" else cell.algo)
@@ -73,11 +59,10 @@ def yml_offline_steps(algo: str, dataset: str) -> int:
     """The packaged yml's ``offline_steps`` for ``algo`` on ``dataset`` (by dataset id, then its env's id): the
     offline protocol's budget when none is given."""
     from sb3_offline.datasets import open_dataset
-    from sb3_offline.hyperparams import load_hyperparams
+    from sb3_offline.run import hyperparams_for
 
     spec = open_dataset(dataset).spec.env_spec
-    cls = algo_class(algo)
-    _, params, _ = load_hyperparams(cls, algo, dataset, spec.id if spec is not None else None, None, {})
+    _, params, _ = hyperparams_for(algo, dataset, spec.id if spec is not None else None)
     steps = params.get("offline_steps")
     if not steps:
         raise ValueError(f"{algo}.yml gives no offline_steps for {dataset}: give --steps")
@@ -121,11 +106,11 @@ def _build(cell: Cell, env: Any, eval_env_id: str | None):
         # nothing (and AFU's 10,000-step default would leave short runs untrained).
         kwargs.setdefault("learning_starts", 0)
         return feed_uniform_transitions(cls("MlpPolicy", env, seed=cell.seed, **kwargs))
-    from sb3_offline.hyperparams import load_hyperparams
+    from sb3_offline.run import hyperparams_for
 
     assert cell.dataset is not None
     if cell.protocol == "offline":
-        _, params, special = load_hyperparams(cls, cell.algo, cell.dataset, eval_env_id, None, kwargs)
+        _, params, special = hyperparams_for(cell.algo, cell.dataset, eval_env_id, kwargs)
         params.update(offline_steps=cell.steps, online_steps=0)
     else:  # offline-to-online
         if cell.algo == "sac":  # SAC offline is SAC-N with 2 critics, on the same schedule (model_class)
@@ -134,7 +119,7 @@ def _build(cell: Cell, env: Any, eval_env_id: str | None):
         # one, e.g. AFU's 10,000 steps, which counted from step 0 would swallow a short online phase).
         kwargs.setdefault("learning_starts", 0)
         name = "sacn" if cell.algo == "sac" else cell.algo
-        _, params, special = load_hyperparams(cls, name, cell.dataset, eval_env_id, None, kwargs)
+        _, params, special = hyperparams_for(cell.algo, cell.dataset, eval_env_id, kwargs, name=name)
         params["online_steps"] = cell.steps - params.get("offline_steps", 0)
     return cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
 
@@ -163,10 +148,9 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     import tempfile
 
     import torch as th
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
 
-    from sb3_offline.common.callbacks import OnTimesteps
+    from sb3_offline import run
     from sb3_offline.experiments import checkpoint as ckpt
 
     th.set_num_threads(1)
@@ -175,8 +159,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         train_env, eval_env = _envs(cell)
         eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
         eval_env = Monitor(eval_env)
-        evaluation = EvalCallback(eval_env, n_eval_episodes=cell.eval_episodes, eval_freq=1, log_path=tmp,
-                                  deterministic=True, verbose=0, warn=False)  # fmt: skip
+        evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp)
         checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
         spent = 0.0
         if checkpoint is not None:
@@ -186,39 +169,25 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             spent = float(state["extra"].get("seconds", 0.0))
         else:
             model = _build(cell, train_env, eval_env_id)
-            eval_env.reset(seed=EVAL_SEED_OFFSET + cell.seed)
-        callbacks: list[Any] = [OnTimesteps(cell.eval_freq, evaluation)]
+            run.seed_eval_env(eval_env, cell.seed)
+        callbacks: list[Any] = []
         if checkpoint_dir and checkpoint_freq > 0:
             callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env,
                                                  extra=lambda: {"seconds": spent + time.time() - start}))  # fmt: skip
-        if checkpoint is None:
-            model.learn(cell.steps, callback=callbacks)
-        elif model.num_timesteps < cell.steps:
-            model.learn(cell.steps - model.num_timesteps, callback=callbacks, reset_num_timesteps=False)
-        if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
-            evaluation.on_step()  # the final evaluation, at the end of training, whatever eval_freq
-        path = os.path.join(tmp, "evaluations.npz")
-        evaluations = np.load(path)
+        run.train_and_evaluate(model, max(0, cell.steps - model.num_timesteps), evaluation, cell.eval_freq, callbacks,
+                               reset_num_timesteps=checkpoint is None)  # fmt: skip
         result: dict[str, Any] = {
             "cell": asdict(cell),
             "env_id": eval_env_id,
-            "final_mean_return": float(np.mean(evaluations["results"][-1])),
-            "timesteps": int(model.num_timesteps),
+            **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
             "resumed_from": model_step(checkpoint),
         }
-        with open(path, "rb") as f:
+        with open(os.path.join(tmp, "evaluations.npz"), "rb") as f:
             npz = f.read()
         model.save(os.path.join(tmp, "model.zip"))
         with open(os.path.join(tmp, "model.zip"), "rb") as f:
             model_zip = f.read()
-    if cell.dataset is not None:
-        from sb3_offline.datasets import normalized_score
-
-        try:
-            result["final_normalized_score"] = float(normalized_score(cell.dataset, result["final_mean_return"]))
-        except ValueError:
-            result["final_normalized_score"] = None
     return {"result": result, "evaluations": npz, "model": model_zip}
 
 
@@ -482,8 +451,8 @@ def collect_results(cells: list[Cell], folder: str, reference: float | None = No
             timesteps = evaluations["timesteps"].tolist()
             with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
                 result = json.load(f)
-            finals.append(result["final_mean_return"])
-            normalized.append(result.get("final_normalized_score"))
+            finals.append(result["mean_return"])
+            normalized.append(result.get("normalized_score"))
         length = min(len(c) for c in curves)
         scores = np.array([c[:length] for c in curves])
         # The study's regret sums over the online evaluation points: after the offline steps, when there are some.

@@ -24,8 +24,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 
-from sb3_offline.envs import StateSettable
+from sb3_offline.envs import CONTINUOUS_CARTPOLE_ID, StateSettable
+from sb3_offline.envs.state import settable_envs
 
 UNIFORM_OBSERVATION = "uniform_observation"
 UNIFORM_ACTION = "uniform_action"
@@ -39,6 +42,14 @@ class UniformTransitions(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env):
+        if not isinstance(env.action_space, spaces.Box):
+            name = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+            cartpole = isinstance(env.unwrapped, CartPoleEnv)
+            hint = f" For CartPole use {CONTINUOUS_CARTPOLE_ID} (registered by sb3_offline.envs)." if cartpole else ""
+            raise ValueError(
+                f"{name} has {env.action_space} actions: the uniform protocol needs continuous (Box) actions, drawn "
+                f"uniformly from their box.{hint} The state-settable envs: {settable_envs()}."
+            )
         env = env if isinstance(env, StateSettable) else StateSettable(env)
         super().__init__(env)
         self._rng = np.random.default_rng()

@@ -11,8 +11,8 @@ Both run RL Zoo's own ``train`` / ``enjoy`` (its ``ExperimentManager``, log layo
 
 from __future__ import annotations
 
-from sb3_offline.cli import ALGOS as ALGO_PATHS
-from sb3_offline.cli import algo_class
+from sb3_offline.registry import ALGOS as ALGO_PATHS
+from sb3_offline.registry import algo_class
 
 
 def _import_zoo():

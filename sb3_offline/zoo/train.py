@@ -21,8 +21,8 @@ from typing import Any
 
 import yaml
 
-# Step counts that a YAML file may write as integer-valued floats (1e6)
-from sb3_offline.cli import INT_KEYS, dataset_env
+from sb3_offline.registry import algo_class, int_steps
+from sb3_offline.run import dataset_env
 
 
 class ZooArgumentError(SystemExit):
@@ -50,13 +50,12 @@ def _pre_parser() -> argparse.ArgumentParser:
 def zoo_hyperparams(algo: str, dataset: str | None, env_id: str, overrides: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """sb3-offline's entry for (dataset, env) in RL Zoo's form: the key it came from, and the entry with
     ``n_timesteps`` and ``dataset``."""
-    from sb3_offline.cli import algo_class
     from sb3_offline.hyperparams import HYPERPARAMS_DIR, lookup, read_yaml
 
-    algo_class(algo)  # a clear error for an unknown name
+    algo_class(algo, sb3=False)  # a clear error for an unknown name
     path = os.path.join(HYPERPARAMS_DIR, f"{algo}.yml")
     key, params = lookup(read_yaml(path), [dataset, env_id], path)
-    params = {k: int(v) if k in INT_KEYS and isinstance(v, float) and v.is_integer() else v for k, v in params.items()}
+    params = int_steps(params)
     params.setdefault("policy", "MlpPolicy")
     dataset = overrides.get("dataset", dataset)
     if dataset is not None:
@@ -94,7 +93,7 @@ def _as_store_dict(kwargs: dict[str, Any]) -> list[str]:
 def _remaining_steps(model_path: str, offline_steps: int, online_steps: int) -> int:
     """What is left of an ``offline_steps + online_steps`` schedule for the saved model at ``model_path``: its
     offline phase goes on where it stopped (see ``OfflineAlgorithm.learn``), then ``online_steps``."""
-    from sb3_offline.common.files import saved_model_data
+    from sb3_offline.files import saved_model_data
 
     data = saved_model_data(model_path)
     if data is None:

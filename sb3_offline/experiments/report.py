@@ -1,8 +1,11 @@
-"""Write the results page from experiment run folders: every number comes from their results.json.
+"""``sb3-offline report``: the results page from experiment run folders; every number comes from their cells' files.
 
-    python scripts/results_table.py RUN_FOLDER [RUN_FOLDER ...] -o docs/results.md
+    sb3-offline report RUN_FOLDER [RUN_FOLDER ...] -o docs/results.md
+    sb3-offline report results -o docs/results.md        # every run folder in the results store
 
 Each run folder is one `sb3-offline experiment ...` (its command is in its experiment.json and goes into the page).
+A folder whose experiment is not finished is reported from its finished cells, and says how many of its cells those
+are; its statistics are computed here from the cells (as ``results.json`` would have them).
 The curves and Pendulum grids of the uniform and offline-to-online folders (``sb3-offline plot``) are copied into
 ``figures/results/`` beside the page and shown under their tables (``--no-figures``: tables only).
 The seed study's own numbers (IQM, recomputed from its result files; ALGORITHMS.md, "The seed study's protocols") are
@@ -11,12 +14,12 @@ put beside ours where the protocol and env match.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shlex
 import shutil
 import sys
+from typing import Any
 
 # The seed study (seed 001): off-policy from uniform samples, 200k steps, 5 seeds, final IQM.
 STUDY_UNIFORM = {
@@ -71,7 +74,7 @@ def _times(folder: str, cells: list[dict]) -> str:
         if os.path.isfile(path):
             with open(path) as f:
                 seconds += json.load(f)["seconds"]
-    text = f"Time: {seconds / 60:.1f} min of training over the {len(cells)} cells"
+    text = f"Time: {seconds / 60:.1f} min of training ({seconds / 3600:.2f} core-hours) over its finished cells"
     timing = os.path.join(folder, "timing.json")
     if os.path.isfile(timing):
         with open(timing) as f:
@@ -95,6 +98,8 @@ def _offline_pivot(results: dict) -> list[str]:
          lambda e: "{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if e.get("final_normalized_iqm") else ""),
         ("Return, final IQM [95 % CI]", _interval),
     ):  # fmt: skip
+        shown = value
+        value = lambda e, shown=shown: shown(e) if flattened(e) else "not flattened"  # noqa: E731
         lines += [f"{title}:", "", "| dataset | " + " | ".join(algos) + " |", "|" + "---|" * (len(algos) + 1)]
         for target in targets:
             row = [value(by[(target, a)]) if (target, a) in by else "" for a in algos]
@@ -103,14 +108,14 @@ def _offline_pivot(results: dict) -> list[str]:
     return lines
 
 
-def _figures(folder: str, figures_dir: str, page_dir: str) -> list[str]:
+def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any]) -> list[str]:
     """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids beside the page."""
     from sb3_offline.experiments.plots import plot_run
 
     os.makedirs(figures_dir, exist_ok=True)
     lines = []
     prefix = os.path.basename(os.path.normpath(folder))
-    for path in plot_run(folder):
+    for path in plot_run(folder, results):
         name = os.path.basename(path)
         if name.endswith(".png") and name.startswith(("curves-", "grid-")):
             target = os.path.join(figures_dir, f"{prefix}-{name}")
@@ -119,18 +124,39 @@ def _figures(folder: str, figures_dir: str, page_dir: str) -> list[str]:
     return lines
 
 
-def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") -> list[str]:
+def folder_results(folder: str) -> tuple[dict[str, Any], dict[str, Any], int]:
+    """A run folder's ``experiment.json``, the statistics of its finished cells (:func:`collect_results`, with the
+    experiment's reference return) and how many cells those are."""
+    from sb3_offline.experiments.runner import Cell, collect_results, finished
+
     with open(os.path.join(folder, "experiment.json")) as f:
         experiment = json.load(f)
-    with open(os.path.join(folder, "results.json")) as f:
-        results = json.load(f)
+    cells = [Cell(**c) for c in experiment["cells"]]
+    done = [c for c in cells if finished(folder, c)]
+    return experiment, collect_results(done, folder, experiment.get("reference")), len(done)
+
+
+def flattened(entry: dict[str, Any]) -> bool:
+    """The page's rule for a curve that has flattened: the IQM over the last fifth of the evaluation points (at least
+    two) lies within the 95 % interval of the final IQM."""
+    iqm = entry["iqm"]
+    tail = iqm[-max(2, len(iqm) // 5) :]
+    return len(iqm) >= 2 and entry["final_iqm_low"] <= sum(tail) / len(tail) <= entry["final_iqm_high"]
+
+
+def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") -> list[str]:
+    experiment, results, finished_cells = folder_results(folder)
     cells = experiment["cells"]
     protocol = cells[0]["protocol"]
-    targets = sorted({e["target"] for e in results.values()})
+    targets = sorted({c.get("dataset") or c.get("env") for c in cells})
     lines = [f"## {protocol}: {', '.join(targets) if len(targets) <= 2 else f'{len(targets)} datasets'}", ""]
-    lines += [f"Scale: {_scale(cells)}. {_times(folder, cells)}", ""]
+    progress = "" if finished_cells == len(cells) else (
+        f" **In progress: {finished_cells} of its {len(cells)} cells have finished; the numbers below are theirs.**")
+    lines += [f"Scale: {_scale(cells)}. {_times(folder, cells)}{progress}", ""]
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
+    if not results:
+        return lines + ["No cell has finished yet.", ""]
     if protocol == "offline":
         from sb3_offline.experiments.runner import yml_offline_steps
 
@@ -144,11 +170,19 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         if budgets and budgets != sorted({c["steps"] for c in cells}):
             lines += [f"The packaged yml's own budgets for these cells are {budgets[0]}-{budgets[-1]} offline steps "
                       "(`experiment offline` without `--steps` runs them).", ""]  # fmt: skip
-        return lines + _offline_pivot(results)
-    study = STUDY_UNIFORM if protocol == "uniform" else {}
+        lines += ["A cell of the table shows a number only where the curve has flattened: the IQM over the last fifth of "
+                  "the evaluation points lies within the 95 % interval of the final IQM.", ""]  # fmt: skip
+        lines += _offline_pivot(results)
+        return lines + (_figures(folder, figures_dir, page_dir, results) if figures_dir is not None else [])
+    study: dict[str, dict[str, Any]] = STUDY_UNIFORM if protocol == "uniform" else {}
+    label = "the study (200k steps, 5 seeds)"
+    if protocol == "offline-to-online":  # the study's LunarLander headline: its final IQM and regret
+        label = "the study (200k + 200k steps, 5 seeds): final IQM, regret"
+        lunar = {a: f"{iqm}, {regret / 1000:.1f}k" for a, (iqm, regret) in STUDY_O2O_LUNAR.items()}
+        study = {t: lunar for t in targets if "lunarlander" in t.lower()}
     header = "| target | algo | final IQM [95 % CI] | regret (the study's definition) |"
     if study:
-        header += " the study (200k steps, 5 seeds) |"
+        header += f" {label} |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
     for entry in results.values():
         row = f"| {entry['target']} | {entry['algo']} | {_interval(entry)} | {entry['study_regret']:.0f} |"
@@ -158,35 +192,48 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         lines.append(row)
     lines.append("")
     if figures_dir is not None:
-        lines += _figures(folder, figures_dir, page_dir)
+        lines += _figures(folder, figures_dir, page_dir, results)
     return lines
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folders", nargs="+")
-    parser.add_argument("-o", "--output", default="docs/results.md")
-    parser.add_argument("--no-figures", action="store_true", help="tables only (no plots copied beside the page)")
-    args = parser.parse_args()
-    page_dir = os.path.dirname(os.path.abspath(args.output))
-    figures_dir = None if args.no_figures else os.path.join(page_dir, "figures", "results")
+def run_folders(paths: list[str]) -> list[str]:
+    """The run folders in ``paths``: each path that holds an ``experiment.json``, or the folders one level below it
+    that do (``results/``), in name order."""
+    out = []
+    for path in paths:
+        if os.path.isfile(os.path.join(path, "experiment.json")):
+            out.append(path)
+            continue
+        below = sorted(e for e in os.listdir(path) if os.path.isfile(os.path.join(path, e, "experiment.json")))
+        if not below:
+            raise FileNotFoundError(
+                f"{path} holds no experiment.json, nor folders that do: give `sb3-offline experiment` run folders"
+            )
+        out += [os.path.join(path, e) for e in below]
+    return out
+
+
+def write_page(paths: list[str], output: str = "docs/results.md", figures: bool = True) -> str:
+    """Write the results page of the run folders in ``paths`` (see :func:`run_folders`) to ``output``."""
+    folders = run_folders(paths)
+    page_dir = os.path.dirname(os.path.abspath(output))
+    figures_dir = os.path.join(page_dir, "figures", "results") if figures else None
     lines = [
         "# Results",
         "",
-        "Generated by `scripts/results_table.py` from the run folders of `sb3-offline experiment`; nothing here is typed",
+        "Generated by `sb3-offline report` from the run folders of `sb3-offline experiment`; nothing here is typed",
         "by hand. Regenerate with:",
         "",
         "```bash",
-        shlex.join(["python", "scripts/results_table.py", *args.folders, "-o", args.output]
-                   + (["--no-figures"] if args.no_figures else [])),
+        shlex.join(["sb3-offline", "report", *paths, "-o", output] + ([] if figures else ["--no-figures"])),
         "```",
         "",
         "Final IQM: the interquartile mean over seeds of the last evaluation (each the mean return of its episodes),",
         "with rliable's stratified-bootstrap 95 % interval. The study's regret: the sum over the evaluation points of",
-        "the algorithm's best Q3 minus its IQM (lower is better).",
+        "the algorithm's best Q3 minus its IQM (lower is better). Core-hours: the cells' own training time, summed.",
         "",
     ]
-    for folder in args.folders:
+    for folder in folders:
         lines += section(folder, figures_dir, page_dir)
     lines += [
         "## The seed study's offline-to-online numbers (LunarLander, 200k offline + 200k online, 5 seeds)",
@@ -198,10 +245,8 @@ def main() -> None:
         "Source: ALGORITHMS.md (\"The seed study's protocols\"), recomputed from the study's result files.",
         "",
     ]
-    with open(args.output, "w") as f:
+    os.makedirs(page_dir, exist_ok=True)
+    with open(output, "w") as f:
         f.write("\n".join(lines))
-    print(f"wrote {args.output} from {len(args.folders)} run folder(s)", file=sys.stderr)
-
-
-if __name__ == "__main__":
-    main()
+    print(f"wrote {output} from {len(folders)} run folder(s)", file=sys.stderr)
+    return output

@@ -1,0 +1,49 @@
+"""The packed transition row, defined once: what :class:`~sb3_offline.datasets.loading.OfflineData` holds and what
+the replay buffer (:class:`~sb3_offline.common.buffers.OfflineReplayBuffer`) stores and samples.
+
+A row is ``[observation (d), next observation (d), action (a), reward, terminated, truncated, MC return]``, float32, so
+one row gather fetches every field of a batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from gymnasium import spaces
+
+# The scalar fields after the observation, next observation and action blocks, in their order.
+SCALARS = ("rewards", "terminations", "truncations", "mc_returns")
+
+
+@dataclass(frozen=True)
+class PackedLayout:
+    """Where each field sits in a packed row, for observations of ``obs_dim`` and actions of ``act_dim`` entries."""
+
+    obs_dim: int
+    act_dim: int
+
+    @classmethod
+    def of(cls, observation_space: spaces.Box, action_space: spaces.Box) -> PackedLayout:
+        return cls(int(observation_space.shape[0]), int(action_space.shape[0]))
+
+    @property
+    def width(self) -> int:
+        return 2 * self.obs_dim + self.act_dim + len(SCALARS)
+
+    @property
+    def slices(self) -> dict[str, slice]:
+        """Each field's columns (a scalar field is a slice of one column)."""
+        d, a = self.obs_dim, self.act_dim
+        out = {"observations": slice(0, d), "next_observations": slice(d, 2 * d), "actions": slice(2 * d, 2 * d + a)}
+        for k, name in enumerate(SCALARS):
+            out[name] = slice(2 * d + a + k, 2 * d + a + k + 1)
+        return out
+
+    def columns(self, packed: Any) -> dict[str, Any]:
+        """Views of ``packed`` (numpy or torch, rows x width) by field, every one 2-D (a scalar field as ``[n, 1]``)."""
+        return {name: packed[:, s] for name, s in self.slices.items()}
+
+    def fields(self, packed: Any) -> dict[str, Any]:
+        """Views of ``packed`` by field, the scalar fields as vectors ``[n]``."""
+        return {name: packed[:, s.start] if name in SCALARS else packed[:, s] for name, s in self.slices.items()}

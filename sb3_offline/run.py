@@ -1,0 +1,192 @@
+"""The one path by which a run is trained and evaluated: ``sb3-offline train``, the experiments runner's cells and
+``sb3-offline evaluate`` all go through it, so that they build their hyperparameters, seed their evaluation envs,
+evaluate (periodically, and always once at the end) and sum up a result the same way.
+
+- :func:`hyperparams_for`: the packaged (or a given) yml's entry for an algorithm on a dataset / env, with the user's
+  overrides on top and integer-valued floats made ints.
+- :func:`make_env` / :func:`dataset_env`: the env a run steps or evaluates in (``--env``, or the dataset's own).
+- :func:`evaluation_callback` and :func:`train_and_evaluate`: SB3's ``EvalCallback`` at multiples of
+  ``num_timesteps`` in both phases (:class:`~sb3_offline.common.callbacks.OnTimesteps`), the training, and a final
+  evaluation at its end whatever ``eval_freq``; Ctrl-C stops the training and keeps what it made.
+- :func:`summarize`: the result of a run (``result.json``) from its last evaluation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.registry import EVAL_SEED_OFFSET, algo_class, int_steps
+
+
+def hyperparams_for(
+    algo: str,
+    dataset: str | None,
+    env_id: str | None,
+    overrides: dict[str, Any] | None = None,
+    conf_file: str | None = None,
+    name: str | None = None,
+) -> tuple[str, dict[str, Any], dict[str, Any]]:
+    """The yml entry of ``algo`` (its class from :func:`~sb3_offline.registry.algo_class`; ``name`` the yml file's
+    name when another, e.g. an offline-to-online ``sac`` is ``sacn``) for ``dataset`` / ``env_id``: ``(key, params,
+    special)`` as :func:`~sb3_offline.hyperparams.load_hyperparams` gives them, step counts as ints."""
+    from sb3_offline.hyperparams import load_hyperparams
+
+    cls = algo_class(name or algo)
+    key, params, special = load_hyperparams(cls, name or algo, dataset, env_id, conf_file, dict(overrides or {}))
+    return key, int_steps(params), int_steps(special)
+
+
+def make_env(
+    env_id: str | None,
+    dataset: str | None,
+    eval_env: bool,
+    env_kwargs: dict[str, Any] | None = None,
+    wrapper: Any = None,
+    monitor_kwargs: dict[str, Any] | None = None,
+):
+    """``gym.make(env_id, **env_kwargs)`` when an env id is given, else the dataset's own env as Minari recorded it
+    (its env kwargs and step limit; ``eval_env_spec`` for evaluation, ``env_spec`` for online steps; ``env_kwargs``
+    on top), in a ``Monitor``, then ``wrapper`` (SB3's ``make_vec_env`` order, as RL Zoo's)."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_offline.datasets.ids import recover_env
+
+    if env_id is not None:
+        env = gym.make(env_id, **(env_kwargs or {}))
+    else:
+        assert dataset is not None
+        env = recover_env(dataset, eval_env=eval_env, **(env_kwargs or {}))
+    env = Monitor(env, **(monitor_kwargs or {}))
+    return wrapper(env) if wrapper is not None else env
+
+
+def dataset_env(dataset: str, eval_env: bool = False) -> tuple[str, dict[str, Any]]:
+    """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env Minari recorded
+    (``env_spec``, or ``eval_env_spec`` with ``eval_env=True``: its own kwargs, and its step limit where that differs
+    from the registered one); builds a recipe on first use."""
+    import gymnasium as gym
+
+    from sb3_offline.datasets.ids import recover_env
+    from sb3_offline.datasets.loading import DatasetError
+
+    try:
+        env = recover_env(dataset, eval_env=eval_env)
+    except ValueError as e:  # Minari: no env spec recorded
+        raise DatasetError(f"dataset {dataset!r} records no env ({e}): give --env") from e
+    spec = env.spec
+    env.close()
+    if spec is None:
+        raise DatasetError(f"dataset {dataset!r} records no env: give --env")
+    kwargs = dict(spec.kwargs)
+    registered = gym.spec(spec.id) if spec.id in gym.registry else None
+    if spec.max_episode_steps is not None and (registered is None or registered.max_episode_steps != spec.max_episode_steps):
+        kwargs["max_episode_steps"] = spec.max_episode_steps
+    return spec.id, kwargs
+
+
+def seed_eval_env(eval_env: Any, seed: int) -> None:
+    """Seed an evaluation env (a gym env or a VecEnv) with ``EVAL_SEED_OFFSET + seed``: evaluation episodes are
+    reproducible for a run's seed, and apart from its training env's."""
+    if hasattr(eval_env, "num_envs"):
+        eval_env.seed(EVAL_SEED_OFFSET + seed)
+    else:
+        eval_env.reset(seed=EVAL_SEED_OFFSET + seed)
+        eval_env.action_space.seed(EVAL_SEED_OFFSET + seed)
+
+
+def evaluation_callback(eval_env: Any, episodes: int, log_path: str | None, best_model_save_path: str | None = None):
+    """SB3's ``EvalCallback`` as every run uses it: deterministic, ``episodes`` episodes, called at each evaluation
+    point by :func:`train_and_evaluate` (so its own ``eval_freq`` is 1), writing ``evaluations.npz`` to ``log_path``."""
+    return EvalCallback(eval_env, n_eval_episodes=episodes, eval_freq=1, log_path=log_path,
+                        best_model_save_path=best_model_save_path, deterministic=True, verbose=0, warn=False)  # fmt: skip
+
+
+def train_and_evaluate(
+    model: Any,
+    total_timesteps: int | None,
+    evaluation: EvalCallback,
+    eval_freq: int,
+    callbacks: list[BaseCallback] | tuple = (),
+    progress_bar: bool = False,
+    reset_num_timesteps: bool = True,
+    stop_on_interrupt: bool = False,
+) -> bool:
+    """Train ``model`` for ``total_timesteps`` (``None``: its configured schedule) with ``evaluation`` every
+    ``eval_freq`` timesteps (none if ``eval_freq`` <= 0) and ``callbacks``, then evaluate once more at the end unless
+    the last evaluation was at that step.
+
+    ``stop_on_interrupt``: Ctrl-C (KeyboardInterrupt) stops the training instead of the program, and the final
+    evaluation still comes (a second Ctrl-C stops that). Returns whether the training was interrupted."""
+    every = [OnTimesteps(eval_freq, evaluation)] if eval_freq > 0 else []
+    interrupted = False
+    try:
+        model.learn(total_timesteps, callback=[*every, *callbacks], progress_bar=progress_bar,
+                    reset_num_timesteps=reset_num_timesteps)  # fmt: skip
+    except KeyboardInterrupt:
+        if not stop_on_interrupt:
+            raise
+        interrupted = True
+    final_evaluation(model, evaluation)
+    return interrupted
+
+
+def final_evaluation(model: Any, evaluation: EvalCallback) -> None:
+    """Evaluate ``model`` now through ``evaluation`` unless its last evaluation was at ``model.num_timesteps``."""
+    if evaluation.model is None:  # no training ran (nothing left of the schedule): set up as learn() would
+        evaluation.init_callback(model)
+    if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
+        evaluation.on_step()
+
+
+def dataset_summary(data: Any) -> dict[str, Any] | None:
+    """The data a result was measured on (an ``OfflineData``, a dataset id, or ``None`` for an online-only run): the
+    dataset's id, fingerprint hash and size, and where its behaviour came from."""
+    from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
+
+    if data is None:
+        return None
+    if isinstance(data, str):
+        from sb3_offline.datasets.loading import open_stored
+
+        dataset_id, metadata = data, dict(open_stored(data).storage.metadata)
+    else:
+        dataset_id, metadata = data.dataset_id, data.metadata
+    recorded = metadata.get(FINGERPRINT_KEY)
+    return {
+        "dataset": dataset_id,
+        **(summary(recorded) if recorded else {"sha256": None}),
+        "behaviour": metadata.get("sb3_offline_behaviour"),
+    }
+
+
+def normalized(data: Any, mean_return: float) -> float | None:
+    """The D4RL-style normalized score of ``mean_return`` on ``data`` (an id or an ``OfflineData``), or ``None``
+    where there is no dataset or it has no reference scores."""
+    if data is None:
+        return None
+    from sb3_offline.datasets.loading import normalized_score
+
+    try:
+        return float(normalized_score(data, mean_return))
+    except (ValueError, FileNotFoundError):
+        return None
+
+
+def summarize(model: Any, evaluation: EvalCallback, data: Any = None) -> dict[str, Any]:
+    """A run's result from its last evaluation: ``timesteps``, ``mean_return`` / ``std_return`` over the episodes,
+    ``episode_lengths``, ``normalized_score`` (``None`` without reference scores) and ``dataset_fingerprint``."""
+    returns = np.asarray(evaluation.evaluations_results[-1], dtype=float)
+    mean = float(np.mean(returns))
+    return {
+        "timesteps": int(model.num_timesteps),
+        "mean_return": mean,
+        "std_return": float(np.std(returns)),
+        "episode_lengths": [int(n) for n in evaluation.evaluations_length[-1]],
+        "normalized_score": normalized(data, mean),
+        "dataset_fingerprint": dataset_summary(data),
+    }
