@@ -10,274 +10,64 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 
 from sb3_offline.registry import ALGOS, SB3_ALGOS, algo_class
-from sb3_offline.run import dataset_env, make_env
+from sb3_offline.run import make_env
+from sb3_offline.run.train import check_device, check_model_path, env_id_of
 
 if TYPE_CHECKING:
-    import gymnasium as gym
+    pass
+
+# RL Zoo's train options that belong to its Optuna search: `sb3-offline train` points to python -m sb3_offline.zoo.train.
+ZOO_ONLY = ("-optimize", "--optimize-hyperparameters", "--trial-id", "--storage", "--study-name", "--n-trials",
+            "-optimize-hyperparameters", "--sampler", "--pruner", "--n-startup-trials", "--n-evaluations")  # fmt: skip
+
 
 class CLIError(ValueError):
     """A user error: printed as one line (a traceback with ``--verbose 2``), exit status 2."""
 
 
-def run_folder(log_folder: str, algo: str, name: str) -> str:
-    """``LOGDIR/<algo>/<name>_<k>`` with ``k`` one more than the largest already there (RL Zoo's layout).
-
-    Race-free: a folder another process created first is skipped, so runs started at once get different folders."""
-    base = os.path.join(log_folder, algo)
-    os.makedirs(base, exist_ok=True)
-    # Not RL Zoo's get_latest_run_id: importing rl_zoo3 patches gymnasium's TimeLimit for the whole process.
-    taken = [d[len(name) + 1 :] for d in os.listdir(base) if d.startswith(name + "_")]
-    k = max([int(t) for t in taken if t.isdigit()], default=0) + 1
-    while True:
-        path = os.path.join(base, f"{name}_{k}")
-        try:
-            os.makedirs(path)
-            return path
-        except FileExistsError:
-            k += 1
 
 
-def write_run_file(path: str, content: Any) -> None:
-    """``config.yml`` / ``result.json`` of a run folder, written atomically (whole or not at all)."""
-    from sb3_offline.files import atomic_open
-
-    with atomic_open(path, "w") as f:
-        if path.endswith(".json"):
-            json.dump(content, f, indent=2)
-        else:
-            yaml.safe_dump(content, f, sort_keys=False)
 
 
-def _yaml_safe(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _yaml_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_yaml_safe(v) for v in value]
-    if isinstance(value, type):
-        return f"{value.__module__}.{value.__qualname__}"
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    return repr(value)  # a schedule, an action noise...
 
 
-def _env_id_of(dataset: str) -> str | None:
-    """The env id of a dataset, without building a recipe that is not on disk yet."""
-    from sb3_offline.datasets.ids import open_dataset
-    from sb3_offline.datasets.loading import dataset_exists
-    from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
-
-    if is_recipe_id(dataset) and not dataset_exists(dataset):
-        return RECIPE_ENVS[parse_recipe_id(dataset)[0]].env_id
-    env = open_dataset(dataset, build=False).recover_environment(eval_env=True)
-    env.close()
-    return env.spec.id if env.spec is not None else None
 
 
-def zoo_function(name: str, key: str):
-    """One of RL Zoo's own helpers (``rl_zoo3.utils``), for the yml keys that RL Zoo defines: the [zoo] extra."""
-    try:
-        import rl_zoo3.utils
-    except ImportError:
-        raise CLIError(f"the yml key {key!r} is RL Zoo's: install the [zoo] extra (pip install 'sb3-offline[zoo]')") from None
-    return getattr(rl_zoo3.utils, name)
 
 
-def zoo_keys(special: dict[str, Any], dataset: str | None) -> dict[str, Any]:
-    """RL Zoo's env and run keys of a yml entry, applied as RL Zoo applies them, or refused with the reason.
-
-    :return: ``n_envs``, ``env_wrapper`` / ``vec_env_wrapper`` (classes or None), ``callbacks``, ``frame_stack``,
-        ``monitor_kwargs``, ``action_noise`` (a function of the number of actions, or None).
-    """
-    import numpy as np
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-
-    from sb3_offline.common.checks import VEC_NORMALIZE_FIX
-
-    if special.get("normalize"):
-        raise CLIError(f"normalize: {special['normalize']!r}: {VEC_NORMALIZE_FIX}")
-    n_envs = special.get("n_envs", 1)
-    if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
-        raise CLIError(f"n_envs must be an int >= 1, not {n_envs!r}")
-    frame_stack = special.get("frame_stack")
-    if frame_stack and dataset is not None:
-        raise CLIError(
-            f"frame_stack: {frame_stack}: a dataset's rows are single observations, so a model trained on them "
-            "cannot act on stacked frames. Stack the frames in the env the dataset is collected in, or drop frame_stack."
-        )
-    out: dict[str, Any] = {"n_envs": n_envs, "frame_stack": frame_stack, "monitor_kwargs": special.get("monitor_kwargs")}
-    for key in ("env_wrapper", "vec_env_wrapper"):
-        out[key] = zoo_function("get_wrapper_class", key)(special, key) if special.get(key) else None
-    out["callbacks"] = zoo_function("get_callback_list", "callback")(special) if special.get("callback") else []
-    noise_type, noise_std = special.get("noise_type"), special.get("noise_std")
-    out["action_noise"] = None
-    if noise_type is not None:
-        kinds = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
-        if str(noise_type).strip() not in kinds or not isinstance(noise_std, (int, float)):
-            raise CLIError(f"noise_type {noise_type!r} / noise_std {noise_std!r}: use {' or '.join(kinds)} with a number")
-        noise_cls = kinds[str(noise_type).strip()]
-        out["action_noise"] = lambda n: noise_cls(np.zeros(n), noise_std * np.ones(n))
-    return out
 
 
-def _spec_summary(env: gym.Env) -> dict[str, Any]:
-    spec = env.unwrapped.spec if env.spec is None else env.spec
-    return {"id": spec.id, "kwargs": _yaml_safe(dict(spec.kwargs)), "max_episode_steps": spec.max_episode_steps}
 
 
-def check_device(device: str) -> None:
-    """``--device``: ``auto``, or a torch device this machine has (``cpu``, ``cuda``, ``cuda:N``, ``mps``)."""
-    import torch as th
 
-    if device == "auto":
-        return
-    try:
-        kind = th.device(device).type
-    except RuntimeError:
-        raise CLIError(f"--device {device}: not a torch device; use auto, cpu, cuda or cuda:N") from None
-    if kind == "cuda" and not th.cuda.is_available():
-        raise CLIError(f"--device {device}: CUDA is not available on this machine (use --device cpu or auto)")
+
+
+
+
+
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """``sb3-offline train``: RL Zoo's options read into one run of :mod:`sb3_offline.run`'s path, in a run folder of
-    RL Zoo's layout. Ctrl-C stops the training and keeps the run (its model, a final evaluation and result.json)."""
-    import importlib
+    """``sb3-offline train``: :func:`sb3_offline.run.train.train` with the command's options, and its summary."""
+    from sb3_offline.run.train import TrainOptions, train
 
-    import torch as th
-    from stable_baselines3.common.callbacks import CheckpointCallback
-
-    from sb3_offline.common.callbacks import OnTimesteps
-    from sb3_offline.common.checks import check_hyperparameters
-    from sb3_offline.datasets.ids import load_offline_data
-    from sb3_offline.run import evaluation_callback, hyperparams_for, seed_eval_env, summarize, train_and_evaluate
-
-    if args.threads:
-        th.set_num_threads(args.threads)
-    for module in args.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
-        importlib.import_module(module)
-    cls = algo_class(args.algo, sb3=False)
-    check_device(args.device)
-    if args.dataset is None and args.env is None:
-        raise CLIError("give --dataset (offline, then online if configured) or --env (online only)")
-    if args.trained_agent:
-        _check_model_file(args.trained_agent, "--trained-agent")
-    # Everything is checked before the dataset is read or a recipe built.
-    env_id = args.env or _env_id_of(args.dataset)
-    key, params, special = hyperparams_for(args.algo, args.dataset, env_id, args.hyperparams, args.conf_file)
-    if args.dataset is None and special.get("dataset"):  # a yml written for RL Zoo's train loop names its dataset
-        args.dataset = special["dataset"]
-    if args.offline_steps is not None:
-        params["offline_steps"] = args.offline_steps
-    if args.online_steps is not None:
-        params["online_steps"] = args.online_steps
-    if args.dataset is None:
-        if params.get("offline_steps"):
-            if args.offline_steps or "offline_steps" in (args.hyperparams or {}):
-                raise CLIError(f"offline_steps={params['offline_steps']} needs --dataset (offline steps train on a dataset)")
-            if args.verbose:
-                print(f"no --dataset: online only ({key}'s offline_steps={params['offline_steps']} is not used)")
-        params["offline_steps"] = 0
-    n_timesteps = args.n_timesteps if args.n_timesteps is not None else special.get("n_timesteps")
-    if args.dataset is None and n_timesteps is None and not params.get("online_steps") and not args.trained_agent:
-        raise CLIError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
-    check_hyperparameters(**params, n_timesteps=n_timesteps)
-    env_kwargs = {**(special.get("env_kwargs") or {}), **(args.env_kwargs or {})}
-    zoo = zoo_keys(special, args.dataset)
-    data = load_offline_data(args.dataset) if args.dataset else None  # builds a recipe dataset on first use
-    env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
-
-    def one_env(eval_env: bool):
-        return make_env(args.env, args.dataset, eval_env, env_kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
-
-    def vectorized(env_fn, n: int):
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
-
-        venv = DummyVecEnv([env_fn] * n)
-        venv = zoo["vec_env_wrapper"](venv) if zoo["vec_env_wrapper"] is not None else venv
-        return VecFrameStack(venv, zoo["frame_stack"]) if zoo["frame_stack"] else venv
-
-    # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
-    plain = zoo["n_envs"] == 1 and zoo["vec_env_wrapper"] is None and not zoo["frame_stack"]
-    env = one_env(False) if plain else vectorized(lambda: one_env(False), zoo["n_envs"])
-    eval_env = one_env(True) if plain else vectorized(lambda: one_env(True), 1)
-    if zoo["action_noise"] is not None:
-        params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
-    if args.trained_agent:  # RL Zoo's -i: go on from the saved model (never its offline phase again)
-        overrides = {k: v for k, v in params.items() if k in (args.hyperparams or {}) and k not in ("policy_kwargs",)}
-        overrides.update({k: getattr(args, k) for k in ("offline_steps", "online_steps") if getattr(args, k) is not None})
-        model = cls.load(args.trained_agent, env=env, device=args.device, dataset=data, seed=args.seed,
-                         verbose=args.verbose, **overrides)  # fmt: skip
-    else:
-        policy = special.get("policy", "MlpPolicy")
-        model = cls(policy, env, dataset=data, seed=args.seed, device=args.device, verbose=args.verbose, **params)
-    # The run folder is made once the model stands: a run refused on its input leaves no folder behind.
-    folder = run_folder(args.log_folder, args.algo, env_name)
-    model.tensorboard_log = os.path.join(args.tensorboard_log, env_name) if args.tensorboard_log else folder
-    config = {
-        "algo": args.algo,
-        "dataset": args.dataset,
-        "env": env_id,
-        "env_spec": _spec_summary(_first_env(env)),
-        "eval_env_spec": _spec_summary(_first_env(eval_env)),
-        "hyperparams_key": key,
-        "seed": args.seed,
-        "n_timesteps": n_timesteps,
-        "device": str(model.device),
-        "trained_agent": args.trained_agent or None,
-        "hyperparams": _yaml_safe(params),
-    }
-    write_run_file(os.path.join(folder, "config.yml"), config)
-    write_zoo_files(folder, env_name, args, params, special, env_kwargs, env_id)
-    seed_eval_env(eval_env, args.seed)
-    # Evaluations and checkpoints at multiples of num_timesteps, in both phases, whatever n_envs (see OnTimesteps).
-    evaluation = evaluation_callback(eval_env, args.eval_episodes, log_path=folder, best_model_save_path=folder)
-    callbacks = list(zoo["callbacks"])
-    if args.save_freq > 0:
-        callbacks.append(OnTimesteps(args.save_freq, CheckpointCallback(1, folder, name_prefix="rl_model")))
-    args.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
-    interrupted = train_and_evaluate(model, n_timesteps, evaluation, args.eval_freq, callbacks,
-                                     progress_bar=args.progress, stop_on_interrupt=True)  # fmt: skip
-    model.save(os.path.join(folder, env_name))
-    summary: dict[str, Any] = {"run_folder": folder, **summarize(model, evaluation, data)}
+    options = TrainOptions.from_namespace(args)
+    try:
+        summary, interrupted = train(options)
+    finally:
+        args.training_started = options.training_started
+    folder, mean, std = summary["run_folder"], summary["mean_return"], summary["std_return"]
+    score = summary["normalized_score"]
     if interrupted:
-        summary["interrupted_at"] = model.num_timesteps
-    write_run_file(os.path.join(folder, "result.json"), summary)
-    mean, std, score = summary["mean_return"], summary["std_return"], summary["normalized_score"]
-    if interrupted:
-        model_path = os.path.join(folder, env_name + ".zip")
-        print(f"interrupted at step {model.num_timesteps}: the model is saved ({model_path}); go on with -i {model_path}")
-    print(
-        f"{args.algo} on {args.dataset or env_id}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} episodes", end=""
-    )
+        print(f"interrupted at step {summary['interrupted_at']}: the model is saved ({summary['model']}); "
+              f"go on with -i {summary['model']}")  # fmt: skip
+    print(f"{args.algo} on {args.dataset or summary['env']}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} "
+          "episodes", end="")  # fmt: skip
     print(f", normalized score {score:.1f}" if score is not None else "", end="")
     print(f"\nrun folder: {folder}")
     return 130 if interrupted else 0
-
-
-def _first_env(env: Any) -> Any:
-    return env.envs[0] if hasattr(env, "envs") else env
-
-
-def write_zoo_files(
-    folder: str, env_name: str, args: argparse.Namespace, params: dict, special: dict, env_kwargs: dict, env_id: str
-) -> None:
-    """RL Zoo's ``<run>/<env>/config.yml`` (the hyperparameters) and ``args.yml`` (the command's arguments), so that
-    RL Zoo's ``enjoy`` and ``plots`` read a run of ``sb3-offline train`` as one of their own."""
-    zoo_dir = os.path.join(folder, env_name)
-    os.makedirs(zoo_dir, exist_ok=True)
-    hyperparams = {**params, **special, "dataset": args.dataset}
-    hyperparams.pop("action_noise", None)
-    if args.env is None and args.dataset is not None:  # the dataset's env: its kwargs and step limit, for `enjoy`
-        env_kwargs = {**dataset_env(args.dataset)[1], **env_kwargs}
-    if env_kwargs:
-        hyperparams["env_kwargs"] = env_kwargs
-    write_run_file(os.path.join(zoo_dir, "config.yml"), _yaml_safe(dict(sorted(hyperparams.items()))))
-    arguments = {k: v for k, v in sorted(vars(args).items()) if k not in ("func", "training_started", "argv")}
-    arguments.update(env=env_id, env_kwargs=env_kwargs or None)
-    write_run_file(os.path.join(zoo_dir, "args.yml"), _yaml_safe(arguments))
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
@@ -301,7 +91,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
         if args.policy and args.policy != "random":
             import stable_baselines3
 
-            _check_model_file(args.policy, "--policy")
+            check_model_path(args.policy, "--policy")
             name = args.policy_algo
             cls = algo_class(name) if name in ALGOS else getattr(stable_baselines3, name.upper(), None)
             if cls is None:
@@ -319,13 +109,17 @@ def cmd_collect(args: argparse.Namespace) -> int:
             ref_max_score=args.ref_max_score,
             overwrite=args.overwrite,
         )
-    print(f"{ds.id}: {ds.total_steps} transitions, {ds.total_episodes} episodes")
+    from sb3_offline.datasets import load_offline_data
+    from sb3_offline.run import normalized
+
+    data = load_offline_data(ds)
+    mean = float(data.episode_returns().mean())
+    score = normalized(data, mean)
+    own = f", its episodes' mean return {mean:.1f}" + (f" (normalized {score:.1f})" if score is not None else "")
+    print(f"{ds.id}: {ds.total_steps} transitions, {ds.total_episodes} episodes{own}")
     return 0
 
 
-def _check_model_file(path: str, option: str) -> None:
-    if not (os.path.isfile(path) or os.path.isfile(path + ".zip")):
-        raise CLIError(f"{option} {path}: no such file")
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -335,7 +129,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     cls = algo_class(args.algo, sb3=False)
     check_device(args.device)
-    _check_model_file(args.model, "--model")
+    check_model_path(args.model, "--model")
     model = cls.load(args.model, device=args.device)
     if args.env is None and not model.dataset:
         raise CLIError("give --env (the model does not name a dataset to recover it from)")
@@ -444,7 +238,7 @@ def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams
     ``--online-steps``, else ``-params``, else the packaged yml's for the dataset (``sac`` is ``sacn``'s entry)."""
     from sb3_offline.run import hyperparams_for
 
-    _, params, _ = hyperparams_for(algo, dataset, _env_id_of(dataset), name="sacn" if algo == "sac" else None)
+    _, params, _ = hyperparams_for(algo, dataset, env_id_of(dataset), name="sacn" if algo == "sac" else None)
     params.update({k: v for k, v in hyperparams.items() if k in ("offline_steps", "online_steps")})
     offline = args.offline_steps if args.offline_steps is not None else int(params.get("offline_steps", 0))
     online = args.online_steps if args.online_steps is not None else int(params.get("online_steps", 0))
@@ -565,6 +359,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--save-freq", type=int, default=-1, help="save a checkpoint every N steps (negative: none)")
     train.add_argument("--env-kwargs", nargs="+", action=_ParseHyperparams, help="env constructor kwargs, e.g. g:4.0")
     train.add_argument("--gym-packages", nargs="+", default=[], help="modules to import first (they register envs)")
+    train.add_argument("--eval-env-kwargs", nargs="+", action=_ParseHyperparams,
+                       help="kwargs of the evaluation env (default: --env-kwargs)")  # fmt: skip
+    train.add_argument("--n-eval-envs", type=_count(1), default=1, help="envs of the evaluation (RL Zoo's)")
+    train.add_argument("--save-replay-buffer", action="store_true", help="save the replay buffer too (RL Zoo's)")
+    train.add_argument("-uuid", "--uuid", action="store_true", help="a unique run folder: <env>_<k>_<uuid4> (RL Zoo's)")
     train.set_defaults(func=cmd_train)
 
     collect = sub.add_parser("collect", help="make a Minari dataset (a recipe, or a policy run in an env)")
@@ -663,8 +462,15 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_offline.common.checks import TrainingDivergedError
     from sb3_offline.datasets.loading import DatasetError
 
+    words = list(sys.argv[1:] if argv is None else argv)
+    zoo_only = [w for w in words if w.split("=")[0] in ZOO_ONLY]
+    if words[:1] == ["train"] and zoo_only:  # RL Zoo's hyperparameter search and its Optuna storage
+        print(f"sb3-offline train: error: {zoo_only[0]} is RL Zoo's hyperparameter search: run it through RL Zoo's "
+              f"train loop, which knows every sb3-offline algorithm: python -m sb3_offline.zoo.train "
+              f"{' '.join(words[1:])} (docs/guide/zoo.md)", file=sys.stderr)  # fmt: skip
+        return 2
     args = build_parser().parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command, as typed (kept by `experiment`)
+    args.argv = words  # the command, as typed (kept by `experiment`)
     if getattr(args, "command", None) == "collect" and not args.recipe and args.n_steps is None and args.n_episodes is None:
         args.n_steps = 10_000
     user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError)

@@ -308,7 +308,7 @@ def test_device_cuda_without_cuda_is_an_error(tmp_path, capsys):
 def test_run_folders_are_race_free(tmp_path):
     import threading
 
-    from sb3_offline.cli import run_folder
+    from sb3_offline.run.folder import run_folder
 
     n = 8
     barrier = threading.Barrier(n)

@@ -3,6 +3,7 @@ resuming after a kill, and the offline protocol's table."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -346,3 +347,19 @@ def test_plot_run_names_a_results_json_that_is_not_json(tmp_path):
     (tmp_path / "results.json").write_text('{"sac/Pendulum-v1": {"iqm": [1.0,')  # cut short
     with pytest.raises(ValueError, match=r"results\.json is not valid JSON.*rerun the experiment command"):
         plot_run(str(tmp_path))
+
+
+def test_a_run_folder_refuses_cells_on_other_bytes_of_its_dataset(tmp_path, pendulum_small):
+    """Each cell records its data's fingerprint; more cells on a dataset of the same id and other bytes are refused."""
+    folder = str(tmp_path / "run")
+    cells = [Cell("offline", "iql", seed, 20, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1, hyperparams=TINY)
+             for seed in (0, 1)]  # fmt: skip
+    run_experiment(cells[:1], folder, jobs=0, progress=False)
+    path = os.path.join(folder, "cells", cells[0].name, "result.json")
+    result = json.load(open(path))
+    assert len(result["dataset_fingerprint"]["sha256"]) == 64
+    run_experiment(cells, folder, jobs=0, progress=False)  # the same bytes: goes on
+    result["dataset_fingerprint"]["sha256"] = "0" * 64  # as if it had been trained on another build of the id
+    json.dump(result, open(path, "w"))
+    with pytest.raises(ValueError, match="other bytes under one name"):
+        run_experiment([*cells, dataclasses.replace(cells[0], seed=2)], folder, jobs=0, progress=False)

@@ -1,7 +1,7 @@
 """Learning checks: each algorithm, at a budget CI can afford, clearly beats the random reference.
 
 Normalized scores are on D4RL's scale (random 0, expert 100); the pinned Pendulum medium recipe's own data scores 20.2
-(`python scripts/main_job.py` prints it).
+(`sb3-offline collect --recipe --dataset-id sb3-offline/pendulum/medium-v0` prints it).
 Thresholds sit well below what was measured (stated per test), so that a change that breaks learning fails while
 run-to-run noise does not. The figures in the docstrings were measured on earlier, unpinned builds of the recipes;
 every threshold also holds on the pinned data the recipes are built from now.

@@ -26,10 +26,11 @@ def check_not_vec_normalized(env: Any) -> None:
 
 
 VEC_NORMALIZE_FIX = (
-    "VecNormalize's running statistics would normalize the env's observations but not the dataset's rows. "
-    "sb3-offline normalizes observations itself, from the dataset's statistics, in the policy "
-    "(normalize_observations=True, the default with a dataset), and rewards with normalize_reward / reward_scale: "
-    "remove the VecNormalize wrapper (with RL Zoo or sb3-offline train, remove `normalize` from the hyperparameters)."
+    "VecNormalize's running statistics do not fit here: sb3-offline's replay buffer keeps raw rows (a dataset's and "
+    "the online ones alike), so a model would train on one scale and act on another. sb3-offline normalizes observations in "
+    "the policy instead, from a dataset's statistics (normalize_observations=True, the default with a dataset; an "
+    "online-only run has none to take), and rewards with normalize_reward / reward_scale: remove the VecNormalize "
+    "wrapper (with RL Zoo or sb3-offline train, remove `normalize` from the hyperparameters)."
 )
 
 

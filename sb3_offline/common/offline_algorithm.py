@@ -129,6 +129,11 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         self.mixing_ratio = mixing_ratio
         if normalize_observations == "auto":
             normalize_observations = self._offline_data is not None
+        elif normalize_observations and self._offline_data is None:
+            raise ValueError(
+                "normalize_observations=True takes the statistics from a dataset, and there is none: pass dataset=, "
+                "or leave normalize_observations='auto' (on with a dataset, off without one)."
+            )
         self.normalize_observations = normalize_observations
         self.normalize_reward, self.reward_scale, self.reward_bias = normalize_reward, reward_scale, reward_bias
         self.reward_normalizer = 1.0

@@ -296,8 +296,6 @@ def replay_episodes(replay: dict[str, np.ndarray]) -> list[EpisodeBuffer]:
     return episodes
 
 
-def _renumber(episodes: list[EpisodeBuffer], first: int) -> list[EpisodeBuffer]:
-    return [EpisodeBuffer(**{**ep.__dict__, "id": first + i}) for i, ep in enumerate(episodes)]
 
 
 def behaviour_folder(env_key: str, seed: int = 0, train_behaviour: bool = False, verbose: int = 1) -> tuple[str, bool]:

@@ -327,6 +327,31 @@ def clean_killed_cells(folder: str) -> list[str]:
     return removed
 
 
+def check_same_data(folder: str, cells: list[Cell]) -> None:
+    """Refuse to add cells to a run folder whose finished cells were trained on other bytes of the same dataset id
+    (each ``result.json`` records the data's fingerprint): a fresh clone that rebuilt a dataset differently, or a
+    dataset collected again, would mix two datasets under one name."""
+    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.run import dataset_summary
+
+    for dataset in sorted({c.dataset for c in cells if c.dataset is not None}):
+        recorded = set()
+        for cell in (c for c in cells if c.dataset == dataset and finished(folder, c)):
+            with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+                sha = (json.load(f).get("dataset_fingerprint") or {}).get("sha256")
+            if sha:
+                recorded.add(sha)
+        if not recorded or not dataset_exists(dataset):
+            continue
+        current = (dataset_summary(dataset) or {}).get("sha256")
+        if current and recorded - {current}:
+            raise ValueError(
+                f"{folder}: its finished cells were trained on dataset {dataset!r} with fingerprint "
+                f"{', '.join(sorted(recorded))[:16]}..., and the dataset of that id here is {current[:16]}...: other "
+                "bytes under one name. Restore the dataset they used, or run into a new folder (-f)."
+            )
+
+
 def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0) -> None:
     """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
 
@@ -380,6 +405,7 @@ def run_experiment(
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
         json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
+    check_same_data(folder, cells)
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     done = len(cells) - len(todo)

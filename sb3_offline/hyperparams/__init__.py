@@ -46,8 +46,16 @@ def parse_schedule(name: str, value: Any) -> Any:
 
 
 def read_yaml(path: str) -> dict[str, Any]:
+    """A hyperparameter file's table; a file that is not plain YAML (a syntax error, or a tag such as ``!!python``
+    that safe loading refuses) is a ValueError naming the file, the line and the problem."""
     with open(path) as f:
-        content = yaml.safe_load(f) or {}
+        try:
+            content = yaml.safe_load(f) or {}
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            where = f", line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+            raise ValueError(f"{path}{where}: not a plain YAML hyperparameter file ({problem})") from None
     if not isinstance(content, dict):
         raise ValueError(f"{path}: a hyperparameter file maps dataset/env ids to dicts of hyperparameters")
     return content

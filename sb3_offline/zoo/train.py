@@ -66,6 +66,8 @@ def zoo_hyperparams(algo: str, dataset: str | None, env_id: str, overrides: dict
             raise ZooArgumentError(f"offline_steps={offline} trains on a dataset: give --dataset ID")
         params["offline_steps"] = 0  # online only, as `sb3-offline train --env` without a dataset
         offline = 0
+    if "dataset" not in params and "normalize_observations" not in overrides:  # the yml's takes a dataset's statistics
+        params.pop("normalize_observations", None)
     online = int(overrides.get("online_steps", params.get("online_steps", 0)) or 0)
     params.setdefault("n_timesteps", offline + online)
     return key, params

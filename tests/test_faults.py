@@ -1,0 +1,173 @@
+"""User errors and interrupts of the command line, each checked before any work (or kept when it comes mid-run)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sb3_offline.cli import main
+
+TINY = ["-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]
+
+
+def _uniform(tmp_path, *extra):
+    return ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "30", "--eval-episodes", "1",
+            "-f", str(tmp_path / "run"), "--jobs", "0", "--quiet", *TINY, *extra]  # fmt: skip
+
+
+@pytest.mark.parametrize("argv,option", [
+    (["train", "--algo", "iql", "--env", "Pendulum-v1", "--eval-episodes", "0"], "--eval-episodes"),
+    (["train", "--algo", "iql", "--env", "Pendulum-v1", "--threads", "-3"], "--threads"),
+    (["evaluate", "--algo", "iql", "--model", "m.zip", "--n-episodes", "-2"], "--n-episodes"),
+    (["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "10", "--seeds", "0"], "--seeds"),
+    (["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "10", "--seeds", "-1"], "--seeds"),
+    (["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "10", "--eval-episodes", "-2"],
+     "--eval-episodes"),
+])  # fmt: skip
+def test_counts_that_cannot_be_are_refused_by_the_parser(argv, option, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, "-f", str(tmp_path / "f")] if argv[0] != "evaluate" else argv)
+    assert exit_.value.code == 2
+    assert f"argument {option}" in capsys.readouterr().err
+    assert not (tmp_path / "f").exists()
+
+
+def test_an_experiment_shorter_than_its_eval_freq_is_evaluated_at_its_end(tmp_path):
+    import numpy as np
+
+    assert main(_uniform(tmp_path, "--eval-freq", "1000")) == 0
+    evaluations = np.load(tmp_path / "run" / "cells" / "sac__Pendulum-v1__seed0" / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [30]
+
+
+def test_an_experiment_without_its_extra_is_refused_before_the_first_cell(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "rliable" else real(name, *a))
+    assert main(_uniform(tmp_path)) == 2
+    assert "pip install 'sb3-offline[experiments]'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_plan_measures_and_runs_nothing(tmp_path, capsys):
+    assert main(_uniform(tmp_path, "--plan", "--seeds", "2")) == 0
+    out = capsys.readouterr().out
+    plan = json.loads(out.strip().splitlines()[-1])
+    assert [c["cell"] for c in plan["cells"]] == ["sac__Pendulum-v1__seed0", "sac__Pendulum-v1__seed1"]
+    assert plan["cells_to_run"] == 2 and plan["rates"]["uniform/sac/Pendulum-v1"]["online"] > 0
+    assert all(c["seconds"] > 0 and not c["done"] for c in plan["cells"])
+    assert "nothing was run" in out and not (tmp_path / "run" / "cells").exists()
+
+
+@pytest.mark.parametrize("content,problem", [("default: {beta: [1, 2\n", "line 2"),
+                                             ("default: !!python/object/apply:os.system ['true']\n", "line 1")])
+def test_a_yaml_file_that_is_not_plain_yaml_is_one_line(tmp_path, capsys, content, problem):
+    conf = tmp_path / "iql.yml"
+    conf.write_text(content)
+    argv = ["train", "--algo", "iql", "--env", "Pendulum-v1", "-conf", str(conf), "-f", str(tmp_path / "logs")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and f"{conf}, {problem}" in err and "not a plain YAML" in err
+    assert not (tmp_path / "logs").exists()
+
+
+def test_a_device_that_is_not_a_device_is_one_line_and_leaves_no_run_folder(tmp_path, capsys):
+    argv = ["train", "--algo", "iql", "--env", "Pendulum-v1", "--online-steps", "10", "--device", "gpu",
+            "-f", str(tmp_path / "logs")]  # fmt: skip
+    assert main(argv) == 2
+    assert "--device gpu: not a torch device" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+
+
+def test_a_run_refused_on_its_input_leaves_no_run_folder(tmp_path, pendulum_small, capsys):
+    argv = ["train", "--algo", "iql", "--dataset", pendulum_small.id, "--env", "MountainCarContinuous-v0",
+            "--offline-steps", "10", "-f", str(tmp_path / "logs")]  # fmt: skip
+    assert main(argv) == 2
+    assert "does not match dataset" in capsys.readouterr().err
+    assert not (tmp_path / "logs" / "iql").exists() or not os.listdir(tmp_path / "logs" / "iql")
+
+
+def test_rl_zoo_s_search_options_point_to_the_zoo_entry(capsys):
+    assert main(["train", "--algo", "iql", "--env", "Pendulum-v1", "-optimize", "--n-trials", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "python -m sb3_offline.zoo.train --algo iql --env Pendulum-v1 -optimize --n-trials 3" in err
+
+
+def test_rl_zoo_s_run_options_work_in_train(tmp_path, pendulum_small):
+    argv = ["train", "--algo", "iql", "--dataset", pendulum_small.id, "--offline-steps", "20", "--online-steps", "0",
+            "--eval-freq", "10", "--eval-episodes", "1", "--n-eval-envs", "2", "--save-replay-buffer", "-uuid",
+            "--eval-env-kwargs", "g:9.0", "-f", str(tmp_path / "logs"), "--no-progress", *TINY]  # fmt: skip
+    assert main(argv) == 0
+    (run,) = os.listdir(tmp_path / "logs" / "iql")
+    assert run.startswith("Pendulum-v1_1_") and len(run) == len("Pendulum-v1_1_") + 36  # RL Zoo's -uuid
+    assert os.path.isfile(tmp_path / "logs" / "iql" / run / "replay_buffer.pkl")
+
+
+def test_ctrl_c_keeps_the_run(tmp_path, pendulum_small):
+    """SIGINT mid-training: rc 130, the model saved, a final evaluation in result.json (as RL Zoo saves on Ctrl-C)."""
+    argv = [sys.executable, "-m", "sb3_offline.cli", "train", "--algo", "iql", "--dataset", pendulum_small.id,
+            "--offline-steps", "100000", "--online-steps", "0", "--eval-freq", "50", "--eval-episodes", "1",
+            "--threads", "1", "--no-progress", "-f", str(tmp_path / "logs"), *TINY]  # fmt: skip
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    process = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    npz = tmp_path / "logs" / "iql" / "Pendulum-v1_1" / "evaluations.npz"
+    deadline = time.time() + 120
+    while not npz.exists() and process.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    run = tmp_path / "logs" / "iql" / "Pendulum-v1_1"
+    result = json.load(open(run / "result.json"))
+    assert 0 < result["interrupted_at"] < 100000 and result["timesteps"] == result["interrupted_at"]
+    assert (run / "Pendulum-v1.zip").is_file() and "interrupted at step" in out and "Traceback" not in err
+
+
+def test_normalize_observations_without_a_dataset_is_refused():
+    from sb3_offline import AFU
+
+    with pytest.raises(ValueError, match="normalize_observations=True takes the statistics from a dataset"):
+        AFU("MlpPolicy", "Pendulum-v1", normalize_observations=True)
+
+
+def test_vec_normalize_on_an_online_only_model_says_why_without_a_dataset():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_offline import AFU
+
+    with pytest.raises(ValueError, match="replay buffer keeps raw rows") as error:
+        AFU("MlpPolicy", VecNormalize(make_vec_env("Pendulum-v1", n_envs=1)))
+    assert "the dataset's rows" not in str(error.value)
+
+
+def test_record_video_runs_rl_zoo_s_own_with_our_algorithms():
+    pytest.importorskip("rl_zoo3")
+    done = subprocess.run([sys.executable, "-m", "sb3_offline.zoo.record_video", "--help"], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "iql" in done.stdout and "calql" in done.stdout  # --algo's choices: RL Zoo's, with ours registered
+
+
+def test_offline_to_online_on_datasets_of_one_s_own(tmp_path, pendulum_small):
+    import numpy as np
+
+    folder = tmp_path / "run"
+    argv = ["experiment", "offline-to-online", "--datasets", pendulum_small.id, "--algos", "iql", "--seeds", "1",
+            "--offline-steps", "20", "--online-steps", "20", "--eval-freq", "20", "--eval-episodes", "1",
+            "--no-study-hyperparams", "-f", str(folder), "--jobs", "0", "--quiet", *TINY]  # fmt: skip
+    assert main(argv) == 0
+    cell = json.load(open(folder / "cells" / f"iql__{pendulum_small.id.replace('/', '-')}__seed0" / "result.json"))
+    assert cell["cell"]["hyperparams"]["offline_steps"] == 20 and cell["timesteps"] == 40
+    assert cell["dataset_fingerprint"]["dataset"] == pendulum_small.id
+    evaluations = np.load(folder / "cells" / f"iql__{pendulum_small.id.replace('/', '-')}__seed0" / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [20, 40]
+    assert main(["experiment", "offline-to-online", "--datasets", pendulum_small.id, "--env", "Pendulum-v1",
+                 "--algos", "iql", "-f", str(folder)]) == 2  # fmt: skip
