@@ -63,7 +63,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if interrupted:
         print(f"interrupted at step {summary['interrupted_at']}: the model is saved ({summary['model']}); "
               f"go on with -i {summary['model']}")  # fmt: skip
-    print(f"{args.algo} on {args.dataset or summary['env']}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} "
+    print(f"{args.algo} on {options.dataset or summary['env']}: return {mean:.1f} +/- {std:.1f} over {args.eval_episodes} "
           "episodes", end="")  # fmt: skip
     print(f", normalized score {score:.1f}" if score is not None else "", end="")
     print(f"\nrun folder: {folder}")
@@ -264,7 +264,7 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
         print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")
     jobs = args.jobs or os.cpu_count() or 1
     print(f"to run: {out['cells_to_run']} of {len(cells)} cells, about {out['core_hours']} core-hours "
-          f"({out['core_hours'] / jobs:.2f} hours on {jobs} jobs), measured on this machine; nothing was run")  # fmt: skip
+          f"({out['core_hours'] / jobs:.2f} hours on {jobs} jobs), measured on this machine; no cell was trained")  # fmt: skip
     print(json.dumps(out))
     return 0
 

@@ -130,3 +130,39 @@ def test_the_final_evaluation_comes_whatever_eval_freq(pendulum_small):
     cell = Cell("uniform", "sac", 0, 150, env="Pendulum-v1", eval_freq=1000, eval_episodes=1, hyperparams=TINY)
     evaluations = np.load(io.BytesIO(train_cell(cell)["evaluations"]))
     assert evaluations["timesteps"].tolist() == [150]
+
+
+def test_no_checkpoint_at_the_last_step_and_a_resume_there_still_stores_the_cell(pendulum_small, tmp_path, monkeypatch):
+    """A checkpoint due at the last step is not taken (the cell stores itself next); a folder holding one anyway (as an
+    older version wrote, killed right after it) resumes to the same evaluations."""
+    from sb3_offline.experiments import checkpoint
+
+    cell = Cell("offline", "iql", 0, 200, dataset=pendulum_small.id, eval_freq=100, eval_episodes=1, hyperparams=TINY)
+    saved = []
+    real = checkpoint.save_checkpoint
+
+    def record(folder, model, *a):
+        saved.append(model.num_timesteps)
+        return real(folder, model, *a)
+
+    monkeypatch.setattr(checkpoint, "save_checkpoint", record)
+    whole = np.load(io.BytesIO(train_cell(cell, str(tmp_path / "ck"), 100)["evaluations"]))
+    assert saved == [100]
+
+    class Killed(Exception):
+        pass
+
+    def killed_after_the_last(folder, model, *a):
+        real(folder, model, *a)
+        if model.num_timesteps == 200:
+            raise Killed
+
+    monkeypatch.setattr(checkpoint.CellCheckpoint, "_at_end", lambda self: False)  # as before the rule
+    monkeypatch.setattr(checkpoint, "save_checkpoint", killed_after_the_last)
+    with pytest.raises(Killed):
+        train_cell(cell, str(tmp_path / "ck2"), 100)
+    monkeypatch.undo()
+    assert checkpoint.latest_checkpoint(str(tmp_path / "ck2")).endswith("step-200")
+    resumed = train_cell(cell, str(tmp_path / "ck2"), 100)
+    assert resumed["result"]["resumed_from"] == 200
+    np.testing.assert_array_equal(np.load(io.BytesIO(resumed["evaluations"]))["results"], whole["results"])

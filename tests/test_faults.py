@@ -63,7 +63,7 @@ def test_plan_measures_and_runs_nothing(tmp_path, capsys):
     assert [c["cell"] for c in plan["cells"]] == ["sac__Pendulum-v1__seed0", "sac__Pendulum-v1__seed1"]
     assert plan["cells_to_run"] == 2 and plan["rates"]["uniform/sac/Pendulum-v1"]["online"] > 0
     assert all(c["seconds"] > 0 and not c["done"] for c in plan["cells"])
-    assert "nothing was run" in out and not (tmp_path / "run" / "cells").exists()
+    assert "no cell was trained" in out and not (tmp_path / "run" / "cells").exists()
 
 
 @pytest.mark.parametrize("content,problem", [("default: {beta: [1, 2\n", "line 2"),

@@ -38,7 +38,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-from sb3_offline.files import atomic_open, fsync_path, temp_tag
+from sb3_offline.files import atomic_open, fsync_path, pid_alive, temp_tag, writer_pid
 
 # Plain attributes of env layers that a reset does not make again: UniformTransitions' last observation, TimeLimit's
 # step count (kept as they were, after the replayed resets).
@@ -197,11 +197,13 @@ def save_checkpoint(folder: str, model: Any, evaluation: EvalCallback, eval_env:
     fsync_path(folder)
     with atomic_open(os.path.join(folder, "latest.json")) as f:
         json.dump({"step": name}, f)
-    for entry in os.listdir(folder):  # the older checkpoints (and temporary folders of killed writers)
-        if entry not in (name, "latest.json") and not entry.startswith(".latest.json"):
-            path = os.path.join(folder, entry)
-            if os.path.isdir(path) and (entry.startswith("step-") or ".tmp-" in entry and entry != os.path.basename(tmp)):
-                shutil.rmtree(path, ignore_errors=True)
+    for entry in os.listdir(folder):  # the older checkpoints, and temporary folders of writers that died
+        path = os.path.join(folder, entry)
+        if entry == name or not os.path.isdir(path):
+            continue
+        pid = writer_pid(entry)
+        if entry.startswith("step-") or (pid is not None and not pid_alive(pid)):
+            shutil.rmtree(path, ignore_errors=True)
     return target
 
 
@@ -254,7 +256,7 @@ class CellCheckpoint(BaseCallback):
     def _on_step(self) -> bool:
         if self.locals.get("phase") == "offline":  # after a gradient step: nothing else in flight
             self._at_episode_start = True
-            if self.num_timesteps >= self._due:
+            if self.num_timesteps >= self._due and not self._at_end():
                 self._save()
             return True
         dones = self.locals.get("dones")
@@ -262,5 +264,9 @@ class CellCheckpoint(BaseCallback):
         return True
 
     def _on_rollout_start(self) -> None:
-        if self.model.num_timesteps >= self._due and self._at_episode_start:
+        if self.model.num_timesteps >= self._due and self._at_episode_start and not self._at_end():
             self._save()
+
+    def _at_end(self) -> bool:
+        """The last step of the training: what is left is its final evaluation, and the cell stores itself."""
+        return self.model.num_timesteps >= self.model._total_timesteps

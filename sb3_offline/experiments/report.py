@@ -69,7 +69,8 @@ def _settings(cells: list[dict]) -> str:
 def _times(folder: str, cells: list[dict]) -> str:
     """The cells' summed training time, and the wall time when timing.json covers every cell."""
     seconds = 0.0
-    for entry in os.listdir(os.path.join(folder, "cells")):
+    cells_dir = os.path.join(folder, "cells")
+    for entry in os.listdir(cells_dir) if os.path.isdir(cells_dir) else []:
         path = os.path.join(folder, "cells", entry, "result.json")
         if os.path.isfile(path):
             with open(path) as f:

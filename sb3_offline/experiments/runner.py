@@ -183,6 +183,9 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             "seconds": round(spent + time.time() - start, 2),
             "resumed_from": model_step(checkpoint),
         }
+        # From the callback's lists, not its own file: a cell resumed from a checkpoint at its last step evaluates
+        # nothing more, and its evaluations so far came with the checkpoint.
+        run.write_evaluations(evaluation, os.path.join(tmp, "evaluations.npz"))
         with open(os.path.join(tmp, "evaluations.npz"), "rb") as f:
             npz = f.read()
         model.save(os.path.join(tmp, "model.zip"))
@@ -477,8 +480,9 @@ def collect_results(cells: list[Cell], folder: str, reference: float | None = No
             timesteps = evaluations["timesteps"].tolist()
             with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
                 result = json.load(f)
-            finals.append(result["mean_return"])
-            normalized.append(result.get("normalized_score"))
+            # (``final_*``: the keys of cells finished before one training path summed up every run)
+            finals.append(result["mean_return"] if "mean_return" in result else result["final_mean_return"])
+            normalized.append(result.get("normalized_score", result.get("final_normalized_score")))
         length = min(len(c) for c in curves)
         scores = np.array([c[:length] for c in curves])
         # The study's regret sums over the online evaluation points: after the offline steps, when there are some.

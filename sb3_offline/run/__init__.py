@@ -143,6 +143,14 @@ def final_evaluation(model: Any, evaluation: EvalCallback) -> None:
         evaluation.on_step()
 
 
+def write_evaluations(evaluation: EvalCallback, path: str) -> None:
+    """``evaluation``'s evaluations so far as SB3's ``evaluations.npz`` (``timesteps``, ``results``, ``ep_lengths``,
+    and ``successes`` where there are some), whatever its own ``log_path``."""
+    extra = {"successes": evaluation.evaluations_successes} if evaluation.evaluations_successes else {}
+    np.savez(path, timesteps=evaluation.evaluations_timesteps, results=evaluation.evaluations_results,
+             ep_lengths=evaluation.evaluations_length, **extra)  # fmt: skip
+
+
 def dataset_summary(data: Any) -> dict[str, Any] | None:
     """The data a result was measured on (an ``OfflineData``, a dataset id, or ``None`` for an online-only run): the
     dataset's id, fingerprint hash and size, and where its behaviour came from."""
