@@ -335,9 +335,12 @@ def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page(tmp_pa
     assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t]
     from sb3_offline.experiments.report import folder_results, run_folders
 
+    finished = 0
     for folder in run_folders([store]):
-        experiment, results, done = folder_results(folder)
-        assert done >= 1 and results, f"{folder}: no finished cell"
+        experiment, results, done = folder_results(folder)  # every folder reads, a run in progress included
+        assert experiment["cells"] and experiment["command"].startswith("sb3-offline experiment")
+        finished += done
+    assert finished >= 1, "no finished cell in the results store"
     assert main(["report", store, "-o", str(tmp_path / "page.md"), "--no-figures"]) == 0
 
 

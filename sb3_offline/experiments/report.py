@@ -181,12 +181,20 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         label = "the study (200k + 200k steps, 5 seeds): final IQM, regret"
         lunar = {a: f"{iqm}, {regret / 1000:.1f}k" for a, (iqm, regret) in STUDY_O2O_LUNAR.items()}
         study = {t: lunar for t in targets if "lunarlander" in t.lower()}
-    header = "| target | algo | final IQM [95 % CI] | regret (the study's definition) |"
+    normalized = any(e.get("final_normalized_iqm") for e in results.values())
+    header = "| target | algo | final IQM [95 % CI] |"
+    if normalized:
+        header += " normalized final IQM [95 % CI] |"
+    header += " regret (the study's definition) |"
     if study:
         header += f" {label} |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
     for entry in results.values():
-        row = f"| {entry['target']} | {entry['algo']} | {_interval(entry)} | {entry['study_regret']:.0f} |"
+        row = f"| {entry['target']} | {entry['algo']} | {_interval(entry)} |"
+        if normalized:
+            score = entry.get("final_normalized_iqm")
+            row += " {:.1f} [{:.1f}, {:.1f}] |".format(*score) if score else " |"
+        row += f" {entry['study_regret']:.0f} |"
         if study:
             theirs = study.get(entry["target"], {}).get(entry["algo"])
             row += f" {theirs} |" if theirs is not None else " |"
