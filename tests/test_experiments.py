@@ -322,17 +322,13 @@ def test_a_run_in_progress_is_reported_from_its_finished_cells(tmp_path):
 
 def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page(tmp_path):
     """``results/`` (committed): under 20 MB, no model zips or checkpoints, and the page generator reads all of it."""
-    store = os.path.join(os.path.dirname(__file__), "..", "results")
-    sizes, names = 0, []
-    for root, _, files in os.walk(store):
-        for name in files:
-            sizes += os.path.getsize(os.path.join(root, name))
-            names.append(name)
-    assert sizes < 20 * 2**20
-    tracked = subprocess.run(["git", "ls-files", "results"], capture_output=True, text=True,
-                             cwd=os.path.join(store, "..")).stdout.split()  # fmt: skip
+    root = os.path.join(os.path.dirname(__file__), "..")
+    store = os.path.join(root, "results")
+    tracked = subprocess.run(["git", "ls-files", "results"], capture_output=True, text=True, cwd=root).stdout.split()
     assert tracked, "the results store is empty"
-    assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t]
+    # what the repository holds (a checkout may also have the ignored model zips and checkpoints beside)
+    assert sum(os.path.getsize(os.path.join(root, t)) for t in tracked if os.path.isfile(os.path.join(root, t))) < 20 * 2**20
+    assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t or "/plots/" in t]
     from sb3_offline.experiments.report import folder_results, run_folders
 
     finished = 0
