@@ -15,8 +15,8 @@ On CPU a resumed cell gives the same evaluations as an uninterrupted one, bit fo
 ``test_a_cell_killed_mid_run_resumes_to_the_same_evaluations`` checks it under SIGKILL and SIGTERM; LunarLander
 offline-to-online was checked the same way by hand). One exception: the uniform protocol on LunarLander, whose
 Box2D world keeps state across ``set_state`` that no checkpoint can read (the legs' poses relative to the lander, the
-contact solver's warm-start impulses); a resumed run there agreed to 3e-7 relative at the next evaluation and then
-goes its own way, as a run of another seed would. On CUDA the kernels are not deterministic to begin with, so a
+contact solver's warm-start impulses); a resumed run there agrees to float precision at the next evaluation and
+then goes its own way, as a run of another seed would. On CUDA the kernels are not deterministic to begin with, so a
 resumed run is as close as two uninterrupted ones are.
 
 Layout: ``<checkpoint folder>/step-<N>/`` (``model.zip``, ``replay_buffer.pkl``, ``state.pkl``), each written in a
