@@ -18,6 +18,7 @@ PENDULUM_MEDIUM = "sb3-offline/pendulum/medium-v0"
 gym.register("ToyWalk-v0", entry_point="toy_env:ToyEnv", max_episode_steps=12)
 # A PointMaze-like goal env with Dict observations (observation, achieved_goal, desired_goal): see test_published.py.
 gym.register("ToyGoal-v0", entry_point="toy_env:ToyGoalEnv", max_episode_steps=50)
+gym.register("ToyChain-v0", entry_point="toy_env:ToyChainEnv", max_episode_steps=50)
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,9 @@
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
 
 
 class ToyEnv(gym.Env):
@@ -75,3 +77,39 @@ class StepCounter(gym.Wrapper):
     def step(self, action):
         StepCounter.steps += 1
         return super().step(action)
+
+
+class ToyChainEnv(gym.Env):
+    """A chain with a known value: x starts in [0, 0.04], moves by ``0.1 + 0.05 a`` (a in [-1, 1]), pays ``1 - a^2``
+    and terminates once x >= 0.95. The constant action 0 takes 10 steps (discounted return ``sum_{t<10} gamma^t``);
+    the constant action 0.8 takes 7 steps at 0.36 each."""
+
+    observation_space = spaces.Box(-np.inf, np.inf, (1,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = float(self.np_random.uniform(0.0, 0.04))
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action):
+        a = float(np.clip(action[0], -1, 1))
+        self.x += 0.1 + 0.05 * a
+        return np.array([self.x], np.float32), 1.0 - a * a, self.x >= 0.95, False, {}
+
+
+class ConstantPolicy(BasePolicy):
+    """A fixed policy that always takes ``action`` (in [-1, 1]): a policy whose true value is known."""
+
+    def __init__(self, observation_space, action_space, lr_schedule=None, action: float = 0.0, **kwargs):
+        super().__init__(observation_space, action_space, squash_output=True, **kwargs)
+        self.action = action
+
+    def _predict(self, observation, deterministic=False):
+        return th.full((observation.shape[0], *self.action_space.shape), self.action, device=observation.device)
+
+    def forward(self, obs, deterministic=False):
+        return self._predict(obs, deterministic)
+
+    def _get_constructor_parameters(self):
+        return {**super()._get_constructor_parameters(), "action": self.action}

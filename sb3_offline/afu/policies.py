@@ -90,6 +90,10 @@ class AFUPolicy(OfflinePolicy):
         """``Q_psi(s, a)`` [B, 1] alone (member 0 of the critic), for the actor."""
         return self.critic.q_net.member_forward(0, th.cat([features, actions], dim=-1))
 
+    def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """AFU's Q network (member 0 of the critic; the other members are advantage networks)."""
+        return self.q_value(self.extract_features(obs, self.features_extractor), actions)
+
     def value(self, obs: th.Tensor) -> th.Tensor:
         """``V(s) = min(V1, V2)`` [B, 1], the state value AFU learns (as its targets use it)."""
         return self.value_net(self.extract_features(obs, self.features_extractor)).min(dim=0).values

@@ -4,6 +4,7 @@ reading it again after ``load()`` when training needs it. :class:`DatasetBinding
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -63,12 +64,73 @@ def reward_normalizer(data: OfflineData, episode_length: float = 1000.0) -> floa
     return episode_length / spread
 
 
-class DatasetBinding:
-    """The dataset side of an offline algorithm: ``dataset``, ``dataset_reloadable``, ``dataset_transitions`` and the
-    offline part of its replay buffer."""
+VALIDATION_STREAM = 0x5B3D  # the spawn key of the validation split's generator (apart from the buffer's and torch's)
 
-    def _bind_dataset(self, dataset: Any, env: Any, offline_steps: int, batch_size: int) -> None:
-        """Read (or take) the dataset at construction; without an env, the spaces come from it."""
+
+def choose_validation_episodes(
+    n_episodes: int, fraction: float = 0.0, episodes: int | Sequence[int] | None = None, seed: int | None = None
+) -> list[int]:
+    """The indices of the episodes held out for validation, sorted: ``episodes`` itself when it is a list of
+    indices; otherwise ``episodes`` (a count) or ``round(fraction * n_episodes)`` (at least one when
+    ``fraction > 0``) episodes drawn without replacement by a generator seeded from ``seed`` (through NumPy's
+    ``SeedSequence`` with a spawn key of its own, so it draws apart from the weights' and the batches' streams).
+    At least one episode is left for training."""
+    if episodes is not None and not isinstance(episodes, (int, np.integer)):
+        chosen = sorted(int(k) for k in episodes)
+        if len(set(chosen)) != len(chosen) or (chosen and (chosen[0] < 0 or chosen[-1] >= n_episodes)):
+            raise ValueError(
+                f"validation_episodes must be distinct episode indices in [0, {n_episodes - 1}], got {list(episodes)}"
+            )
+        count = len(chosen)
+    else:
+        if not 0.0 <= fraction < 1.0:
+            raise ValueError(f"validation_fraction must be in [0, 1), not {fraction}")
+        if episodes is not None and fraction > 0:
+            raise ValueError("pass validation_fraction or validation_episodes, not both")
+        count = int(episodes) if episodes is not None else (max(1, round(fraction * n_episodes)) if fraction else 0)
+        if count < 0:
+            raise ValueError(f"validation_episodes must be >= 0, not {count}")
+        chosen = []
+    if count >= n_episodes and count > 0:
+        raise ValueError(f"holding out {count} of the dataset's {n_episodes} episodes for validation leaves none to train on")
+    if not chosen and count:
+        generator = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(VALIDATION_STREAM,)))
+        chosen = sorted(int(k) for k in generator.choice(n_episodes, size=count, replace=False))
+    return chosen
+
+
+def split_validation(data: OfflineData, held_out: Sequence[int]) -> tuple[OfflineData, OfflineData | None]:
+    """``data`` without the episodes ``held_out``, and those episodes (``None`` when there are none)."""
+    if not len(held_out):
+        return data, None
+    keep = np.setdiff1d(np.arange(data.n_episodes), np.asarray(held_out, dtype=np.int64))
+    return data.select_episodes(keep), data.select_episodes(held_out)
+
+
+class DatasetBinding:
+    """The dataset side of an offline algorithm: ``dataset``, ``dataset_reloadable``, ``dataset_transitions``, the
+    offline part of its replay buffer, and the validation episodes held out of it (``validation_episode_ids``, saved
+    with the model; ``validation_data``)."""
+
+    def _bind_dataset(
+        self,
+        dataset: Any,
+        env: Any,
+        offline_steps: int,
+        batch_size: int,
+        validation_fraction: float = 0.0,
+        validation_episodes: int | Sequence[int] | None = None,
+        seed: int | None = None,
+    ) -> None:
+        """Read (or take) the dataset at construction; without an env, the spaces come from it. The validation
+        episodes are chosen here, once, and never reach the replay buffer."""
+        self.validation_fraction = validation_fraction
+        self.validation_episodes = None if validation_episodes is None else (
+            int(validation_episodes) if isinstance(validation_episodes, (int, np.integer))
+            else [int(k) for k in validation_episodes]
+        )  # fmt: skip
+        self.validation_episode_ids: list[int] = []
+        self._validation_data: OfflineData | None = None
         self._offline_data: OfflineData | None = None
         self.dataset: str | None = None
         # Whether a loaded model can read its dataset again from ``dataset`` (an id, read whole), or was given rows
@@ -82,27 +144,52 @@ class DatasetBinding:
             self.dataset = self._offline_data.dataset_id
             self.dataset_reloadable = self._offline_data.from_id
             self.dataset_transitions = len(self._offline_data)
-            if offline_steps > 0 and batch_size > len(self._offline_data):
+            self.validation_episode_ids = choose_validation_episodes(
+                self._offline_data.n_episodes, validation_fraction, validation_episodes, seed
+            )
+            training = self._split(self._offline_data)[0]
+            if offline_steps > 0 and batch_size > len(training):
+                held_out = f" (after the {len(self.validation_episode_ids)} validation episodes)"
                 raise ValueError(
                     f"batch_size={batch_size} is not allowed: the offline phase samples batches from dataset "
-                    f"{self.dataset!r}, which holds {len(self._offline_data)} transitions; batch_size must be an int "
-                    f"in [1, {len(self._offline_data)}]."
+                    f"{self.dataset!r}, which holds {len(training)} transitions"
+                    f"{held_out if self.validation_episode_ids else ''}; batch_size must be an int in "
+                    f"[1, {len(training)}]."
                 )
             if env is None:
                 self.observation_space = self._offline_data.observation_space
                 self.action_space = self._offline_data.action_space
                 self.n_envs = 1
+        elif validation_fraction or validation_episodes:
+            raise ValueError("validation_fraction / validation_episodes hold out episodes of a dataset: pass dataset=")
+
+    def _split(self, data: OfflineData) -> tuple[OfflineData, OfflineData | None]:
+        return split_validation(data, getattr(self, "validation_episode_ids", []))
+
+    @property
+    def validation_data(self) -> OfflineData | None:
+        """The held-out validation episodes (``None`` without a split); a loaded model reads its dataset again for
+        them."""
+        if getattr(self, "_validation_data", None) is None and getattr(self, "validation_episode_ids", []):
+            self._ensure_offline_data(for_validation=True)
+        return getattr(self, "_validation_data", None)
 
     def _attach_offline_data(self, data: OfflineData, set_statistics: bool) -> None:
+        """The training part of ``data`` goes into the replay buffer (and gives the observation statistics); the
+        validation part is kept apart."""
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        self.replay_buffer.set_offline_data(data)
+        training, self._validation_data = self._split(data)
+        self.replay_buffer.set_offline_data(training)
         if set_statistics:
-            self.policy.set_observation_statistics(*data.observation_stats())
+            self.policy.set_observation_statistics(*training.observation_stats())
 
-    def _ensure_offline_data(self) -> None:
-        """After ``load()`` the dataset is read again, lazily, the first time training needs it."""
+    def _ensure_offline_data(self, for_validation: bool = False) -> None:
+        """After ``load()`` the dataset is read again, lazily, the first time training (or the validation data)
+        needs it."""
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)
-        if self.replay_buffer.n_offline > 0 or not self._trained_on_data():
+        if not self._trained_on_data():
+            return
+        if self.replay_buffer.n_offline > 0 and not (for_validation and self._validation_data is None):
             return
         if not getattr(self, "dataset_reloadable", True):
             raise self._not_reloadable_error()
@@ -146,6 +233,12 @@ class DatasetBinding:
                 raise self._changed_dataset_error(expected, len(data))
         dict_space = getattr(self, "source_observation_space", None)
         check_env_matches_dataset(self.observation_space, self.action_space, data, dict_space)
+        if not (data.dataset_id == self.dataset and len(data) == getattr(self, "dataset_transitions", None)):
+            # Other data than the model's own: its validation episodes are chosen again, by the same rule.
+            self.validation_episode_ids = choose_validation_episodes(
+                data.n_episodes, getattr(self, "validation_fraction", 0.0), getattr(self, "validation_episodes", None),
+                self.seed,
+            )  # fmt: skip
         self._offline_data = data
         self.dataset, self.dataset_reloadable, self.dataset_transitions = data.dataset_id, data.from_id, len(data)
         assert isinstance(self.replay_buffer, OfflineReplayBuffer)

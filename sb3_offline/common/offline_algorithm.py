@@ -28,24 +28,6 @@ from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_e
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAlgorithm):
     """Base class of the offline algorithms: a dataset in an :class:`OfflineReplayBuffer`, ``offline_steps``
     gradient steps on it, then online interaction as in SB3's off-policy algorithms.
@@ -69,6 +51,12 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
     :param reward_scale: stored rewards are ``reward * reward_scale + reward_bias`` (after ``normalize_reward``),
         offline and online; evaluation and episode statistics keep the env's own rewards.
     :param reward_bias: see ``reward_scale`` (e.g. IQL on AntMaze: -1; Cal-QL on AntMaze: scale 10, bias -5).
+    :param validation_fraction: fraction of the dataset's episodes held out of training (whole episodes, at least
+        one when > 0), for the offline estimators of :mod:`sb3_offline.ope` (``model.validation_data``). They are
+        drawn by a generator seeded from ``seed`` and saved with the model (``validation_episode_ids``), and never
+        enter the replay buffer, its observation statistics or ``normalize_reward``'s range.
+    :param validation_episodes: instead of a fraction, a number of episodes to hold out, or the list of their
+        indices (the same split for every candidate of a selection).
     :param offline_log_interval: gradient steps between two log dumps in the offline phase (online, SB3's
         ``log_interval`` counts episodes as usual).
     :param torch_compile: compile the gradient step (forward, backward, optimizer step, Polyak update) with
@@ -104,6 +92,8 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         policy_kwargs: dict[str, Any] | None = None,
         offline_log_interval: int = 1000,
         torch_compile: bool = False,
+        validation_fraction: float = 0.0,
+        validation_episodes: int | list[int] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -123,7 +113,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         env = flatten_dict_env(env)
         if env is not None:
             check_spaces(env.observation_space, env.action_space, f"Env {getattr(env, 'spec', None) and env.spec.id}")
-        self._bind_dataset(dataset, env, offline_steps, batch_size)
+        self._bind_dataset(dataset, env, offline_steps, batch_size, validation_fraction, validation_episodes, seed)
         self.offline_steps = offline_steps
         self.online_steps = online_steps
         self.mixing_ratio = mixing_ratio
@@ -143,7 +133,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                     "normalize_reward=True scales rewards by the dataset's range of episode returns, and there is no "
                     "dataset: pass dataset=, or set reward_scale yourself."
                 )
-            self.reward_normalizer = reward_normalizer(self._offline_data)
+            self.reward_normalizer = reward_normalizer(self._split(self._offline_data)[0])
         self.offline_log_interval = offline_log_interval
         self.torch_compile = torch_compile
         self._step_fn = None
@@ -225,23 +215,10 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         if self._offline_data is not None:
             self._attach_offline_data(self._offline_data, set_statistics=self.normalize_observations)
 
-
-
-
-
-
-
     @property
     def phase(self) -> str:
         """``"offline"`` while ``num_timesteps < offline_steps``, then ``"online"``."""
         return "offline" if self.num_timesteps < self.offline_steps else "online"
-
-
-
-
-
-
-
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's ``set_env``; a ``VecNormalize`` env is refused (see :func:`check_not_vec_normalized`)."""
@@ -294,11 +271,6 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
             group["lr"].fill_(value)
         else:
             group["lr"] = value
-
-
-
-
-
 
     # --- the schedule ---
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:

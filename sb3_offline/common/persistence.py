@@ -103,14 +103,13 @@ def check_model_file(cls: type, path: Any) -> None:
     raise FileNotFoundError(f"{cls.__name__}.load({given!r}): {where}")
 
 
-
 class Persistence:
     """``save`` / ``load`` / ``save_replay_buffer`` of an offline algorithm (see the module's docstring)."""
 
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
-            *("_offline_data", "_log_sums", "_log_keys", "_log_count", "sampler_state", "_step_fn"),
+            *("_offline_data", "_validation_data", "_log_sums", "_log_keys", "_log_count", "sampler_state", "_step_fn"),
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -247,6 +247,11 @@ class OfflinePolicy(BasePolicy):
         target.set_training_mode(False)
         return target
 
+    def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """The Q estimate the algorithm acts on, [B, 1]: the minimum over the critic's ensemble (the offline
+        estimators of :mod:`sb3_offline.ope` use it)."""
+        return self.critic.q_values(obs, actions).min(dim=0).values
+
     def set_observation_statistics(self, mean, std) -> None:
         """Normalize observations by ``(obs - mean) / std`` in every network (saved with the policy)."""
         assert isinstance(self.features_extractor, NormalizedFlattenExtractor)

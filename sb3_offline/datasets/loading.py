@@ -86,6 +86,25 @@ class OfflineData:
         sums = np.add.reduceat(self.rewards.astype(np.float64), np.r_[0, self.episode_ends[:-1]])
         return sums
 
+    @property
+    def episode_starts(self) -> np.ndarray:
+        """Index of the first transition of every episode."""
+        return np.r_[0, self.episode_ends[:-1]].astype(np.int64)
+
+    def select_episodes(self, episodes: Sequence[int]) -> OfflineData:
+        """The data of ``episodes`` (indices in ``0 .. n_episodes - 1``, kept in the order given), as a new
+        :class:`OfflineData` of the same spaces and metadata. It is not the id's stored rows (``from_id=False``)."""
+        index = np.asarray(episodes, dtype=np.int64).reshape(-1)
+        if len(index) and (index.min() < 0 or index.max() >= self.n_episodes):
+            raise IndexError(f"episode indices must be in [0, {self.n_episodes - 1}], got {index.tolist()}")
+        starts, lengths = self.episode_starts[index], (self.episode_ends - self.episode_starts)[index]
+        rows = np.concatenate([np.arange(s, s + n) for s, n in zip(starts, lengths)]) if len(index) else np.zeros(0, int)
+        return OfflineData(
+            np.ascontiguousarray(self.packed[rows]), np.cumsum(lengths).astype(self.episode_ends.dtype),
+            self.observation_space, self.action_space, self.dataset_id, dict(self.metadata), False,
+            self.observation_keys, self.source_observation_space,
+        )  # fmt: skip
+
     def observation_stats(self, eps: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation (plus ``eps``) of the observations, as IQL's normalization uses them."""
         mean = self.observations.mean(axis=0, dtype=np.float64)
