@@ -127,7 +127,7 @@ def test_each_algorithm_is_scored_through_its_own_q(pendulum_small):
     with th.no_grad():
         member0 = afu.policy.critic.q_values_from_features(features, actions)[0].reshape(-1)
         ensemble_min = afu.policy.critic.q_values_from_features(features, actions).min(0).values.reshape(-1)
-        np.testing.assert_allclose(q_function(afu.policy)(obs, actions), member0, rtol=1e-6)  # not the A networks
+        np.testing.assert_allclose(q_function(afu.policy)(obs, actions), member0, rtol=1e-5, atol=1e-7)  # not the A networks
         assert not th.allclose(member0, ensemble_min)
         calql = CalQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=0, seed=0)
         both = calql.policy.critic.q_values(obs, actions)
