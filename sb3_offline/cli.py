@@ -149,13 +149,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    import importlib.util
-
     from sb3_offline.experiments.runner import Cell, run_experiment
 
-    missing = [m for m in ("rliable", "matplotlib") if importlib.util.find_spec(m) is None]
-    if missing:  # before the first cell, not after the last: the statistics and plots need them
-        raise CLIError(f"sb3-offline experiment needs {' and '.join(missing)}: pip install 'sb3-offline[experiments]'")
+    _experiment_extras()
     for name in args.algos:
         if name not in ALGOS and name not in SB3_ALGOS:
             raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *SB3_ALGOS])}")
@@ -230,6 +226,54 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             line += f", normalized {entry['final_normalized_iqm'][0]:.1f}"
         print(line + f", regret {entry['study_regret']:.1f}")
     print(f"results: {os.path.join(folder, 'results.json')}")
+    return 0
+
+
+def _experiment_extras() -> None:
+    import importlib.util
+
+    missing = [m for m in ("rliable", "matplotlib") if importlib.util.find_spec(m) is None]
+    if missing:  # before the first cell, not after the last: the statistics and plots need them
+        raise CLIError(f"sb3-offline experiment needs {' and '.join(missing)}: pip install 'sb3-offline[experiments]'")
+
+
+def cmd_select(args: argparse.Namespace) -> int:
+    """``sb3-offline experiment select``: the candidates, their true returns and every offline estimator, then how
+    well each estimator picks (see :mod:`sb3_offline.experiments.select`)."""
+    from sb3_offline.experiments.runner import run_experiment
+    from sb3_offline.experiments.select import plot_selection, select_cells, selection_results
+
+    _experiment_extras()
+    for name in args.algos:
+        if name not in ALGOS:
+            raise CLIError(f"the select protocol trains offline: {name!r} is not one of {', '.join(ALGOS)}")
+    cells = [
+        cell
+        for dataset in args.datasets
+        for cell in select_cells(dataset, args.algos, list(range(args.seeds)), args.steps, args.checkpoints, args.grid,
+                                 args.validation_fraction, args.eval_episodes, args.fqe_steps, args.soft_opc_threshold,
+                                 dict(args.hyperparams or {}))  # fmt: skip
+    ]
+    folder = args.folder or os.path.join("experiments", f"select-{args.datasets[0].replace('/', '-')}")
+    if args.plan:
+        return print_plan(args, cells, folder)
+    import shlex
+
+    command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
+    run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
+                   command=command, checkpoint_freq=args.checkpoint_freq)  # fmt: skip
+    results = selection_results(folder)
+    with open(os.path.join(folder, "selection.json"), "w") as f:
+        json.dump(results, f, indent=2)
+    plot_selection(folder, results)
+    for dataset, entry in results.items():
+        print(f"{dataset}: {entry['candidates_per_seed']} candidates per seed, {len(entry['seeds'])} seeds "
+              f"(regret in {entry['unit']})")  # fmt: skip
+        for name, metrics in entry["estimators"].items():
+            rho, regret = metrics["spearman"]["mean"], metrics["regret@1"]["mean"]
+            print(f"  {name}: Spearman {rho[0]:.2f} [{rho[1]:.2f}, {rho[2]:.2f}], regret@1 {regret[0]:.1f} "
+                  f"[{regret[1]:.1f}, {regret[2]:.1f}]")  # fmt: skip
+    print(f"results: {os.path.join(folder, 'selection.json')}")
     return 0
 
 
@@ -310,6 +354,23 @@ class _ParseHyperparams(argparse.Action):
                 raise argparse.ArgumentError(self, f"{item!r}: write key:value (e.g. beta:3.0)")
             try:
                 out[key] = parse_value(key, value)
+            except ValueError as e:
+                raise argparse.ArgumentError(self, str(e)) from e
+        setattr(namespace, self.dest, out)
+
+
+class _ParseGrid(argparse.Action):
+    """``--grid algo.key:v1,v2 ...`` -> ``{algo: {key: [v1, v2]}}`` (each value a Python literal or a plain word)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        out: dict[str, dict[str, list[Any]]] = {}
+        for item in values:
+            name, sep, listed = item.partition(":")
+            algo, dot, key = name.partition(".")
+            if not sep or not dot or not algo or not key or not listed:
+                raise argparse.ArgumentError(self, f"{item!r}: write algo.key:value1,value2 (e.g. iql.expectile:0.7,0.9)")
+            try:
+                out.setdefault(algo, {})[key] = [parse_value(key, v) for v in listed.split(",")]
             except ValueError as e:
                 raise argparse.ArgumentError(self, str(e)) from e
         setattr(namespace, self.dest, out)
@@ -416,10 +477,25 @@ def build_parser() -> argparse.ArgumentParser:
             help="the seed study's settings (sb3_offline.experiments.study), under -params (default: on); "
             "--no-study-hyperparams: the algorithms' defaults (uniform) or this project's yml (offline-to-online)",
         )  # fmt: skip
+    select = protocols.add_parser(
+        "select", help="candidates (algorithms x a grid x seeds x checkpoints): each offline estimator against the truth"
+    )
+    select.add_argument("--datasets", nargs="+", required=True)
+    select.add_argument("--steps", type=_count(1), required=True, help="offline gradient steps of every candidate run")
+    select.add_argument("--checkpoints", type=_count(1), default=5, help="candidates per run, evenly spaced (default 5)")
+    select.add_argument("--grid", nargs="+", action=_ParseGrid, default={},
+                        help="hyperparameter values per algorithm: iql.expectile:0.7,0.9 calql.cql_alpha:1,5")  # fmt: skip
+    select.add_argument("--validation-fraction", type=float, default=0.2, help="held-out episodes, the same for all")
+    select.add_argument("--fqe-steps", type=_count(0), default=0, help="fit FQE to every candidate (0: no FQE)")
+    select.add_argument("--soft-opc-threshold", type=float, help="default: the data's 75th percentile of returns")
     for protocol in (uniform, offline, o2o):
+        protocol.add_argument("--eval-freq", type=_count(1), default=1000)
+        protocol.add_argument("--reference-return", type=float, help="a fixed return of the env: the regret against it")
+        protocol.set_defaults(func=cmd_experiment, command="experiment")
+    select.set_defaults(func=cmd_select, command="experiment")
+    for protocol in (uniform, offline, o2o, select):
         protocol.add_argument("--algos", nargs="+", required=True)
         protocol.add_argument("--seeds", type=_count(1), default=3, help="seeds 0 .. N-1")
-        protocol.add_argument("--eval-freq", type=_count(1), default=1000)
         protocol.add_argument("--eval-episodes", type=_count(1), default=10)
         protocol.add_argument("-f", "--folder", help="the run folder (default: experiments/<protocol>-<target>)")
         protocol.add_argument("--jobs", type=_count(0), help="cells at once (default: the cores; 0: in this process)")
@@ -433,9 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
         )  # fmt: skip
         protocol.add_argument("--plan", action="store_true",
                               help="print the cells and their core-hours, measured on this machine; run nothing")  # fmt: skip
-        protocol.add_argument("--reference-return", type=float, help="a fixed return of the env: the regret against it")
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
-        protocol.set_defaults(func=cmd_experiment, command="experiment")
 
     plot = sub.add_parser("plot", help="plot an experiment's run folder (PNG, with CSV beside each)")
     plot.add_argument("run_folder")

@@ -40,6 +40,18 @@ def iqm_interval(scores, confidence: float = 0.95, reps: int = 2000, seed: int =
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
+def mean_intervals(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> list[tuple[float, float, float]]:
+    """(mean, low, high) of each column of ``(runs, k)`` scores: the mean over the runs and rliable's stratified
+    bootstrap interval (runs resampled within each column), for all ``k`` columns in one bootstrap."""
+    library, _ = _rliable()
+    scores = np.asarray(scores, dtype=np.float64)
+    np.random.seed(seed)
+    point, interval = library.get_interval_estimates(
+        {"x": scores}, lambda x: np.mean(x, axis=0), reps=reps, confidence_interval_size=confidence
+    )
+    return [(float(p), float(lo), float(hi)) for p, lo, hi in zip(point["x"], interval["x"][0], interval["x"][1])]
+
+
 def curve_statistics(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> dict[str, np.ndarray]:
     """Per evaluation point of ``(runs, points)`` scores: the IQM across runs with its interval, and Q1 / Q3."""
     scores = np.asarray(scores, dtype=np.float64)

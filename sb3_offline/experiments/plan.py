@@ -56,11 +56,13 @@ def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, f
 def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int) -> float:
     """The estimated seconds of one cell at ``rates`` (see :func:`measure_rates`)."""
     offline = min(cell.steps, int(cell.hyperparams.get("offline_steps", 0))) if cell.protocol == "offline-to-online" else 0
-    if cell.protocol == "offline":
+    if cell.protocol in ("offline", "select"):
         offline = cell.steps
     evaluations = cell.steps // max(cell.eval_freq, 1) + 1
+    # select: FQE fitted at every candidate, taken at the cell's own offline rate (an upper bound: one critic)
+    fqe = cell.options.get("fqe_steps", 0) * (cell.steps // max(cell.eval_freq, 1)) if cell.protocol == "select" else 0
     return (
-        offline * rates.get("offline", 0.0)
+        (offline + fqe) * rates.get("offline", 0.0)
         + (cell.steps - offline) * rates.get("online", 0.0)
         + evaluations * cell.eval_episodes * episode_steps * rates["evaluation"]
     )

@@ -32,8 +32,9 @@ from sb3_offline.registry import SB3_ALGOS, algo_class
 class Cell:
     """One training run of an experiment."""
 
-    # "uniform" (the study's off-policy protocol), "offline" (offline steps on a dataset) or "offline-to-online"
-    # (hyperparams["offline_steps"] on the dataset, then the rest of ``steps`` online in the dataset's env)
+    # "uniform" (the study's off-policy protocol), "offline" (offline steps on a dataset), "offline-to-online"
+    # (hyperparams["offline_steps"] on the dataset, then the rest of ``steps`` online in the dataset's env) or
+    # "select" (offline, with held-out episodes and the offline estimators at every evaluation: see select.py)
     protocol: str
     algo: str
     seed: int
@@ -43,11 +44,16 @@ class Cell:
     eval_freq: int = 1000
     eval_episodes: int = 10
     hyperparams: dict[str, Any] = field(default_factory=dict)
+    # A label of the hyperparameters when an experiment trains several settings of one algorithm (a selection grid)
+    variant: str = ""
+    # The protocol's own settings (select: fqe_steps, soft_opc_threshold)
+    options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
         target = (self.dataset or self.env or "").replace("/", "-")
-        return f"{self.algo}__{target}__seed{self.seed}"
+        algo = f"{self.algo}[{self.variant}]" if self.variant else self.algo
+        return f"{algo}__{target}__seed{self.seed}"
 
 
 def model_class(cell: Cell):
@@ -81,13 +87,13 @@ def _envs(cell: Cell) -> tuple[Any, Any]:
 
         assert cell.env is not None
         train_env, eval_env = UniformTransitions(gym.make(cell.env)), gym.make(cell.env)
-    elif cell.protocol in ("offline", "offline-to-online"):
+    elif cell.protocol in ("offline", "offline-to-online", "select"):
         assert cell.dataset is not None
         eval_env = recover_env(cell.dataset)
         # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
         train_env = recover_env(cell.dataset, eval_env=False)
     else:
-        raise ValueError(f"unknown protocol {cell.protocol!r}: uniform, offline or offline-to-online")
+        raise ValueError(f"unknown protocol {cell.protocol!r}: uniform, offline, offline-to-online or select")
     return ResumableEnv(train_env), ResumableEnv(eval_env)
 
 
@@ -109,7 +115,7 @@ def _build(cell: Cell, env: Any, eval_env_id: str | None):
     from sb3_offline.run import hyperparams_for
 
     assert cell.dataset is not None
-    if cell.protocol == "offline":
+    if cell.protocol in ("offline", "select"):
         _, params, special = hyperparams_for(cell.algo, cell.dataset, eval_env_id, kwargs)
         params.update(offline_steps=cell.steps, online_steps=0)
     else:  # offline-to-online
@@ -158,8 +164,14 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
         train_env, eval_env = _envs(cell)
         eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
+        recorder = None
+        if cell.protocol == "select":
+            from sb3_offline.experiments.select import DiscountedReturns, SelectionRecorder
+
+            eval_env = DiscountedReturns(eval_env)
+            recorder = SelectionRecorder(eval_env, **cell.options)
         eval_env = Monitor(eval_env)
-        evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp)
+        evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder)
         checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
         spent = 0.0
         if checkpoint is not None:
@@ -167,13 +179,18 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             state = ckpt.load_checkpoint_state(checkpoint)
             ckpt.restore_checkpoint(model, state, evaluation, eval_env)
             spent = float(state["extra"].get("seconds", 0.0))
+            if recorder is not None:
+                recorder.candidates = list(state["extra"].get("candidates", []))
         else:
             model = _build(cell, train_env, eval_env_id)
             run.seed_eval_env(eval_env, cell.seed)
+
+        def extra() -> dict[str, Any]:
+            return {"seconds": spent + time.time() - start, **({"candidates": recorder.candidates} if recorder else {})}
+
         callbacks: list[Any] = []
         if checkpoint_dir and checkpoint_freq > 0:
-            callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env,
-                                                 extra=lambda: {"seconds": spent + time.time() - start}))  # fmt: skip
+            callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env, extra=extra))
         run.train_and_evaluate(model, max(0, cell.steps - model.num_timesteps), evaluation, cell.eval_freq, callbacks,
                                reset_num_timesteps=checkpoint is None)  # fmt: skip
         result: dict[str, Any] = {
@@ -182,6 +199,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
             "resumed_from": model_step(checkpoint),
+            **({"candidates": recorder.candidates} if recorder is not None else {}),
         }
         # From the callback's lists, not its own file: a cell resumed from a checkpoint at its last step evaluates
         # nothing more, and its evaluations so far came with the checkpoint.
@@ -469,8 +487,9 @@ def collect_results(cells: list[Cell], folder: str, reference: float | None = No
     from sb3_offline.experiments.metrics import summary
 
     groups: dict[tuple[str, str], list[Cell]] = {}
-    for cell in cells:
-        groups.setdefault((cell.algo, cell.dataset or cell.env or ""), []).append(cell)
+    for cell in cells:  # one group per algorithm and setting (a selection grid's variants apart)
+        algo = f"{cell.algo}[{cell.variant}]" if cell.variant else cell.algo
+        groups.setdefault((algo, cell.dataset or cell.env or ""), []).append(cell)
     out: dict[str, Any] = {}
     for (algo, target), members in sorted(groups.items()):
         curves, timesteps, finals, normalized = [], None, [], []

@@ -99,11 +99,19 @@ def seed_eval_env(eval_env: Any, seed: int) -> None:
         eval_env.action_space.seed(EVAL_SEED_OFFSET + seed)
 
 
-def evaluation_callback(eval_env: Any, episodes: int, log_path: str | None, best_model_save_path: str | None = None):
+def evaluation_callback(
+    eval_env: Any,
+    episodes: int,
+    log_path: str | None,
+    best_model_save_path: str | None = None,
+    callback_after_eval: BaseCallback | None = None,
+):
     """SB3's ``EvalCallback`` as every run uses it: deterministic, ``episodes`` episodes, called at each evaluation
-    point by :func:`train_and_evaluate` (so its own ``eval_freq`` is 1), writing ``evaluations.npz`` to ``log_path``."""
+    point by :func:`train_and_evaluate` (so its own ``eval_freq`` is 1), writing ``evaluations.npz`` to ``log_path``;
+    ``callback_after_eval`` runs after each evaluation (SB3's)."""
     return EvalCallback(eval_env, n_eval_episodes=episodes, eval_freq=1, log_path=log_path,
-                        best_model_save_path=best_model_save_path, deterministic=True, verbose=0, warn=False)  # fmt: skip
+                        best_model_save_path=best_model_save_path, deterministic=True, verbose=0, warn=False,
+                        callback_after_eval=callback_after_eval)  # fmt: skip
 
 
 def train_and_evaluate(
