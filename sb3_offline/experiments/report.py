@@ -45,6 +45,13 @@ def _scale(cells: list[dict]) -> str:
     first = cells[0]
     seeds = len({c["seed"] for c in cells})
     schedule = f"{first['steps']} steps"
+    if first["protocol"] == "select":
+        runs = len({(c["algo"], c.get("variant", "")) for c in cells})
+        fqe = first.get("options", {}).get("fqe_steps", 0)
+        return (f"{runs} runs (algorithms x grid) per seed, {first['steps']} offline steps each, a candidate every "
+                f"{first['eval_freq']} steps ({runs * (first['steps'] // first['eval_freq'])} candidates per seed), "
+                f"{seeds} seeds, {first['eval_episodes']} evaluation episodes per candidate (the truth), "
+                f"FQE {fqe} steps per candidate; hyperparameters: the packaged yml's, the grid on top")  # fmt: skip
     if first["protocol"] == "offline-to-online":
         offline = first["hyperparams"].get("offline_steps", 0)
         schedule = f"{offline} offline + {first['steps'] - offline} online steps"
@@ -158,6 +165,8 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         lines += ["```bash", experiment["command"], "```", ""]
     if not results:
         return lines + ["No cell has finished yet.", ""]
+    if protocol == "select":
+        return lines + _selection(folder, figures_dir, page_dir)
     if protocol == "offline":
         from sb3_offline.experiments.runner import yml_offline_steps
 
@@ -202,6 +211,52 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     lines.append("")
     if figures_dir is not None:
         lines += _figures(folder, figures_dir, page_dir, results)
+    return lines
+
+
+def _selection(folder: str, figures_dir: str | None, page_dir: str) -> list[str]:
+    """A select experiment: per dataset, each estimator's rank correlation, regrets and error against the truth, the
+    pick of each with no online episode beside the bandit's after k, and the two figures."""
+    from sb3_offline.experiments.select import plot_selection, selection_results
+
+    results = selection_results(folder)
+    lines = [
+        "Each seed's candidates form one pool; per pool, Spearman's rank correlation of the estimate with the true "
+        "return, regret@k (the best candidate's true score minus the best of the estimator's top k), the absolute "
+        "error against the mean discounted return (estimates in return units), and the true score of the estimator's "
+        "pick; mean over the seeds [bootstrap 95 % interval, rliable]. Lower TD error, advantage sum and action "
+        "difference rank higher.",
+        "",
+    ]
+    fmt = "{:.2f} [{:.2f}, {:.2f}]".format
+    for dataset, entry in results.items():
+        unit = entry["unit"]
+        lines += [f"### {dataset} ({entry['candidates_per_seed']} candidates per seed, {len(entry['seeds'])} seeds)", "",
+                  f"| estimator | Spearman | regret@1 ({unit}) | regret@3 | absolute error (discounted return) | "
+                  f"pick's true {unit} |", "|---|---|---|---|---|---|"]  # fmt: skip
+        for name, metrics in entry["estimators"].items():
+            error = fmt(*metrics["absolute_error"]["mean"]) if "absolute_error" in metrics else ""
+            lines.append(f"| {name} | {fmt(*metrics['spearman']['mean'])} | {fmt(*metrics['regret@1']['mean'])} | "
+                         f"{fmt(*metrics['regret@3']['mean'])} | {error} | {fmt(*entry['picks'][name])} |")  # fmt: skip
+        bandit = entry["bandit"]
+        at = {k: bandit["mean"][k - 1] for k in (1, 5, 10, 20, 50, 100, 200) if k <= len(bandit["mean"])}
+        best_pick = max(v[0] for v in entry["picks"].values())
+        needed = next((k for k, v in zip(bandit["pulls"], bandit["mean"]) if v >= best_pick), None)
+        lines += ["", f"Best candidate {fmt(*entry['best'])}, average candidate {fmt(*entry['average'])}. "
+                  "Unifloral's UCB bandit over each pool, true score of its pick after k online episodes: "
+                  + ", ".join(f"k = {k}: {v:.2f}" for k, v in at.items()) + ". "
+                  + (f"It matches the best offline pick ({best_pick:.2f}) from k = {needed}." if needed else
+                     f"It never reaches the best offline pick ({best_pick:.2f}) within {len(bandit['mean'])} episodes."),
+                  ""]  # fmt: skip
+    if figures_dir is not None:
+        os.makedirs(figures_dir, exist_ok=True)
+        prefix = os.path.basename(os.path.normpath(folder))
+        for path in plot_selection(folder, results):
+            name = os.path.basename(path)
+            if name.endswith(".png"):
+                target = os.path.join(figures_dir, f"{prefix}-{name}")
+                shutil.copyfile(path, target)
+                lines += [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir)})", ""]
     return lines
 
 
