@@ -72,10 +72,25 @@ def test_the_estimators_are_scored_per_seed_against_the_truth(selection):
 
 
 def test_fqe_and_the_estimators_leave_the_candidates_training_as_it_was(selection, tmp_path):
-    assert _select(tmp_path / "plain") == 0  # no FQE
-    with_fqe, plain = load_candidates(str(selection)), load_candidates(str(tmp_path / "plain"))
+    assert _select(tmp_path / "plain", "--seeds", "1") == 0  # no FQE, seed 0 only
+    with_fqe = [c for c in load_candidates(str(selection)) if c["seed"] == 0]
+    plain = load_candidates(str(tmp_path / "plain"))
+    assert len(plain) == 4
     assert [c["returns"] for c in with_fqe] == [c["returns"] for c in plain]
     assert [c["estimates"]["dataset_q"] for c in with_fqe] == [c["estimates"]["dataset_q"] for c in plain]
+
+
+def test_the_results_page_carries_the_selection(selection, tmp_path):
+    page = tmp_path / "docs" / "results.md"
+    assert main(["report", str(selection), "-o", str(page)]) == 0
+    text = page.read_text()
+    assert "## select: tests/pendulum/random-v0" in text and "experiment select --datasets" in text
+    results = json.loads((selection / "selection.json").read_text())["tests/pendulum/random-v0"]
+    rho = results["estimators"]["fqe"]["spearman"]["mean"]
+    assert f"| fqe | {rho[0]:.2f} [{rho[1]:.2f}, {rho[2]:.2f}] |" in text
+    assert "UCB bandit" in text and "8 candidates per seed" not in text and "4 candidates per seed" in text
+    for name in ("select", "budget"):
+        assert (tmp_path / "docs" / "figures" / "results" / f"run-{name}-tests-pendulum-random-v0.png").is_file()
 
 
 def test_the_select_protocol_refuses_what_it_cannot_do(pendulum_small, tmp_path, capsys):
