@@ -39,9 +39,12 @@ def check_env_matches_dataset(
         data_entries = [("/".join(path), box.shape) for path, box in observation_leaves(data.source_observation_space)]
         if env_entries != data_entries:
             problems.append(f"dict observations flattened: env {env_entries} vs dataset {data_entries}")
-    same_bounds = env_act.shape == data.action_space.shape and (
-        np.allclose(env_act.low, data.action_space.low) and np.allclose(env_act.high, data.action_space.high)
-    )
+    if isinstance(env_act, spaces.Discrete) or isinstance(data.action_space, spaces.Discrete):
+        same_bounds = env_act == data.action_space
+    else:
+        same_bounds = env_act.shape == data.action_space.shape and (
+            np.allclose(env_act.low, data.action_space.low) and np.allclose(env_act.high, data.action_space.high)
+        )
     if not same_bounds:
         problems.append(f"actions: env {_describe(env_act)} vs dataset {_describe(data.action_space)}")
     if problems:

@@ -67,6 +67,9 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
     offline steps included, so after an offline phase there is no random warm-up unless asked for.
     """
 
+    # The action spaces the algorithm takes (the discrete-action algorithms: spaces.Discrete)
+    action_space_types: tuple[type[spaces.Space], ...] = (spaces.Box,)
+
     def __init__(
         self,
         policy: str | type[BasePolicy],
@@ -112,8 +115,16 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         self.source_observation_space: spaces.Dict | None = dict_observation_space(env)
         env = flatten_dict_env(env)
         if env is not None:
-            check_spaces(env.observation_space, env.action_space, f"Env {getattr(env, 'spec', None) and env.spec.id}")
+            where = f"Env {getattr(env, 'spec', None) and env.spec.id}"
+            check_spaces(env.observation_space, env.action_space, where, discrete=spaces.Discrete in self.action_space_types)
         self._bind_dataset(dataset, env, offline_steps, batch_size, validation_fraction, validation_episodes, seed)
+        if self._offline_data is not None:  # a Discrete dataset for a continuous algorithm (or the reverse): why not
+            data = self._offline_data
+            if not isinstance(data.action_space, self.action_space_types):
+                check_spaces(data.observation_space, data.action_space, f"Dataset {data.dataset_id!r}",
+                             discrete=spaces.Discrete in self.action_space_types)  # fmt: skip
+                raise DatasetError(f"Dataset {data.dataset_id!r} has {data.action_space} actions: "
+                                   f"{type(self).__name__} takes {[t.__name__ for t in self.action_space_types]}")  # fmt: skip
         self.offline_steps = offline_steps
         self.online_steps = online_steps
         self.mixing_ratio = mixing_ratio
@@ -171,7 +182,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
             seed=seed,
             support_multi_env=support_multi_env,
             sde_support=False,
-            supported_action_spaces=(spaces.Box,),
+            supported_action_spaces=self.action_space_types,
         )
         if self.source_observation_space is None and self._offline_data is not None:
             self.source_observation_space = self._offline_data.source_observation_space

@@ -358,7 +358,7 @@ def collect_dataset(
     env = gym.make(env) if own_env else env
     try:
         where = f"Env {env.spec.id if env.spec else env}"
-        check_spaces(env.observation_space, env.action_space, where)
+        check_spaces(env.observation_space, env.action_space, where, discrete=True)
         episodes = rollout_episodes(
             env,
             policy,

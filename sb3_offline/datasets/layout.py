@@ -24,8 +24,10 @@ class PackedLayout:
     act_dim: int
 
     @classmethod
-    def of(cls, observation_space: spaces.Box, action_space: spaces.Box) -> PackedLayout:
-        return cls(int(observation_space.shape[0]), int(action_space.shape[0]))
+    def of(cls, observation_space: spaces.Box, action_space: spaces.Space) -> PackedLayout:
+        """A Discrete action takes one column: its index, as a float."""
+        act_dim = 1 if isinstance(action_space, spaces.Discrete) else int(action_space.shape[0])
+        return cls(int(observation_space.shape[0]), act_dim)
 
     @property
     def width(self) -> int:

@@ -112,8 +112,12 @@ class OfflineData:
         return mean.astype(np.float32), std.astype(np.float32)
 
 
-def scale_actions(actions: np.ndarray, action_space: spaces.Box) -> np.ndarray:
-    """Map actions from the action space's bounds to [-1, 1], clipped, in place when float32."""
+def scale_actions(actions: np.ndarray, action_space: spaces.Space) -> np.ndarray:
+    """Map actions from the action space's bounds to [-1, 1], clipped, in place when float32. A Discrete action is
+    kept as its index from 0 (``start`` subtracted), as SB3's buffers store it."""
+    if isinstance(action_space, spaces.Discrete):
+        actions -= float(action_space.start)
+        return actions
     low = action_space.low.astype(np.float32)
     high = action_space.high.astype(np.float32)
     actions -= low
@@ -136,9 +140,24 @@ def _first_at(row: int, episode_ends: np.ndarray | None) -> str:
     return f" (the first at episode {k}, step {row - (int(episode_ends[k - 1]) if k else 0)})"
 
 
+def check_discrete_actions(actions: np.ndarray, action_space: spaces.Discrete, where: str,
+                           episode_ends: np.ndarray | None = None, fix: str = "Clean the actions.") -> int:
+    """Every action of a Discrete space is one of its ``n`` indices (``start`` .. ``start + n - 1``); refused
+    otherwise, naming the first. Returns 0 (nothing is clipped)."""
+    values = actions.reshape(len(actions), -1)[:, 0].astype(np.float64) - int(action_space.start)
+    bad = (values != np.round(values)) | (values < 0) | (values >= action_space.n)
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise DatasetError(
+            f"{where}: {int(bad.sum())} of {len(actions)} transitions have actions that are not indices of "
+            f"{action_space}, e.g. {actions.reshape(len(actions), -1)[first, 0]!r}{_first_at(first, episode_ends)}. {fix}"
+        )
+    return 0
+
+
 def check_action_bounds(
     actions: np.ndarray,
-    action_space: spaces.Box,
+    action_space: spaces.Space,
     where: str,
     episode_ends: np.ndarray | None = None,
     fix: str = "Clean the actions (or fix the dataset's action space).",
@@ -151,6 +170,8 @@ def check_action_bounds(
     :raises DatasetError: more than :data:`MAX_OUT_OF_BOUNDS_FRACTION` of them, or one farther outside than the
         box's width.
     """
+    if isinstance(action_space, spaces.Discrete):
+        return check_discrete_actions(actions, action_space, where, episode_ends, fix)
     low = action_space.low.astype(np.float64)
     high = action_space.high.astype(np.float64)
     width = np.where(high > low, high - low, 1.0)  # a zero-width dimension: compared in absolute terms
@@ -219,8 +240,9 @@ def check_transitions(
     return check_action_bounds(arrays["actions"], action_space, where, episode_ends, fix[:1].upper() + fix[1:])
 
 
-def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, where: str) -> None:
-    """Refuse the spaces this project does not support yet, with the reason.
+def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, where: str, discrete: bool = False) -> None:
+    """Refuse the spaces this project does not support yet, with the reason; ``discrete``: Discrete actions are
+    supported (datasets, and the discrete-action algorithms), otherwise refused with a pointer to those.
 
     ``Dict`` observations are accepted when every entry a flat row holds is a flat Box: they are flattened (see
     :mod:`sb3_offline.datasets.wrappers`) and the flat Box is checked like any other.
@@ -251,9 +273,16 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, wh
             f"{where} has observations of shape {observation_space.shape}: only flat (1-D) Box observations are "
             "supported yet. Flatten them (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
         )
+    if isinstance(action_space, spaces.Discrete):
+        if not discrete:
+            raise DatasetError(
+                f"{where} has Discrete actions ({action_space}): this algorithm takes continuous Box actions; for "
+                "Discrete ones use DiscreteCQL (sb3_offline.discrete)."
+            )
+        return
     if not isinstance(action_space, spaces.Box):
         raise DatasetError(
-            f"{where} has {type(action_space).__name__} actions ({action_space}): only continuous Box actions "
+            f"{where} has {type(action_space).__name__} actions ({action_space}): only Box and Discrete actions "
             "are supported yet."
         )
     if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
@@ -614,7 +643,7 @@ def pack_episodes(
         for values, cols in obs:
             arrays["observations"][pos:end, cols] = values[:-1]
             arrays["next_observations"][pos:end, cols] = values[1:]
-        arrays["actions"][pos:end] = ep["actions"]
+        arrays["actions"][pos:end] = np.asarray(ep["actions"]).reshape(t, -1)  # a Discrete action: one column
         arrays["rewards"][pos:end] = ep["rewards"]
         arrays["terminations"][pos:end] = ep["terminations"]
         arrays["truncations"][pos:end] = ep["truncations"]
@@ -649,7 +678,7 @@ def read_offline_data(ds: MinariDataset) -> OfflineData:
         :func:`check_transitions`: the field, the count and the episode and step of the first).
     """
     where = f"Dataset {ds.id!r}"
-    check_spaces(ds.observation_space, ds.action_space, where)
+    check_spaces(ds.observation_space, ds.action_space, where, discrete=True)
     source_space = ds.observation_space if isinstance(ds.observation_space, spaces.Dict) else None
     observation_space = flat_observation_space(ds.observation_space)
     n = int(ds.total_steps)

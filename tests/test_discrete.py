@@ -1,0 +1,133 @@
+"""Discrete actions: the data path (Discrete datasets) and DiscreteCQL on SB3's DQN network."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+from sb3_offline import IQL, DiscreteCQL
+from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.datasets import collect_dataset, load_offline_data
+from sb3_offline.datasets.layout import PackedLayout
+from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
+
+
+@pytest.fixture(scope="module")
+def cartpole_random(minari_root):
+    """1,000 random CartPole-v1 transitions (Discrete(2) actions)."""
+    return collect_dataset("tests/cartpole/random-v0", "CartPole-v1", "random", n_steps=1000, seed=0)
+
+
+def test_a_discrete_dataset_loads_as_action_indices(cartpole_random):
+    data = load_offline_data(cartpole_random.id)
+    assert data.action_space == spaces.Discrete(2) and data.actions.shape == (1000, 1)
+    stored = np.concatenate([ep.actions for ep in cartpole_random.iterate_episodes()])
+    np.testing.assert_array_equal(data.actions[:, 0], stored)  # indices as they are, not scaled to [-1, 1]
+    with pytest.raises(DatasetError, match=r"not indices of Discrete\(3\).*episode 0, step 1"):
+        check_discrete_actions(np.array([[0.0], [3.0], [1.0]]), spaces.Discrete(3), "X", np.array([3]))
+    with pytest.raises(DatasetError, match="not indices"):
+        check_discrete_actions(np.array([[0.5]]), spaces.Discrete(3), "X")
+
+
+def test_each_algorithm_takes_its_kind_of_actions(cartpole_random, pendulum_small):
+    with pytest.raises(DatasetError, match="Discrete actions.*use DiscreteCQL"):
+        IQL("MlpPolicy", None, dataset=cartpole_random.id)
+    with pytest.raises(DatasetError, match="takes"):
+        DiscreteCQL("MlpPolicy", None, dataset=pendulum_small.id)
+    with pytest.raises(DatasetError, match="does not match"):
+        DiscreteCQL("MlpPolicy", gym.make("Acrobot-v1"), dataset=cartpole_random.id)
+
+
+def _batch(model, n: int = 6, seed: int = 0) -> OfflineReplayBufferSamples:
+    g = th.Generator().manual_seed(seed)
+    obs_dim = model.observation_space.shape[0]
+    return OfflineReplayBufferSamples(
+        observations=th.randn(n, obs_dim, generator=g), actions=th.randint(0, 2, (n, 1), generator=g).float(),
+        next_observations=th.randn(n, obs_dim, generator=g), dones=th.tensor([[0.0], [1.0], [0.0], [0.0], [1.0], [0.0]]),
+        rewards=th.randn(n, 1, generator=g),
+    )  # fmt: skip
+
+
+def test_the_loss_against_a_brute_force_computation(cartpole_random):
+    model = DiscreteCQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=0, seed=0)
+    # Different target and online weights, so that Double DQN's choice and valuation come from different nets.
+    with th.no_grad():
+        for p in model.policy.q_net_target.parameters():
+            p.add_(0.1 * th.randn_like(p))
+    data = _batch(model)
+    td, penalty, _ = model.losses(data)
+    q, q_target = model.policy.q_net, model.policy.q_net_target
+    td_terms, penalty_terms = [], []
+    with th.no_grad():
+        for i in range(6):
+            values = q(data.observations[i : i + 1])[0].tolist()
+            a = int(data.actions[i, 0])
+            next_online = q(data.next_observations[i : i + 1])[0].tolist()
+            best = max(range(2), key=lambda k: next_online[k])
+            y = float(data.rewards[i, 0]) + 0.99 * (1 - float(data.dones[i, 0])) * float(
+                q_target(data.next_observations[i : i + 1])[0, best]
+            )
+            err = values[a] - y
+            td_terms.append(0.5 * err**2 if abs(err) < 1 else abs(err) - 0.5)  # Huber, beta 1
+            penalty_terms.append(np.log(sum(np.exp(v) for v in values)) - values[a])
+    assert float(td.detach()) == pytest.approx(np.mean(td_terms), rel=1e-5)
+    assert float(penalty.detach()) == pytest.approx(np.mean(penalty_terms), rel=1e-5)
+
+
+def _one_action_data() -> OfflineData:
+    """A 2-action toy whose data always takes action 0: 20 episodes of 10 steps, reward 1, random 2-D states."""
+    rng = np.random.default_rng(0)
+    obs_space = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    layout = PackedLayout.of(obs_space, spaces.Discrete(2))
+    packed = np.zeros((200, layout.width), np.float32)
+    cols = layout.fields(packed)
+    cols["observations"][:] = rng.normal(size=(200, 2))
+    cols["next_observations"][:] = rng.normal(size=(200, 2))
+    cols["rewards"][:] = 1.0
+    cols["terminations"][9::10] = 1.0
+    return OfflineData(packed, np.arange(10, 201, 10), obs_space, spaces.Discrete(2), "tests/one-action")
+
+
+def test_the_penalty_pushes_down_the_action_the_data_never_takes():
+    data = _one_action_data()
+    gaps = {}
+    for alpha in (0.0, 1.0):
+        model = DiscreteCQL("MlpPolicy", None, dataset=data, offline_steps=300, cql_alpha=alpha, learning_rate=1e-3,
+                            target_update_interval=50, seed=0)  # fmt: skip
+        model.learn()
+        with th.no_grad():
+            q = model.policy.q_net(th.as_tensor(data.observations))
+        gaps[alpha] = float((q[:, 1] - q[:, 0]).mean())
+        if alpha:
+            assert (model.predict(data.observations, deterministic=True)[0] == 0).all()
+    assert gaps[1.0] < gaps[0.0] - 0.5 and gaps[1.0] < -0.5, gaps
+
+
+def test_save_load_continues_bit_for_bit(cartpole_random, tmp_path):
+    def make():
+        return DiscreteCQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=60, seed=3,
+                           target_update_interval=20)  # fmt: skip
+
+    straight = make().learn()
+    half = make().learn(30)
+    half.save(tmp_path / "dcql.zip")
+    resumed = DiscreteCQL.load(tmp_path / "dcql.zip").learn()
+    assert resumed.num_timesteps == 60
+    for p, q in zip(straight.policy.parameters(), resumed.policy.parameters()):
+        th.testing.assert_close(p, q, rtol=0, atol=0)
+
+
+def test_offline_then_online_with_dqn_s_exploration(cartpole_random):
+    env = gym.make("CartPole-v1")
+    model = DiscreteCQL("MlpPolicy", env, dataset=cartpole_random.id, offline_steps=50, online_steps=400, seed=0,
+                        exploration_fraction=0.5)  # fmt: skip
+    model.learn(250)  # 50 offline, then 200 of the 400 online steps: epsilon has fallen to the end of its schedule
+    assert model.replay_buffer.n_online == 200
+    assert model.exploration_rate == pytest.approx(0.05)
+    obs = env.observation_space.sample()[None]
+    greedy = model.policy.q_net(th.as_tensor(obs)).argmax(1).numpy()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], greedy)
+    model.exploration_rate = 1.0
+    draws = {int(model.predict(obs)[0][0]) for _ in range(50)}
+    assert draws == {0, 1}  # epsilon 1: uniform random
