@@ -11,6 +11,7 @@ from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.datasets import collect_dataset, load_offline_data
 from sb3_offline.datasets.layout import PackedLayout
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
+from sb3_offline.discrete import DiscreteBCQ
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,8 @@ def test_the_loss_against_a_brute_force_computation(cartpole_random):
         for p in model.policy.q_net_target.parameters():
             p.add_(0.1 * th.randn_like(p))
     data = _batch(model)
-    td, penalty, _ = model.losses(data)
+    terms = model.losses(data)
+    td, penalty = terms["loss/td"], terms["train/cql_penalty"]
     q, q_target = model.policy.q_net, model.policy.q_net_target
     td_terms, penalty_terms = [], []
     with th.no_grad():
@@ -104,15 +106,15 @@ def test_the_penalty_pushes_down_the_action_the_data_never_takes():
     assert gaps[1.0] < gaps[0.0] - 0.5 and gaps[1.0] < -0.5, gaps
 
 
-def test_save_load_continues_bit_for_bit(cartpole_random, tmp_path):
+@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteBCQ])
+def test_save_load_continues_bit_for_bit(cartpole_random, tmp_path, cls):
     def make():
-        return DiscreteCQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=60, seed=3,
-                           target_update_interval=20)  # fmt: skip
+        return cls("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=60, seed=3, target_update_interval=20)
 
     straight = make().learn()
     half = make().learn(30)
-    half.save(tmp_path / "dcql.zip")
-    resumed = DiscreteCQL.load(tmp_path / "dcql.zip").learn()
+    half.save(tmp_path / "model.zip")
+    resumed = cls.load(tmp_path / "model.zip").learn()
     assert resumed.num_timesteps == 60
     for p, q in zip(straight.policy.parameters(), resumed.policy.parameters()):
         th.testing.assert_close(p, q, rtol=0, atol=0)
@@ -131,3 +133,45 @@ def test_offline_then_online_with_dqn_s_exploration(cartpole_random):
     model.exploration_rate = 1.0
     draws = {int(model.predict(obs)[0][0]) for _ in range(50)}
     assert draws == {0, 1}  # epsilon 1: uniform random
+
+
+def test_bcq_s_loss_against_a_brute_force_computation(cartpole_random):
+    model = DiscreteBCQ("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=0, seed=0, threshold=0.3)
+    data = _batch(model)
+    terms = model.losses(data)
+    policy = model.policy
+    nll, reg, td_terms = [], [], []
+    with th.no_grad():
+        for i in range(6):
+            logits = policy.imitator_logits(data.observations[i : i + 1])[0].tolist()
+            a = int(data.actions[i, 0])
+            nll.append(np.log(sum(np.exp(v) for v in logits)) - logits[a])
+            reg.append(np.mean(np.square(logits)))
+            # The next action: the best Q among the actions whose imitator probability is > 0.3 x the largest.
+            nxt = data.next_observations[i : i + 1]
+            probs = np.exp(policy.imitator_logits(nxt)[0].numpy())
+            allowed = [k for k in range(2) if probs[k] / probs.max() > 0.3]
+            q_next = policy.q_net(nxt)[0].tolist()
+            best = max(allowed, key=lambda k: q_next[k])
+            y = float(data.rewards[i, 0]) + 0.99 * (1 - float(data.dones[i, 0])) * float(policy.q_net_target(nxt)[0, best])
+            err = float(policy.q_net(data.observations[i : i + 1])[0, a]) - y
+            td_terms.append(0.5 * err**2 if abs(err) < 1 else abs(err) - 0.5)
+    assert float(terms["loss/imitation"].detach()) == pytest.approx(np.mean(nll) + 0.01 * np.mean(reg), rel=1e-5)
+    assert float(terms["loss/td"].detach()) == pytest.approx(np.mean(td_terms), rel=1e-5)
+
+
+def test_bcq_keeps_to_the_actions_the_data_takes():
+    data = _one_action_data()
+    model = DiscreteBCQ("MlpPolicy", None, dataset=data, offline_steps=200, learning_rate=1e-3, seed=0)
+    model.learn()
+    # d3rlpy's default logit weight 0.5 caps the imitator's gap near 1.04 on two actions: the unseen action stays allowed
+    capped = DiscreteBCQ("MlpPolicy", None, dataset=data, offline_steps=200, learning_rate=1e-3, seed=0,
+                         imitation_beta=0.5).learn()  # fmt: skip
+    with th.no_grad():
+        logits = capped.policy.imitator_logits(th.as_tensor(data.observations))
+    assert float((logits[:, 0] - logits[:, 1]).mean()) < -np.log(0.3)
+    with th.no_grad():
+        model.policy.q_net.q_net[-1].bias[1] += 100.0  # Q now prefers the action the data never takes, by far
+    assert (model.predict(data.observations, deterministic=True)[0] == 0).all()  # the imitator does not allow it
+    model.policy.threshold = 0.0  # every action allowed: plain argmax
+    assert (model.predict(data.observations, deterministic=True)[0] == 1).all()

@@ -1,208 +1,41 @@
-"""Discrete CQL (Kumar et al. 2020) on SB3's DQN network: offline, then online with DQN's epsilon-greedy exploration.
-
-The loss, as d3rlpy's ``DiscreteCQL`` (read from its source, see ../shared/research/DISCRETE.md): the Double-DQN TD
-loss (Huber, target ``r + gamma (1 - terminated) Q_target(s', argmax_a Q(s', a))``) plus
-``cql_alpha * mean_s[logsumexp_a Q(s, a) - Q(s, a_data)]``, which pushes down the values of the actions the data
-does not take. Defaults: ``cql_alpha`` 1.0 (d3rlpy; the CQL authors' Atari runs use 4.0 on 1 % of the data),
-learning rate 6.25e-5, batch 32, a hard target copy every 8,000 gradient steps (d3rlpy's counts; SB3's DQN counts
-env steps, 10,000), gradients clipped at norm 10 (SB3's DQN). Online, actions are epsilon-greedy and epsilon follows
-SB3's DQN schedule over the online steps (1.0 to 0.05 over their first 10 %); ``predict(deterministic=True)`` is
-greedy.
-"""
+"""Discrete CQL (Kumar et al. 2020): Double DQN on the data plus a conservative penalty, as d3rlpy's
+``DiscreteCQL`` (read from its source; ../shared/research/DISCRETE.md): ``cql_alpha * mean_s[logsumexp_a Q(s, a) -
+Q(s, a_data)]``, which pushes down the values of the actions the data does not take. ``cql_alpha`` defaults to 1.0
+(d3rlpy; the CQL authors' Atari runs use 4.0 on 1 % of the DQN replay data, 1.0 on 10 %). The rest is
+:class:`~sb3_offline.discrete.base.DiscreteQLearning`'s."""
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch as th
-import torch.nn.functional as F
-from gymnasium import spaces
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.dqn.policies import DQNPolicy
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
-from sb3_offline.common.offline_algorithm import OfflineAlgorithm
-from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
+from sb3_offline.discrete.base import DiscreteQLearning, DiscreteQPolicy
 
 
-class DiscreteQPolicy(DQNPolicy):
-    """SB3's ``DQNPolicy`` (``q_net``, ``q_net_target``: ``QNetwork``), with the dataset's observation normalization
-    (:class:`NormalizedFlattenExtractor`, statistics saved with the policy) as its default features extractor."""
+class DiscreteCQL(DiscreteQLearning):
+    """Discrete-action CQL on SB3's DQN network.
 
-    def __init__(self, *args: Any, features_extractor_class: type = NormalizedFlattenExtractor, **kwargs: Any):
-        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
-
-    def set_observation_statistics(self, mean, std) -> None:
-        for net in (self.q_net, self.q_net_target):
-            extractor = net.features_extractor
-            if not isinstance(extractor, NormalizedFlattenExtractor):
-                raise ValueError(f"normalize_observations needs NormalizedFlattenExtractor, not {type(extractor).__name__}")
-            extractor.set_statistics(mean, std)
-
-    def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """``Q(s, a)`` [B, 1] of the (index) actions given: what the offline estimators score with."""
-        return self.q_net(obs).gather(1, actions.reshape(-1, 1).long())
-
-
-class DiscreteCQL(OfflineAlgorithm):
-    """Discrete-action CQL (see the module's docstring); an SB3 algorithm with this package's offline face.
-
-    :param cql_alpha: weight of the conservative penalty (0: Double DQN, offline).
-    :param target_update_interval: gradient steps between two hard copies of ``q_net`` into ``q_net_target``.
-    :param max_grad_norm: gradients clipped to this norm.
-    :param exploration_fraction: fraction of the online steps over which epsilon falls.
-    :param exploration_initial_eps: epsilon when the online phase starts.
-    :param exploration_final_eps: epsilon after that fraction.
+    :param cql_alpha: weight of the conservative penalty (0: offline Double DQN).
+    Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
     """
 
     policy_aliases = {"MlpPolicy": DiscreteQPolicy}  # noqa: RUF012 (SB3's convention)
-    action_space_types = (spaces.Discrete,)
-    policy: DiscreteQPolicy
 
-    def __init__(
-        self,
-        policy: str | type[DiscreteQPolicy],
-        env: GymEnv | str | None,
-        dataset: Any = None,
-        offline_steps: int = 100_000,
-        online_steps: int = 0,
-        cql_alpha: float = 1.0,
-        learning_rate: float | Schedule = 6.25e-5,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 0,
-        batch_size: int = 32,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 4,
-        gradient_steps: int = 1,
-        target_update_interval: int = 8000,
-        max_grad_norm: float = 10.0,
-        exploration_fraction: float = 0.1,
-        exploration_initial_eps: float = 1.0,
-        exploration_final_eps: float = 0.05,
-        normalize_observations: bool | str = "auto",
-        normalize_reward: bool = False,
-        reward_scale: float = 1.0,
-        reward_bias: float = 0.0,
-        mixing_ratio: float | None = None,
-        replay_buffer_kwargs: dict[str, Any] | None = None,
-        policy_kwargs: dict[str, Any] | None = None,
-        offline_log_interval: int = 1000,
-        torch_compile: bool = False,
-        validation_fraction: float = 0.0,
-        validation_episodes: int | list[int] | None = None,
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
-    ):
+    def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, **kwargs: Any):
         if cql_alpha < 0:
             raise ValueError(f"cql_alpha must be >= 0, not {cql_alpha}")
-        if target_update_interval < 1:
-            raise ValueError(f"target_update_interval must be >= 1, not {target_update_interval}")
-        if not 0.0 <= exploration_final_eps <= 1.0 or not 0.0 <= exploration_initial_eps <= 1.0:
-            raise ValueError("exploration_initial_eps and exploration_final_eps must be in [0, 1]")
-        super().__init__(
-            policy,
-            env,
-            learning_rate,
-            dataset=dataset,
-            offline_steps=offline_steps,
-            online_steps=online_steps,
-            mixing_ratio=mixing_ratio,
-            normalize_observations=normalize_observations,
-            normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
-            reward_bias=reward_bias,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
-            tau=1.0,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            replay_buffer_kwargs=replay_buffer_kwargs,
-            policy_kwargs=policy_kwargs,
-            offline_log_interval=offline_log_interval,
-            torch_compile=torch_compile,
-            validation_fraction=validation_fraction,
-            validation_episodes=validation_episodes,
-            stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log,
-            verbose=verbose,
-            device=device,
-            seed=seed,
-        )
         self.cql_alpha = cql_alpha
-        self.target_update_interval = target_update_interval
-        self.max_grad_norm = max_grad_norm
-        self.exploration_fraction = exploration_fraction
-        self.exploration_initial_eps, self.exploration_final_eps = exploration_initial_eps, exploration_final_eps
-        self.exploration_rate = exploration_initial_eps
-        if _init_setup_model:
-            self._setup_model()
+        super().__init__(policy, env, *args, **kwargs)
 
-    # --- the loss ---
-    def td_target(self, data: OfflineReplayBufferSamples) -> th.Tensor:
-        """Double DQN: the online network picks the next action, the target network values it."""
-        with th.no_grad():
-            next_actions = self.policy.q_net(data.next_observations).argmax(dim=1, keepdim=True)
-            next_q = self.policy.q_net_target(data.next_observations).gather(1, next_actions)
-            discounts = self.gamma if data.discounts is None else data.discounts
-            return data.rewards + (1.0 - data.dones) * discounts * next_q
-
-    def losses(self, data: OfflineReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """(TD loss, conservative penalty, the Q values of the data's actions)."""
+    def losses(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         q_all = self.policy.q_net(data.observations)
         q_data = q_all.gather(1, data.actions.long())
-        td_loss = F.smooth_l1_loss(q_data, self.td_target(data))
         penalty = (th.logsumexp(q_all, dim=1, keepdim=True) - q_data).mean()
-        return td_loss, penalty, q_data
-
-    def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
-        td_loss, penalty, q_data = self.losses(data)
-        loss = td_loss + self.cql_alpha * penalty
-        optimizer = self.policy.optimizer
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        th.nn.utils.clip_grad_norm_(self.policy.q_net.parameters(), self.max_grad_norm)
-        optimizer.step()
-        return {"train/td_loss": td_loss.detach(), "train/cql_penalty": penalty.detach(), "train/q": q_data.detach().mean()}
-
-    def train(self, gradient_steps: int, batch_size: int = 32) -> None:
-        before = self._n_updates
-        super().train(gradient_steps, batch_size)
-        if self._n_updates // self.target_update_interval > before // self.target_update_interval:
-            self.policy.q_net_target.load_state_dict(self.policy.q_net.state_dict())
-
-    # --- acting ---
-    def _exploration_eps(self) -> float:
-        """SB3's DQN schedule over the online steps: ``exploration_initial_eps`` at the switch, down to
-        ``exploration_final_eps`` after ``exploration_fraction`` of them."""
-        online_total = max(1, self._total_timesteps - self.offline_steps)
-        elapsed = max(0, self.num_timesteps - self.offline_steps) / online_total
-        if self.exploration_fraction <= 0 or elapsed >= self.exploration_fraction:
-            return self.exploration_final_eps
-        start, end = self.exploration_initial_eps, self.exploration_final_eps
-        return start + (end - start) * elapsed / self.exploration_fraction
-
-    def _on_step(self) -> None:
-        self.exploration_rate = self._exploration_eps()
-        self.logger.record("rollout/exploration_rate", self.exploration_rate)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
-        """Greedy with ``deterministic=True``; otherwise epsilon-greedy with the current ``exploration_rate`` (as
-        SB3's DQN)."""
-        if deterministic or np.random.rand() >= self.exploration_rate:
-            return super().predict(observation, state, episode_start, deterministic=True)
-        if isinstance(observation, dict):
-            n = len(next(iter(observation.values()))) if self.policy.is_vectorized_observation(observation) else 1
-        else:
-            n = np.asarray(observation).shape[0] if self.policy.is_vectorized_observation(observation) else 0
-        action = np.array([self.action_space.sample() for _ in range(n)]) if n else np.array(self.action_space.sample())
-        return action, state
+        td = th.nn.functional.smooth_l1_loss(q_data, self.td_target(data))
+        return {"loss/td": td, "loss/cql": self.cql_alpha * penalty, "train/cql_penalty": penalty.detach(),
+                "train/q": q_data.detach().mean()}  # fmt: skip
 
 
 MlpPolicy = DiscreteQPolicy

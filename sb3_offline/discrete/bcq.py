@@ -1,0 +1,98 @@
+"""Discrete BCQ (Fujimoto et al. 2019, "Benchmarking Batch Deep Reinforcement Learning Algorithms"): Double DQN whose
+action rule keeps to the actions an imitator of the data finds likely enough.
+
+An imitator ``G(a | s)`` (a categorical policy on its own MLP, as the authors' code has it for vector observations;
+d3rlpy shares the Q network's encoder by default) learns the data's actions by negative log-likelihood plus
+``imitation_beta * mean(logits^2)``; the allowed actions are those with ``G(a | s) / max_a G(a | s) > threshold``, and
+both the policy and the TD target's next action are the argmax of Q among them; one optimizer for Q and G.
+Defaults: ``threshold`` 0.3 (the authors' and d3rlpy's ``action_flexibility``) and ``imitation_beta`` 0.01, the
+authors' code's regularizer weight and d3rlpy's own Atari reproduction's. d3rlpy's class default is 0.5, which on a
+two-action task caps the imitator's logit gap so low (about 1.04, a probability ratio of 0.35) that an action the data
+never takes stays allowed at threshold 0.3 (``tests/test_discrete.py`` shows it). The rest is
+:class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+import torch.nn.functional as F
+from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.discrete.base import DiscreteQLearning, DiscreteQPolicy
+
+
+class DiscreteBCQPolicy(DiscreteQPolicy):
+    """:class:`DiscreteQPolicy` plus the imitator ``imitator`` (features extractor and MLP of its own) and the
+    threshold of the action rule.
+
+    :param threshold: an action is allowed where ``G(a | s) / max_a G(a | s) > threshold``.
+    """
+
+    def __init__(self, *args: Any, threshold: float = 0.3, **kwargs: Any):
+        self.threshold = threshold
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        extractor = self.make_features_extractor()
+        layers = create_mlp(extractor.features_dim, int(self.action_space.n), self.net_arch, self.activation_fn)
+        self.imitator_extractor = extractor.to(self.device)
+        self.imitator = nn.Sequential(*layers).to(self.device)
+        params = [*self.q_net.parameters(), *self.imitator.parameters()]
+        self.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def set_observation_statistics(self, mean, std) -> None:
+        super().set_observation_statistics(mean, std)
+        self.imitator_extractor.set_statistics(mean, std)
+
+    def imitator_logits(self, obs: th.Tensor) -> th.Tensor:
+        return self.imitator(self.extract_features(obs, self.imitator_extractor))
+
+    def greedy_actions(self, obs: th.Tensor) -> th.Tensor:
+        """The argmax of Q among the allowed actions (``G(a|s) / max G > threshold``, computed from log-probabilities)."""
+        log_probs = F.log_softmax(self.imitator_logits(obs), dim=1)
+        allowed = (log_probs - log_probs.max(dim=1, keepdim=True).values).exp() > self.threshold
+        q = self.q_net(obs)
+        return q.masked_fill(~allowed, -th.inf).argmax(dim=1, keepdim=True)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "threshold": self.threshold}
+
+
+class DiscreteBCQ(DiscreteQLearning):
+    """Discrete-action BCQ on SB3's DQN network (see the module's docstring).
+
+    :param threshold: the imitator's threshold of the allowed actions (d3rlpy's ``action_flexibility``).
+    :param imitation_beta: weight of the imitator's logit regularizer ``mean(logits^2)``.
+    Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
+    """
+
+    policy_aliases = {"MlpPolicy": DiscreteBCQPolicy}  # noqa: RUF012 (SB3's convention)
+    policy: DiscreteBCQPolicy
+
+    def __init__(self, policy: Any, env: Any, *args: Any, threshold: float = 0.3, imitation_beta: float = 0.01,
+                 **kwargs: Any):  # fmt: skip
+        if not 0.0 <= threshold < 1.0:
+            raise ValueError(f"threshold must be in [0, 1), not {threshold}")
+        if imitation_beta < 0:
+            raise ValueError(f"imitation_beta must be >= 0, not {imitation_beta}")
+        self.threshold, self.imitation_beta = threshold, imitation_beta
+        kwargs["policy_kwargs"] = {**(kwargs.get("policy_kwargs") or {}), "threshold": threshold}
+        super().__init__(policy, env, *args, **kwargs)
+
+    def losses(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
+        q_data = self.policy.q_net(data.observations).gather(1, data.actions.long())
+        td = F.smooth_l1_loss(q_data, self.td_target(data))
+        logits = self.policy.imitator_logits(data.observations)
+        nll = F.cross_entropy(logits, data.actions.long().reshape(-1))
+        imitation = nll + self.imitation_beta * logits.pow(2).mean()
+        return {"loss/td": td, "loss/imitation": imitation, "train/imitation_nll": nll.detach(),
+                "train/q": q_data.detach().mean()}  # fmt: skip
+
+
+MlpPolicy = DiscreteBCQPolicy
