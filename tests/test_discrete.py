@@ -11,7 +11,7 @@ from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.datasets import collect_dataset, load_offline_data
 from sb3_offline.datasets.layout import PackedLayout
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
-from sb3_offline.discrete import DiscreteBCQ
+from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL
 
 
 @pytest.fixture(scope="module")
@@ -106,10 +106,11 @@ def test_the_penalty_pushes_down_the_action_the_data_never_takes():
     assert gaps[1.0] < gaps[0.0] - 0.5 and gaps[1.0] < -0.5, gaps
 
 
-@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteBCQ])
+@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteBCQ, DiscreteIQL])
 def test_save_load_continues_bit_for_bit(cartpole_random, tmp_path, cls):
     def make():
-        return cls("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=60, seed=3, target_update_interval=20)
+        extra = {} if cls is DiscreteIQL else {"target_update_interval": 20}  # IQL's targets follow by Polyak averaging
+        return cls("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=60, seed=3, **extra)
 
     straight = make().learn()
     half = make().learn(30)
@@ -175,3 +176,49 @@ def test_bcq_keeps_to_the_actions_the_data_takes():
     assert (model.predict(data.observations, deterministic=True)[0] == 0).all()  # the imitator does not allow it
     model.policy.threshold = 0.0  # every action allowed: plain argmax
     assert (model.predict(data.observations, deterministic=True)[0] == 1).all()
+
+
+def test_iql_s_losses_against_a_brute_force_computation(cartpole_random):
+    model = DiscreteIQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=0, seed=0, expectile=0.8, beta=1.0)
+    with th.no_grad():
+        for p in model.policy.q_net_target.parameters():
+            p.add_(0.1 * th.randn_like(p))
+    data = _batch(model)
+    terms = model.losses(data)
+    policy = model.policy
+    value, q_terms, actor = [], [], []
+    with th.no_grad():
+        for i in range(6):
+            obs, nxt, a = data.observations[i : i + 1], data.next_observations[i : i + 1], int(data.actions[i, 0])
+            feats = policy.features(obs)
+            q_t = min(float(policy.q_net_target(feats)[j, 0, a]) for j in range(2))
+            v = float(policy.value_net(feats)[0, 0])
+            u = q_t - v
+            value.append((0.8 if u >= 0 else 0.2) * u**2)
+            y = float(data.rewards[i, 0]) + 0.99 * (1 - float(data.dones[i, 0])) * float(
+                policy.value_net(policy.features(nxt))[0, 0]
+            )
+            q_terms.append(sum((float(policy.q_net(feats)[j, 0, a]) - y) ** 2 for j in range(2)))
+            logits = policy.actor(feats)[0].tolist()
+            log_prob = logits[a] - np.log(sum(np.exp(x) for x in logits))
+            actor.append(-min(np.exp(1.0 * u), 100.0) * log_prob)
+    assert float(terms["loss/value"].detach()) == pytest.approx(np.mean(value), rel=1e-5)
+    assert float(terms["loss/q"].detach()) == pytest.approx(np.mean(q_terms), rel=1e-5)  # the two critics' MSEs summed
+    assert float(terms["loss/actor"].detach()) == pytest.approx(np.mean(actor), rel=1e-5)
+
+
+def test_iql_s_policy_takes_the_data_s_action_and_samples_online(cartpole_random):
+    data = _one_action_data()
+    model = DiscreteIQL("MlpPolicy", None, dataset=data, offline_steps=200, learning_rate=1e-3, batch_size=64, seed=0)
+    model.learn()
+    assert (model.predict(data.observations, deterministic=True)[0] == 0).all()
+    env = gym.make("CartPole-v1")
+    online = DiscreteIQL("MlpPolicy", env, dataset=cartpole_random.id, offline_steps=20, online_steps=100, seed=0,
+                         batch_size=64)  # fmt: skip
+    online.learn()
+    assert online.replay_buffer.n_online == 100
+    obs = np.repeat(env.reset(seed=0)[0][None], 400, axis=0)
+    with th.no_grad():
+        p1 = float(th.softmax(online.policy.logits(th.as_tensor(obs[:1])), dim=1)[0, 1])
+    drawn = online.predict(obs)[0]
+    assert abs(drawn.mean() - p1) < 0.1 and 0.05 < p1 < 0.95  # drawn from the categorical policy, not its argmax
