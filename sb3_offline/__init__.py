@@ -3,7 +3,7 @@
 from sb3_offline.afu import AFU
 from sb3_offline.calql import CQL, CalQL
 from sb3_offline.datasets import collect_dataset, load_offline_data, make_dataset, normalized_score
-from sb3_offline.discrete import DiscreteCQL
+from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL
 from sb3_offline.edac import EDAC, SACN
 from sb3_offline.iql import IQL
 
@@ -14,7 +14,9 @@ __all__ = [
     "CQL",
     "EDAC",
     "CalQL",
+    "DiscreteBCQ",
     "DiscreteCQL",
+    "DiscreteIQL",
     "IQL",
     "SACN",
     "collect_dataset",

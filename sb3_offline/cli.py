@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_offline.registry import ALGOS, SB3_ALGOS, algo_class
+from sb3_offline.registry import ALGOS, DISCRETE_ALGOS, SB3_ALGOS, algo_class
 from sb3_offline.run import make_env
 from sb3_offline.run.train import check_device, check_model_path, env_id_of
 
@@ -93,7 +93,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
             check_model_path(args.policy, "--policy")
             name = args.policy_algo
-            cls = algo_class(name) if name in ALGOS else getattr(stable_baselines3, name.upper(), None)
+            cls = algo_class(name) if name in {**ALGOS, **DISCRETE_ALGOS} else getattr(stable_baselines3, name.upper(), None)
             if cls is None:
                 raise CLIError(f"--policy-algo {name!r}: not one of {', '.join(ALGOS)} nor an SB3 algorithm")
             policy = cls.load(args.policy, device="cpu")
@@ -153,8 +153,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     _experiment_extras()
     for name in args.algos:
-        if name not in ALGOS and name not in SB3_ALGOS:
-            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *SB3_ALGOS])}")
+        if name not in ALGOS and name not in SB3_ALGOS and name not in DISCRETE_ALGOS:
+            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *DISCRETE_ALGOS, *SB3_ALGOS])}")
     if args.protocol == "offline" and any(name in SB3_ALGOS for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
     hyperparams = dict(args.hyperparams or {})
@@ -397,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train an algorithm on a dataset (then online, if configured)")
-    train.add_argument("--algo", required=True, choices=list(ALGOS))
+    train.add_argument("--algo", required=True, choices=[*ALGOS, *DISCRETE_ALGOS])
     train.add_argument("--dataset", help="Minari dataset id (recipe ids are built on first use); omit to train online")
     train.add_argument("--env", help="env id for online steps and evaluation (default: the dataset's eval env)")
     train.add_argument("-conf", "--conf-file", help="hyperparameter YAML (default: the packaged <algo>.yml)")
@@ -444,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     collect.set_defaults(func=cmd_collect)
 
     evaluate = sub.add_parser("evaluate", help="evaluate a saved model")
-    evaluate.add_argument("--algo", required=True, choices=list(ALGOS))
+    evaluate.add_argument("--algo", required=True, choices=[*ALGOS, *DISCRETE_ALGOS])
     evaluate.add_argument("--model", required=True, help="path of the saved model zip")
     evaluate.add_argument("--env")
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")

@@ -19,6 +19,13 @@ ALGOS = {
     "calql": "sb3_offline.calql:CalQL",
     "afu": "sb3_offline.afu:AFU",
 }
+# This package's Discrete-action algorithms (SB3's DQN network), apart: the continuous ones' checks and RL Zoo
+# samplers iterate over ALGOS.
+DISCRETE_ALGOS = {
+    "discrete_cql": "sb3_offline.discrete:DiscreteCQL",
+    "discrete_bcq": "sb3_offline.discrete:DiscreteBCQ",
+    "discrete_iql": "sb3_offline.discrete:DiscreteIQL",
+}
 # SB3's off-policy algorithms the experiments compare against (online only: they train on no dataset).
 SB3_ALGOS = {"sac": "stable_baselines3:SAC", "td3": "stable_baselines3:TD3", "ddpg": "stable_baselines3:DDPG"}
 
@@ -34,8 +41,9 @@ class UnknownAlgorithmError(ValueError):
 
 
 def algo_class(name: str, sb3: bool = True) -> type:
-    """The class of the algorithm ``name`` (one of :data:`ALGOS`, or with ``sb3`` one of :data:`SB3_ALGOS`)."""
-    table = {**ALGOS, **SB3_ALGOS} if sb3 else ALGOS
+    """The class of the algorithm ``name`` (one of :data:`ALGOS` or :data:`DISCRETE_ALGOS`, or with ``sb3`` one of
+    :data:`SB3_ALGOS`)."""
+    table = {**ALGOS, **DISCRETE_ALGOS, **(SB3_ALGOS if sb3 else {})}
     if name not in table:
         raise UnknownAlgorithmError(f"unknown algorithm {name!r}; available: {', '.join(table)}")
     module, _, attr = table[name].partition(":")

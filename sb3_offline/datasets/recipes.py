@@ -1,6 +1,7 @@
-"""D4RL-style dataset recipes whose behaviour policies are trained with SB3's SAC, built on first use.
+"""D4RL-style dataset recipes whose behaviour policies are trained with SB3's SAC (DQN for the Discrete-action
+``cartpole``), built on first use.
 
-For an env, one SAC run (seeded) is evaluated every ``checkpoint_every`` steps. Its best checkpoint is the
+For an env, one SAC (or DQN) run (seeded) is evaluated every ``checkpoint_every`` steps. Its best checkpoint is the
 *expert*; the checkpoint whose score is closest to one third of the way from the random to the expert score is
 the *medium* policy (D4RL: "about 1/3 the performance of the expert"). Then, as D4RL defines them:
 
@@ -10,8 +11,8 @@ the *medium* policy (D4RL: "about 1/3 the performance of the expert"). Then, as 
 
 Reference scores (for :func:`normalized_score`) are the random policy's and the expert's mean returns.
 
-**Pinned recipes.** For ``pendulum`` and ``mountaincar-continuous`` the package ships what makes the data (under
-``sb3_offline/datasets/pinned/<env>/``): the medium and expert SAC checkpoints (SB3 zips), the transitions of the
+**Pinned recipes.** For ``pendulum``, ``mountaincar-continuous`` and ``cartpole`` the package ships what makes the data (under
+``sb3_offline/datasets/pinned/<env>/``): the medium and expert SAC (DQN) checkpoints (SB3 zips), the transitions of the
 behaviour run that ``medium-replay`` holds, the reference scores and the reference fingerprint of every kind (see
 :mod:`sb3_offline.datasets.fingerprint`). Building one of these recipes with the default seed 0 is then only a seeded
 collection, the same on every machine up to float rounding. The build is checked against the reference, and a
@@ -49,7 +50,9 @@ PINNED_FILES = ("medium.zip", "expert.zip", "replay.npz", "scores.json")
 
 @dataclass(frozen=True)
 class EnvRecipe:
-    """Budgets for one env. ``sac_kwargs`` follow RL Zoo's tuned SAC settings where the defaults fail."""
+    """Budgets for one env. The behaviour is trained with SB3's ``algo`` (``"sac"``, or ``"dqn"`` for Discrete
+    actions) for ``sac_steps`` env steps with ``sac_kwargs`` (RL Zoo's tuned settings where the defaults fail); the
+    names say SAC because it came first."""
 
     env_id: str
     sac_steps: int
@@ -58,6 +61,13 @@ class EnvRecipe:
     eval_episodes: int = 5
     ref_episodes: int = 20
     sac_kwargs: dict[str, Any] = field(default_factory=dict)
+    algo: str = "sac"
+
+    @property
+    def behaviour_class(self):
+        import stable_baselines3
+
+        return getattr(stable_baselines3, self.algo.upper())
 
 
 RECIPE_ENVS: dict[str, EnvRecipe] = {
@@ -83,6 +93,27 @@ RECIPE_ENVS: dict[str, EnvRecipe] = {
             "learning_starts": 0,
             "use_sde": True,
             "policy_kwargs": {"log_std_init": -3.67, "net_arch": [64, 64]},
+        },
+    ),
+    "cartpole": EnvRecipe(
+        "CartPole-v1",
+        sac_steps=50_000,
+        dataset_steps=50_000,
+        checkpoint_every=2_500,
+        algo="dqn",
+        # RL Zoo's DQN hyperparameters for CartPole-v1.
+        sac_kwargs={
+            "learning_rate": 2.3e-3,
+            "batch_size": 64,
+            "buffer_size": 100_000,
+            "learning_starts": 1000,
+            "gamma": 0.99,
+            "target_update_interval": 10,
+            "train_freq": 256,
+            "gradient_steps": 128,
+            "exploration_fraction": 0.16,
+            "exploration_final_eps": 0.04,
+            "policy_kwargs": {"net_arch": [256, 256]},
         },
     ),
     "halfcheetah": EnvRecipe(
@@ -191,9 +222,18 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> 
     return target
 
 
+def _clear_optimizers(model) -> None:
+    """Drop the Adam moments of every optimizer of an SB3 model: the checkpoints only act (they would triple the file)."""
+    optimizers = [getattr(m, "optimizer", None) for m in model.policy.modules()]
+    for optimizer in [*optimizers, getattr(model, "ent_coef_optimizer", None)]:
+        if optimizer is not None:
+            optimizer.state.clear()
+
+
 def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
-    """Train (once) and cache the SAC behaviour policies of ``env_key``; returns the cache folder."""
-    from stable_baselines3 import SAC
+    """Train (once) and cache the behaviour policies of ``env_key`` (SB3's SAC, or DQN for Discrete actions);
+    returns the cache folder."""
+    from gymnasium import spaces
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
@@ -203,7 +243,8 @@ def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
         return folder
     recipe = RECIPE_ENVS[env_key]
     start = time.time()
-    _log(verbose, f"training the {recipe.env_id} behaviour policy: SAC, {recipe.sac_steps} steps, seed {seed}")
+    _log(verbose, f"training the {recipe.env_id} behaviour policy: {recipe.algo.upper()}, {recipe.sac_steps} steps, "
+         f"seed {seed}")  # fmt: skip
     eval_env = Monitor(gym.make(recipe.env_id))  # SB3's evaluate_policy warns at every call on a bare env
     eval_env.reset(seed=40_000 + seed)  # later resets continue this stream: checkpoint scores are reproducible
     eval_env.action_space.seed(40_000 + seed)
@@ -218,7 +259,7 @@ def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
             return True
 
     kwargs = copy.deepcopy(recipe.sac_kwargs)
-    model = SAC("MlpPolicy", recipe.env_id, seed=seed, device="cpu", **kwargs)
+    model = recipe.behaviour_class("MlpPolicy", recipe.env_id, seed=seed, device="cpu", **kwargs)
     model.learn(recipe.sac_steps, callback=Checkpoints())
 
     random_score = mean_return(eval_env, "random", recipe.ref_episodes, seed=20_000 + seed)
@@ -230,9 +271,12 @@ def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     os.makedirs(folder + ".tmp", exist_ok=True)
     medium_step = checkpoints[medium][0]
     rb = model.replay_buffer
-    for optimizer in (model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer):
-        if optimizer is not None:
-            optimizer.state.clear()  # the checkpoints only act: no Adam moments (they would triple the file)
+    _clear_optimizers(model)
+    replay_actions = rb.actions[:medium_step, 0]
+    if isinstance(model.action_space, spaces.Discrete):  # the index, as the env takes it
+        replay_actions = replay_actions.reshape(-1).astype(np.int64)
+    else:
+        replay_actions = model.policy.unscale_action(replay_actions)
     model.policy.load_state_dict(checkpoints[best][2])
     model.save(os.path.join(folder + ".tmp", "expert.zip"))
     model.policy.load_state_dict(checkpoints[medium][2])
@@ -241,7 +285,7 @@ def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
         os.path.join(folder + ".tmp", "replay.npz"),
         observations=rb.observations[:medium_step, 0],
         next_observations=rb.next_observations[:medium_step, 0],
-        actions=model.policy.unscale_action(rb.actions[:medium_step, 0]),
+        actions=replay_actions,
         rewards=rb.rewards[:medium_step, 0],
         dones=rb.dones[:medium_step, 0],
         timeouts=rb.timeouts[:medium_step, 0],
@@ -327,7 +371,6 @@ def make_dataset(
         first episodes are those of the full build.
     """
     import minari
-    from stable_baselines3 import SAC
 
     env_key, kind = parse_recipe_id(dataset_id)
     check_not_broken(dataset_id, overwrite)
@@ -344,7 +387,7 @@ def make_dataset(
     if kind == "random":
         episodes = rollout_episodes(env, "random", n_steps=steps, seed=seed)
     elif kind in ("medium", "expert"):
-        policy = SAC.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+        policy = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
         episodes = rollout_episodes(env, policy, n_steps=steps, seed=seed + (0 if kind == "medium" else 1_000_000))
     elif kind == "medium-replay":
         with np.load(os.path.join(folder, "replay.npz")) as replay:
@@ -384,9 +427,10 @@ def make_dataset(
         eval_env=recipe.env_id,
         ref_min_score=scores["random_score"],
         ref_max_score=scores["expert_score"],
-        algorithm_name=f"SB3 SAC ({kind}), sb3-offline recipe",
+        algorithm_name=f"SB3 {recipe.algo.upper()} ({kind}), sb3-offline recipe",
         description=(
-            f"D4RL-style {kind} dataset of {recipe.env_id} built by sb3-offline (seed {seed}): behaviour SAC trained "
+            f"D4RL-style {kind} dataset of {recipe.env_id} built by sb3-offline (seed {seed}): behaviour "
+            f"{recipe.algo.upper()} trained "
             f"{recipe.sac_steps} steps ({'pinned' if pinned else 'trained locally'}); reference scores random "
             f"{scores['random_score']:.1f}, expert {scores['expert_score']:.1f}."
         ),

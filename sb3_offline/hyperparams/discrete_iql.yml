@@ -1,0 +1,14 @@
+# DiscreteIQL hyperparameters, RL-Zoo style: by dataset id, then env id, then `default`.
+# default: Katakomba's small-scale IQL (expectile 0.8, temperature 1.0, lr 3e-4, tau 0.005), batch 256, MLP (256, 256).
+
+default: &diql_defaults
+  policy: MlpPolicy
+  offline_steps: 100000
+  online_steps: 0
+  expectile: 0.8
+  beta: 1.0
+  learning_rate: 3.0e-4
+  batch_size: 256
+  gamma: 0.99
+  tau: 0.005
+  policy_kwargs: "dict(net_arch=[256, 256])"
