@@ -222,3 +222,19 @@ def test_iql_s_policy_takes_the_data_s_action_and_samples_online(cartpole_random
         p1 = float(th.softmax(online.policy.logits(th.as_tensor(obs[:1])), dim=1)[0, 1])
     drawn = online.predict(obs)[0]
     assert abs(drawn.mean() - p1) < 0.1 and 0.05 < p1 < 0.95  # drawn from the categorical policy, not its argmax
+
+
+def test_the_cli_and_the_runner_train_the_discrete_algorithms(cartpole_random, tmp_path):
+    import json
+
+    from sb3_offline.cli import main
+
+    assert main(["train", "--algo", "discrete_bcq", "--dataset", cartpole_random.id, "-n", "30", "--eval-episodes", "1",
+                 "-f", str(tmp_path / "logs"), "--no-progress"]) == 0  # fmt: skip
+    result = json.loads((tmp_path / "logs" / "discrete_bcq" / "CartPole-v1_1" / "result.json").read_text())
+    assert result["timesteps"] == 30
+    assert main(["experiment", "offline", "--datasets", cartpole_random.id, "--algos", "discrete_cql", "discrete_iql",
+                 "--steps", "20", "--seeds", "1", "--eval-freq", "20", "--eval-episodes", "1", "--jobs", "0", "--quiet",
+                 "-f", str(tmp_path / "exp")]) == 0  # fmt: skip
+    results = json.loads((tmp_path / "exp" / "results.json").read_text())
+    assert sorted(results) == [f"{a}/{cartpole_random.id}" for a in ("discrete_cql", "discrete_iql")]

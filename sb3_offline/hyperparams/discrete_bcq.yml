@@ -13,3 +13,16 @@ default: &dbcq_defaults
   gamma: 0.99
   target_update_interval: 8000
   policy_kwargs: "dict(net_arch=[256, 256])"
+
+# This project's pinned CartPole recipes: a small task, so a faster learning rate and target copies than Atari's.
+sb3-offline/cartpole/medium-v0: &dbcq_cartpole
+  <<: *dbcq_defaults
+  offline_steps: 5000
+  learning_rate: 1.0e-3
+  batch_size: 64
+  target_update_interval: 500
+sb3-offline/cartpole/medium-replay-v0: *dbcq_cartpole
+sb3-offline/cartpole/medium-expert-v0: *dbcq_cartpole
+sb3-offline/cartpole/expert-v0: *dbcq_cartpole
+sb3-offline/cartpole/random-v0: *dbcq_cartpole
+CartPole-v1: *dbcq_cartpole

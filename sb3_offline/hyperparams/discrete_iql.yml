@@ -12,3 +12,13 @@ default: &diql_defaults
   gamma: 0.99
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256])"
+
+# This project's pinned CartPole recipes: the defaults at a budget for 2 CPU cores.
+sb3-offline/cartpole/medium-v0: &diql_cartpole
+  <<: *diql_defaults
+  offline_steps: 5000
+sb3-offline/cartpole/medium-replay-v0: *diql_cartpole
+sb3-offline/cartpole/medium-expert-v0: *diql_cartpole
+sb3-offline/cartpole/expert-v0: *diql_cartpole
+sb3-offline/cartpole/random-v0: *diql_cartpole
+CartPole-v1: *diql_cartpole
