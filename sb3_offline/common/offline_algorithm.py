@@ -272,6 +272,23 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                 self._step_fn = th.compile(self._gradient_step)
         self._accumulate_logs(**self._step_fn(data))
 
+    def _step_on(self, terms: dict[str, th.Tensor], optimizer: th.optim.Optimizer, max_grad_norm: float | None = None):
+        """One optimizer step on the sum of ``terms``' ``loss/<name>`` entries (gradients clipped to
+        ``max_grad_norm`` when given); returns the scalars to log: ``train/<name>_loss`` and the other entries."""
+        loss = sum(v for k, v in terms.items() if k.startswith("loss/"))
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if max_grad_norm is not None:
+            th.nn.utils.clip_grad_norm_([p for group in optimizer.param_groups for p in group["params"]], max_grad_norm)
+        optimizer.step()
+        return {("train/" + k[5:] + "_loss" if k.startswith("loss/") else k): v.detach() for k, v in terms.items()}
+
+    def _copy_target_every(self, updates_before: int, every: int, target: th.nn.Module, online: th.nn.Module) -> None:
+        """A hard copy of ``online`` into ``target`` when the updates since ``updates_before`` crossed a multiple of
+        ``every`` (target networks counted in gradient steps)."""
+        if self._n_updates // every > updates_before // every:
+            target.load_state_dict(online.state_dict())
+
     def _optimizers(self) -> list[th.optim.Optimizer]:
         return [self.policy.optimizer]
 

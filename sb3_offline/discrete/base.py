@@ -161,20 +161,12 @@ class DiscreteQLearning(OfflineAlgorithm):
         return {"loss/td": F.smooth_l1_loss(q_data, self.td_target(data)), "train/q": q_data.detach().mean()}
 
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
-        terms = self.losses(data)
-        loss = sum(v for k, v in terms.items() if k.startswith("loss/"))
-        optimizer = self.policy.optimizer
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        th.nn.utils.clip_grad_norm_([p for group in optimizer.param_groups for p in group["params"]], self.max_grad_norm)
-        optimizer.step()
-        return {("train/" + k[5:] + "_loss" if k.startswith("loss/") else k): v.detach() for k, v in terms.items()}
+        return self._step_on(self.losses(data), self.policy.optimizer, self.max_grad_norm)
 
     def train(self, gradient_steps: int, batch_size: int = 32) -> None:
         before = self._n_updates
         super().train(gradient_steps, batch_size)
-        if self._n_updates // self.target_update_interval > before // self.target_update_interval:
-            self.policy.q_net_target.load_state_dict(self.policy.q_net.state_dict())
+        self._copy_target_every(before, self.target_update_interval, self.policy.q_net_target, self.policy.q_net)
 
     # --- acting ---
     def _exploration_eps(self) -> float:

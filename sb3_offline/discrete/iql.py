@@ -187,14 +187,10 @@ class DiscreteIQL(OfflineAlgorithm):
                 "train/advantage": (target_q - v).detach().mean(), "train/q": q.detach().mean()}  # fmt: skip
 
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
-        terms = self.losses(data)
-        loss = sum(v for k, v in terms.items() if k.startswith("loss/"))
-        self.policy.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.policy.optimizer.step()
+        logs = self._step_on(self.losses(data), self.policy.optimizer)
         with th.no_grad():
             th._foreach_lerp_(self._target_params, self._online_params, self.tau)
-        return {("train/" + k[5:] + "_loss" if k.startswith("loss/") else k): v.detach() for k, v in terms.items()}
+        return logs
 
 
 MlpPolicy = DiscreteIQLPolicy

@@ -208,17 +208,13 @@ class FQE(OfflineAlgorithm):
             discounts = self.gamma if data.discounts is None else data.discounts
             target = data.rewards + (1.0 - data.dones) * discounts * next_q
         q = policy.critic.q_values(data.observations, data.actions)
-        loss = ((q - target) ** 2).mean(dim=(1, 2)).sum()
-        policy.critic.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        policy.critic.optimizer.step()
-        return {"train/fqe_loss": loss.detach(), "train/q": q.detach().mean()}
+        terms = {"loss/fqe": ((q - target) ** 2).mean(dim=(1, 2)).sum(), "train/q": q.detach().mean()}
+        return self._step_on(terms, policy.critic.optimizer)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         before = self._n_updates
         super().train(gradient_steps, batch_size)
-        if self._n_updates // self.target_update_interval > before // self.target_update_interval:
-            self.policy.critic_target.load_state_dict(self.policy.critic.state_dict())
+        self._copy_target_every(before, self.target_update_interval, self.policy.critic_target, self.policy.critic)
 
     def estimate_return(self, data: OfflineData | None = None) -> float:
         """FQE's estimate of the evaluated policy's discounted return (discount ``gamma``) in the env's reward units:
