@@ -116,8 +116,9 @@ def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
 def test_the_discrete_algorithms_beat_their_data_on_cartpole_medium(minari_root, cls, kwargs):
     """2,000 offline steps on the pinned CartPole medium recipe (its episodes return 217.4 on average, printed by
     ``load_offline_data("sb3-offline/cartpole/medium-v0").episode_returns().mean()``); the greedy policy must do better
-    over 10 seeded episodes. Measured (seed 0, 1 thread) after 2k / 4k / 6k steps: DiscreteCQL 243.7 / 245.3 / 233.3,
-    DiscreteBCQ 241.6 / 253.1 / 216.3, DiscreteIQL 242.5 / 258.7 / 221.8 (seed 1 in 216-266)."""
+    over 10 seeded episodes. Measured (seed 0, 1 thread; the test prints it with ``-s``): DiscreteCQL 243.7,
+    DiscreteBCQ 241.6, DiscreteIQL 242.5. The margin is about 12 %: the data's behaviour acts epsilon-greedily around a
+    policy that scores 200.2 greedy, so the greedy learned policy has little room above it at this budget."""
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.datasets import load_offline_data, make_dataset
