@@ -122,6 +122,10 @@ def test_save_load_continues_bit_for_bit(cartpole_random, tmp_path, cls):
 
 
 def test_offline_then_online_with_dqn_s_exploration(cartpole_random):
+    offline = DiscreteCQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=20, seed=0).learn()
+    states = load_offline_data(cartpole_random.id).observations[:200]
+    greedy = offline.policy.q_net(th.as_tensor(states)).argmax(1).numpy()
+    np.testing.assert_array_equal(offline.predict(states)[0], greedy)  # no exploration before the online phase
     env = gym.make("CartPole-v1")
     model = DiscreteCQL("MlpPolicy", env, dataset=cartpole_random.id, offline_steps=50, online_steps=400, seed=0,
                         exploration_fraction=0.5)  # fmt: skip
@@ -238,3 +242,20 @@ def test_the_cli_and_the_runner_train_the_discrete_algorithms(cartpole_random, t
                  "-f", str(tmp_path / "exp")]) == 0  # fmt: skip
     results = json.loads((tmp_path / "exp" / "results.json").read_text())
     assert sorted(results) == [f"{a}/{cartpole_random.id}" for a in ("discrete_cql", "discrete_iql")]
+
+
+def test_discrete_estimates_and_spaces(cartpole_random):
+    from sb3_offline.ope import estimate
+
+    model = DiscreteCQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=10, seed=0,
+                        validation_fraction=0.2).learn()  # fmt: skip
+    data = model.validation_data
+    got = estimate(model, data)
+    greedy = model.policy.q_net(th.as_tensor(data.observations)).argmax(1).numpy()
+    assert got["action_difference"] == pytest.approx(np.mean(greedy != data.actions[:, 0]))  # a mismatch rate
+    q = model.policy.q_net(th.as_tensor(data.observations)).detach().numpy()
+    assert got["dataset_q"] == pytest.approx(np.mean(q[np.arange(len(q)), data.actions[:, 0].astype(int)]), rel=1e-5)
+    with pytest.raises(DatasetError, match="starting at 1"):
+        from sb3_offline.datasets.loading import check_spaces
+
+        check_spaces(spaces.Box(-1, 1, (2,)), spaces.Discrete(3, start=1), "Env X", discrete=True)

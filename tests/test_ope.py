@@ -60,6 +60,8 @@ def test_the_split_is_seeded_and_can_be_given(pendulum_small):
         ids(validation_episodes=pendulum_small.total_episodes)
     with pytest.raises(ValueError, match="not both"):
         ids(validation_fraction=0.2, validation_episodes=1)
+    with pytest.raises(ValueError, match="not both"):
+        ids(validation_fraction=0.2, validation_episodes=[])
     with pytest.raises(ValueError, match=r"validation_fraction must be in \[0, 1\)"):
         ids(validation_fraction=1.0)
     with pytest.raises(ValueError, match="distinct episode indices"):
@@ -227,3 +229,24 @@ def test_the_bandit_finds_one_clearly_best_candidate():
     summary = bandit_summary(scores, n_bootstrap=200)
     assert summary["low"][0] <= summary["mean"][0] <= summary["high"][0]
     assert summary["pulls"].tolist() == list(range(1, 61))
+
+
+def test_the_callback_counts_timesteps_and_goes_on_after_load(pendulum_small, tmp_path):
+    log = str(tmp_path / "ope")
+    model = IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=50, validation_fraction=0.2, seed=1,
+                batch_size=64)  # fmt: skip
+    model.learn(25, callback=OfflineEvaluationCallback(eval_freq=10, log_path=log))
+    model.save(tmp_path / "iql.zip")
+    loaded = IQL.load(tmp_path / "iql.zip")
+    loaded.learn(20, reset_num_timesteps=False, callback=OfflineEvaluationCallback(eval_freq=10, log_path=log))
+    saved = np.load(tmp_path / "ope" / "offline_evaluations.npz")
+    assert saved["timesteps"].tolist() == [10, 20, 30, 40]  # at multiples of 10, the first run's kept
+    assert len(saved["td_error"]) == 4
+
+
+def test_the_bandit_pulls_every_arm_first_whatever_the_scale():
+    rng = np.random.default_rng(0)
+    rollouts = 1e7 * rng.normal(0.0, 1.0, (5, 30))
+    rollouts[2] += 5e7
+    scores = bandit_curve(rollouts, max_pulls=40, n_trials=100, seed=0)
+    assert scores[:, -1].mean() == pytest.approx(rollouts[2].mean())

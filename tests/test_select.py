@@ -99,5 +99,7 @@ def test_the_select_protocol_refuses_what_it_cannot_do(pendulum_small, tmp_path,
     assert "trains offline" in capsys.readouterr().err
     assert _select(tmp_path / "y", "--validation-fraction", "0") == 2
     assert "held-out episodes" in capsys.readouterr().err
+    assert _select(tmp_path / "z", "--steps", "21") == 2  # 2 checkpoints do not divide 21 steps
+    assert "multiple of --checkpoints" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["experiment", "select", "--datasets", "d", "--algos", "iql", "--steps", "10", "--grid", "expectile:0.7"])

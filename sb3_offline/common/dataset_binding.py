@@ -78,6 +78,8 @@ def choose_validation_episodes(
     ``fraction > 0``) episodes drawn without replacement by a generator seeded from ``seed`` (through NumPy's
     ``SeedSequence`` with a spawn key of its own, so it draws apart from the weights' and the batches' streams).
     At least one episode is left for training."""
+    if episodes is not None and fraction > 0:
+        raise ValueError("pass validation_fraction or validation_episodes, not both")
     if episodes is not None and not isinstance(episodes, (int, np.integer)):
         chosen = sorted(int(k) for k in episodes)
         if len(set(chosen)) != len(chosen) or (chosen and (chosen[0] < 0 or chosen[-1] >= n_episodes)):
@@ -88,8 +90,6 @@ def choose_validation_episodes(
     else:
         if not 0.0 <= fraction < 1.0:
             raise ValueError(f"validation_fraction must be in [0, 1), not {fraction}")
-        if episodes is not None and fraction > 0:
-            raise ValueError("pass validation_fraction or validation_episodes, not both")
         count = int(episodes) if episodes is not None else (max(1, round(fraction * n_episodes)) if fraction else 0)
         if count < 0:
             raise ValueError(f"validation_episodes must be >= 0, not {count}")

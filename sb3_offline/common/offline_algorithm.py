@@ -208,15 +208,19 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         """SB3's ``predict``. A dict observation, one as a gymnasium env gives it or a batch as a VecEnv gives them,
         is flattened first (``observation`` then ``desired_goal``, as the model's dataset was), so
         ``model.predict(env.reset()[0])`` and ``evaluate_policy(model, dict_env)`` take the env's own observations."""
-        if isinstance(observation, dict):
-            space = getattr(self, "source_observation_space", None) or dict_observation_space(self.env)
-            if space is None:
-                raise ValueError(
-                    f"This {type(self).__name__} was trained on flat observations {self.observation_space}, and got a "
-                    f"dict observation (keys {sorted(observation)}): pass the flat array."
-                )
-            observation = flatten_observation(space, observation)
-        return super().predict(observation, state, episode_start, deterministic)
+        return super().predict(self._flat_observation(observation), state, episode_start, deterministic)
+
+    def _flat_observation(self, observation: np.ndarray | dict[str, np.ndarray]) -> np.ndarray:
+        """A dict observation (or batch of them) flattened as the model's dataset was; anything else as it is."""
+        if not isinstance(observation, dict):
+            return observation
+        space = getattr(self, "source_observation_space", None) or dict_observation_space(self.env)
+        if space is None:
+            raise ValueError(
+                f"This {type(self).__name__} was trained on flat observations {self.observation_space}, and got a "
+                f"dict observation (keys {sorted(observation)}): pass the flat array."
+            )
+        return flatten_observation(space, observation)
 
     # --- setup ---
     def _setup_model(self) -> None:

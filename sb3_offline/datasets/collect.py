@@ -118,6 +118,7 @@ def _rollout(env, policy, n_steps, n_episodes, deterministic, seed, first_episod
         ep_seed = None if seed is None else seed + len(episodes)
         if ep_seed is not None:
             th.manual_seed(ep_seed)  # a stochastic SB3 policy samples its actions from torch's RNG
+            np.random.seed(ep_seed)  # ... and DQN's epsilon-greedy draws from NumPy's global one
         obs, info = env.reset(seed=ep_seed)
         observations, actions, rewards, terms, truncs, infos = [obs], [], [], [], [], [info]
         while True:

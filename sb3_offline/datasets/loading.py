@@ -274,6 +274,11 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, wh
             "supported yet. Flatten them (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
         )
     if isinstance(action_space, spaces.Discrete):
+        if int(action_space.start) != 0:
+            raise DatasetError(
+                f"{where} has Discrete actions starting at {action_space.start} ({action_space}): only Discrete spaces "
+                "from 0 are supported yet (SB3's DQN assumes them)."
+            )
         if not discrete:
             raise DatasetError(
                 f"{where} has Discrete actions ({action_space}): this algorithm takes continuous Box actions; for "

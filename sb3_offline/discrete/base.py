@@ -141,7 +141,7 @@ class DiscreteQLearning(OfflineAlgorithm):
         self.max_grad_norm = max_grad_norm
         self.exploration_fraction = exploration_fraction
         self.exploration_initial_eps, self.exploration_final_eps = exploration_initial_eps, exploration_final_eps
-        self.exploration_rate = exploration_initial_eps
+        self.exploration_rate = 0.0  # greedy until the online phase starts (SB3's DQN starts at 0 too)
         if _init_setup_model:
             self._setup_model()
 
@@ -183,15 +183,17 @@ class DiscreteQLearning(OfflineAlgorithm):
         self.exploration_rate = self._exploration_eps()
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
 
+    def _run_online(self, total_timesteps: int, callback, log_interval: int) -> None:
+        self.exploration_rate = self._exploration_eps()  # the schedule's value at the switch, before the first action
+        super()._run_online(total_timesteps, callback, log_interval)
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """Greedy with ``deterministic=True``; otherwise epsilon-greedy with the current ``exploration_rate`` (as
         SB3's DQN)."""
+        observation = self._flat_observation(observation)
         if deterministic or np.random.rand() >= self.exploration_rate:
             return super().predict(observation, state, episode_start, deterministic=True)
-        if isinstance(observation, dict):
-            n = len(next(iter(observation.values()))) if self.policy.is_vectorized_observation(observation) else 1
-        else:
-            n = np.asarray(observation).shape[0] if self.policy.is_vectorized_observation(observation) else 0
+        n = np.asarray(observation).shape[0] if self.policy.is_vectorized_observation(observation) else 0
         action = np.array([self.action_space.sample() for _ in range(n)]) if n else np.array(self.action_space.sample())
         return action, state
 

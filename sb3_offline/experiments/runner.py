@@ -164,11 +164,11 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
         train_env, eval_env = _envs(cell)
         eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
-        recorder = None
+        recorder = returns = None
         if cell.protocol == "select":
             from sb3_offline.experiments.select import DiscountedReturns, SelectionRecorder
 
-            eval_env = DiscountedReturns(eval_env)
+            eval_env = returns = DiscountedReturns(eval_env)
             recorder = SelectionRecorder(eval_env, **cell.options)
         eval_env = Monitor(eval_env)
         evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder)
@@ -184,6 +184,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         else:
             model = _build(cell, train_env, eval_env_id)
             run.seed_eval_env(eval_env, cell.seed)
+        if returns is not None:
+            returns.gamma = float(model.gamma)  # before the first evaluation, whatever the cell's gamma
 
         def extra() -> dict[str, Any]:
             return {"seconds": spent + time.time() - start, **({"candidates": recorder.candidates} if recorder else {})}

@@ -33,7 +33,7 @@ IN_RETURN_UNITS = ("initial_state_value", "fqe")
 
 
 class DiscountedReturns(gym.Wrapper):
-    """Records the discounted return (discount ``gamma``, set by the recorder) of every episode that ends."""
+    """Records the discounted return (discount ``gamma``: the runner sets the model's) of every episode that ends."""
 
     def __init__(self, env: gym.Env, gamma: float = 0.99):
         super().__init__(env)
@@ -68,7 +68,6 @@ class SelectionRecorder(BaseCallback):
     def _on_step(self) -> bool:
         evaluation = self.parent
         assert evaluation is not None
-        self.returns.gamma = float(self.model.gamma)
         episodes = len(evaluation.evaluations_results[-1])
         record: dict[str, Any] = {
             "timestep": int(evaluation.evaluations_timesteps[-1]),
@@ -87,6 +86,7 @@ class SelectionRecorder(BaseCallback):
         from sb3_offline.ope.fqe import FQE
 
         states = th.random.get_rng_state(), np.random.get_state(), random.getstate()
+        cuda = th.cuda.get_rng_state_all() if th.cuda.is_available() else None
         try:
             fqe = FQE(self.model, offline_steps=self.fqe_steps, seed=self.model.seed, device=self.model.device)
             return fqe.learn().estimate_return(fqe._offline_data)
@@ -94,6 +94,8 @@ class SelectionRecorder(BaseCallback):
             th.random.set_rng_state(states[0])
             np.random.set_state(states[1])
             random.setstate(states[2])
+            if cuda is not None:
+                th.cuda.set_rng_state_all(cuda)
 
 
 def grid_points(grid: dict[str, list[Any]] | None) -> list[dict[str, Any]]:
@@ -128,15 +130,20 @@ def select_cells(
     from sb3_offline.datasets import load_offline_data
     from sb3_offline.experiments.runner import Cell
 
-    if checkpoints < 1 or steps < checkpoints:
-        raise ValueError(f"checkpoints must be in [1, steps], got {checkpoints} for {steps} steps")
+    if checkpoints < 1 or steps % checkpoints:
+        raise ValueError(
+            f"--steps must be a multiple of --checkpoints (the candidates are evenly spaced, the last at the end), got "
+            f"{steps} steps for {checkpoints} checkpoints"
+        )
     if not 0 < validation_fraction < 1:
         raise ValueError(f"the selection needs held-out episodes: validation_fraction in (0, 1), not {validation_fraction}")
     unknown = sorted(set(grids or {}) - set(algos))
     if unknown:
         raise ValueError(f"grids for algorithms that are not selected: {unknown}")
     held_out = choose_validation_episodes(load_offline_data(dataset).n_episodes, validation_fraction, seed=0)
-    options = {"fqe_steps": fqe_steps, **({"soft_opc_threshold": soft_opc_threshold} if soft_opc_threshold else {})}
+    options: dict[str, Any] = {"fqe_steps": fqe_steps}
+    if soft_opc_threshold is not None:
+        options["soft_opc_threshold"] = soft_opc_threshold
     cells = []
     for seed in seeds:
         for algo in algos:

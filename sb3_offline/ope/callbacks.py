@@ -28,8 +28,10 @@ def training_rows(model, n: int = TRAINING_ROWS) -> OfflineData | None:
 
 
 class OfflineEvaluationCallback(BaseCallback):
-    """Every ``eval_freq`` calls (timesteps, offline gradient steps included, as ``EvalCallback`` counts them), the
-    offline estimators of :mod:`sb3_offline.ope.estimators` on ``data`` (default: the model's held-out
+    """Each time ``num_timesteps`` reaches a multiple of ``eval_freq`` (offline gradient steps and online env steps
+    alike, as :class:`~sb3_offline.common.callbacks.OnTimesteps` counts them: a loaded model goes on at the next
+    multiple, and ``offline_evaluations.npz`` already at ``log_path`` is continued, not replaced), the offline
+    estimators of :mod:`sb3_offline.ope.estimators` on ``data`` (default: the model's held-out
     ``validation_data``), logged to SB3's logger as ``offline_eval/<name>`` and, with ``log_path``, saved to
     ``<log_path>/offline_evaluations.npz`` (``timesteps`` and one array per estimate), as ``EvalCallback`` saves
     ``evaluations.npz``.
@@ -64,6 +66,7 @@ class OfflineEvaluationCallback(BaseCallback):
         self.timesteps: list[int] = []
         self.history: dict[str, list[float]] = {}
         self.peak: tuple[float, int] | None = None
+        self._next = eval_freq
         self._fns: ModelFunctions | None = None
         self._training: OfflineData | None = None
 
@@ -77,9 +80,21 @@ class OfflineEvaluationCallback(BaseCallback):
                 )
         if self.log_path is not None:
             os.makedirs(self.log_path, exist_ok=True)
+            path = os.path.join(self.log_path, "offline_evaluations.npz")
+            if os.path.isfile(path) and not self.timesteps:  # a resumed run: its evaluations so far come first
+                with np.load(path) as saved:
+                    self.timesteps = [int(t) for t in saved["timesteps"]]
+                    self.history = {k: [float(v) for v in saved[k]] for k in saved.files if k != "timesteps"}
+                if "dataset_q" in self.history and self.history["dataset_q"]:
+                    best = int(np.argmax(self.history["dataset_q"]))
+                    self.peak = (self.history["dataset_q"][best], self.timesteps[best])
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
 
     def _on_step(self) -> bool:
-        if self.n_calls % self.eval_freq == 0:
+        if self.num_timesteps >= self._next:
+            self._next = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
             self.evaluate()
         return True
 

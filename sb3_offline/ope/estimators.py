@@ -19,7 +19,8 @@ them into windows of 1024 steps, so its initial-state value also averages s_1024
 - ``soft_opc``: mean ``Q(s, a_data)`` over the transitions of successful episodes (undiscounted return >=
   ``threshold``) minus the mean over all (Irpan et al. 2019). Default threshold: the 75th percentile of the
   episodes' returns, so the best quarter of the episodes counts as successful.
-- ``action_difference``: mean over states of ``sum_i (a_data_i - pi(s)_i)^2``, actions in SB3's [-1, 1] scale.
+- ``action_difference``: mean over states of ``sum_i (a_data_i - pi(s)_i)^2``, actions in SB3's [-1, 1] scale; for
+  Discrete actions, the fraction of states where ``pi(s)`` is not the data's action.
 - ``dataset_q``: mean ``Q(s, a_data)``: the value Kumar et al. (2021) watch over training; its peak marks the
   checkpoint to keep before the fall of overfitting (:class:`~sb3_offline.ope.callbacks.OfflineEvaluationCallback`
   tracks it).
@@ -37,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 
 from sb3_offline.common.buffers import discounted_returns_to_go, transform_rewards
 from sb3_offline.datasets.loading import OfflineData
@@ -70,6 +72,7 @@ class ModelFunctions:
     reward_scale: float = 1.0
     reward_bias: float = 0.0
     device: th.device = th.device("cpu")
+    discrete: bool = False  # Discrete actions: pi(s) and the data's actions are indices
 
     def to_env_units(self, value: float) -> float:
         return (value - self.reward_bias / (1.0 - self.gamma)) / self.reward_scale
@@ -98,6 +101,7 @@ def model_functions(model) -> ModelFunctions:
     return ModelFunctions(
         q=q_function(policy), pi=lambda obs: policy._predict(obs, deterministic=True), gamma=float(model.gamma),
         reward_scale=float(scale), reward_bias=float(bias), device=policy.device,
+        discrete=isinstance(model.action_space, spaces.Discrete),
     )  # fmt: skip
 
 
@@ -179,7 +183,10 @@ def estimate(
             else:
                 out[name] = float(np.mean(p.q_data[success]) - np.mean(p.q_data)) / fns.reward_scale
         elif name == "action_difference":
-            out[name] = float(np.mean(np.sum((data.actions - p.pi) ** 2, axis=1)))
+            if fns.discrete:  # the fraction of states where the policy's action is not the data's
+                out[name] = float(np.mean(data.actions[:, 0] != p.pi[:, 0]))
+            else:
+                out[name] = float(np.mean(np.sum((data.actions - p.pi) ** 2, axis=1)))
         elif name == "dataset_q":
             out[name] = fns.to_env_units(float(np.mean(p.q_data)))
     return out

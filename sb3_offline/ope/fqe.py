@@ -121,7 +121,8 @@ class FQE(OfflineAlgorithm):
 
     :param policy: the model to evaluate (any SB3 model with a deterministic ``predict``: ours, SAC, TD3, ...) or its
         policy; ``FQEPolicy`` itself when SB3's ``load`` rebuilds a saved FQE.
-    :param dataset: the data to fit on (default: the evaluated model's own dataset).
+    :param dataset: the data to fit on (default: the evaluated model's own dataset, all of it: its validation
+        episodes too, as FQE is an evaluator and Paine et al. (2020) fit it on the whole data).
     :param gamma: the discount (default: the evaluated model's, else 0.99).
     :param target_update_interval: gradient steps between two hard copies of the critic into its target.
     :param n_critics: Q networks in FQE's critic (the target takes their minimum).
@@ -156,6 +157,11 @@ class FQE(OfflineAlgorithm):
             raise ValueError(f"target_update_interval must be >= 1, not {target_update_interval}")
         evaluated = _evaluated_policy(policy)
         model = policy if isinstance(policy, BaseAlgorithm) else None
+        if evaluated is not None and not isinstance(evaluated.action_space, spaces.Box):
+            raise ValueError(
+                f"FQE evaluates policies with continuous (Box) actions; this one has {evaluated.action_space} "
+                "(a discrete FQE is not here yet)"
+            )
         if evaluated is not None:
             if dataset is None and model is not None:
                 dataset = getattr(model, "_offline_data", None) or getattr(model, "dataset", None)

@@ -69,6 +69,7 @@ def bandit_curve(
     for t in range(1, max_pulls + 1):
         means = np.divide(sums, counts, out=np.zeros_like(sums), where=counts > 0)
         ucb = means + np.sqrt(ucb_alpha * np.log(t) / (counts + 1e-9))
+        ucb[counts == 0] = np.inf  # never pulled: pulled first, whatever the scale of the returns
         pulled = _argmax_random_ties(ucb, rng)
         episode = rng.integers(n_rollouts, size=n_trials)
         sums[rows, pulled] += rollouts[arms[rows, pulled], episode]
