@@ -118,7 +118,8 @@ def test_the_discrete_algorithms_beat_their_data_on_cartpole_medium(minari_root,
     and 4k steps (10 seeded episodes each, like keeping EvalCallback's best model) must beat the data's own mean
     episode return. Both figures are printed (``-s``); the data's behaviour acts epsilon-greedily around a policy
     that scores 200.2 greedy (``sb3_offline/datasets/pinned/cartpole/scores.json``), so there is little room above the
-    data at this budget."""
+    data at this budget. Measured (seed 0, 1 thread), data 216.5: DiscreteCQL 232.1 / 231.7, DiscreteBCQ 199.7 /
+    244.6, DiscreteIQL 220.8 / 222.4 (IQL's margin is thin: 3 %)."""
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.datasets import load_offline_data, make_dataset
