@@ -238,6 +238,13 @@ def _selection(folder: str, figures_dir: str | None, page_dir: str) -> list[str]
             error = fmt(*metrics["absolute_error"]["mean"]) if "absolute_error" in metrics else ""
             lines.append(f"| {name} | {fmt(*metrics['spearman']['mean'])} | {fmt(*metrics['regret@1']['mean'])} | "
                          f"{fmt(*metrics['regret@3']['mean'])} | {error} | {fmt(*entry['picks'][name])} |")  # fmt: skip
+        by = entry.get("by_algorithm", {})
+        if len(by) > 1:
+            lines += ["", "Within each algorithm's own candidates (its grid x checkpoints, per seed): Spearman / regret@1.",
+                      "", "| estimator | " + " | ".join(by) + " |", "|---|" + "---|" * len(by)]  # fmt: skip
+            for name in entry["estimators"]:
+                cells = [f"{by[a][name]['spearman'][0]:.2f} / {by[a][name]['regret@1'][0]:.1f}" for a in by]
+                lines.append(f"| {name} | " + " | ".join(cells) + " |")
         bandit = entry["bandit"]
         at = {k: bandit["mean"][k - 1] for k in (1, 5, 10, 20, 50, 100, 200) if k <= len(bandit["mean"])}
         best_pick = max(v[0] for v in entry["picks"].values())

@@ -241,6 +241,21 @@ def selection_results(folder: str, bandit_pulls: int = 200, bandit_trials: int =
         bandit = bandit_summary(np.concatenate(curves))
         series = {f"{n}/{m}": v for n, metrics in per_seed.items() for m, v in metrics.items() if v}
         series.update({f"pick/{n}": v for n, v in picks.items()}, best=best, average=average)
+        # Within one algorithm's candidates (its grid x checkpoints, per seed): Q estimates of different critics are
+        # not on one scale, so the pool of every algorithm can hide an estimator that ranks one algorithm well.
+        algos = sorted({c["algo"] for c in pool})
+        for algo in algos:
+            for seed in seeds:
+                members = [c for c in pool if c["seed"] == seed and c["algo"] == algo]
+                truth = np.array([np.mean(c["returns"]) for c in members])
+                for name in names:
+                    sign = 1.0 if HIGHER_IS_BETTER.get(name, True) else -1.0
+                    values = sign * np.array([c["estimates"].get(name, np.nan) for c in members], float)
+                    ok = np.isfinite(values)
+                    rho = spearman(values[ok], truth[ok]) if ok.sum() >= 2 else float("nan")
+                    series.setdefault(f"{algo}/{name}/spearman", []).append(rho)
+                    regret = regret_at_k(values[ok], scale(truth)[ok], 1) if ok.any() else float("nan")
+                    series.setdefault(f"{algo}/{name}/regret@1", []).append(regret)
         means = _intervals(series)
         out[dataset] = {
             "unit": unit,
@@ -251,6 +266,10 @@ def selection_results(folder: str, bandit_pulls: int = 200, bandit_trials: int =
                 for name, metrics in per_seed.items()
             },
             "picks": {name: means[f"pick/{name}"] for name in picks},
+            "by_algorithm": {
+                algo: {name: {m: means[f"{algo}/{name}/{m}"] for m in ("spearman", "regret@1")} for name in names}
+                for algo in algos
+            },
             "best": means["best"],
             "average": means["average"],
             "bandit": {k: v.tolist() for k, v in bandit.items()},
