@@ -61,6 +61,10 @@ def test_the_estimators_are_scored_per_seed_against_the_truth(selection):
         # A lower TD error ranks higher: its correlation is that of the negated estimate.
         td = [-c["estimates"]["td_error"] for c in pool]
         assert results["estimators"]["td_error"]["spearman"]["per_seed"][k] == pytest.approx(spearmanr(td, truth).statistic)
+    # One algorithm here: its own pool is the whole pool.
+    by = results["by_algorithm"]["iql"]["fqe"]
+    assert by["spearman"][0] == pytest.approx(results["estimators"]["fqe"]["spearman"]["mean"][0])
+    assert by["regret@1"][0] == pytest.approx(results["estimators"]["fqe"]["regret@1"]["mean"][0])
     mean, low, high = results["estimators"]["fqe"]["regret@1"]["mean"]
     assert low <= mean <= high and mean >= 0
     assert len(results["bandit"]["mean"]) == 200 and results["best"][0] >= results["average"][0]
