@@ -44,6 +44,21 @@ def test_quartiles_per_evaluation_point():
     np.testing.assert_allclose(stats["iqm"], [4.0, 5.0])  # the mean of the two middle runs
 
 
+def test_each_point_of_the_curve_has_its_own_interval():
+    """rliable's sample-efficiency curves: one bootstrap for the curve, runs resampled at each point on its own, so a
+    point's interval holds its IQM and does not move when another point's scores change."""
+    scores = np.random.default_rng(3).normal(size=(6, 4))
+    stats = curve_statistics(scores, reps=300, seed=2)
+    assert np.all(stats["iqm_low"] < stats["iqm"]) and np.all(stats["iqm"] < stats["iqm_high"])
+    np.testing.assert_allclose(stats["iqm"], [iqm(scores[:, [t]]) for t in range(4)])
+    changed = scores.copy()
+    changed[:, 3] *= 100.0
+    other = curve_statistics(changed, reps=300, seed=2)
+    for key in ("iqm", "iqm_low", "iqm_high"):
+        np.testing.assert_allclose(other[key][:3], stats[key][:3])
+        assert other[key][3] == pytest.approx(100.0 * stats[key][3])
+
+
 def test_regrets():
     assert study_regret([1.0, 2.0, 3.0], [2.0, 4.0, 3.0]) == pytest.approx(6.0)  # (4-1) + (4-2) + (4-3)
     assert reference_regret([1.0, 2.0, 3.0], 5.0) == pytest.approx(9.0)

@@ -52,15 +52,30 @@ def mean_intervals(scores, confidence: float = 0.95, reps: int = 2000, seed: int
     return [(float(p), float(lo), float(hi)) for p, lo, hi in zip(point["x"], interval["x"][0], interval["x"][1])]
 
 
+def _column_iqms(x: np.ndarray) -> np.ndarray:
+    """rliable's ``aggregate_iqm`` (SciPy's 25 % trimmed mean of all the values) of each slice ``x[..., t]``, in one
+    call rather than one per evaluation point."""
+    from scipy.stats import trim_mean
+
+    return trim_mean(x.reshape(-1, x.shape[-1]), 0.25, axis=0)
+
+
 def curve_statistics(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> dict[str, np.ndarray]:
-    """Per evaluation point of ``(runs, points)`` scores: the IQM across runs with its interval, and Q1 / Q3."""
+    """Per evaluation point of ``(runs, points)`` scores: the IQM across runs with its interval, and Q1 / Q3.
+
+    One stratified bootstrap serves the whole curve, as rliable's sample-efficiency curves do (scores of shape
+    ``(runs, tasks, points)``; the runs are resampled at each point on its own), with the IQMs of all the points in one
+    call per replicate: a page of curves in seconds rather than minutes."""
+    library, _ = _rliable()
     scores = np.asarray(scores, dtype=np.float64)
-    rows = [iqm_interval(scores[:, [t]], confidence, reps, seed) for t in range(scores.shape[1])]
-    point, low, high = (np.array(v) for v in zip(*rows))
+    np.random.seed(seed)
+    point, interval = library.get_interval_estimates(
+        {"x": scores[:, None, :]}, _column_iqms, reps=reps, confidence_interval_size=confidence
+    )
     return {
-        "iqm": point,
-        "iqm_low": low,
-        "iqm_high": high,
+        "iqm": point["x"],
+        "iqm_low": interval["x"][0],
+        "iqm_high": interval["x"][1],
         "q1": np.percentile(scores, 25, axis=0),
         "q3": np.percentile(scores, 75, axis=0),
     }
