@@ -45,6 +45,14 @@ def pendulum_small(minari_root):
 
 
 @pytest.fixture(scope="session")
+def cartpole_random(minari_root):
+    """1,000 random CartPole-v1 transitions (Discrete(2) actions)."""
+    from sb3_offline.datasets import collect_dataset
+
+    return collect_dataset("tests/cartpole/random-v0", "CartPole-v1", "random", n_steps=1000, seed=0)
+
+
+@pytest.fixture(scope="session")
 def pendulum_medium(minari_root):
     """The project's Pendulum medium recipe, collected from the pinned behaviour (about 20 s on 2 cores)."""
     from sb3_offline.datasets import make_dataset

@@ -14,12 +14,6 @@ from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discre
 from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL
 
 
-@pytest.fixture(scope="module")
-def cartpole_random(minari_root):
-    """1,000 random CartPole-v1 transitions (Discrete(2) actions)."""
-    return collect_dataset("tests/cartpole/random-v0", "CartPole-v1", "random", n_steps=1000, seed=0)
-
-
 def test_a_discrete_dataset_loads_as_action_indices(cartpole_random):
     data = load_offline_data(cartpole_random.id)
     assert data.action_space == spaces.Discrete(2) and data.actions.shape == (1000, 1)

@@ -26,6 +26,8 @@ TINY = {
     "calql": ["n_actions:2"],
     "afu": [],
 }
+DISCRETE = {"discrete_cql": ["target_update_interval:50"], "discrete_bcq": ["target_update_interval:50"],
+            "discrete_iql": []}  # fmt: skip
 
 
 @pytest.fixture(autouse=True)
@@ -34,7 +36,7 @@ def one_thread():
 
 
 def _train(algo, dataset, folder, *extra, steps=("offline_steps:200", "online_steps:100")):
-    params = ["batch_size:32", "policy_kwargs:dict(net_arch=[32,32])", *steps, *TINY[algo]]
+    params = ["batch_size:32", "policy_kwargs:dict(net_arch=[32,32])", *steps, *{**TINY, **DISCRETE}[algo]]
     argv = ["--algo", algo, "--dataset", dataset, "-f", str(folder), "--seed", "3", "--eval-episodes", "1"]
     train([*argv, "--eval-freq", "150", *extra, "-params", *params])
 
@@ -44,7 +46,7 @@ def test_register_adds_every_algorithm_and_sampler():
     from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 
     added = register()
-    assert set(added) == set(TINY)
+    assert set(added) == set(TINY) | set(DISCRETE)
     for name, cls in added.items():
         assert rl_zoo3.ALGOS[name] is cls is algo_class(name)
         assert name in HYPERPARAMS_SAMPLER and name in HYPERPARAMS_CONVERTER
@@ -62,6 +64,32 @@ def test_rl_zoo_s_train_loop_trains_and_saves(algo, pendulum_small, tmp_path):
     assert evaluations["timesteps"].tolist() == [150, 300]  # one evaluation in each phase, on one x-axis
     model = algo_class(algo).load(run / "Pendulum-v1.zip")
     assert model.num_timesteps == 300 and model.offline_steps_done == 200 and model.dataset == pendulum_small.id
+
+
+@pytest.mark.parametrize("algo", list(DISCRETE))
+def test_rl_zoo_trains_the_discrete_algorithms(algo, cartpole_random, tmp_path):
+    """RL Zoo's train loop on a Discrete dataset: offline, then online with the algorithm's exploration."""
+    _train(algo, cartpole_random.id, tmp_path)
+    run = tmp_path / algo / "CartPole-v1_1"
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [150, 300]
+    model = algo_class(algo).load(run / "CartPole-v1.zip")
+    assert model.num_timesteps == 300 and model.offline_steps_done == 200 and model.dataset == cartpole_random.id
+    action, _ = model.predict(np.zeros(4, dtype=np.float32), deterministic=True)
+    assert action.shape == () and action in (0, 1)
+
+
+def test_optimize_searches_a_discrete_algorithm(cartpole_random, tmp_path):
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    argv = ["-optimize", "--n-trials", "2", "--storage", storage, "--study-name", "dcql", "--no-optim-plots"]
+    argv += ["--sampler", "random", "--pruner", "none", "-n", "120"]
+    _train("discrete_cql", cartpole_random.id, tmp_path, *argv, steps=("offline_steps:80", "online_steps:40"))
+    study = optuna.load_study(study_name="dcql", storage=storage)
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(complete) == 2
+    for trial in complete:
+        assert {"cql_alpha", "learning_rate", "batch_size_pow", "target_update_interval", "net_arch"} <= set(trial.params)
+        assert np.isfinite(trial.value)
 
 
 def test_optimize_with_an_sqlite_storage_writes_the_study(pendulum_small, tmp_path):

@@ -85,6 +85,40 @@ def sample_afu_params(trial, n_actions: int, n_envs: int, additional_args: dict)
     return convert_common(_common(trial, {"rho": trial.suggest_float("rho", 0.05, 0.9)}))
 
 
+def _discrete_common(trial, params: dict[str, Any]) -> dict[str, Any]:
+    """DiscreteCQL's and DiscreteBCQ's shared values: a hard target copy every ``target_update_interval`` gradient
+    steps stands where the others' ``tau`` does."""
+    params["learning_rate"] = trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True)
+    params["batch_size_pow"] = trial.suggest_int("batch_size_pow", 5, 8)  # 32 (d3rlpy's default) to 256
+    params["target_update_interval"] = trial.suggest_categorical("target_update_interval", [100, 1000, 8000])
+    params["net_arch"] = trial.suggest_categorical("net_arch", list(NET_ARCH))
+    return params
+
+
+def sample_discrete_cql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """DiscreteCQL: the penalty weight alpha."""
+    params = {"cql_alpha": trial.suggest_float("cql_alpha", 0.1, 10.0, log=True)}
+    return convert_common(_discrete_common(trial, params))
+
+
+def sample_discrete_bcq_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """DiscreteBCQ: the imitation threshold and the imitator's logit regularizer."""
+    params = {
+        "threshold": trial.suggest_float("threshold", 0.05, 0.6),
+        "imitation_beta": trial.suggest_float("imitation_beta", 1e-3, 0.5, log=True),
+    }
+    return convert_common(_discrete_common(trial, params))
+
+
+def sample_discrete_iql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """DiscreteIQL: the expectile and the inverse temperature, as IQL (one learning rate for all its networks)."""
+    params = {
+        "expectile": trial.suggest_float("expectile", 0.5, 0.95),
+        "beta": trial.suggest_float("beta", 0.5, 10.0, log=True),
+    }
+    return convert_common(_common(trial, params))
+
+
 SAMPLERS = {
     "iql": sample_iql_params,
     "edac": sample_edac_params,
@@ -92,5 +126,8 @@ SAMPLERS = {
     "cql": sample_cql_params,
     "calql": sample_calql_params,
     "afu": sample_afu_params,
+    "discrete_cql": sample_discrete_cql_params,
+    "discrete_bcq": sample_discrete_bcq_params,
+    "discrete_iql": sample_discrete_iql_params,
 }
 CONVERTERS = dict.fromkeys(SAMPLERS, convert_common)
