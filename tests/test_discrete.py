@@ -8,7 +8,7 @@ from gymnasium import spaces
 
 from sb3_offline import IQL, DiscreteCQL
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
-from sb3_offline.datasets import collect_dataset, load_offline_data
+from sb3_offline.datasets import load_offline_data
 from sb3_offline.datasets.layout import PackedLayout
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
 from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL
