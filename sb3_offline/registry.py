@@ -25,6 +25,7 @@ DISCRETE_ALGOS = {
     "discrete_cql": "sb3_offline.discrete:DiscreteCQL",
     "discrete_bcq": "sb3_offline.discrete:DiscreteBCQ",
     "discrete_iql": "sb3_offline.discrete:DiscreteIQL",
+    "discrete_qrcql": "sb3_offline.discrete.qrcql:DiscreteQRCQL",
 }
 # SB3's off-policy algorithms the experiments compare against (online only: they train on no dataset).
 SB3_ALGOS = {"sac": "stable_baselines3:SAC", "td3": "stable_baselines3:TD3", "ddpg": "stable_baselines3:DDPG"}

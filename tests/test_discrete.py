@@ -11,7 +11,7 @@ from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.datasets import load_offline_data
 from sb3_offline.datasets.layout import PackedLayout
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
-from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL
+from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL, DiscreteQRCQL
 
 
 def test_a_discrete_dataset_loads_as_action_indices(cartpole_random):
@@ -71,6 +71,40 @@ def test_the_loss_against_a_brute_force_computation(cartpole_random):
     assert float(penalty.detach()) == pytest.approx(np.mean(penalty_terms), rel=1e-5)
 
 
+def test_qr_cql_s_loss_against_a_brute_force_computation(cartpole_random):
+    """Quantile-Huber TD (kappa 1, summed over the current quantiles, averaged over the target ones and the batch;
+    the target net's quantile mean picks the next action) plus the penalty on the quantile mean."""
+    model = DiscreteQRCQL("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=0, seed=0,
+                          policy_kwargs={"n_quantiles": 5, "net_arch": [16]})  # fmt: skip
+    with th.no_grad():
+        for p in model.policy.quantile_net_target.parameters():
+            p.add_(0.1 * th.randn_like(p))
+    data = _batch(model)
+    terms = model.losses(data)
+    z, z_target, n = model.policy.quantile_net, model.policy.quantile_net_target, 5
+    taus = [(k + 0.5) / n for k in range(n)]
+    td_terms, penalty_terms = [], []
+    with th.no_grad():
+        for i in range(6):
+            now = z(data.observations[i : i + 1])[0]  # [n, 2]
+            nxt = z_target(data.next_observations[i : i + 1])[0]
+            a = int(data.actions[i, 0])
+            best = max(range(2), key=lambda k: float(nxt[:, k].mean()))
+            ys = [float(data.rewards[i, 0]) + 0.99 * (1 - float(data.dones[i, 0])) * float(nxt[j, best]) for j in range(n)]
+            total = 0.0
+            for k in range(n):  # current quantile k
+                for y in ys:  # target sample
+                    u = y - float(now[k, a])
+                    huber = 0.5 * u**2 if abs(u) <= 1 else abs(u) - 0.5
+                    total += abs(taus[k] - (u < 0)) * huber / n
+            td_terms.append(total)
+            q = [float(now[:, k].mean()) for k in range(2)]
+            penalty_terms.append(np.log(sum(np.exp(v) for v in q)) - q[a])
+    assert float(terms["loss/td"].detach()) == pytest.approx(np.mean(td_terms), rel=1e-5)
+    assert float(terms["train/cql_penalty"]) == pytest.approx(np.mean(penalty_terms), rel=1e-5)
+    assert model.policy.optimizer.defaults["eps"] == pytest.approx(0.01 / 32)  # the authors' Adam epsilon
+
+
 def _one_action_data() -> OfflineData:
     """A 2-action toy whose data always takes action 0: 20 episodes of 10 steps, reward 1, random 2-D states."""
     rng = np.random.default_rng(0)
@@ -85,25 +119,30 @@ def _one_action_data() -> OfflineData:
     return OfflineData(packed, np.arange(10, 201, 10), obs_space, spaces.Discrete(2), "tests/one-action")
 
 
-def test_the_penalty_pushes_down_the_action_the_data_never_takes():
+@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteQRCQL])
+def test_the_penalty_pushes_down_the_action_the_data_never_takes(cls):
     data = _one_action_data()
     gaps = {}
+    extra = {"policy_kwargs": {"n_quantiles": 10}} if cls is DiscreteQRCQL else {}
     for alpha in (0.0, 1.0):
-        model = DiscreteCQL("MlpPolicy", None, dataset=data, offline_steps=300, cql_alpha=alpha, learning_rate=1e-3,
-                            target_update_interval=50, seed=0)  # fmt: skip
+        model = cls("MlpPolicy", None, dataset=data, offline_steps=300, cql_alpha=alpha, learning_rate=1e-3,
+                    target_update_interval=50, seed=0, **extra)  # fmt: skip
         model.learn()
         with th.no_grad():
-            q = model.policy.q_net(th.as_tensor(data.observations))
+            q = model.policy.q_estimate(th.as_tensor(data.observations), th.zeros(len(data), 1))
+            q = th.cat([q, model.policy.q_estimate(th.as_tensor(data.observations), th.ones(len(data), 1))], dim=1)
         gaps[alpha] = float((q[:, 1] - q[:, 0]).mean())
         if alpha:
             assert (model.predict(data.observations, deterministic=True)[0] == 0).all()
     assert gaps[1.0] < gaps[0.0] - 0.5 and gaps[1.0] < -0.5, gaps
 
 
-@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteBCQ, DiscreteIQL])
+@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteBCQ, DiscreteIQL, DiscreteQRCQL])
 def test_save_load_continues_bit_for_bit(cartpole_random, tmp_path, cls):
     def make():
         extra = {} if cls is DiscreteIQL else {"target_update_interval": 20}  # IQL's targets follow by Polyak averaging
+        if cls is DiscreteQRCQL:
+            extra["policy_kwargs"] = {"n_quantiles": 8}
         return cls("MlpPolicy", None, dataset=cartpole_random.id, offline_steps=60, seed=3, **extra)
 
     straight = make().learn()

@@ -12,11 +12,12 @@ import yaml
 
 from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.checks import check_hyperparameters
-from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL
+from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL, DiscreteQRCQL
 from sb3_offline.hyperparams import HYPERPARAMS_DIR, load_hyperparams
 
 CLASSES = {"iql": IQL, "cql": CQL, "calql": CalQL, "edac": EDAC, "sacn": SACN, "afu": AFU,
-           "discrete_cql": DiscreteCQL, "discrete_bcq": DiscreteBCQ, "discrete_iql": DiscreteIQL}  # fmt: skip
+           "discrete_cql": DiscreteCQL, "discrete_bcq": DiscreteBCQ, "discrete_iql": DiscreteIQL,
+           "discrete_qrcql": DiscreteQRCQL}  # fmt: skip
 YML_FILES = sorted(name for name in os.listdir(HYPERPARAMS_DIR) if name.endswith(".yml"))
 
 

@@ -13,6 +13,7 @@ import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_offline import AFU, EDAC, IQL, SACN, DiscreteBCQ, DiscreteCQL, DiscreteIQL, normalized_score
+from sb3_offline.discrete import DiscreteQRCQL
 
 
 def _score(model, dataset_id):
@@ -110,8 +111,9 @@ def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
         (DiscreteCQL, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500}),
         (DiscreteBCQ, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500}),
         (DiscreteIQL, {}),
+        (DiscreteQRCQL, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500}),
     ],
-    ids=["DiscreteCQL", "DiscreteBCQ", "DiscreteIQL"],
+    ids=["DiscreteCQL", "DiscreteBCQ", "DiscreteIQL", "DiscreteQRCQL"],
 )
 def test_the_discrete_algorithms_beat_their_data_on_cartpole_medium(minari_root, cls, kwargs):
     """4,000 offline steps on the pinned CartPole medium recipe; the best of the greedy policy's evaluations after 2k

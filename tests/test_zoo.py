@@ -27,7 +27,8 @@ TINY = {
     "afu": [],
 }
 DISCRETE = {"discrete_cql": ["target_update_interval:50"], "discrete_bcq": ["target_update_interval:50"],
-            "discrete_iql": []}  # fmt: skip
+            "discrete_iql": [],
+            "discrete_qrcql": ["target_update_interval:50", "policy_kwargs:dict(net_arch=[32,32],n_quantiles=8)"]}  # fmt: skip
 
 
 @pytest.fixture(autouse=True)

@@ -163,10 +163,14 @@ class DiscreteQLearning(OfflineAlgorithm):
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         return self._step_on(self.losses(data), self.policy.optimizer, self.max_grad_norm)
 
+    def _target_and_online(self) -> tuple[th.nn.Module, th.nn.Module]:
+        """The network the hard copy writes into, and the one it copies."""
+        return self.policy.q_net_target, self.policy.q_net
+
     def train(self, gradient_steps: int, batch_size: int = 32) -> None:
         before = self._n_updates
         super().train(gradient_steps, batch_size)
-        self._copy_target_every(before, self.target_update_interval, self.policy.q_net_target, self.policy.q_net)
+        self._copy_target_every(before, self.target_update_interval, *self._target_and_online())
 
     # --- acting ---
     def _exploration_eps(self) -> float:

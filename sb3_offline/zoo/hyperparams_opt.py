@@ -101,6 +101,12 @@ def sample_discrete_cql_params(trial, n_actions: int, n_envs: int, additional_ar
     return convert_common(_discrete_common(trial, params))
 
 
+def sample_discrete_qrcql_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """DiscreteQRCQL: the penalty weight alpha (the number of quantiles stays the yml's)."""
+    params = {"cql_alpha": trial.suggest_float("cql_alpha", 0.1, 10.0, log=True)}
+    return convert_common(_discrete_common(trial, params))
+
+
 def sample_discrete_bcq_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """DiscreteBCQ: the imitation threshold and the imitator's logit regularizer."""
     params = {
@@ -129,5 +135,6 @@ SAMPLERS = {
     "discrete_cql": sample_discrete_cql_params,
     "discrete_bcq": sample_discrete_bcq_params,
     "discrete_iql": sample_discrete_iql_params,
+    "discrete_qrcql": sample_discrete_qrcql_params,
 }
 CONVERTERS = dict.fromkeys(SAMPLERS, convert_common)

@@ -1,0 +1,105 @@
+"""CQL on QR-DQN (Kumar et al. 2020, the CQL authors' Atari form, built on batch_rl's QR-DQN): sb3-contrib's
+quantile network trained offline by the quantile-Huber TD loss plus the conservative penalty on the quantile mean,
+``cql_alpha * mean_s[logsumexp_a Q(s, a) - Q(s, a_data)]`` with ``Q(s, a) = mean_tau Z_tau(s, a)``.
+
+The TD part is sb3-contrib's ``QRDQN.train``: the target network's quantile mean picks the next action, the target
+is ``r + gamma (1 - terminated) Z_target(s', a')``, and the loss is ``quantile_huber_loss(..., sum_over_quantiles=True)``
+(kappa 1). Defaults are the authors' Atari settings (``../shared/research/DISCRETE.md``): 200 quantiles, learning rate
+5e-5 with Adam ``eps = 0.01 / batch_size``, batch 32, a hard target copy every 2,000 gradient steps (their 8,000
+agent steps at one update per 4), no gradient clipping. ``cql_alpha`` defaults to 1.0, the authors' value on 10 % of
+the DQN replay data (4.0 on 1 %). Needs sb3-contrib (``pip install "sb3-offline[contrib]"``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+
+from sb3_offline.common.buffers import OfflineReplayBufferSamples
+from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
+from sb3_offline.discrete.base import DiscreteQLearning
+
+try:
+    from sb3_contrib.common.utils import quantile_huber_loss
+    from sb3_contrib.qrdqn.policies import QRDQNPolicy
+except ImportError as e:  # pragma: no cover - exercised only without the extra
+    raise ImportError("DiscreteQRCQL builds on sb3-contrib's QR-DQN: pip install 'sb3-offline[contrib]'") from e
+
+
+class QuantileQPolicy(QRDQNPolicy):
+    """sb3-contrib's ``QRDQNPolicy`` (``quantile_net``, ``quantile_net_target``: ``[B, n_quantiles, n_actions]``), with
+    the dataset's observation normalization (:class:`NormalizedFlattenExtractor`) as its default features extractor
+    and the action rule and Q estimate of :class:`~sb3_offline.discrete.base.DiscreteQPolicy`."""
+
+    def __init__(self, *args: Any, features_extractor_class: type = NormalizedFlattenExtractor, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+    def set_observation_statistics(self, mean, std) -> None:
+        for net in (self.quantile_net, self.quantile_net_target):
+            extractor = net.features_extractor
+            if not isinstance(extractor, NormalizedFlattenExtractor):
+                raise ValueError(f"normalize_observations needs NormalizedFlattenExtractor, not {type(extractor).__name__}")
+            extractor.set_statistics(mean, std)
+
+    def q_values(self, obs: th.Tensor) -> th.Tensor:
+        """``Q(s, .)`` [B, n_actions]: the mean over the quantiles."""
+        return self.quantile_net(obs).mean(dim=1)
+
+    def greedy_actions(self, obs: th.Tensor) -> th.Tensor:
+        return self.q_values(obs).argmax(dim=1, keepdim=True)
+
+    def _predict(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:
+        return self.greedy_actions(obs).reshape(-1)
+
+    def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``Q(s, a)`` [B, 1] of the (index) actions given, the quantile mean: what the offline estimators score with."""
+        return self.q_values(obs).gather(1, actions.reshape(-1, 1).long())
+
+
+class DiscreteQRCQL(DiscreteQLearning):
+    """CQL on sb3-contrib's QR-DQN network (see the module's docstring).
+
+    :param cql_alpha: weight of the conservative penalty (0: offline QR-DQN).
+    Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s; ``policy_kwargs`` takes
+    ``n_quantiles`` (200) as sb3-contrib's does.
+    """
+
+    policy_aliases = {"MlpPolicy": QuantileQPolicy}  # noqa: RUF012 (SB3's convention)
+    policy: QuantileQPolicy
+
+    def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, learning_rate: Any = 5e-5,
+                 batch_size: int = 32, target_update_interval: int = 2000, max_grad_norm: float | None = None,
+                 policy_kwargs: dict[str, Any] | None = None, **kwargs: Any):  # fmt: skip
+        if cql_alpha < 0:
+            raise ValueError(f"cql_alpha must be >= 0, not {cql_alpha}")
+        self.cql_alpha = cql_alpha
+        policy_kwargs = dict(policy_kwargs or {})
+        if "optimizer_class" not in policy_kwargs:  # sb3-contrib's QRDQN and the authors: Adam, eps 0.01 / batch
+            policy_kwargs.setdefault("optimizer_kwargs", {"eps": 0.01 / batch_size})
+        super().__init__(policy, env, *args, learning_rate=learning_rate, batch_size=batch_size,
+                         target_update_interval=target_update_interval, max_grad_norm=max_grad_norm,
+                         policy_kwargs=policy_kwargs, **kwargs)  # fmt: skip
+
+    def losses(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
+        n_quantiles = self.policy.n_quantiles
+        with th.no_grad():
+            next_quantiles = self.policy.quantile_net_target(data.next_observations)
+            next_actions = next_quantiles.mean(dim=1, keepdim=True).argmax(dim=2, keepdim=True)
+            next_quantiles = next_quantiles.gather(2, next_actions.expand(-1, n_quantiles, 1)).squeeze(2)
+            discounts = self.gamma if data.discounts is None else data.discounts
+            target = data.rewards + (1.0 - data.dones) * discounts * next_quantiles  # [B, n_quantiles]
+        quantiles = self.policy.quantile_net(data.observations)  # [B, n_quantiles, n_actions]
+        current = quantiles.gather(2, data.actions.long()[..., None].expand(-1, n_quantiles, 1)).squeeze(2)
+        q_all = quantiles.mean(dim=1)
+        q_data = q_all.gather(1, data.actions.long())
+        penalty = (th.logsumexp(q_all, dim=1, keepdim=True) - q_data).mean()
+        td = quantile_huber_loss(current, target, sum_over_quantiles=True)
+        return {"loss/td": td, "loss/cql": self.cql_alpha * penalty, "train/cql_penalty": penalty.detach(),
+                "train/q": q_data.detach().mean()}  # fmt: skip
+
+    def _target_and_online(self) -> tuple[th.nn.Module, th.nn.Module]:
+        return self.policy.quantile_net_target, self.policy.quantile_net
+
+
+MlpPolicy = QuantileQPolicy
