@@ -19,6 +19,8 @@ gym.register("ToyWalk-v0", entry_point="toy_env:ToyEnv", max_episode_steps=12)
 # A PointMaze-like goal env with Dict observations (observation, achieved_goal, desired_goal): see test_published.py.
 gym.register("ToyGoal-v0", entry_point="toy_env:ToyGoalEnv", max_episode_steps=50)
 gym.register("ToyChain-v0", entry_point="toy_env:ToyChainEnv", max_episode_steps=50)
+# MiniGrid's Dict layout (direction, a 7x7x3 image, a mission text) with Discrete actions: see test_discrete.py.
+gym.register("ToyGrid-v0", entry_point="toy_env:ToyGridEnv", max_episode_steps=30)
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,7 @@ from gymnasium import spaces
 
 from sb3_offline import IQL, DiscreteCQL
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
-from sb3_offline.datasets import load_offline_data
+from sb3_offline.datasets import collect_dataset, load_offline_data
 from sb3_offline.datasets.layout import PackedLayout
 from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
 from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL, DiscreteQRCQL
@@ -292,3 +292,54 @@ def test_discrete_estimates_and_spaces(cartpole_random):
         from sb3_offline.datasets.loading import check_spaces
 
         check_spaces(spaces.Box(-1, 1, (2,)), spaces.Discrete(3, start=1), "Env X", discrete=True)
+
+
+@pytest.fixture(scope="module")
+def grid_dataset(minari_root):
+    """MiniGrid's published layout (``D4RL/minigrid/*``): Dict(direction, image 7x7x3 uint8, mission Text)."""
+    return collect_dataset("tests/toygrid/random-v0", "ToyGrid-v0", "random", n_steps=600, seed=0)
+
+
+def test_minigrid_s_dict_round_trips_from_the_dataset_to_predict(grid_dataset, tmp_path):
+    """The flat row is direction (one-hot, 4 columns) then the image raveled (147); the mission (one string in every
+    step) is left out. A model trained on it takes the env's own dict observations, mission included."""
+    import minari
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    data = load_offline_data(grid_dataset.id)
+    assert data.observation_space.shape == (151,) and data.observation_keys == ("direction", "image", "mission")
+    episode = next(iter(minari.load_dataset(grid_dataset.id).iterate_episodes()))
+    t = len(episode.rewards)
+    np.testing.assert_array_equal(data.observations[:t, :4], np.eye(4)[episode.observations["direction"][:-1]])
+    np.testing.assert_array_equal(data.observations[:t, 4:], episode.observations["image"][:-1].reshape(t, -1))
+    np.testing.assert_array_equal(data.next_observations[:t, 4:], episode.observations["image"][1:].reshape(t, -1))
+    env = gym.make("ToyGrid-v0")
+    model = DiscreteCQL("MultiInputPolicy", env, dataset=grid_dataset.id, offline_steps=50, batch_size=16,
+                        target_update_interval=10, seed=0)  # fmt: skip
+    model.learn()
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    flat = np.concatenate([np.eye(4)[obs["direction"]], obs["image"].reshape(-1)]).astype(np.float32)
+    assert action == model.predict(flat, deterministic=True)[0] and action in range(3)
+    # SB3's VecEnvs hold no Text space, so the env the model trains in is flattened (mission left out) before
+    # vectorization, and evaluate_policy takes that one
+    assert model.get_env().observation_space == data.observation_space
+    mean, _ = evaluate_policy(model, model.get_env(), n_eval_episodes=2)
+    assert np.isfinite(mean)
+    model.save(tmp_path / "grid.zip")
+    loaded = DiscreteCQL.load(tmp_path / "grid.zip")
+    assert loaded.predict(obs, deterministic=True)[0] == action
+
+
+def test_missions_that_differ_are_refused_with_the_reason(minari_root):
+    env = gym.make("ToyGrid-v0", missions=("go to the red ball", "open the door"))
+    with pytest.raises(DatasetError, match=r"Text observation entry 'mission' with 2 different values.*no text encoder"):
+        collect_dataset("tests/toygrid/missions-v0", env, "random", n_steps=200, seed=0)
+
+
+def test_image_observations_are_refused_with_the_reason():
+    from sb3_offline.datasets.loading import check_spaces
+
+    frames = spaces.Box(0, 255, (210, 160, 3), np.uint8)  # Atari's raw frames (atari/<game>/expert-v0)
+    with pytest.raises(DatasetError, match=r"image observations \(Atari\) need uint8 storage and a CnnPolicy"):
+        check_spaces(frames, spaces.Discrete(18), "Dataset 'atari/centipede/expert-v0'", discrete=True)

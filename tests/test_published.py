@@ -111,8 +111,13 @@ def test_flattening_order_and_space():
         flatten_observation(kitchen, sample),
         np.concatenate([sample["observation"], sample["desired_goal"]["kettle"], sample["desired_goal"]["microwave"]]),
     )
-    with pytest.raises(ValueError, match="Discrete"):
-        flat_observation_space(spaces.Dict({"observation": spaces.Discrete(3)}))
+    # a Discrete entry is one-hot, as gymnasium flattens it (MiniGrid's direction); other spaces are refused
+    direction = spaces.Dict({"observation": spaces.Discrete(3, start=1)})
+    assert flat_observation_space(direction) == spaces.Box(0.0, 1.0, (3,), np.float32)
+    np.testing.assert_array_equal(flatten_observation(direction, {"observation": 2}), [0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(flatten_observation(direction, {"observation": np.array([3, 1])}), [[0, 0, 1], [1, 0, 0]])
+    with pytest.raises(ValueError, match="MultiDiscrete"):
+        flat_observation_space(spaces.Dict({"observation": spaces.MultiDiscrete([3, 2])}))
 
 
 def test_wrappers_flatten_env_and_vecenv_observations():
@@ -142,10 +147,10 @@ def test_unsupported_dict_and_tuple_spaces_are_refused():
     box = spaces.Box(-1, 1, (2,))
     with pytest.raises(DatasetError, match="Tuple observations"):
         check_spaces(spaces.Tuple((box, box)), box, "Env X")
-    with pytest.raises(DatasetError, match=r"'observation' has shape \(8, 8, 3\)"):
-        check_spaces(spaces.Dict({"observation": spaces.Box(0, 255, (8, 8, 3), np.uint8)}), box, "Env X")
+    # a small grid entry (MiniGrid's 7x7x3 symbolic view) is raveled; a MultiBinary one cannot be flattened
+    check_spaces(spaces.Dict({"observation": spaces.Box(0, 255, (7, 7, 3), np.uint8)}), box, "Env X")
     with pytest.raises(DatasetError, match="cannot be flattened"):
-        check_spaces(spaces.Dict({"observation": box, "desired_goal": spaces.Discrete(4)}), box, "Env X")
+        check_spaces(spaces.Dict({"observation": box, "desired_goal": spaces.MultiBinary(4)}), box, "Env X")
     with pytest.raises(DatasetError, match="Discrete actions"):
         check_spaces(_goal_space(), spaces.Discrete(2), "Env X")
     check_spaces(_goal_space(), box, "Env X")  # accepted

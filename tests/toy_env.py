@@ -1,5 +1,7 @@
 """A tiny env for the tests (importable by id: the dataset stores its entry point as a string)."""
 
+import string
+
 import gymnasium as gym
 import numpy as np
 import torch as th
@@ -113,3 +115,49 @@ class ConstantPolicy(BasePolicy):
 
     def _get_constructor_parameters(self):
         return {**super()._get_constructor_parameters(), "action": self.action}
+
+
+class ToyGridEnv(gym.Env):
+    """MiniGrid's observation layout without MiniGrid: ``Dict(direction Discrete(4), image Box(0, 255, (7, 7, 3),
+    uint8), mission Text)``, actions Discrete(3) (turn left, turn right, forward), as ``MiniGrid-FourRooms-v0``.
+
+    The agent walks a 5x5 room from a corner to the goal in the other corner (reward ``1 - 0.9 t / 30`` on reaching
+    it, as MiniGrid pays). The image is a symbolic view: channel 0 holds the agent's cell (10) and the goal's (8).
+    ``mission`` is the constant "get to the green goal square" unless ``missions`` gives several to draw from.
+    """
+
+    observation_space = spaces.Dict(
+        {
+            "direction": spaces.Discrete(4),
+            "image": spaces.Box(0, 255, (7, 7, 3), np.uint8),
+            "mission": spaces.Text(max_length=40, charset=string.ascii_lowercase + " "),
+        }
+    )
+    action_space = spaces.Discrete(3)
+
+    def __init__(self, missions=("get to the green goal square",)):
+        self.missions = tuple(missions)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos, self.dir, self.t = np.array([0, 0]), 0, 0
+        self.mission = self.missions[int(self.np_random.integers(len(self.missions)))]
+        return self._obs(), {}
+
+    def _obs(self):
+        image = np.zeros((7, 7, 3), np.uint8)
+        image[4, 4, 0] = 8
+        image[self.pos[0], self.pos[1], 0] = 10
+        return {"direction": self.dir, "image": image, "mission": self.mission}
+
+    def step(self, action):
+        self.t += 1
+        if action == 0:
+            self.dir = (self.dir - 1) % 4
+        elif action == 1:
+            self.dir = (self.dir + 1) % 4
+        else:
+            move = [(0, 1), (1, 0), (0, -1), (-1, 0)][self.dir]
+            self.pos = np.clip(self.pos + move, 0, 4)
+        done = bool((self.pos == 4).all())
+        return self._obs(), (1.0 - 0.9 * self.t / 30) if done else 0.0, done, False, {}

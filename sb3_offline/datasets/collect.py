@@ -88,7 +88,8 @@ def _machine_independent_torch():
 
 
 def _stack(rows: list, what: str) -> Any:
-    """A list of per-step values (arrays, scalars, or dicts of them) as one array per leaf (a dict of them)."""
+    """A list of per-step values (arrays, scalars, or dicts of them) as one array per leaf (a dict of them); strings
+    stay a list of str."""
     first = rows[0]
     if isinstance(first, dict):
         for row in rows[1:]:
@@ -99,6 +100,8 @@ def _stack(rows: list, what: str) -> Any:
                     "stores one array per entry, so every step must give the same ones."
                 )
         return {key: _stack([row[key] for row in rows], f"{what}[{key!r}]") for key in first}
+    if isinstance(first, str):  # a Text entry (MiniGrid's mission): Minari writes a list of str as utf-8 strings
+        return [str(row) for row in rows]
     try:
         stacked = np.asarray(rows)
     except ValueError as e:

@@ -11,6 +11,7 @@ the size); its last, cut episode is compared only in length.
 from __future__ import annotations
 
 import hashlib
+import zlib
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,7 +25,9 @@ FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 def _rows(value: Any) -> np.ndarray:
     """A field as one array; a dict one (Dict observations) as its entries side by side, in sorted key order (the
-    order Minari's hdf5 files give them back in), one row per step."""
+    order Minari's hdf5 files give them back in), one row per step; a Text entry (strings) as the CRC-32 of each."""
+    if isinstance(value, (list, tuple, np.ndarray)) and len(value) and isinstance(value[0], (str, bytes)):
+        return np.array([zlib.crc32(v if isinstance(v, bytes) else str(v).encode()) for v in value], dtype=np.float64)
     if isinstance(value, dict):
         parts = [_rows(value[key]) for key in sorted(value)]
         return np.concatenate([p.reshape(len(p), -1).astype(np.float64) for p in parts], axis=1)

@@ -18,7 +18,14 @@ from gymnasium import spaces
 from minari import MinariDataset
 
 from sb3_offline.datasets.layout import PackedLayout
-from sb3_offline.datasets.wrappers import flat_observation_space, flatten_keys, leaf_columns, observation_leaves
+from sb3_offline.datasets.wrappers import (
+    flat_observation_space,
+    flatten_keys,
+    leaf_columns,
+    leaf_rows,
+    observation_leaves,
+    text_leaves,
+)
 from sb3_offline.files import pid_alive, writer_pid
 
 
@@ -244,20 +251,15 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, wh
     """Refuse the spaces this project does not support yet, with the reason; ``discrete``: Discrete actions are
     supported (datasets, and the discrete-action algorithms), otherwise refused with a pointer to those.
 
-    ``Dict`` observations are accepted when every entry a flat row holds is a flat Box: they are flattened (see
-    :mod:`sb3_offline.datasets.wrappers`) and the flat Box is checked like any other.
+    ``Dict`` observations are accepted when every entry is a Box, a Discrete or a Text: they are flattened (see
+    :mod:`sb3_offline.datasets.wrappers`: Box entries raveled, Discrete ones one-hot, Text ones left out) and the flat
+    Box is checked like any other.
     """
     if isinstance(observation_space, spaces.Dict):
         try:
             leaves = observation_leaves(observation_space)
         except ValueError as e:
             raise DatasetError(f"{where} has Dict observations that cannot be flattened: {e}") from e
-        for path, box in leaves:
-            if len(box.shape) > 1:
-                raise DatasetError(
-                    f"{where} has Dict observations whose entry {'/'.join(path)!r} has shape {box.shape}: only flat "
-                    "(1-D) Box entries are supported yet (images need a convolutional policy)."
-                )
         if not leaves:
             raise DatasetError(f"{where} has Dict observations with no entry to train on ({observation_space}).")
         observation_space = flat_observation_space(observation_space)
@@ -270,8 +272,10 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, wh
         raise DatasetError(f"{where} has {observation_space} observations: only Box observations are supported yet.")
     if len(observation_space.shape) != 1:
         raise DatasetError(
-            f"{where} has observations of shape {observation_space.shape}: only flat (1-D) Box observations are "
-            "supported yet. Flatten them (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
+            f"{where} has observations of shape {observation_space.shape}: only flat (1-D) Box observations (and Dict "
+            "ones, flattened) are supported yet; image observations (Atari) need uint8 storage and a CnnPolicy, which "
+            "this package does not have yet. Flatten small ones (gymnasium.wrappers.FlattenObservation) before "
+            "collecting the dataset."
         )
     if isinstance(action_space, spaces.Discrete):
         if int(action_space.start) != 0:
@@ -510,7 +514,7 @@ def _hdf5_layout_problem(group, observation_space: spaces.Space, action_space: s
     if isinstance(observation_space, spaces.Dict):
         if not isinstance(group["observations"], h5py.Group):
             return "observations are not a group of the Dict space's keys"
-        needed = [("observations/" + "/".join(path), box.shape) for path, box in observation_leaves(observation_space)]
+        needed = [("observations/" + "/".join(path), leaf.shape) for path, leaf in observation_leaves(observation_space)]
     else:
         needed = [("observations", observation_space.shape)]
     needed += [("actions", action_space.shape), ("rewards", ()), ("terminations", ()), ("truncations", ())]
@@ -558,7 +562,9 @@ def _hdf5_episodes(dataset: MinariDataset, file_path: str):
     import h5py
 
     space = dataset.observation_space
-    paths = [path for path, _ in observation_leaves(space)] if isinstance(space, spaces.Dict) else None
+    paths = None
+    if isinstance(space, spaces.Dict):  # the entries a flat row holds, and the Text ones (checked, then left out)
+        paths = [path for path, _ in observation_leaves(space)] + text_leaves(space)
     with h5py.File(file_path, "r") as f:
         for idx in dataset.episode_indices:
             group = f[f"episode_{idx}"]
@@ -601,9 +607,11 @@ def _read_episodes(dataset: MinariDataset):
         raise corrupt_dataset_error(dataset.id, f"its data file {file_path} is damaged ({type(e).__name__}: {e})") from e
 
 
-def _observation_columns(obs, columns: list[tuple[tuple[str, ...], slice]] | None, where: str, k: int):
+def _observation_columns(obs, columns: list[tuple[tuple[str, ...], slice]] | None, where: str, k: int,
+                         leaves: dict[tuple[str, ...], spaces.Space] | None):  # fmt: skip
     """One episode's observations as ``(array or entry, columns)`` pairs: the whole array for a Box space, each
-    Box entry of a Dict space (nested dicts, as Minari stores them) with the flat row's columns it fills."""
+    Box or Discrete entry of a Dict space (nested dicts, as Minari stores them; see ``leaves``) as the float rows
+    (``leaf_rows``) of the flat row's columns it fills."""
     if columns is None:
         return [(np.asarray(obs), slice(None))]
     pairs = []
@@ -613,8 +621,7 @@ def _observation_columns(obs, columns: list[tuple[tuple[str, ...], slice]] | Non
             if not isinstance(node, dict) or key not in node:
                 raise DatasetError(f"{where}: episode {k}'s observations have no {'/'.join(path)!r} entry.")
             node = node[key]
-        node = np.asarray(node)
-        pairs.append((node.reshape(len(node), -1), cols))
+        pairs.append((leaf_rows(leaves[path], node), cols))
     return pairs
 
 
@@ -631,13 +638,17 @@ def pack_episodes(
     MC returns not filled) and the episode ends: ``n`` transitions in ``n_episodes`` episodes."""
     source_space = observation_space if isinstance(observation_space, spaces.Dict) else None
     columns = leaf_columns(source_space) if source_space is not None else None
+    leaves = dict(observation_leaves(source_space)) if source_space is not None else None
+    texts = {path: set() for path in text_leaves(source_space)} if source_space is not None else {}
     layout = PackedLayout.of(flat_observation_space(observation_space), action_space)
     packed = np.empty((n, layout.width), dtype=np.float32)
     arrays = layout.fields(packed)
     ends = np.empty(n_episodes, dtype=np.int64)
     pos = 0
     for k, ep in enumerate(episodes):
-        obs = _observation_columns(ep["observations"], columns, where, k)
+        obs = _observation_columns(ep["observations"], columns, where, k, leaves)
+        for path, seen in texts.items():
+            seen.update(_text_values(ep["observations"], path))
         t = len(ep["rewards"])
         for values, _ in obs:
             if len(values) != t + 1:
@@ -656,7 +667,27 @@ def pack_episodes(
         pos = end
     if pos != n:
         raise DatasetError(f"{where}: episodes hold {pos} steps but the metadata says total_steps={n}.")
+    for path, seen in texts.items():
+        if len(seen) > 1:
+            examples = ", ".join(repr(v) for v in sorted(seen)[:3])
+            raise DatasetError(
+                f"{where} has a Text observation entry {'/'.join(path)!r} with {len(seen)} different values ({examples}"
+                ", ...): the flat rows this package trains on leave Text out (SB3's policies have no text encoder), so "
+                "the task it names would be hidden from the policy. A dataset whose text is the same in every step "
+                "(MiniGrid's FourRooms: one mission) loads; for BabyAI-style missions, encode them as a Box entry "
+                "(e.g. a one-hot of the mission) before collecting."
+            )
     return packed, ends
+
+
+def _text_values(obs, path: tuple[str, ...]) -> set:
+    """The distinct strings of one episode's Text entry at ``path`` (bytes decoded), or none when it is absent."""
+    node = obs
+    for key in path:
+        if not isinstance(node, dict) or key not in node:
+            return set()
+        node = node[key]
+    return {v.decode() if isinstance(v, bytes) else str(v) for v in np.asarray(node, dtype=object).reshape(-1)}
 
 
 def check_episodes(episodes: Sequence[Any], observation_space: spaces.Space, action_space: spaces.Box, where: str) -> int:

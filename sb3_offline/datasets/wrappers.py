@@ -12,7 +12,10 @@ this project take flat Box observations, so a dict observation is flattened into
 
 A sub-space that is itself a ``Dict`` (Kitchen's goals: one Box per task) is flattened as
 ``gymnasium.spaces.flatten_space`` / ``gymnasium.spaces.flatten`` do: its keys in its own order, each Box raveled.
-Only Box leaves are supported. The flat space is a float32 ``Box`` whose bounds are those of the selected leaves.
+Box leaves are raveled (MiniGrid's 7x7x3 symbolic view included), a Discrete leaf (MiniGrid's ``direction``) is
+one-hot, as gymnasium flattens it, and a Text leaf (MiniGrid's ``mission``) is left out: SB3 has no text encoder, so a
+dataset is refused when its missions differ (``load_offline_data``). The flat space is a float32 ``Box`` whose bounds
+are those of the selected leaves.
 
 The same order is used by :func:`~sb3_offline.datasets.load_offline_data` (which packs dataset observations that
 way and records it as ``OfflineData.observation_keys``), by :class:`FlattenGoalObservation` (gymnasium envs), by
@@ -45,29 +48,67 @@ def flatten_keys(space: spaces.Dict) -> tuple[str, ...]:
     return tuple(space.spaces)
 
 
-def _leaves(space: spaces.Space, path: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...], spaces.Box]]:
-    """The Box leaves under ``space`` with their key paths, in gymnasium's flattening order."""
-    if isinstance(space, spaces.Box):
+def _leaves(space: spaces.Space, path: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...], spaces.Space]]:
+    """The Box and Discrete leaves under ``space`` with their key paths, in gymnasium's flattening order; Text leaves
+    (a MiniGrid mission) hold no column and are left out (see :func:`text_leaves`)."""
+    if isinstance(space, (spaces.Box, spaces.Discrete)):
         return [(path, space)]
+    if isinstance(space, spaces.Text):
+        return []
     if isinstance(space, spaces.Dict):
         return [leaf for key, sub in space.spaces.items() for leaf in _leaves(sub, (*path, key))]
     where = "/".join(path) or "the observation"
     raise ValueError(
-        f"{where} is a {type(space).__name__} space: only Box (and Dict of Box) sub-spaces of a Dict observation can "
-        "be flattened."
+        f"{where} is a {type(space).__name__} space: only Box, Discrete and Text (and Dict of those) sub-spaces of a "
+        "Dict observation can be flattened."
     )
 
 
-def observation_leaves(space: spaces.Dict) -> list[tuple[tuple[str, ...], spaces.Box]]:
-    """Every Box leaf a flat row is made of, as ``(key path, Box)``, in column order (see :func:`flatten_keys`)."""
+def observation_leaves(space: spaces.Dict) -> list[tuple[tuple[str, ...], spaces.Space]]:
+    """Every Box or Discrete leaf a flat row is made of, as ``(key path, space)``, in column order (see
+    :func:`flatten_keys`)."""
     return [leaf for key in flatten_keys(space) for leaf in _leaves(space.spaces[key], (key,))]
 
 
+def text_leaves(space: spaces.Dict) -> list[tuple[str, ...]]:
+    """The key paths of the Text entries of a Dict space (MiniGrid's ``mission``), which a flat row leaves out."""
+
+    def walk(sub: spaces.Space, path: tuple[str, ...]) -> list[tuple[str, ...]]:
+        if isinstance(sub, spaces.Text):
+            return [path]
+        if isinstance(sub, spaces.Dict):
+            return [p for key, s in sub.spaces.items() for p in walk(s, (*path, key))]
+        return []
+
+    return [p for key in flatten_keys(space) for p in walk(space.spaces[key], (key,))]
+
+
+def leaf_width(leaf: spaces.Space) -> int:
+    """The columns a leaf fills: a Box's entries, raveled; a Discrete's ``n`` (one-hot, as ``gymnasium.spaces.flatten``
+    encodes it)."""
+    if isinstance(leaf, spaces.Discrete):
+        return int(leaf.n)
+    return int(np.prod(leaf.shape, dtype=np.int64))
+
+
+def leaf_rows(leaf: spaces.Space, values: Any, batched: bool = True) -> np.ndarray:
+    """A leaf's values as float32 rows ``(n, width)`` (or one row ``(width,)`` when not ``batched``): a Box's raveled,
+    a Discrete's one-hot."""
+    values = np.asarray(values)
+    if isinstance(leaf, spaces.Discrete):
+        index = values.reshape(-1).astype(np.int64) - int(leaf.start)
+        if index.size and (index.min() < 0 or index.max() >= leaf.n):
+            raise ValueError(f"values outside {leaf}: {np.unique(index + int(leaf.start))[:5].tolist()}")
+        rows = np.eye(int(leaf.n), dtype=np.float32)[index]
+        return rows if batched else rows[0]
+    return values.reshape(len(values), -1).astype(np.float32) if batched else values.reshape(-1).astype(np.float32)
+
+
 def leaf_columns(space: spaces.Dict) -> list[tuple[tuple[str, ...], slice]]:
-    """The key path of each Box leaf and the columns it fills in a flat row."""
+    """The key path of each leaf and the columns it fills in a flat row."""
     columns, start = [], 0
-    for path, box in observation_leaves(space):
-        width = int(np.prod(box.shape, dtype=np.int64))
+    for path, leaf in observation_leaves(space):
+        width = leaf_width(leaf)
         columns.append((path, slice(start, start + width)))
         start += width
     return columns
@@ -76,14 +117,15 @@ def leaf_columns(space: spaces.Dict) -> list[tuple[tuple[str, ...], slice]]:
 def flat_observation_space(space: spaces.Space) -> spaces.Box:
     """The float32 Box of the flattened observations of a Dict space (a Box is returned as it is).
 
-    Built from ``gymnasium.spaces.flatten_space`` of each selected key, concatenated in :func:`flatten_keys` order.
+    The leaves' bounds concatenated in :func:`flatten_keys` order: for Box and Discrete leaves what
+    ``gymnasium.spaces.flatten_space`` gives (a Discrete as ``n`` one-hot columns in [0, 1]); Text leaves hold none.
     """
     if not isinstance(space, spaces.Dict):
         return space
-    observation_leaves(space)  # refuses non-Box leaves with their key
-    parts = [spaces.flatten_space(space.spaces[key]) for key in flatten_keys(space)]
-    if not parts:
+    leaves = observation_leaves(space)  # refuses other leaves with their key
+    if not leaves:
         raise ValueError(f"{space} has no key to flatten.")
+    parts = [spaces.flatten_space(leaf) for _, leaf in leaves]
     low = np.concatenate([p.low.astype(np.float32) for p in parts])
     high = np.concatenate([p.high.astype(np.float32) for p in parts])
     return spaces.Box(low, high, dtype=np.float32)
@@ -101,15 +143,16 @@ def _get(observation: Any, path: tuple[str, ...]) -> Any:
 def is_batched(space: spaces.Dict, observation: dict) -> bool:
     """Whether a dict observation holds one observation or a batch of them (a leading batch dimension on each
     leaf, as SB3 VecEnvs give them)."""
-    path, box = observation_leaves(space)[0]
+    path, leaf = observation_leaves(space)[0]
     ndim = np.ndim(_get(observation, path))
-    if ndim == len(box.shape):
+    shape = () if isinstance(leaf, spaces.Discrete) else leaf.shape
+    if ndim == len(shape):
         return False
-    if ndim == len(box.shape) + 1:
+    if ndim == len(shape) + 1:
         return True
     raise ValueError(
-        f"Observation entry {'/'.join(path)!r} has {ndim} dimensions; its space {box} expects {len(box.shape)} "
-        f"(one observation) or {len(box.shape) + 1} (a batch)."
+        f"Observation entry {'/'.join(path)!r} has {ndim} dimensions; its space {leaf} expects {len(shape)} "
+        f"(one observation) or {len(shape) + 1} (a batch)."
     )
 
 
@@ -117,20 +160,20 @@ def flatten_observation(space: spaces.Space, observation: Any) -> np.ndarray:
     """Flatten one dict observation into a float32 row, or a batch of them (dict of arrays with a leading batch
     dimension) into float32 rows ``(n, d)``, in the order of :func:`flatten_keys`.
 
-    For one observation this equals ``np.concatenate([gymnasium.spaces.flatten(space[k], obs[k]) for k in keys])``.
-    A Box space's observation is returned as a float32 array, unchanged otherwise.
+    For one observation this equals ``gymnasium.spaces.flatten`` of each leaf, concatenated (a Discrete entry one-hot;
+    a Text entry left out). A Box space's observation is returned as a float32 array, unchanged otherwise.
     """
     if not isinstance(space, spaces.Dict):
         return np.asarray(observation, dtype=np.float32)
     columns = leaf_columns(space)
+    leaves = dict(observation_leaves(space))
     batched = is_batched(space, observation)
     first = np.asarray(_get(observation, columns[0][0]))
     n = len(first) if batched else None
     width = columns[-1][1].stop
     out = np.empty((n, width) if batched else (width,), dtype=np.float32)
     for path, cols in columns:
-        leaf = np.asarray(_get(observation, path))
-        out[..., cols] = leaf.reshape(n, -1) if batched else leaf.reshape(-1)
+        out[..., cols] = leaf_rows(leaves[path], _get(observation, path), batched)
     return out
 
 

@@ -61,7 +61,8 @@ class DiscreteQLearning(OfflineAlgorithm):
     :param exploration_final_eps: epsilon after that fraction.
     """
 
-    policy_aliases = {"MlpPolicy": DiscreteQPolicy}  # noqa: RUF012 (SB3's convention)
+    # "MultiInputPolicy" is the same MLP policy: dict observations (MiniGrid's) are flattened
+    policy_aliases = {"MlpPolicy": DiscreteQPolicy, "MultiInputPolicy": DiscreteQPolicy}  # noqa: RUF012
     action_space_types = (spaces.Discrete,)
     policy: DiscreteQPolicy
 

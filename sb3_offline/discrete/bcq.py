@@ -72,7 +72,7 @@ class DiscreteBCQ(DiscreteQLearning):
     Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
     """
 
-    policy_aliases = {"MlpPolicy": DiscreteBCQPolicy}  # noqa: RUF012 (SB3's convention)
+    policy_aliases = {"MlpPolicy": DiscreteBCQPolicy, "MultiInputPolicy": DiscreteBCQPolicy}  # noqa: RUF012
     policy: DiscreteBCQPolicy
 
     def __init__(self, policy: Any, env: Any, *args: Any, threshold: float = 0.3, imitation_beta: float = 0.01,

@@ -21,7 +21,8 @@ class DiscreteCQL(DiscreteQLearning):
     Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
     """
 
-    policy_aliases = {"MlpPolicy": DiscreteQPolicy}  # noqa: RUF012 (SB3's convention)
+    # "MultiInputPolicy" is the same MLP policy: dict observations (MiniGrid's) are flattened
+    policy_aliases = {"MlpPolicy": DiscreteQPolicy, "MultiInputPolicy": DiscreteQPolicy}  # noqa: RUF012
 
     def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, **kwargs: Any):
         if cql_alpha < 0:

@@ -101,7 +101,7 @@ class DiscreteIQL(OfflineAlgorithm):
     :param max_weight: the weights are clipped to this.
     """
 
-    policy_aliases = {"MlpPolicy": DiscreteIQLPolicy}  # noqa: RUF012 (SB3's convention)
+    policy_aliases = {"MlpPolicy": DiscreteIQLPolicy, "MultiInputPolicy": DiscreteIQLPolicy}  # noqa: RUF012
     action_space_types = (spaces.Discrete,)
     policy: DiscreteIQLPolicy
 

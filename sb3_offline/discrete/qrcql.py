@@ -65,7 +65,7 @@ class DiscreteQRCQL(DiscreteQLearning):
     ``n_quantiles`` (200) as sb3-contrib's does.
     """
 
-    policy_aliases = {"MlpPolicy": QuantileQPolicy}  # noqa: RUF012 (SB3's convention)
+    policy_aliases = {"MlpPolicy": QuantileQPolicy, "MultiInputPolicy": QuantileQPolicy}  # noqa: RUF012
     policy: QuantileQPolicy
 
     def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, learning_rate: Any = 5e-5,
