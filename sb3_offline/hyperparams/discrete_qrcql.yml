@@ -1,7 +1,8 @@
 # DiscreteQRCQL (CQL on QR-DQN) hyperparameters, RL-Zoo style: by dataset id, then env id, then `default`.
 # default: the CQL authors' Atari settings (200 quantiles, lr 5e-5 with Adam eps 0.01/batch, batch 32, target copy
 # every 2000 gradient steps, alpha 1.0 as on 10 % of the DQN replay data) with a (256, 256) MLP for vector states.
-# The CartPole recipe's entry is this project's own budget for 2 CPU cores, as DiscreteCQL's.
+# The CartPole recipe's entry is this project's own budget for 2 CPU cores, as DiscreteCQL's, with 50 quantiles: the
+# quantile-Huber loss compares every pair of quantiles, so 200 cost 16 times the loss's work of 50.
 
 default: &qrcql_defaults
   policy: MlpPolicy
@@ -20,6 +21,7 @@ sb3-offline/cartpole/medium-v0: &qrcql_cartpole
   learning_rate: 1.0e-3
   batch_size: 64
   target_update_interval: 500
+  policy_kwargs: "dict(net_arch=[256, 256], n_quantiles=50)"
 sb3-offline/cartpole/medium-replay-v0: *qrcql_cartpole
 sb3-offline/cartpole/medium-expert-v0: *qrcql_cartpole
 sb3-offline/cartpole/expert-v0: *qrcql_cartpole
