@@ -250,3 +250,46 @@ def test_the_bandit_pulls_every_arm_first_whatever_the_scale():
     rollouts[2] += 5e7
     scores = bandit_curve(rollouts, max_pulls=40, n_trials=100, seed=0)
     assert scores[:, -1].mean() == pytest.approx(rollouts[2].mean())
+
+
+def _action_paid_data() -> OfflineData:
+    """Discrete(2) data of 300 ten-step episodes, random actions; the state is the time (t / 10), action 0 pays 1 and
+    action 1 pays 0.5, and the episode terminates after its tenth step whatever the actions."""
+    rng = np.random.default_rng(0)
+    obs_space, act_space = spaces.Box(-np.inf, np.inf, (1,), np.float32), spaces.Discrete(2)
+    layout = PackedLayout.of(obs_space, act_space)
+    n = 3000
+    packed = np.zeros((n, layout.width), np.float32)
+    cols = layout.fields(packed)
+    t = np.tile(np.arange(10), n // 10)
+    cols["observations"][:, 0] = t / 10
+    cols["next_observations"][:, 0] = (t + 1) / 10
+    cols["actions"][:, 0] = rng.integers(0, 2, n)
+    cols["rewards"][:] = np.where(cols["actions"][:, 0] == 0, 1.0, 0.5)
+    cols["terminations"][t == 9] = 1.0
+    return OfflineData(packed, np.arange(10, n + 1, 10), obs_space, act_space, "tests/action-paid")
+
+
+@pytest.mark.parametrize("action, reward", [(0, 1.0), (1, 0.5)])
+def test_discrete_fqe_estimates_a_fixed_policy_s_return(action, reward, tmp_path):
+    """FQE with one output per action, for a Discrete policy (a DiscreteCQL whose Q prefers ``action`` everywhere):
+    within 5 % of ``reward * sum_{t<10} 0.99^t`` from random data. Measured (seed 0): 9.561 for 9.562 at action 0,
+    4.785 for 4.781 at action 1."""
+    from sb3_offline.discrete import DiscreteCQL
+
+    data = _action_paid_data()
+    model = DiscreteCQL("MlpPolicy", None, dataset=data, offline_steps=0, seed=0)
+    with th.no_grad():  # a constant greedy action: the last layer's weights zero, its bias preferring `action`
+        last = model.policy.q_net.q_net[-1]
+        last.weight.zero_()
+        last.bias.copy_(th.tensor([1.0, 0.0] if action == 0 else [0.0, 1.0]))
+    fqe = FQE(model, dataset=data, offline_steps=2000, gamma=0.99, learning_rate=1e-3, seed=0,
+              policy_kwargs={"net_arch": [64, 64]})  # fmt: skip
+    fqe.learn()
+    truth = reward * sum(0.99**t for t in range(10))
+    print(f"discrete FQE, action {action}: {fqe.estimate_return():.3f} for {truth:.3f}")
+    assert fqe.estimate_return() == pytest.approx(truth, rel=0.05)
+    assert (fqe.predict(data.observations[:5], deterministic=True)[0] == action).all()
+    fqe.save(tmp_path / "fqe.zip")
+    loaded = FQE.load(tmp_path / "fqe.zip", dataset=data)  # data built in code is passed again
+    assert loaded.estimate_return() == pytest.approx(fqe.estimate_return(), rel=1e-6)

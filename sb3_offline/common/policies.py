@@ -88,6 +88,31 @@ class EnsembleCritic(BaseModel):
         return self.q_values(obs, actions)[0]
 
 
+class DiscreteEnsembleCritic(BaseModel):
+    """``n_critics`` Q networks with one output per action (``[n_critics, B, n_actions]``), computed as one batched
+    network, with :class:`EnsembleCritic`'s :meth:`q_values` (``[n_critics, B, 1]`` at the index actions given)."""
+
+    features_extractor: BaseFeaturesExtractor
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Discrete, net_arch: list[int],
+                 features_extractor: BaseFeaturesExtractor, features_dim: int,
+                 activation_fn: type[nn.Module] = nn.ReLU, n_critics: int = 1):  # fmt: skip
+        super().__init__(observation_space, action_space, features_extractor=features_extractor)
+        self.n_critics = n_critics
+        self.q_net = EnsembleMLP(n_critics, features_dim, int(action_space.n), net_arch, activation_fn)
+
+    def all_q_values(self, obs: th.Tensor) -> th.Tensor:
+        """``Q_j(s, a)`` for every member ``j`` and action ``a``: [n_critics, B, n_actions]."""
+        with th.no_grad():
+            features = self.extract_features(obs, self.features_extractor)
+        return self.q_net(features)
+
+    def q_values(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        q = self.all_q_values(obs)
+        index = actions.reshape(1, -1, 1).long().expand(q.shape[0], -1, 1)
+        return q.gather(2, index)
+
+
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _LOG_2 = math.log(2.0)
 

@@ -24,7 +24,7 @@ from torch import nn
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.offline_algorithm import OfflineAlgorithm
-from sb3_offline.common.policies import EnsembleCritic
+from sb3_offline.common.policies import DiscreteEnsembleCritic, EnsembleCritic
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
 from sb3_offline.datasets.loading import OfflineData
 
@@ -57,12 +57,14 @@ class FQEPolicy(BasePolicy):
         self.n_critics, self.activation_fn = n_critics, activation_fn
         self.features_extractor = self.make_features_extractor()
         dim = self.features_extractor.features_dim
-        self.critic = EnsembleCritic(
-            observation_space, action_space, self.net_arch, self.features_extractor, dim, activation_fn, True, n_critics
-        )
-        self.critic_target = EnsembleCritic(
-            observation_space, action_space, self.net_arch, self.features_extractor, dim, activation_fn, True, n_critics
-        )
+        def critic():  # Q(s, a) for Box actions; one output per action for Discrete ones
+            if isinstance(action_space, spaces.Discrete):
+                return DiscreteEnsembleCritic(observation_space, action_space, self.net_arch, self.features_extractor,
+                                              dim, activation_fn, n_critics)  # fmt: skip
+            return EnsembleCritic(observation_space, action_space, self.net_arch, self.features_extractor, dim,
+                                  activation_fn, True, n_critics)  # fmt: skip
+
+        self.critic, self.critic_target = critic(), critic()
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.target_policy = target_policy
@@ -83,6 +85,11 @@ class FQEPolicy(BasePolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self.target_policy._predict(observation, deterministic=True)
+
+    def policy_actions(self, obs: th.Tensor) -> th.Tensor:
+        """The evaluated policy's deterministic actions, [B, act_dim] (an index column for Discrete actions)."""
+        actions = self.target_policy._predict(obs, deterministic=True)
+        return actions.reshape(-1, 1) if isinstance(self.action_space, spaces.Discrete) else actions
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic)
@@ -129,6 +136,7 @@ class FQE(OfflineAlgorithm):
     """
 
     policy_aliases = {"MlpPolicy": FQEPolicy}  # noqa: RUF012 (SB3's convention)
+    action_space_types = (spaces.Box, spaces.Discrete)
     policy: FQEPolicy
 
     def __init__(
@@ -157,11 +165,8 @@ class FQE(OfflineAlgorithm):
             raise ValueError(f"target_update_interval must be >= 1, not {target_update_interval}")
         evaluated = _evaluated_policy(policy)
         model = policy if isinstance(policy, BaseAlgorithm) else None
-        if evaluated is not None and not isinstance(evaluated.action_space, spaces.Box):
-            raise ValueError(
-                f"FQE evaluates policies with continuous (Box) actions; this one has {evaluated.action_space} "
-                "(a discrete FQE is not here yet)"
-            )
+        if evaluated is not None and not isinstance(evaluated.action_space, (spaces.Box, spaces.Discrete)):
+            raise ValueError(f"FQE evaluates policies with Box or Discrete actions; this one has {evaluated.action_space}")
         if evaluated is not None:
             if dataset is None and model is not None:
                 dataset = getattr(model, "_offline_data", None) or getattr(model, "dataset", None)
@@ -209,7 +214,7 @@ class FQE(OfflineAlgorithm):
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         policy = self.policy
         with th.no_grad():
-            next_actions = policy.target_policy._predict(data.next_observations, deterministic=True)
+            next_actions = policy.policy_actions(data.next_observations)
             next_q = policy.critic_target.q_values(data.next_observations, next_actions).min(dim=0).values
             discounts = self.gamma if data.discounts is None else data.discounts
             target = data.rewards + (1.0 - data.dones) * discounts * next_q
