@@ -1,5 +1,5 @@
 """D4RL-style dataset recipes whose behaviour policies are trained with SB3's SAC (DQN for the Discrete-action
-``cartpole``), built on first use.
+``cartpole``, ``acrobot``, ``lunarlander``), built on first use.
 
 For an env, one SAC (or DQN) run (seeded) is evaluated every ``checkpoint_every`` steps. Its best checkpoint is the
 *expert*; the checkpoint whose score is closest to one third of the way from the random to the expert score is
@@ -70,6 +70,21 @@ class EnvRecipe:
         return getattr(stable_baselines3, self.algo.upper())
 
 
+# RL Zoo's DQN hyperparameters (hyperparams/dqn.yml) for Acrobot-v1 and LunarLander-v3, which are the same.
+_ZOO_DQN_CLASSIC = {
+    "learning_rate": 6.3e-4,
+    "batch_size": 128,
+    "buffer_size": 50_000,
+    "learning_starts": 0,
+    "gamma": 0.99,
+    "target_update_interval": 250,
+    "train_freq": 4,
+    "gradient_steps": -1,
+    "exploration_fraction": 0.12,
+    "exploration_final_eps": 0.1,
+    "policy_kwargs": {"net_arch": [256, 256]},
+}
+
 RECIPE_ENVS: dict[str, EnvRecipe] = {
     "pendulum": EnvRecipe(
         "Pendulum-v1", sac_steps=10_000, dataset_steps=50_000, checkpoint_every=500, sac_kwargs={"learning_starts": 500}
@@ -115,6 +130,22 @@ RECIPE_ENVS: dict[str, EnvRecipe] = {
             "exploration_final_eps": 0.04,
             "policy_kwargs": {"net_arch": [256, 256]},
         },
+    ),
+    "acrobot": EnvRecipe(
+        "Acrobot-v1",
+        sac_steps=100_000,
+        dataset_steps=50_000,
+        checkpoint_every=5_000,
+        algo="dqn",
+        sac_kwargs=dict(_ZOO_DQN_CLASSIC),  # RL Zoo's DQN hyperparameters for Acrobot-v1
+    ),
+    "lunarlander": EnvRecipe(
+        "LunarLander-v3",
+        sac_steps=100_000,
+        dataset_steps=100_000,
+        checkpoint_every=5_000,
+        algo="dqn",
+        sac_kwargs=dict(_ZOO_DQN_CLASSIC),  # RL Zoo's DQN hyperparameters for LunarLander-v3 (the same as Acrobot's)
     ),
     "halfcheetah": EnvRecipe(
         "HalfCheetah-v5",
