@@ -118,11 +118,18 @@ def test_ctrl_c_keeps_the_run(tmp_path, pendulum_small):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     process = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     npz = tmp_path / "logs" / "iql" / "Pendulum-v1_1" / "evaluations.npz"
-    deadline = time.time() + 120
+    deadline = time.time() + 900  # a loaded CI machine may take minutes to import and reach the first evaluation
     while not npz.exists() and process.poll() is None and time.time() < deadline:
         time.sleep(0.05)
+    if not npz.exists():  # interrupted before training began, the test would check nothing
+        process.kill()
+        pytest.fail(f"no evaluation after {time.time() - deadline + 900:.0f} s: {process.communicate()[1][-2000:]}")
     process.send_signal(signal.SIGINT)
-    out, err = process.communicate(timeout=120)
+    try:
+        out, err = process.communicate(timeout=300)
+    finally:  # never leave a 100k-step training behind a failed test
+        if process.poll() is None:
+            process.kill()
     assert process.returncode == 130, err
     run = tmp_path / "logs" / "iql" / "Pendulum-v1_1"
     result = json.load(open(run / "result.json"))
