@@ -7,6 +7,12 @@ import tempfile
 
 import gymnasium as gym
 import pytest
+import torch
+
+# One torch thread per test process, and for the processes tests start: two threads stall beside a busy core, and
+# CI machines run the suite beside other work.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+torch.set_num_threads(1)
 
 _ROOT = tempfile.mkdtemp(prefix="sb3-offline-tests-")
 os.environ["MINARI_DATASETS_PATH"] = _ROOT

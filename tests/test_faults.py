@@ -116,7 +116,10 @@ def test_ctrl_c_keeps_the_run(tmp_path, pendulum_small):
             "--offline-steps", "100000", "--online-steps", "0", "--eval-freq", "50", "--eval-episodes", "1",
             "--threads", "1", "--no-progress", "-f", str(tmp_path / "logs"), *TINY]  # fmt: skip
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C as a terminal gives it: a suite started in the background (`pytest ... &` from a script) runs with SIGINT
+    # ignored, and a child inherits that, so the child's SIGINT is set back to the default before it starts.
+    process = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     npz = tmp_path / "logs" / "iql" / "Pendulum-v1_1" / "evaluations.npz"
     deadline = time.time() + 900  # a loaded CI machine may take minutes to import and reach the first evaluation
     while not npz.exists() and process.poll() is None and time.time() < deadline:

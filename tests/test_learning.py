@@ -41,7 +41,7 @@ def test_ensemble_methods_beat_random_on_pendulum_medium(pendulum_medium, cls):
     steps, like keeping EvalCallback's best model. Measured on the recipe as CI builds it (seed 0, 2 threads):
     SAC-N -18.7, 86.5 (59.2 at 9k); EDAC -19.6, 46.4 (18.5 at 9k). On an earlier build of the recipe (another
     behaviour checkpoint), 1 thread, SAC-N reached 63-83 after 3k steps over three seeds."""
-    th.set_num_threads(2)
+    th.set_num_threads(1)
     model = cls("MlpPolicy", None, dataset=pendulum_medium.id, n_critics=10, normalize_observations=True,
                 offline_steps=6_000, seed=0, policy_kwargs={"net_arch": [256, 256]})  # fmt: skip
     scores = _best_of_checkpoints(model, pendulum_medium.id, chunks=2, chunk_steps=3_000)
@@ -54,7 +54,7 @@ def test_afu_learns_online_on_pendulum():
     exploration problem (a sparse goal reward behind a cost on every action) that tells little about the critic.
     The seed study reports AFU struggling online on Pendulum, so the bar is "clearly better than random", not
     "solved": random actions score about -1230; measured (seed 0) -445 after 4k steps, -620 after 8k."""
-    th.set_num_threads(2)
+    th.set_num_threads(1)
     model = AFU("MlpPolicy", "Pendulum-v1", learning_starts=1_000, seed=0)
     model.learn(8_000)
     env = gym.make("Pendulum-v1")
@@ -97,7 +97,7 @@ def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
     """IQL offline on the medium recipe with iql.yml's budget for it, 20k gradient steps. Threshold 20. Measured:
     47.3 (seeded evaluation reset, as here: 61.4 and 19.7 in two runs whose evaluation episodes were not seeded, which
     is why every check here seeds the first reset)."""
-    th.set_num_threads(2)
+    th.set_num_threads(1)
     model = IQL("MlpPolicy", None, dataset=pendulum_medium.id, offline_steps=20_000, seed=0)
     model.learn()
     mean, score = _score(model, pendulum_medium.id)
@@ -111,7 +111,8 @@ def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
         (DiscreteCQL, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500}),
         (DiscreteBCQ, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500}),
         (DiscreteIQL, {}),
-        (DiscreteQRCQL, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500}),
+        (DiscreteQRCQL, {"learning_rate": 1e-3, "batch_size": 64, "target_update_interval": 500,
+                         "policy_kwargs": {"net_arch": [256, 256], "n_quantiles": 50}}),  # discrete_qrcql.yml's
     ],
     ids=["DiscreteCQL", "DiscreteBCQ", "DiscreteIQL", "DiscreteQRCQL"],
 )
@@ -121,15 +122,15 @@ def test_the_discrete_algorithms_beat_their_data_on_cartpole_medium(minari_root,
     episode return. Both figures are printed (``-s``); the data's behaviour acts epsilon-greedily around a policy
     that scores 200.2 greedy (``sb3_offline/datasets/pinned/cartpole/scores.json``), so there is little room above the
     data at this budget. Measured (seed 0, 1 thread), data 216.5: DiscreteCQL 232.1 / 231.7, DiscreteBCQ 199.7 /
-    244.6, DiscreteIQL 220.8 / 222.4 (IQL's margin is thin: 3 %)."""
+    244.6, DiscreteIQL 220.8 / 222.4 (IQL's margin is thin: 3 %), DiscreteQRCQL (50 quantiles) 215.8 / 237.8."""
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline.datasets import load_offline_data, make_dataset
 
     dataset = make_dataset("sb3-offline/cartpole/medium-v0", verbose=0).id
     own = float(load_offline_data(dataset).episode_returns().mean())
-    model = cls("MlpPolicy", None, dataset=dataset, offline_steps=4_000, seed=0,
-                policy_kwargs={"net_arch": [256, 256]}, **kwargs)  # fmt: skip
+    kwargs = {"policy_kwargs": {"net_arch": [256, 256]}, **kwargs}
+    model = cls("MlpPolicy", None, dataset=dataset, offline_steps=4_000, seed=0, **kwargs)
     scores = []
     for k in range(2):
         model.learn(2_000, reset_num_timesteps=k == 0)
