@@ -5,7 +5,8 @@ thread, side by side in one run.
 
 Both sides: LunarLander-shaped random data (obs 8, 4 actions, 100k rows, 1000-step truncated episodes), a 2x256 ReLU
 Q network with one output per action, batch 32, alpha 1.0, a hard target copy every 8,000 gradient steps (d3rlpy's
-defaults; ours is SB3's ``QNetwork`` with ``net_arch=[256, 256]``). Each side is timed over its whole training loop
+defaults; ours is SB3's ``QNetwork`` with ``net_arch=[256, 256]``), no gradient clipping (d3rlpy's default; ours
+clips at 10 by default, as SB3's DQN). Each side is timed over its whole training loop
 (sampling, update, bookkeeping), in pairs (ours, then d3rlpy's), and the ratio is given pair by pair. d3rlpy pins
 gymnasium 1.0.0, so it runs in its own venv (``python -m venv d3 && d3/bin/pip install torch==2.13.0
 d3rlpy==2.8.1``); without one, only this project's figures are printed. Prints JSON.
@@ -50,7 +51,7 @@ def ours(steps: int, data: OfflineData) -> dict:
     th.set_num_threads(1)
     model = DiscreteCQL("MlpPolicy", None, dataset=data, offline_steps=10**9, batch_size=32, cql_alpha=1.0,
                         target_update_interval=8000, policy_kwargs={"net_arch": [256, 256]}, normalize_observations=False,
-                        seed=0, device="cpu")  # fmt: skip
+                        max_grad_norm=None, seed=0, device="cpu")  # fmt: skip
     return {"library": "sb3-offline", "threads": 1, "steps": steps, **offline_model_updates(model, steps, warmup=50)}
 
 
