@@ -66,7 +66,12 @@ def test_a_process_pool_gives_the_results_of_one_process(tmp_path):
 
 def test_a_local_ray_instance_gives_the_same_results(tmp_path):
     pytest.importorskip("ray")
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     on_ray = run_experiment(_cells(), str(tmp_path / "ray"), jobs=2, progress=False, ray_address="local")
+    # ray.init's own SIGTERM handler does not outlive the instance: a plain kill still ends this process
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
     alone = run_experiment(_cells(), str(tmp_path / "alone"), jobs=0, progress=False)
     assert _as_json(on_ray) == _as_json(alone)
     for cell in _cells():

@@ -16,7 +16,9 @@ import contextlib
 import json
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
@@ -269,8 +271,6 @@ def _exit_with_parent(parent: int, every: float = 0.5) -> None:
 
 def _one_thread_worker() -> None:
     """A pool worker's start: one torch thread, and a watch on the driver (see :func:`_exit_with_parent`)."""
-    import threading
-
     os.environ["OMP_NUM_THREADS"] = "1"
     import torch as th
 
@@ -286,9 +286,6 @@ class Interrupted(KeyboardInterrupt):
 def interrupts_end_workers():
     """SIGTERM raises :class:`Interrupted` in the driver (as Ctrl-C raises KeyboardInterrupt), so that the code that
     runs the workers ends them on the way out. A no-op outside the main thread."""
-    import signal
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -385,6 +382,9 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
     except ImportError as e:
         raise ImportError("--ray-address needs Ray: pip install 'sb3-offline[ray]'") from e
     started = not ray.is_initialized()
+    # ray.init installs its own SIGTERM handler and leaves it after ray.shutdown(): the process would then ignore a
+    # plain kill. The handlers are put back when the instance this function started is shut down.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     if started:
         runtime = {"env_vars": {"OMP_NUM_THREADS": "1"}}
         if address == "local":
@@ -403,6 +403,10 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
     finally:
         if started:
             ray.shutdown()
+            if threading.current_thread() is threading.main_thread():  # signal.signal works only there
+                for sig, handler in handlers.items():
+                    if handler is not None:
+                        signal.signal(sig, handler)
 
 
 def run_experiment(
