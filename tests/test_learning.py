@@ -39,7 +39,8 @@ def test_ensemble_methods_beat_random_on_pendulum_medium(pendulum_medium, cls):
     """SAC-N and EDAC (N = 10, sacn.yml / edac.yml's settings for this recipe) are not stable on this one-dimensional
     task at these budgets: the curve rises and falls. So the check is the best of the evaluations at 3k and 6k
     steps, like keeping EvalCallback's best model. Measured on the recipe as CI builds it (seed 0, 2 threads):
-    SAC-N -18.7, 86.5 (59.2 at 9k); EDAC -19.6, 46.4 (18.5 at 9k). On an earlier build of the recipe (another
+    SAC-N -18.7, 86.5 (59.2 at 9k); EDAC -19.6, 46.4 (18.5 at 9k). With 1 thread, as the suite runs now: SAC-N 39.5,
+    100.7; EDAC 14.3, 100.5. On an earlier build of the recipe (another
     behaviour checkpoint), 1 thread, SAC-N reached 63-83 after 3k steps over three seeds."""
     th.set_num_threads(1)
     model = cls("MlpPolicy", None, dataset=pendulum_medium.id, n_critics=10, normalize_observations=True,
