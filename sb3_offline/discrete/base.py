@@ -23,30 +23,42 @@ from sb3_offline.common.offline_algorithm import OfflineAlgorithm
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
 
 
-class DiscreteQPolicy(DQNPolicy):
-    """SB3's ``DQNPolicy`` (``q_net``, ``q_net_target``: ``QNetwork``), with the dataset's observation normalization
-    (:class:`NormalizedFlattenExtractor`, statistics saved with the policy) as its default features extractor."""
+class DiscreteQMixin:
+    """The action rule, the Q estimate and the observation statistics of a policy with one Q value per action:
+    shared by :class:`DiscreteQPolicy` (SB3's ``QNetwork``) and the QR-DQN policy (quantile means). A subclass names
+    its online and target networks (``network_names``) and gives ``Q(s, .)`` (:meth:`q_values`)."""
 
-    def __init__(self, *args: Any, features_extractor_class: type = NormalizedFlattenExtractor, **kwargs: Any):
-        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+    network_names = ("q_net", "q_net_target")
 
     def set_observation_statistics(self, mean, std) -> None:
-        for net in (self.q_net, self.q_net_target):
-            extractor = net.features_extractor
+        for name in self.network_names:
+            extractor = getattr(self, name).features_extractor
             if not isinstance(extractor, NormalizedFlattenExtractor):
                 raise ValueError(f"normalize_observations needs NormalizedFlattenExtractor, not {type(extractor).__name__}")
             extractor.set_statistics(mean, std)
 
+    def q_values(self, obs: th.Tensor) -> th.Tensor:
+        """``Q(s, .)`` [B, n_actions]."""
+        return self.q_net(obs)
+
     def greedy_actions(self, obs: th.Tensor) -> th.Tensor:
-        """The action rule [B, 1]: the argmax of ``q_net`` (a subclass may restrict it, as BCQ does)."""
-        return self.q_net(obs).argmax(dim=1, keepdim=True)
+        """The action rule [B, 1]: the argmax of ``Q`` (a subclass may restrict it, as BCQ does)."""
+        return self.q_values(obs).argmax(dim=1, keepdim=True)
 
     def _predict(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:
         return self.greedy_actions(obs).reshape(-1)
 
     def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``Q(s, a)`` [B, 1] of the (index) actions given: what the offline estimators score with."""
-        return self.q_net(obs).gather(1, actions.reshape(-1, 1).long())
+        return self.q_values(obs).gather(1, actions.reshape(-1, 1).long())
+
+
+class DiscreteQPolicy(DiscreteQMixin, DQNPolicy):
+    """SB3's ``DQNPolicy`` (``q_net``, ``q_net_target``: ``QNetwork``), with the dataset's observation normalization
+    (:class:`NormalizedFlattenExtractor`, statistics saved with the policy) as its default features extractor."""
+
+    def __init__(self, *args: Any, features_extractor_class: type = NormalizedFlattenExtractor, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 
 class DiscreteQLearning(OfflineAlgorithm):

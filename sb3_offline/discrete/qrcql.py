@@ -18,7 +18,7 @@ import torch as th
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
-from sb3_offline.discrete.base import DiscreteQLearning
+from sb3_offline.discrete.base import DiscreteQLearning, DiscreteQMixin
 
 try:
     from sb3_contrib.common.utils import quantile_huber_loss
@@ -27,34 +27,19 @@ except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("DiscreteQRCQL builds on sb3-contrib's QR-DQN: pip install 'sb3-offline[contrib]'") from e
 
 
-class QuantileQPolicy(QRDQNPolicy):
+class QuantileQPolicy(DiscreteQMixin, QRDQNPolicy):
     """sb3-contrib's ``QRDQNPolicy`` (``quantile_net``, ``quantile_net_target``: ``[B, n_quantiles, n_actions]``), with
     the dataset's observation normalization (:class:`NormalizedFlattenExtractor`) as its default features extractor
-    and the action rule and Q estimate of :class:`~sb3_offline.discrete.base.DiscreteQPolicy`."""
+    and :class:`~sb3_offline.discrete.base.DiscreteQMixin`'s action rule and Q estimate on the quantile mean."""
+
+    network_names = ("quantile_net", "quantile_net_target")
 
     def __init__(self, *args: Any, features_extractor_class: type = NormalizedFlattenExtractor, **kwargs: Any):
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
-    def set_observation_statistics(self, mean, std) -> None:
-        for net in (self.quantile_net, self.quantile_net_target):
-            extractor = net.features_extractor
-            if not isinstance(extractor, NormalizedFlattenExtractor):
-                raise ValueError(f"normalize_observations needs NormalizedFlattenExtractor, not {type(extractor).__name__}")
-            extractor.set_statistics(mean, std)
-
     def q_values(self, obs: th.Tensor) -> th.Tensor:
         """``Q(s, .)`` [B, n_actions]: the mean over the quantiles."""
         return self.quantile_net(obs).mean(dim=1)
-
-    def greedy_actions(self, obs: th.Tensor) -> th.Tensor:
-        return self.q_values(obs).argmax(dim=1, keepdim=True)
-
-    def _predict(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:
-        return self.greedy_actions(obs).reshape(-1)
-
-    def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """``Q(s, a)`` [B, 1] of the (index) actions given, the quantile mean: what the offline estimators score with."""
-        return self.q_values(obs).gather(1, actions.reshape(-1, 1).long())
 
 
 class DiscreteQRCQL(DiscreteQLearning):
