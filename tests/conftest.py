@@ -27,6 +27,8 @@ gym.register("ToyGoal-v0", entry_point="toy_env:ToyGoalEnv", max_episode_steps=5
 gym.register("ToyChain-v0", entry_point="toy_env:ToyChainEnv", max_episode_steps=50)
 # MiniGrid's Dict layout (direction, a 7x7x3 image, a mission text) with Discrete actions: see test_discrete.py.
 gym.register("ToyGrid-v0", entry_point="toy_env:ToyGridEnv", max_episode_steps=30)
+# Atari's frames (RGB uint8, [H, W, 3]) with Discrete actions: see test_discrete.py.
+gym.register("ToyAtari-v0", entry_point="toy_env:ToyAtariEnv", max_episode_steps=30)
 
 
 @pytest.fixture(scope="session")

@@ -337,9 +337,117 @@ def test_missions_that_differ_are_refused_with_the_reason(minari_root):
         collect_dataset("tests/toygrid/missions-v0", env, "random", n_steps=200, seed=0)
 
 
-def test_image_observations_are_refused_with_the_reason():
+def test_atari_s_published_layout_loads_as_frames_stored_once(minari_root):
+    """Minari's ``atari/*`` layout: raw RGB frames ``(210, 160, 3)`` uint8, Discrete actions. They load channel-first
+    and uint8, each frame once (``T + 1`` per episode), the rows' observation columns holding frame indices."""
+    import minari
+
+    env = gym.make("ToyAtari-v0", shape=(210, 160, 3))
+    ds = collect_dataset("tests/toyatari/raw-v0", env, "random", n_steps=90, seed=0)
+    data = load_offline_data(ds.id)
+    assert data.observation_space == spaces.Box(0, 255, (3, 210, 160), np.uint8) and data.is_image
+    n_frames = len(data) + data.n_episodes
+    assert data.frames.shape == (n_frames, 3, 210, 160) and data.frames.dtype == np.uint8
+    assert data.packed.shape == (90, 7)  # obs index, next-obs index, action, reward, terminated, truncated, MC return
+    stored = np.concatenate([ep.observations for ep in minari.load_dataset(ds.id).iterate_episodes()])
+    np.testing.assert_array_equal(data.frames, stored.transpose(0, 3, 1, 2))
+    start = 0
+    for k, end in enumerate(data.episode_ends):  # episode k's frames follow the k frames of the episodes before
+        rows = np.arange(start, end)
+        np.testing.assert_array_equal(data.observations[rows, 0], rows + k)
+        np.testing.assert_array_equal(data.next_observations[rows, 0], rows + k + 1)
+        start = end
+    np.testing.assert_array_equal(data.observation_frames([3, 4], next_observations=True), data.frames[[4, 5]])
+    with pytest.raises(ValueError, match="1/255"):
+        data.observation_stats()
+
+
+@pytest.fixture(scope="module")
+def atari_dataset(minari_root):
+    return collect_dataset("tests/toyatari/random-v0", "ToyAtari-v0", "random", n_steps=400, seed=0)
+
+
+def _image_buffer(buffer_size: int = 10, **kwargs):
+    from sb3_offline.common.buffers import OfflineReplayBuffer
+
+    space = spaces.Box(0, 255, (3, 6, 6), np.uint8)
+    return OfflineReplayBuffer(buffer_size, space, spaces.Discrete(3), "cpu", seed=0, **kwargs)
+
+
+@pytest.mark.parametrize("complete_episodes", [False, True])
+def test_online_images_are_stored_and_sampled_with_their_rows(complete_episodes):
+    """Each online transition ``k`` has the observation filled with ``k``, the next one with ``k + 1`` and reward
+    ``k``: every sampled row's images must be its own, through the FIFO's wrap-around and held episodes."""
+    buffer = _image_buffer(complete_episodes=complete_episodes)
+    for k in range(25):
+        obs = np.full((1, 3, 6, 6), k, np.uint8)
+        buffer.add(obs, obs + 1, np.array([[k % 3]]), np.array([float(k)]), np.array([k % 4 == 3]), [{}])
+    assert buffer.n_online == 10 and buffer.online_frames.shape[1:] == (2, 3, 6, 6)
+    batch = buffer.sample(64)
+    assert batch.observations.dtype == th.uint8 and batch.observations.shape == (64, 3, 6, 6)
+    k = batch.rewards.reshape(-1, 1, 1, 1).to(th.uint8)
+    assert (batch.observations == k).all() and (batch.next_observations == k + 1).all()
+    written = 24 if complete_episodes else 25  # held episodes: transition 24's has not ended
+    assert set(batch.rewards.reshape(-1).tolist()) <= set(range(written - 10, written))  # the last 10 written only
+
+
+def test_offline_and_online_images_mix_in_one_batch(atari_dataset):
+    """With ``mixing_ratio`` half of a batch comes from the dataset's frames and half from the online store, each
+    looked up in its own store."""
+    from sb3_offline.common.buffers import OfflineReplayBuffer
+
+    data = load_offline_data(atari_dataset.id)
+
+    buffer = OfflineReplayBuffer(50, data.observation_space, data.action_space, "cpu", seed=0, mixing_ratio=0.5,
+                                 offline_data=data)  # fmt: skip
+    for _ in range(20):
+        obs = np.full((1, 3, 44, 44), 7, np.uint8)
+        buffer.add(obs, obs + 1, np.array([[1]]), np.array([-1.0]), np.array([False]), [{}])
+    state = buffer.generator.get_state()
+    batch = buffer.sample(32)
+    buffer.generator.set_state(state)
+    offline_rows = th.randint(len(data), (16,), generator=buffer.generator).numpy()
+    np.testing.assert_array_equal(batch.observations[:16].numpy(), data.observation_frames(offline_rows))
+    np.testing.assert_array_equal(batch.next_observations[:16].numpy(), data.observation_frames(offline_rows, True))
+    assert (batch.observations[16:] == 7).all() and (batch.next_observations[16:] == 8).all()
+
+
+@pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteBCQ, DiscreteIQL, DiscreteQRCQL])
+def test_image_observations_round_trip_from_the_dataset_to_predict(cls, atari_dataset, tmp_path):
+    """``CnnPolicy`` (SB3's NatureCNN) trains offline on the frames and online in the env (``[H, W, C]`` frames,
+    transposed by SB3); the saved model predicts the env's own frames as before."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.torch_layers import NatureCNN
+
+    env = gym.make("ToyAtari-v0")
+    model = cls("CnnPolicy", env, dataset=atari_dataset.id, offline_steps=20, online_steps=12, batch_size=8,
+                learning_starts=0, seed=0)  # fmt: skip
+    assert model.observation_space.shape == (3, 44, 44) and not model.normalize_observations
+    assert isinstance(model.policy.features_extractor if cls is DiscreteIQL else model.policy.q_net.features_extractor
+                      if cls is not DiscreteQRCQL else model.policy.quantile_net.features_extractor, NatureCNN)  # fmt: skip
+    before = {name: p.detach().clone() for name, p in model.policy.named_parameters() if "target" not in name}
+    model.learn()
+    assert model.replay_buffer.n_online >= 12
+    untrained = [name for name, p in model.policy.named_parameters() if name in before and th.equal(before[name], p)]
+    assert not untrained, "every parameter but the targets' (the CNNs included) must be trained"
+    obs, _ = env.reset(seed=1)
+    frames = np.stack([env.step(a)[0] for a in (0, 1, 2, 2)])
+    actions, _ = model.predict(frames, deterministic=True)
+    assert actions.shape == (4,) and set(actions.tolist()) <= {0, 1, 2}
+    mean, _ = evaluate_policy(model, Monitor(env), n_eval_episodes=2)
+    assert np.isfinite(mean)
+    model.save(tmp_path / "atari.zip")
+    loaded = cls.load(tmp_path / "atari.zip")
+    np.testing.assert_array_equal(loaded.predict(frames, deterministic=True)[0], actions)
+
+
+def test_image_datasets_are_refused_where_they_cannot_train(atari_dataset):
+    with pytest.raises(DatasetError, match=r"image observations.*discrete-action algorithms take them"):
+        IQL("MlpPolicy", None, dataset=atari_dataset.id)
+    with pytest.raises(ValueError, match="normalize_observations=True.*image observations"):
+        DiscreteCQL("CnnPolicy", None, dataset=atari_dataset.id, normalize_observations=True)
     from sb3_offline.datasets.loading import check_spaces
 
-    frames = spaces.Box(0, 255, (210, 160, 3), np.uint8)  # Atari's raw frames (atari/<game>/expert-v0)
-    with pytest.raises(DatasetError, match=r"image observations \(Atari\) need uint8 storage and a CnnPolicy"):
-        check_spaces(frames, spaces.Discrete(18), "Dataset 'atari/centipede/expert-v0'", discrete=True)
+    with pytest.raises(DatasetError, match=r"shape \(4, 4\).*uint8 images"):
+        check_spaces(spaces.Box(0, 1, (4, 4), np.float32), spaces.Discrete(2), "X", discrete=True)

@@ -161,3 +161,36 @@ class ToyGridEnv(gym.Env):
             self.pos = np.clip(self.pos + move, 0, 4)
         done = bool((self.pos == 4).all())
         return self._obs(), (1.0 - 0.9 * self.t / 30) if done else 0.0, done, False, {}
+
+
+class ToyAtariEnv(gym.Env):
+    """Atari's published observation layout without ALE: raw RGB frames ``Box(0, 255, (H, W, 3), uint8)`` (the
+    Minari ``atari/*`` datasets: (210, 160, 3)) and Discrete actions (0 stay, 1 left, 2 right).
+
+    A bright 4x4 square sits in a row of ``width // 4`` cells; the goal is the rightmost cell. The frame shows the
+    square (red channel) and the goal (green channel); reward 1 on reaching the goal, which ends the episode, else 0.
+    """
+
+    action_space = spaces.Discrete(3)
+
+    def __init__(self, shape=(44, 44, 3)):
+        self.shape = tuple(shape)
+        self.observation_space = spaces.Box(0, 255, self.shape, np.uint8)
+        self.cells = self.shape[1] // 4
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.cell = int(self.np_random.integers(self.cells - 1))
+        return self._obs(), {}
+
+    def _obs(self):
+        frame = np.zeros(self.shape, np.uint8)
+        row = self.shape[0] // 2
+        frame[row : row + 4, 4 * (self.cells - 1) : 4 * self.cells, 1] = 200
+        frame[row : row + 4, 4 * self.cell : 4 * self.cell + 4, 0] = 255
+        return frame
+
+    def step(self, action):
+        self.cell = int(np.clip(self.cell + (0, -1, 1)[int(action)], 0, self.cells - 1))
+        done = self.cell == self.cells - 1
+        return self._obs(), float(done), done, False, {}

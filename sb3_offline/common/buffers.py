@@ -10,7 +10,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_offline.datasets.layout import PackedLayout
+from sb3_offline.datasets.layout import PackedLayout, is_image_observation
 from sb3_offline.datasets.loading import OfflineData
 
 
@@ -98,6 +98,11 @@ class OfflineReplayBuffer(ReplayBuffer):
     :param complete_episodes: online rows become sampleable only once their episode ends, with its complete
         Monte-Carlo returns (the Cal-QL authors add whole trajectories); otherwise each row is sampleable at once and
         carries ``-inf`` until its episode ends.
+
+    Image observations (``uint8``, ``[C, H, W]``) stay ``uint8``: the dataset's frames once each (``offline_frames``,
+    the rows' observation columns index them), and two frames per online slot (``online_frames``
+    ``[buffer_size, 2, C, H, W]``, the observation and the next one). A batch's observations come out as ``uint8``
+    images, which SB3's policies scale by 1/255 (``preprocess_obs``).
     """
 
     def __init__(
@@ -134,6 +139,11 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.complete_episodes = complete_episodes
         self.layout = PackedLayout.of(observation_space, action_space)
         self.width = self.layout.width
+        self.image_shape: tuple[int, ...] | None = (
+            tuple(observation_space.shape) if is_image_observation(observation_space) else None
+        )
+        self.offline_frames: th.Tensor | None = None
+        self.online_frames: th.Tensor | None = None
         self.generator = th.Generator(device=self.device)
         self.count_generator = th.Generator()
         self.seed(seed)
@@ -142,6 +152,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.n_added = 0
         self._episode_rows: list[list[int]] = [[] for _ in range(n_envs)]
         self._pending: list[list[np.ndarray]] = [[] for _ in range(n_envs)]  # complete_episodes: rows not yet added
+        self._pending_frames: list[list[np.ndarray]] = [[] for _ in range(n_envs)]  # and their frames (images)
         if offline_data is not None:
             self.set_offline_data(offline_data)
 
@@ -164,7 +175,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         if device == self._device:
             return
         self._device = device
-        for name in ("offline", "online"):
+        for name in ("offline", "online", "offline_frames", "online_frames"):
             tensor = getattr(self, name, None)
             if tensor is not None:
                 setattr(self, name, tensor.to(device))
@@ -188,6 +199,8 @@ class OfflineReplayBuffer(ReplayBuffer):
         device = state.pop("generator_device")
         state = {"reward_scale": 1.0, "reward_bias": 0.0, "complete_episodes": False, **state}  # older buffers
         state.setdefault("_pending", [[] for _ in range(state.get("n_envs", 1))])
+        state.setdefault("_pending_frames", [[] for _ in range(state.get("n_envs", 1))])
+        state = {"image_shape": None, "offline_frames": None, "online_frames": None, **state}
         self.__dict__.update(state)
         if "layout" not in state:  # a buffer pickled before the layout object
             self.layout = PackedLayout.of(self.observation_space, self.action_space)
@@ -202,6 +215,13 @@ class OfflineReplayBuffer(ReplayBuffer):
         itself is left as it was, so one ``OfflineData`` can serve models with other discounts or reward settings."""
         if data.packed.shape[1] != self.width:
             raise ValueError(f"Dataset rows have {data.packed.shape[1]} columns, the buffer expects {self.width}.")
+        if (data.frames is None) != (self.image_shape is None) or (
+            data.frames is not None and tuple(data.frames.shape[1:]) != self.image_shape
+        ):
+            frames = "flat observations" if data.frames is None else f"image frames {data.frames.shape[1:]}"
+            raise ValueError(f"Dataset has {frames}, the buffer expects {self.image_shape or 'flat observations'}.")
+        # The frames are never written to: shared with the data (on the CPU) rather than copied.
+        self.offline_frames = None if data.frames is None else th.from_numpy(data.frames).to(self.device)
         packed = data.packed.copy()
         columns = self.fields(packed)
         columns["rewards"][:] = transform_rewards(columns["rewards"], self.reward_scale, self.reward_bias)
@@ -246,8 +266,12 @@ class OfflineReplayBuffer(ReplayBuffer):
         terminated = done & ~timeouts if self.handle_timeout_termination else done
         rows = np.zeros((n, self.width), dtype=np.float32)
         cols = self.fields(rows)
-        cols["observations"][:] = np.asarray(obs).reshape(n, -1)
-        cols["next_observations"][:] = np.asarray(next_obs).reshape(n, -1)
+        frames = None
+        if self.image_shape is not None:  # the images go to the frame store; the columns get their slots in _write_rows
+            frames = np.stack([np.asarray(obs), np.asarray(next_obs)], axis=1).astype(np.uint8, copy=False)
+        else:
+            cols["observations"][:] = np.asarray(obs).reshape(n, -1)
+            cols["next_observations"][:] = np.asarray(next_obs).reshape(n, -1)
         cols["actions"][:] = np.asarray(action).reshape(n, -1)
         cols["rewards"][:] = transform_rewards(np.asarray(reward, dtype=np.float32), self.reward_scale, self.reward_bias)
         cols["terminations"][:] = terminated
@@ -256,10 +280,12 @@ class OfflineReplayBuffer(ReplayBuffer):
         if self.complete_episodes:
             for env_idx in range(n):
                 self._pending[env_idx].append(rows[env_idx])
+                if frames is not None:
+                    self._pending_frames[env_idx].append(frames[env_idx])
                 if done[env_idx]:
-                    self._add_episode(self._pending[env_idx])
+                    self._add_episode(self._pending[env_idx], self._pending_frames[env_idx])
             return
-        index = self._write_rows(rows)
+        index = self._write_rows(rows, frames)
         for env_idx in range(n):
             episode = self._episode_rows[env_idx]
             episode.append(int(index[env_idx]))
@@ -267,33 +293,54 @@ class OfflineReplayBuffer(ReplayBuffer):
                 self._close_episode(episode)
                 episode.clear()
 
-    def _add_episode(self, pending: list[np.ndarray]) -> None:
-        """Add an episode's held rows at once, each with its return-to-go; empties ``pending``."""
+    def _add_episode(self, pending: list[np.ndarray], pending_frames: list[np.ndarray]) -> None:
+        """Add an episode's held rows (and their frames) at once, each with its return-to-go; empties both lists."""
         episode = np.stack(pending)
         columns = self.fields(episode)
         columns["mc_returns"][:] = self._returns_to_go(columns["rewards"], np.array([len(episode)]))
-        self._write_rows(episode)
+        self._write_rows(episode, np.stack(pending_frames) if pending_frames else None)
         pending.clear()
+        pending_frames.clear()
 
-    def _write_rows(self, rows: np.ndarray) -> np.ndarray:
-        """Add packed rows to the online FIFO; returns the slots they took. Of more rows than the FIFO holds, the last
-        ``buffer_size`` stay (one write per slot: duplicate indices in one write have no defined winner)."""
+    def _write_rows(self, rows: np.ndarray, frames: np.ndarray | None = None) -> np.ndarray:
+        """Add packed rows (and, for images, their frames ``[n, 2, C, H, W]``) to the online FIFO; returns the slots
+        they took. Of more rows than the FIFO holds, the last ``buffer_size`` stay (one write per slot: duplicate
+        indices in one write have no defined winner)."""
         n = len(rows)
         kept = rows[-self.buffer_size :]
         index = (self.pos + (n - len(kept)) + np.arange(len(kept))) % self.buffer_size
-        self.online[th.as_tensor(index, device=self.device)] = th.from_numpy(np.ascontiguousarray(kept)).to(self.device)
+        slots = th.as_tensor(index, device=self.device)
+        if frames is not None:
+            self._reserve_frames(int(index.max()) + 1)
+            self.online_frames[slots] = th.from_numpy(np.ascontiguousarray(frames[-self.buffer_size :])).to(self.device)
+            cols = self.fields(kept)
+            cols["observations"][:, 0] = 2 * index
+            cols["next_observations"][:, 0] = 2 * index + 1
+        self.online[slots] = th.from_numpy(np.ascontiguousarray(kept)).to(self.device)
         self.pos = (self.pos + n) % self.buffer_size
         self.n_added += n
         self.full = self.n_added >= self.buffer_size
         return index
 
+    def _reserve_frames(self, slots: int) -> None:
+        """Room for the frames of the first ``slots`` online slots: the store grows by doubling up to ``buffer_size``
+        (images are large, and SB3's default buffer of a million slots would be gigabytes before the first one)."""
+        held = 0 if self.online_frames is None else len(self.online_frames)
+        if slots <= held:
+            return
+        grown = th.empty((min(self.buffer_size, max(slots, 2 * held, 1024)), 2, *self.image_shape), dtype=th.uint8,
+                         device=self.device)  # fmt: skip
+        if held:
+            grown[:held] = self.online_frames
+        self.online_frames = grown
+
     def end_unfinished_episodes(self) -> None:
         """The env is about to be reset mid-episode (a new ``learn()``, or the first after ``load()``): the rows of the
         interrupted episodes are added as episodes that end there (returns-to-go up to their last row, as at a time
         limit), so the next episode's rows never join them."""
-        for pending in self._pending:
+        for pending, pending_frames in zip(self._pending, self._pending_frames):
             if pending:
-                self._add_episode(pending)
+                self._add_episode(pending, pending_frames)
         for rows in self._episode_rows:
             if rows:
                 self._close_episode(rows)
@@ -324,34 +371,52 @@ class OfflineReplayBuffer(ReplayBuffer):
         return int(th.binomial(th.tensor(float(batch_size)), p, generator=self.count_generator))
 
     def sample_packed(self, batch_size: int) -> th.Tensor:
-        """``batch_size`` packed rows: ``mixing_ratio`` of them offline once online data exists."""
+        """``batch_size`` packed rows: ``mixing_ratio`` of them offline once online data exists (the offline ones
+        first). For images, the observation columns index the frames of each part (see :meth:`sample`)."""
+        return th.cat(self._sample_parts(batch_size)[0])
+
+    def _sample_parts(self, batch_size: int) -> tuple[list[th.Tensor], list[th.Tensor | None]]:
+        """The offline rows and the online rows of a batch (one part when the other has none), with each part's
+        frame store (``None`` for flat observations)."""
         if self.size() == 0:
             raise RuntimeError("The replay buffer is empty: nothing to sample.")
-        k = self._offline_count(batch_size)
-        parts = []
+        if self.online is None and self.n_offline > 0:  # the offline phase: one randint, one gather
+            k = batch_size
+        else:
+            k = self._offline_count(batch_size)
+        parts, stores = [], []
         if k > 0:
-            parts.append(
-                self.offline.index_select(0, th.randint(self.n_offline, (k,), device=self.device, generator=self.generator))
-            )
+            idx = th.randint(self.n_offline, (k,), device=self.device, generator=self.generator)
+            parts.append(self.offline.index_select(0, idx))
+            stores.append(self.offline_frames)
         if k < batch_size:
             assert self.online is not None
             idx = th.randint(self.n_online, (batch_size - k,), device=self.device, generator=self.generator)
             parts.append(self.online.index_select(0, idx))
-        return parts[0] if len(parts) == 1 else th.cat(parts)
+            stores.append(None if self.online_frames is None else self.online_frames.flatten(0, 1))
+        return parts, stores
+
+    def _images(self, parts: list[th.Tensor], stores: list[th.Tensor | None], field: str) -> th.Tensor:
+        """The ``uint8`` images of a batch's ``observations`` or ``next_observations``: each part's frame indices
+        looked up in its own store."""
+        column = self.layout.slices[field].start
+        images = [store.index_select(0, rows[:, column].long()) for rows, store in zip(parts, stores)]
+        return images[0] if len(images) == 1 else th.cat(images)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:
         if env is not None:
             raise ValueError("VecNormalize is not supported: observation normalization belongs to the policy here.")
-        if self.online is None and self.n_offline > 0:  # the offline phase: one randint, one gather
-            idx = th.randint(self.n_offline, (batch_size,), device=self.device, generator=self.generator)
-            rows = self.offline.index_select(0, idx)
-        else:
-            rows = self.sample_packed(batch_size)
+        parts, stores = self._sample_parts(batch_size)
+        rows = parts[0] if len(parts) == 1 else th.cat(parts)
         c = self.layout.columns(rows)
+        observations, next_observations = c["observations"], c["next_observations"]
+        if self.image_shape is not None:
+            observations = self._images(parts, stores, "observations")
+            next_observations = self._images(parts, stores, "next_observations")
         return OfflineReplayBufferSamples(
-            observations=c["observations"],
+            observations=observations,
             actions=c["actions"],
-            next_observations=c["next_observations"],
+            next_observations=next_observations,
             dones=c["terminations"],
             rewards=c["rewards"],
             mc_returns=c["mc_returns"],

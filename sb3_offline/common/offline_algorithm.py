@@ -128,12 +128,17 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         self.offline_steps = offline_steps
         self.online_steps = online_steps
         self.mixing_ratio = mixing_ratio
-        if normalize_observations == "auto":
-            normalize_observations = self._offline_data is not None
+        if normalize_observations == "auto":  # images: SB3's policies scale them by 1/255 themselves
+            normalize_observations = self._offline_data is not None and not self._offline_data.is_image
         elif normalize_observations and self._offline_data is None:
             raise ValueError(
                 "normalize_observations=True takes the statistics from a dataset, and there is none: pass dataset=, "
                 "or leave normalize_observations='auto' (on with a dataset, off without one)."
+            )
+        elif normalize_observations and self._offline_data.is_image:
+            raise ValueError(
+                f"normalize_observations=True: dataset {self._offline_data.dataset_id!r} has image observations, which "
+                "SB3's policies scale by 1/255 (normalize_images) rather than by per-feature statistics; leave it 'auto'."
             )
         self.normalize_observations = normalize_observations
         self.normalize_reward, self.reward_scale, self.reward_bias = normalize_reward, reward_scale, reward_bias

@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from minari import MinariDataset
 
-from sb3_offline.datasets.layout import PackedLayout
+from sb3_offline.datasets.layout import PackedLayout, channels_first, is_image_observation
 from sb3_offline.datasets.wrappers import (
     flat_observation_space,
     flatten_keys,
@@ -55,6 +55,11 @@ class OfflineData:
     (see :mod:`sb3_offline.datasets.wrappers`): ``observation_space`` is then the flat float32 Box,
     ``observation_keys`` the top-level keys its columns hold, in order (e.g. ``("observation", "desired_goal")``),
     and ``source_observation_space`` the dataset's own Dict space. Both are ``None`` for a Box dataset.
+
+    A dataset of image observations (Atari's ``uint8`` frames) keeps them in ``frames`` ``[n_frames, C, H, W]``
+    (channel-first, as SB3's ``CnnPolicy`` takes them; an ``[H, W, C]`` dataset is transposed once when loaded), each
+    once: ``observations`` and ``next_observations`` then hold frame indices (:mod:`.layout`), ``observation_space``
+    is the channel-first ``uint8`` space, and :meth:`observation_frames` gives the images of rows.
     """
 
     packed: np.ndarray
@@ -68,6 +73,7 @@ class OfflineData:
     from_id: bool = False
     observation_keys: tuple[str, ...] | None = None
     source_observation_space: spaces.Dict | None = None
+    frames: np.ndarray | None = None
 
     def __post_init__(self):
         for name, view in PackedLayout.of(self.observation_space, self.action_space).fields(self.packed).items():
@@ -109,11 +115,29 @@ class OfflineData:
         return OfflineData(
             np.ascontiguousarray(self.packed[rows]), np.cumsum(lengths).astype(self.episode_ends.dtype),
             self.observation_space, self.action_space, self.dataset_id, dict(self.metadata), False,
-            self.observation_keys, self.source_observation_space,
+            self.observation_keys, self.source_observation_space, self.frames,
         )  # fmt: skip
+
+    @property
+    def is_image(self) -> bool:
+        """Image observations, held as ``frames`` (the packed observation columns are frame indices)."""
+        return self.frames is not None
+
+    def observation_frames(self, index: np.ndarray, next_observations: bool = False) -> np.ndarray:
+        """The images ``[len(index), C, H, W]`` (``uint8``) of the rows ``index``: their observations, or their next
+        observations."""
+        if self.frames is None:
+            raise ValueError(f"Dataset {self.dataset_id!r} has flat observations, not image frames.")
+        column = self.next_observations if next_observations else self.observations
+        return self.frames[column[np.asarray(index)].reshape(-1).astype(np.int64)]
 
     def observation_stats(self, eps: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation (plus ``eps``) of the observations, as IQL's normalization uses them."""
+        if self.is_image:
+            raise ValueError(
+                f"Dataset {self.dataset_id!r} has image observations: SB3's CnnPolicy scales them by 1/255 itself, and "
+                "there is no per-feature normalization of images (normalize_observations=False)."
+            )
         mean = self.observations.mean(axis=0, dtype=np.float64)
         std = self.observations.std(axis=0, dtype=np.float64) + eps
         return mean.astype(np.float32), std.astype(np.float32)
@@ -270,12 +294,17 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, wh
         )
     if not isinstance(observation_space, spaces.Box):
         raise DatasetError(f"{where} has {observation_space} observations: only Box observations are supported yet.")
-    if len(observation_space.shape) != 1:
+    if is_image_observation(observation_space):
+        if not discrete:
+            raise DatasetError(
+                f"{where} has image observations {observation_space}: the discrete-action algorithms take them (their "
+                "CnnPolicy, as SB3's DQN); this algorithm's networks take flat (1-D) observations."
+            )
+    elif len(observation_space.shape) != 1:
         raise DatasetError(
-            f"{where} has observations of shape {observation_space.shape}: only flat (1-D) Box observations (and Dict "
-            "ones, flattened) are supported yet; image observations (Atari) need uint8 storage and a CnnPolicy, which "
-            "this package does not have yet. Flatten small ones (gymnasium.wrappers.FlattenObservation) before "
-            "collecting the dataset."
+            f"{where} has observations of shape {observation_space.shape}: only flat (1-D) Box observations, Dict ones "
+            "(flattened) and uint8 images (a Box of 3 dimensions, bounds 0 and 255: Atari's frames) are supported. "
+            "Flatten other ones (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
         )
     if isinstance(action_space, spaces.Discrete):
         if int(action_space.start) != 0:
@@ -632,10 +661,11 @@ def pack_episodes(
     n: int,
     n_episodes: int,
     where: str,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Episodes' raw fields (``observations``, one row more than the steps, nested dicts for a Dict space;
     ``actions``, ``rewards``, ``terminations``, ``truncations``) as one packed float32 array (actions not scaled,
-    MC returns not filled) and the episode ends: ``n`` transitions in ``n_episodes`` episodes."""
+    MC returns not filled), the episode ends (``n`` transitions in ``n_episodes`` episodes) and, for image
+    observations, their frames (``[n + n_episodes, C, H, W]`` uint8; the packed observations are their indices)."""
     source_space = observation_space if isinstance(observation_space, spaces.Dict) else None
     columns = leaf_columns(source_space) if source_space is not None else None
     leaves = dict(observation_leaves(source_space)) if source_space is not None else None
@@ -644,9 +674,13 @@ def pack_episodes(
     packed = np.empty((n, layout.width), dtype=np.float32)
     arrays = layout.fields(packed)
     ends = np.empty(n_episodes, dtype=np.int64)
+    frames = _FrameStore(observation_space, n + n_episodes) if is_image_observation(observation_space) else None
     pos = 0
     for k, ep in enumerate(episodes):
-        obs = _observation_columns(ep["observations"], columns, where, k, leaves)
+        if frames is not None:  # the episode's frames stored once; its rows' observation columns index them
+            obs = [(frames.add(ep["observations"], where, k), slice(None))]
+        else:
+            obs = _observation_columns(ep["observations"], columns, where, k, leaves)
         for path, seen in texts.items():
             seen.update(_text_values(ep["observations"], path))
         t = len(ep["rewards"])
@@ -667,6 +701,8 @@ def pack_episodes(
         pos = end
     if pos != n:
         raise DatasetError(f"{where}: episodes hold {pos} steps but the metadata says total_steps={n}.")
+    if frames is not None and frames.count != n + n_episodes:
+        raise DatasetError(f"{where}: episodes hold {frames.count} frames for {n} steps in {n_episodes} episodes.")
     for path, seen in texts.items():
         if len(seen) > 1:
             examples = ", ".join(repr(v) for v in sorted(seen)[:3])
@@ -677,7 +713,30 @@ def pack_episodes(
                 "(MiniGrid's FourRooms: one mission) loads; for BabyAI-style missions, encode them as a Box entry "
                 "(e.g. a one-hot of the mission) before collecting."
             )
-    return packed, ends
+    return packed, ends, None if frames is None else frames.array
+
+
+class _FrameStore:
+    """The frames of image observations, filled episode by episode, channel-first (``uint8``)."""
+
+    def __init__(self, space: spaces.Box, capacity: int):
+        self.shape = tuple(space.shape)
+        self.transpose = channels_first(space) is not space  # an [H, W, C] dataset
+        self.array = np.empty((capacity, *channels_first(space).shape), dtype=np.uint8)
+        self.count = 0
+
+    def add(self, observations: Any, where: str, k: int) -> np.ndarray:
+        """Store an episode's frames; returns their indices ``[T + 1, 1]`` (float32, the packed columns' type)."""
+        values = np.asarray(observations)
+        if values.ndim != 4 or tuple(values.shape[1:]) != self.shape:
+            raise DatasetError(f"{where}: episode {k}'s observations have shape {values.shape[1:]}, not {self.shape}.")
+        end = self.count + len(values)
+        if end > len(self.array):
+            raise DatasetError(f"{where}: episodes hold more frames than their steps allow (one more per episode).")
+        self.array[self.count : end] = values.transpose(0, 3, 1, 2) if self.transpose else values
+        index = np.arange(self.count, end, dtype=np.float32).reshape(-1, 1)
+        self.count = end
+        return index
 
 
 def _text_values(obs, path: tuple[str, ...]) -> set:
@@ -696,7 +755,7 @@ def check_episodes(episodes: Sequence[Any], observation_space: spaces.Space, act
     of bounds (a few near misses, clipped when loaded)."""
     fields = [{key: getattr(ep, key) for key in _EPISODE_FIELDS} for ep in episodes]
     n = sum(len(ep["rewards"]) for ep in fields)
-    packed, ends = pack_episodes(fields, observation_space, action_space, n, len(fields), where)
+    packed, ends, _ = pack_episodes(fields, observation_space, action_space, n, len(fields), where)
     fix = "nothing was written: fix the env or the policy that gave them."
     return check_transitions(packed, ends, flat_observation_space(observation_space), action_space, where, fix)
 
@@ -716,11 +775,12 @@ def read_offline_data(ds: MinariDataset) -> OfflineData:
     where = f"Dataset {ds.id!r}"
     check_spaces(ds.observation_space, ds.action_space, where, discrete=True)
     source_space = ds.observation_space if isinstance(ds.observation_space, spaces.Dict) else None
-    observation_space = flat_observation_space(ds.observation_space)
+    observation_space = channels_first(flat_observation_space(ds.observation_space))
     n = int(ds.total_steps)
     if n == 0 or ds.total_episodes == 0:
         raise DatasetError(f"{where} is empty (0 transitions): there is nothing to train on.")
-    packed, ends = pack_episodes(_read_episodes(ds), ds.observation_space, ds.action_space, n, ds.total_episodes, where)
+    episodes = _read_episodes(ds)
+    packed, ends, frames = pack_episodes(episodes, ds.observation_space, ds.action_space, n, ds.total_episodes, where)
     check_transitions(packed, ends, observation_space, ds.action_space, where)
     arrays = PackedLayout.of(observation_space, ds.action_space).fields(packed)
     scale_actions(arrays["actions"], ds.action_space)
@@ -736,6 +796,7 @@ def read_offline_data(ds: MinariDataset) -> OfflineData:
         from_id=True,
         observation_keys=flatten_keys(source_space) if source_space is not None else None,
         source_observation_space=source_space,
+        frames=frames,
     )
 
 

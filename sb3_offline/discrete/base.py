@@ -15,6 +15,7 @@ import numpy as np
 import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
+from stable_baselines3.common.torch_layers import NatureCNN
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.dqn.policies import DQNPolicy
 
@@ -61,6 +62,14 @@ class DiscreteQPolicy(DiscreteQMixin, DQNPolicy):
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 
+class DiscreteCnnPolicy(DiscreteQPolicy):
+    """SB3's DQN ``CnnPolicy``: :class:`DiscreteQPolicy` on SB3's ``NatureCNN`` features, for image observations
+    (``uint8`` ``[C, H, W]``, scaled by 1/255 by SB3's ``preprocess_obs``; an ``[H, W, C]`` env is transposed by SB3)."""
+
+    def __init__(self, *args: Any, features_extractor_class: type = NatureCNN, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
 class DiscreteQLearning(OfflineAlgorithm):
     """Double DQN on a dataset, then online (see the module's docstring): the base of :class:`DiscreteCQL` and
     :class:`DiscreteBCQ`, and offline Double DQN itself. Subclasses change :meth:`losses` and the action rule
@@ -73,8 +82,9 @@ class DiscreteQLearning(OfflineAlgorithm):
     :param exploration_final_eps: epsilon after that fraction.
     """
 
-    # "MultiInputPolicy" is the same MLP policy: dict observations (MiniGrid's) are flattened
-    policy_aliases = {"MlpPolicy": DiscreteQPolicy, "MultiInputPolicy": DiscreteQPolicy}  # noqa: RUF012
+    # "MultiInputPolicy" is the same MLP policy: dict observations (MiniGrid's) are flattened; "CnnPolicy" for images
+    policy_aliases = {"MlpPolicy": DiscreteQPolicy, "MultiInputPolicy": DiscreteQPolicy,  # noqa: RUF012
+                      "CnnPolicy": DiscreteCnnPolicy}  # fmt: skip
     action_space_types = (spaces.Discrete,)
     policy: DiscreteQPolicy
 

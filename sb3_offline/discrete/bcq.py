@@ -18,7 +18,7 @@ from typing import Any
 
 import torch as th
 import torch.nn.functional as F
-from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.torch_layers import NatureCNN, create_mlp
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
@@ -43,7 +43,7 @@ class DiscreteBCQPolicy(DiscreteQPolicy):
         layers = create_mlp(extractor.features_dim, int(self.action_space.n), self.net_arch, self.activation_fn)
         self.imitator_extractor = extractor.to(self.device)
         self.imitator = nn.Sequential(*layers).to(self.device)
-        params = [*self.q_net.parameters(), *self.imitator.parameters()]
+        params = [*self.q_net.parameters(), *self.imitator_extractor.parameters(), *self.imitator.parameters()]
         self.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
 
     def set_observation_statistics(self, mean, std) -> None:
@@ -64,6 +64,14 @@ class DiscreteBCQPolicy(DiscreteQPolicy):
         return {**super()._get_constructor_parameters(), "threshold": self.threshold}
 
 
+class DiscreteBCQCnnPolicy(DiscreteBCQPolicy):
+    """:class:`DiscreteBCQPolicy` on SB3's ``NatureCNN`` features (a CNN of its own for the Q network and for the
+    imitator), for image observations, as SB3's DQN ``CnnPolicy``."""
+
+    def __init__(self, *args: Any, features_extractor_class: type = NatureCNN, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
 class DiscreteBCQ(DiscreteQLearning):
     """Discrete-action BCQ on SB3's DQN network (see the module's docstring).
 
@@ -72,7 +80,8 @@ class DiscreteBCQ(DiscreteQLearning):
     Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
     """
 
-    policy_aliases = {"MlpPolicy": DiscreteBCQPolicy, "MultiInputPolicy": DiscreteBCQPolicy}  # noqa: RUF012
+    policy_aliases = {"MlpPolicy": DiscreteBCQPolicy, "MultiInputPolicy": DiscreteBCQPolicy,  # noqa: RUF012
+                      "CnnPolicy": DiscreteBCQCnnPolicy}  # fmt: skip
     policy: DiscreteBCQPolicy
 
     def __init__(self, policy: Any, env: Any, *args: Any, threshold: float = 0.3, imitation_beta: float = 0.01,

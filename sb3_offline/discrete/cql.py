@@ -11,7 +11,7 @@ from typing import Any
 import torch as th
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
-from sb3_offline.discrete.base import DiscreteQLearning, DiscreteQPolicy
+from sb3_offline.discrete.base import DiscreteCnnPolicy, DiscreteQLearning, DiscreteQPolicy
 
 
 class DiscreteCQL(DiscreteQLearning):
@@ -22,7 +22,8 @@ class DiscreteCQL(DiscreteQLearning):
     """
 
     # "MultiInputPolicy" is the same MLP policy: dict observations (MiniGrid's) are flattened
-    policy_aliases = {"MlpPolicy": DiscreteQPolicy, "MultiInputPolicy": DiscreteQPolicy}  # noqa: RUF012
+    policy_aliases = {"MlpPolicy": DiscreteQPolicy, "MultiInputPolicy": DiscreteQPolicy,  # noqa: RUF012
+                      "CnnPolicy": DiscreteCnnPolicy}  # fmt: skip
 
     def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, **kwargs: Any):
         if cql_alpha < 0:

@@ -20,7 +20,7 @@ import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, NatureCNN, create_mlp
 from stable_baselines3.common.type_aliases import GymEnv, PyTorchObs, Schedule
 from torch import nn
 
@@ -32,7 +32,9 @@ from sb3_offline.common.torch_layers import EnsembleMLP, NormalizedFlattenExtrac
 
 class DiscreteIQLPolicy(BasePolicy):
     """Twin Q networks with an output per action (``q_net``, one ensemble of 2; ``q_net_target``), a state-value
-    network ``value_net`` and a categorical ``actor`` (logits), on one observation normalizer."""
+    network ``value_net`` and a categorical ``actor`` (logits), on one features extractor: the observation normalizer
+    by default; a trained one (the ``CnnPolicy``'s ``NatureCNN``) learns from the critics', V's and the actor's losses
+    together, with the critics' learning rate."""
 
     def __init__(
         self,
@@ -43,9 +45,13 @@ class DiscreteIQLPolicy(BasePolicy):
         activation_fn: type[nn.Module] = nn.ReLU,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        features_extractor_class: type[BaseFeaturesExtractor] = NormalizedFlattenExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
     ):
-        super().__init__(observation_space, action_space, NormalizedFlattenExtractor, None,
-                         optimizer_class=optimizer_class, optimizer_kwargs=optimizer_kwargs)  # fmt: skip
+        super().__init__(observation_space, action_space, features_extractor_class, features_extractor_kwargs,
+                         optimizer_class=optimizer_class, optimizer_kwargs=optimizer_kwargs,
+                         normalize_images=normalize_images)  # fmt: skip
         self.net_arch = [256, 256] if net_arch is None else net_arch
         self.activation_fn = activation_fn
         self.features_extractor = self.make_features_extractor()
@@ -57,7 +63,8 @@ class DiscreteIQLPolicy(BasePolicy):
         self.value_net = nn.Sequential(*create_mlp(dim, 1, self.net_arch, activation_fn))
         self.actor = nn.Sequential(*create_mlp(dim, n, self.net_arch, activation_fn))
         self.optimizer = self.optimizer_class(
-            [{"params": [*self.q_net.parameters(), *self.value_net.parameters()]}, {"params": list(self.actor.parameters())}],
+            [{"params": [*self.features_extractor.parameters(), *self.q_net.parameters(), *self.value_net.parameters()]},
+             {"params": list(self.actor.parameters())}],
             lr=lr_schedule(1), **self.optimizer_kwargs,
         )  # fmt: skip
 
@@ -65,6 +72,9 @@ class DiscreteIQLPolicy(BasePolicy):
         return self.extract_features(obs, self.features_extractor)
 
     def set_observation_statistics(self, mean, std) -> None:
+        if not isinstance(self.features_extractor, NormalizedFlattenExtractor):
+            name = type(self.features_extractor).__name__
+            raise ValueError(f"normalize_observations needs NormalizedFlattenExtractor, not {name}")
         self.features_extractor.set_statistics(mean, std)
 
     def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
@@ -86,11 +96,18 @@ class DiscreteIQLPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        for key in ("features_extractor_class", "features_extractor_kwargs", "normalize_images"):
-            data.pop(key, None)
+        data.update(features_extractor_class=self.features_extractor_class,
+                    features_extractor_kwargs=self.features_extractor_kwargs)  # fmt: skip
         data.update(net_arch=self.net_arch, activation_fn=self.activation_fn, optimizer_class=self.optimizer_class,
                     optimizer_kwargs=self.optimizer_kwargs)  # fmt: skip
         return data
+
+
+class DiscreteIQLCnnPolicy(DiscreteIQLPolicy):
+    """:class:`DiscreteIQLPolicy` on SB3's ``NatureCNN`` features, for image observations."""
+
+    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = NatureCNN, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 
 class DiscreteIQL(OfflineAlgorithm):
@@ -101,7 +118,8 @@ class DiscreteIQL(OfflineAlgorithm):
     :param max_weight: the weights are clipped to this.
     """
 
-    policy_aliases = {"MlpPolicy": DiscreteIQLPolicy, "MultiInputPolicy": DiscreteIQLPolicy}  # noqa: RUF012
+    policy_aliases = {"MlpPolicy": DiscreteIQLPolicy, "MultiInputPolicy": DiscreteIQLPolicy,  # noqa: RUF012
+                      "CnnPolicy": DiscreteIQLCnnPolicy}  # fmt: skip
     action_space_types = (spaces.Discrete,)
     policy: DiscreteIQLPolicy
 

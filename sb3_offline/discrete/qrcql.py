@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
+from stable_baselines3.common.torch_layers import NatureCNN
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
@@ -42,6 +43,13 @@ class QuantileQPolicy(DiscreteQMixin, QRDQNPolicy):
         return self.quantile_net(obs).mean(dim=1)
 
 
+class QuantileCnnPolicy(QuantileQPolicy):
+    """sb3-contrib's QR-DQN ``CnnPolicy``: :class:`QuantileQPolicy` on SB3's ``NatureCNN`` features (images)."""
+
+    def __init__(self, *args: Any, features_extractor_class: type = NatureCNN, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
 class DiscreteQRCQL(DiscreteQLearning):
     """CQL on sb3-contrib's QR-DQN network (see the module's docstring).
 
@@ -50,7 +58,8 @@ class DiscreteQRCQL(DiscreteQLearning):
     ``n_quantiles`` (200) as sb3-contrib's does.
     """
 
-    policy_aliases = {"MlpPolicy": QuantileQPolicy, "MultiInputPolicy": QuantileQPolicy}  # noqa: RUF012
+    policy_aliases = {"MlpPolicy": QuantileQPolicy, "MultiInputPolicy": QuantileQPolicy,  # noqa: RUF012
+                      "CnnPolicy": QuantileCnnPolicy}  # fmt: skip
     policy: QuantileQPolicy
 
     def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, learning_rate: Any = 5e-5,
