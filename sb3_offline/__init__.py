@@ -2,6 +2,7 @@
 
 from sb3_offline.afu import AFU
 from sb3_offline.calql import CQL, CalQL
+from sb3_offline.common.seed_batch import SeedBatch
 from sb3_offline.datasets import collect_dataset, load_offline_data, make_dataset, normalized_score
 from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL
 from sb3_offline.edac import EDAC, SACN
@@ -19,6 +20,7 @@ __all__ = [
     "DiscreteIQL",
     "IQL",
     "SACN",
+    "SeedBatch",
     "collect_dataset",
     "load_offline_data",
     "make_dataset",

@@ -15,6 +15,7 @@ from sb3_offline.afu.policies import AFUPolicy, MlpPolicy
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.checks import check_hyperparameters
 from sb3_offline.common.losses import afu_beta_projection, afu_upsilon, afu_z_loss, normalized_bc_loss
+from sb3_offline.common.replica_layers import per_row
 from sb3_offline.common.sac_base import SACStyleAlgorithm
 
 SelfAFU = TypeVar("SelfAFU", bound="AFU")
@@ -198,7 +199,7 @@ class AFU(SACStyleAlgorithm):
             loss = loss + self._beta_terms(data, features, actions_q, q_pi, latent)
         bc_loss = None
         if (bc_coef := self._running_bc_coef()) > 0:
-            bc_loss = normalized_bc_loss(q_pi, actions_pi, data.actions, bc_coef)
+            bc_loss = normalized_bc_loss(q_pi, actions_pi, data.actions, bc_coef, self.replicas)
             loss = loss + bc_loss
         return loss, log_prob, bc_loss
 
@@ -214,7 +215,13 @@ class AFU(SACStyleAlgorithm):
             q_data = self.policy.q_value(features, data.actions)
         targets = th.cat([actions.detach(), data.actions])
         active = th.cat([q_pi.detach() >= min_values, q_data >= min_values]).to(mu.dtype)
-        mu_loss = (active * (mu.repeat(2, 1) - targets).square()).sum() / (active.sum() + 1e-8)
+        errors = active * (mu.repeat(2, 1) - targets).square()
+        if self.replicas == 1:
+            mu_loss = errors.sum() / (active.sum() + 1e-8)
+        else:  # each replica's own ratio (rows: [2, K, B]), averaged, so the K-scaled backward gives their sum
+            k = self.replicas
+            per = errors.view(2, k, -1).sum(dim=(0, 2)) / (active.view(2, k, -1).sum(dim=(0, 2)) + 1e-8)
+            mu_loss = per.mean()
         values = (actions.detach(), mu.detach(), q_pi.detach(), min_values)
         # The incoming gradient is a positive multiple of -grad_a Q row by row; the projection is linear and its mask
         # depends on signs only, so projecting the negated gradient and negating back is exact.
@@ -228,10 +235,10 @@ class AFU(SACStyleAlgorithm):
         # Critic (Q, V, A): one step on L_Q + L_VA; the actor plays no part in it.
         q_loss, va_loss, q_values, values = self.critic_losses(data, features, next_features)
         self.critic.optimizer.zero_grad(set_to_none=True)
-        (q_loss + va_loss).backward()
+        self._backward(q_loss + va_loss)
         self.critic.optimizer.step()
         # Actor on the updated Q (weights frozen), then the temperature from the actor's sample.
-        alpha = self.log_ent_coef.detach().exp()
+        alpha = per_row(self.log_ent_coef.detach().exp(), len(features), self.replicas)
         extras = []
 
         def loss() -> th.Tensor:

@@ -17,6 +17,7 @@ from sb3_offline.calql.policies import CQLPolicy, MlpPolicy
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.checks import check_hyperparameters
 from sb3_offline.common.losses import conservative_penalty
+from sb3_offline.common.replica_layers import per_row, rand
 from sb3_offline.common.sac_base import SACStyleAlgorithm
 
 SelfCQL = TypeVar("SelfCQL", bound="CQL")
@@ -251,7 +252,7 @@ class CQL(SACStyleAlgorithm):
         n, batch = self.n_actions, features.shape[0]
         act_dim = self.action_space.shape[0]
         generator = self.replay_buffer.generator
-        uniform = th.rand((n, batch, act_dim), generator=generator, device=features.device) * 2.0 - 1.0
+        uniform = rand((n, batch, act_dim), generator, device=features.device) * 2.0 - 1.0
         pi_s, log_pi_s = self.actor.action_log_prob_from_features(features, generator, n)
         pi_next, log_pi_next = self.actor.action_log_prob_from_features(next_features, generator, n)
         log_uniform = th.full((n, batch), act_dim * math.log(0.5), device=features.device)
@@ -307,7 +308,7 @@ class CQL(SACStyleAlgorithm):
         features = self.policy.features_extractor(data.observations)
         next_features = self.policy.features_extractor(data.next_observations)
         # Everything the critic step samples comes from the policy before its update (the authors' order).
-        alpha = self.log_ent_coef.detach().exp()
+        alpha = per_row(self.log_ent_coef.detach().exp(), len(features), self.replicas)
         target = self.td_target(data, next_features, alpha)
         proposals, log_density = self.sample_conservative_actions(features, next_features)
 
@@ -320,7 +321,7 @@ class CQL(SACStyleAlgorithm):
         self.critic.optimizer.zero_grad(set_to_none=True)
         if self.alpha_prime_optimizer is not None:
             self.alpha_prime_optimizer.zero_grad(set_to_none=True)
-        losses.pop("loss").backward()
+        self._backward(losses.pop("loss"))
         self.critic.optimizer.step()
         if self.alpha_prime_optimizer is not None:
             self.alpha_prime_optimizer.step()

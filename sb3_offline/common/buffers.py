@@ -408,11 +408,17 @@ class OfflineReplayBuffer(ReplayBuffer):
             raise ValueError("VecNormalize is not supported: observation normalization belongs to the policy here.")
         parts, stores = self._sample_parts(batch_size)
         rows = parts[0] if len(parts) == 1 else th.cat(parts)
+        if self.image_shape is None:
+            return self.samples_from_rows(rows)
+        images = self._images(parts, stores, "observations"), self._images(parts, stores, "next_observations")
+        return self.samples_from_rows(rows, *images)
+
+    def samples_from_rows(self, rows: th.Tensor, observations: th.Tensor | None = None,
+                          next_observations: th.Tensor | None = None) -> OfflineReplayBufferSamples:  # fmt: skip
+        """A batch's fields, views of its packed ``rows`` (the images given apart for image observations)."""
         c = self.layout.columns(rows)
-        observations, next_observations = c["observations"], c["next_observations"]
-        if self.image_shape is not None:
-            observations = self._images(parts, stores, "observations")
-            next_observations = self._images(parts, stores, "next_observations")
+        if observations is None:
+            observations, next_observations = c["observations"], c["next_observations"]
         return OfflineReplayBufferSamples(
             observations=observations,
             actions=c["actions"],

@@ -157,7 +157,8 @@ class TrainingMonitor:
 
     def _accumulate_logs(self, **values: th.Tensor) -> None:
         """Running sums of scalar training statistics, on the device; read once per log dump."""
-        stacked = th.stack([v.detach().float() for v in values.values()])
+        # (one value per replica's row, with replicas side by side: their mean)
+        stacked = th.stack([(v if v.dim() == 0 else v.mean()).detach().float() for v in values.values()])
         if self._log_sums is None or self._log_keys != list(values):
             self._flush_logs()
             self._log_keys = list(values)

@@ -83,12 +83,19 @@ def afu_z_loss(upsilon: th.Tensor, advantages: th.Tensor, target: th.Tensor) -> 
     return th.where(above, (x + advantages).square(), x.square() + advantages.square()).mean()
 
 
-def normalized_bc_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.Tensor, coef: float) -> th.Tensor:
+def normalized_bc_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.Tensor, coef: float,
+                       replicas: int = 1) -> th.Tensor:  # fmt: skip
     """A behaviour-cloning term for an actor that maximises Q, scaled like TD3+BC (Fujimoto & Gu, 2021):
     ``coef * sg(mean_B |Q(s, a~)|) * mean_{B, |A|} (a~ - a)^2`` (the squared error averaged over the batch and the
     action dimensions, as TD3+BC's ``mse_loss``). ``coef`` is TD3+BC's ``1 / alpha`` (their alpha 2.5 is ``coef`` 0.4):
-    the actor's ``-mean Q`` and this term then weigh the same whatever the scale of the returns."""
-    return coef * q_pi.detach().abs().mean() * (actions_pi - actions).square().mean()
+    the actor's ``-mean Q`` and this term then weigh the same whatever the scale of the returns.
+
+    ``replicas``: the batch holds that many replicas' rows (seeds side by side), each with its own scale; the result
+    is the mean of their terms."""
+    if replicas == 1:
+        return coef * q_pi.detach().abs().mean() * (actions_pi - actions).square().mean()
+    scale = q_pi.detach().abs().reshape(replicas, -1).mean(dim=1)
+    return coef * (scale * (actions_pi - actions).square().reshape(replicas, -1).mean(dim=1)).mean()
 
 
 def afu_beta_projection(

@@ -69,6 +69,9 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
 
     # The action spaces the algorithm takes (the discrete-action algorithms: spaces.Discrete)
     action_space_types: tuple[type[spaces.Space], ...] = (spaces.Box,)
+    # Seeds trained side by side in this model's update (sb3_offline.common.seed_batch.SeedBatch): the batch holds
+    # that many replicas' rows, and every loss (a mean over them) is multiplied by it before its backward.
+    replicas: int = 1
 
     def __init__(
         self,
@@ -252,6 +255,11 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         Pure tensor work, so that ``torch_compile=True`` can compile it whole."""
         raise NotImplementedError
 
+    def _backward(self, loss: th.Tensor) -> None:
+        """``loss.backward()``; with replicas side by side, the batch mean times their count: the sum of each
+        replica's own loss, so that each gets the gradient its one-seed run would."""
+        (loss if self.replicas == 1 else loss * self.replicas).backward()
+
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         if self.replay_buffer.size() == 0:  # online only, rows held until their episode ends: nothing to learn from yet
             return
@@ -286,7 +294,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         ``max_grad_norm`` when given); returns the scalars to log: ``train/<name>_loss`` and the other entries."""
         loss = sum(v for k, v in terms.items() if k.startswith("loss/"))
         optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        self._backward(loss)
         if max_grad_norm is not None:
             th.nn.utils.clip_grad_norm_([p for group in optimizer.param_groups for p in group["params"]], max_grad_norm)
         optimizer.step()

@@ -13,6 +13,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_
 from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
+from sb3_offline.common.replica_layers import per_row, randn
 from sb3_offline.common.torch_layers import EnsembleLinear, EnsembleMLP, NormalizedFlattenExtractor
 
 
@@ -63,7 +64,9 @@ class EnsembleCritic(BaseModel):
         pay, so the plain path is used there.
         """
         inputs = th.cat([features, actions], dim=-1)
-        if self.n_critics == 1 or inputs.device.type != "cpu" or not th.is_grad_enabled():
+        # (seeds side by side, sb3_offline.common.seed_batch, stack the members: the plain path)
+        plain = self.n_critics == 1 or inputs.device.type != "cpu" or getattr(self, "replica_batch", None) is not None
+        if plain or not th.is_grad_enabled():
             return self.q_net(inputs).min(dim=0).values
         with th.no_grad():
             member = self.q_net(inputs).argmin(dim=0).squeeze(-1)
@@ -130,6 +133,8 @@ class TanhGaussianActor(BasePolicy):
         near ``exp(-1)`` rather than 1).
     """
 
+    replicas = 1  # seeds side by side (sb3_offline.common.seed_batch): the learned log-std scalars are per replica
+
     def __init__(
         self,
         observation_space: spaces.Space,
@@ -165,7 +170,8 @@ class TanhGaussianActor(BasePolicy):
         """The clipped log-std of the Gaussian before the tanh."""
         log_std = self.log_std(latent)
         if self.log_std_multiplier is not None:
-            log_std = self.log_std_multiplier * log_std + self.log_std_offset
+            rows, k = latent.shape[-2], self.replicas
+            log_std = per_row(self.log_std_multiplier, rows, k) * log_std + per_row(self.log_std_offset, rows, k)
         return log_std.clamp(self.log_std_min, self.log_std_max)
 
     def action_log_prob_from_features(
@@ -185,7 +191,7 @@ class TanhGaussianActor(BasePolicy):
         mean = self.mu(latent)
         log_std = self.log_std_from_latent(latent)
         shape = mean.shape if n_samples is None else (n_samples, *mean.shape)
-        noise = th.randn(shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        noise = randn(shape, generator, device=mean.device, dtype=mean.dtype)
         z = mean + log_std.exp() * noise
         log_prob = -0.5 * noise.square() - log_std - _HALF_LOG_2PI - 2.0 * (_LOG_2 - z - F.softplus(-2.0 * z))
         return th.tanh(z), log_prob.sum(dim=-1, keepdim=True)

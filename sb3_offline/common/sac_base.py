@@ -12,6 +12,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_offline.common.offline_algorithm import OfflineAlgorithm
+from sb3_offline.common.replica_layers import per_row
 
 
 class SACStyleAlgorithm(OfflineAlgorithm):
@@ -94,15 +95,19 @@ class SACStyleAlgorithm(OfflineAlgorithm):
         self.logger.record("train/actor_learning_rate", self.actor_learning_rate)
 
     def temperature_step(self, log_prob: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """One step on ``-log_alpha (log pi + target_entropy)`` (when learned); returns ``alpha`` (detached) and the loss."""
+        """One step on ``-log_alpha (log pi + target_entropy)`` (when learned); returns ``alpha`` (detached) and the loss.
+
+        With replicas side by side, ``log_alpha`` is one per replica and ``alpha`` one per row of the batch."""
+        rows = log_prob.shape[-2]
         if self.ent_coef_optimizer is not None:
-            ent_coef_loss = -(self.log_ent_coef * (log_prob.detach() + self.target_entropy)).mean()
+            log_alpha = per_row(self.log_ent_coef, rows, self.replicas)
+            ent_coef_loss = -(log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self.ent_coef_optimizer.zero_grad(set_to_none=True)
-            ent_coef_loss.backward()
+            self._backward(ent_coef_loss)
             self.ent_coef_optimizer.step()
         else:
             ent_coef_loss = th.zeros((), device=log_prob.device)
-        return self.log_ent_coef.detach().exp(), ent_coef_loss.detach()
+        return per_row(self.log_ent_coef.detach().exp(), rows, self.replicas), ent_coef_loss.detach()  # after the step
 
     def actor_step(self, features: th.Tensor, actions_pi: th.Tensor, log_prob: th.Tensor, alpha: th.Tensor) -> th.Tensor:
         """One step on ``mean(alpha log pi(a~|s) - min_j Q_j(s, a~))``: gradients reach the actions, not the critic's
@@ -120,7 +125,7 @@ class SACStyleAlgorithm(OfflineAlgorithm):
         try:
             actor_loss = loss_fn()
             self.actor.optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
+            self._backward(actor_loss)
             self.actor.optimizer.step()
         finally:
             self.critic.q_net.requires_grad_(True)

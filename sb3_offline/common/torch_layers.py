@@ -66,7 +66,10 @@ class EnsembleMLP(nn.Sequential):
     def member_forward(self, j: int, x: th.Tensor) -> th.Tensor:
         """Member ``j`` alone on its own rows ``x`` [rows, in] -> [rows, out] (same weights, no other member computed)."""
         for layer in self:
-            x = th.addmm(layer.bias[j], x, layer.weight[j]) if isinstance(layer, EnsembleLinear) else layer(x)
+            if isinstance(layer, EnsembleLinear):
+                x = th.addmm(layer.bias[j], x, layer.weight[j])
+            else:  # an activation, or a layer with replicas side by side (its own member_forward)
+                x = layer.member_forward(j, x) if hasattr(layer, "member_forward") else layer(x)
         return x
 
 

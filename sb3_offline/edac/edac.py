@@ -169,14 +169,14 @@ class EDAC(SACStyleAlgorithm):
 
         critic_loss, td, diversity, q_values = self.critic_loss(data, features, next_features, alpha)
         self.critic.optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
+        self._backward(critic_loss)
         self.critic.optimizer.step()
         self.polyak_update()
         return {
             "critic_loss": td,
             "diversity_loss": diversity.detach(),
             "actor_loss": actor_loss,
-            "ent_coef": alpha.squeeze(),
+            "ent_coef": alpha.mean(),
             "ent_coef_loss": ent_coef_loss,
             "q_value": q_values.detach().mean(),
         }

@@ -242,7 +242,7 @@ class IQL(OfflineAlgorithm):
         losses = self.losses(data)
         optimizer = self.policy.optimizer
         optimizer.zero_grad(set_to_none=True)
-        (losses["value_loss"] + losses["critic_loss"] + losses["actor_loss"]).backward()
+        self._backward(losses["value_loss"] + losses["critic_loss"] + losses["actor_loss"])
         optimizer.step()
         with th.no_grad():
             th._foreach_lerp_(self._target_params, self._online_params, self.tau)

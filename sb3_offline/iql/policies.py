@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_offline.common.policies import OfflinePolicy
+from sb3_offline.common.replica_layers import per_row
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -23,6 +24,8 @@ class IQLActor(BasePolicy):
 
     Deterministic (``deterministic_actor=True``): the mean alone, trained by advantage-weighted squared error.
     """
+
+    replicas = 1  # seeds side by side (sb3_offline.common.seed_batch): log_std is then [replicas, |A|]
 
     def __init__(
         self,
@@ -56,7 +59,7 @@ class IQLActor(BasePolicy):
     def log_prob_from_features(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``log N(actions; mean(s), std)`` summed over action dimensions, [B, 1]."""
         assert self.log_std is not None, "a deterministic actor has no log-probability"
-        log_std = self.log_std.clamp(self.log_std_min, self.log_std_max)
+        log_std = per_row(self.log_std, len(actions), self.replicas).clamp(self.log_std_min, self.log_std_max)
         z = (actions - self.mean_from_features(features)) * th.exp(-log_std)
         return (-0.5 * z.square() - log_std - _HALF_LOG_2PI).sum(dim=-1, keepdim=True)
 

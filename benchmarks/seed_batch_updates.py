@@ -1,0 +1,84 @@
+"""Seeds side by side (``SeedBatch``) against separate one-seed runs: gradient updates per second *per seed*, one
+torch thread, the study's 2x256 networks, on HalfCheetah-shaped data (obs 17, act 6, 100k rows), batch 256.
+
+    python benchmarks/seed_batch_updates.py [--steps 20] [--ks 1 2 5 10] [--algos iql afu sacn edac calql] [--pairs 2]
+
+For each algorithm and ``K``: a one-seed model and a ``SeedBatch`` of ``K`` seeds, both through their own offline
+training loop (``learn``: sampling, update, bookkeeping), timed in pairs (one-seed, then batched). ``K`` separate
+runs take ``K`` times one run's time, so the one-seed rate is the per-seed rate of separate runs; the batched
+per-seed rate is ``K * steps / time``. ``speedup`` is their ratio, pair by pair (the issue's goal on this CPU:
+>= 1.3 at ``K = 5``). Prints one JSON line per (algorithm, K) and a summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import torch as th
+from common import synthetic_data
+from stable_baselines3.common.logger import configure
+
+from sb3_offline import AFU, EDAC, IQL, SACN, CalQL, SeedBatch
+
+ALGORITHMS = {
+    "iql": (IQL, {}),
+    "afu": (AFU, {}),
+    "sacn": (SACN, {"n_critics": 2}),
+    "edac": (EDAC, {"n_critics": 10}),
+    "calql": (CalQL, {}),
+}
+
+
+def _timed(fn, steps: int) -> float:
+    start = time.perf_counter()
+    fn(steps)
+    return time.perf_counter() - start
+
+
+def measure(name: str, k: int, steps: int, pairs: int, data) -> dict:
+    cls, extra = ALGORITHMS[name]
+    kwargs = {"dataset": data, "offline_steps": 10**9, "batch_size": 256, "device": "cpu",
+              "policy_kwargs": {"net_arch": [256, 256]}, **extra}  # fmt: skip
+    single = cls("MlpPolicy", None, seed=0, **kwargs)
+    single.set_logger(configure(None, []))
+    batch = SeedBatch(cls, list(range(k)), **kwargs)
+    batch.driver.set_logger(configure(None, []))
+    single.learn(3)
+    batch.learn(3)
+    ratios, single_rates, batched_rates = [], [], []
+    for _ in range(pairs):
+        t_single = _timed(lambda n: single.learn(n, reset_num_timesteps=False), steps)
+        t_batched = _timed(lambda n: batch.driver.learn(n, reset_num_timesteps=False), steps)
+        single_rates.append(steps / t_single)
+        batched_rates.append(k * steps / t_batched)
+        ratios.append(batched_rates[-1] / single_rates[-1])
+    return {"algorithm": name, "K": k, "threads": th.get_num_threads(), "steps": steps,
+            "one_seed_updates_per_s": statistics.median(single_rates),
+            "batched_updates_per_s_per_seed": statistics.median(batched_rates),
+            "speedup_pairs": [round(r, 3) for r in ratios], "speedup": statistics.median(ratios)}  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--pairs", type=int, default=2)
+    parser.add_argument("--ks", type=int, nargs="+", default=[1, 2, 5, 10])
+    parser.add_argument("--algos", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS))
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    data = synthetic_data()
+    rows = []
+    for name in args.algos:
+        for k in args.ks:
+            rows.append(measure(name, k, args.steps, args.pairs, data))
+            print(json.dumps(rows[-1]), flush=True)
+    summary = {f"{r['algorithm']}@K={r['K']}": round(r["speedup"], 3) for r in rows}
+    print(json.dumps({"speedup_per_seed": summary}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""Seeds side by side (sb3_offline.common.seed_batch): K replicas trained by one update are K one-seed runs."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
+from sb3_offline.common.replica_layers import ReplicaEnsembleLinear, ReplicaGenerators, ReplicaLinear
+from sb3_offline.common.seed_batch import SeedBatch
+from sb3_offline.common.torch_layers import EnsembleLinear
+from sb3_offline.discrete import DiscreteCQL
+
+ALGORITHMS = {
+    "iql": (IQL, {}),
+    "afu": (AFU, {}),
+    "sacn": (SACN, {"n_critics": 2}),
+    "edac": (EDAC, {"n_critics": 3}),
+    "cql": (CQL, {"n_actions": 4}),
+    "calql": (CalQL, {"n_actions": 4}),
+}
+
+
+def _kwargs(dataset, steps: int, **extra):
+    return {"dataset": dataset.id, "offline_steps": steps, "batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]},
+            **extra}  # fmt: skip
+
+
+def _max_difference(a, b) -> float:
+    return max(float((p - q).detach().abs().max()) for p, q in zip(a.policy.parameters(), b.policy.parameters()))
+
+
+@pytest.mark.parametrize("name", list(ALGORITHMS))
+def test_batched_replicas_reproduce_separate_seeded_runs(name, pendulum_small):
+    """The same initial weights, the same batches and the same policy noise as each seed's own run: after 100 Adam
+    steps every replica's weights equal its one-seed run's to float rounding (bmm and mm sum in other orders), and its
+    counters and temperature are the run's."""
+    cls, extra = ALGORITHMS[name]
+    kwargs = _kwargs(pendulum_small, 100, **extra)
+    models = SeedBatch(cls, [0, 1], **kwargs).learn().models()
+    for seed, model in zip([0, 1], models):
+        alone = cls("MlpPolicy", None, seed=seed, **kwargs).learn()
+        assert model.num_timesteps == alone.num_timesteps == 100 and model._n_updates == alone._n_updates
+        tolerance = 1e-5 if name != "edac" else 2e-3  # EDAC: its double backward's rounding, amplified by Adam
+        assert _max_difference(model, alone) < tolerance
+        if hasattr(alone, "log_ent_coef"):
+            assert abs(float(model.log_ent_coef.detach() - alone.log_ent_coef.detach())) < 1e-5
+        assert th.equal(model.replay_buffer.generator.get_state(), alone.replay_buffer.generator.get_state())
+
+
+@pytest.mark.parametrize("name", ["edac", "sacn"])
+def test_replicas_follow_their_runs_to_rounding_with_sgd(name, pendulum_small):
+    """With plain SGD (no division by sqrt(v) + eps, which turns a near-zero gradient's rounding into a step of up to
+    2 lr), EDAC's replicas stay within 1e-6 of their runs too."""
+    cls, extra = ALGORITHMS[name]
+    kwargs = _kwargs(pendulum_small, 100, **extra)
+    kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], "optimizer_class": th.optim.SGD, "optimizer_kwargs": {}}
+    models = SeedBatch(cls, [3, 4], **kwargs).learn().models()
+    for seed, model in zip([3, 4], models):
+        assert _max_difference(model, cls("MlpPolicy", None, seed=seed, **kwargs).learn()) < 1e-6
+
+
+@pytest.mark.parametrize("name", ["iql", "calql", "edac"])
+def test_one_replica_s_data_changes_no_other_replica(name, pendulum_small):
+    """Replica 1 trains on other rewards: replicas 0 and 2 end bit for bit as they do beside an unchanged replica 1."""
+    cls, extra = ALGORITHMS[name]
+    kwargs = _kwargs(pendulum_small, 60, **extra)
+    plain = SeedBatch(cls, [0, 1, 2], **kwargs).learn().models()
+    batch = SeedBatch(cls, [0, 1, 2], **kwargs)
+    buffer = batch.model(1).replay_buffer
+    buffer.offline = buffer.offline.clone()
+    buffer.offline[:, buffer.layout.slices["rewards"]] += 1.0
+    changed = batch.learn().models()
+    for k in (0, 2):
+        for p, q in zip(plain[k].policy.parameters(), changed[k].policy.parameters()):
+            assert th.equal(p, q)
+    assert _max_difference(plain[1], changed[1]) > 1e-4
+
+
+def test_a_replica_taken_out_saves_loads_and_continues_as_its_one_seed_run(pendulum_small, tmp_path):
+    """100 batched steps, replica 1 taken out, saved, loaded and trained 50 more: the one-seed run of 150 steps."""
+    kwargs = _kwargs(pendulum_small, 150)
+    batch = SeedBatch(IQL, [5, 6], **kwargs).learn(100)
+    model = batch.model(1)
+    assert model.num_timesteps == 100 and model.offline_steps_done == 100
+    model.save(tmp_path / "replica.zip")
+    loaded = IQL.load(tmp_path / "replica.zip", dataset=pendulum_small.id)
+    loaded.learn()
+    alone = IQL("MlpPolicy", None, seed=6, **kwargs).learn()
+    assert loaded.num_timesteps == 150 and _max_difference(loaded, alone) < 1e-5
+    obs = np.zeros((4, 3), np.float32)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], alone.predict(obs, deterministic=True)[0],
+                               atol=1e-5)  # fmt: skip
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    mean, _ = evaluate_policy(batch.model(0), Monitor(gym.make("Pendulum-v1")), n_eval_episodes=1)
+    assert np.isfinite(mean)
+
+
+def test_replica_layers_keep_each_replica_s_rows_apart():
+    """Row r belongs to replica (r // B) % K, also in blocks (n sampled actions per state): every output row is its
+    own replica's layer applied to it."""
+    th.manual_seed(0)
+    k, b, n = 3, 4, 2
+    linears = [th.nn.Linear(5, 2) for _ in range(k)]
+    layer = ReplicaLinear.stack(linears)
+    layer.replica_batch = b
+    x = th.randn(n, k * b, 5)
+    expected = th.stack([th.cat([linears[r](x[i, r * b : (r + 1) * b]) for r in range(k)]) for i in range(n)])
+    th.testing.assert_close(layer(x), expected)
+    th.testing.assert_close(layer(x.reshape(n * k * b, 5)), expected.reshape(n * k * b, 2))
+    ensembles = [EnsembleLinear(2, 5, 3) for _ in range(k)]
+    stacked = ReplicaEnsembleLinear.stack(ensembles)
+    stacked.replica_batch = b
+    flat = x.reshape(n * k * b, 5)
+    out = stacked(flat)  # [members, rows, out]
+    for row in range(n * k * b):
+        r = (row // b) % k
+        th.testing.assert_close(out[:, row], ensembles[r](flat[row : row + 1])[:, 0])
+    gens = ReplicaGenerators([th.Generator().manual_seed(s) for s in (1, 2, 3)])
+    draw = gens.randn((n, k * b, 2))
+    th.testing.assert_close(draw[:, b : 2 * b], th.randn((n, b, 2), generator=th.Generator().manual_seed(2)))
+
+
+def test_what_seed_batch_refuses(pendulum_small, cartpole_random):
+    kwargs = _kwargs(pendulum_small, 10)
+    with pytest.raises(ValueError, match="seeds=\\[...\\], one per replica"):
+        SeedBatch(IQL, [0, 1], seed=0, **kwargs)
+    with pytest.raises(ValueError, match="distinct"):
+        SeedBatch(IQL, [1, 1], **kwargs)
+    with pytest.raises(ValueError, match="online_steps must be 0"):
+        SeedBatch(IQL, [0, 1], env="Pendulum-v1", online_steps=10, **kwargs)
+    with pytest.raises(ValueError, match="continuous actions"):
+        SeedBatch(DiscreteCQL, [0, 1], dataset=cartpole_random.id, offline_steps=10)
+    with pytest.raises(ValueError, match="lagrange=True"):
+        SeedBatch(CQL, [0, 1], lagrange=True, **kwargs)
