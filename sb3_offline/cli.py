@@ -218,7 +218,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         return print_plan(args, cells, folder)
     results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
                              command=command, reference=args.reference_return,
-                             checkpoint_freq=args.checkpoint_freq)  # fmt: skip
+                             checkpoint_freq=args.checkpoint_freq,
+                             batch_seeds=getattr(args, "batch_seeds", False))  # fmt: skip
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -471,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
     offline.add_argument(
         "--steps", type=_count(1), help="offline gradient steps of every cell (default: each algorithm's yml for the dataset)"
     )
+    offline.add_argument("--batch-seeds", action="store_true",
+                         help="train the seeds of each (algorithm, dataset) side by side, one update for all "
+                         "(SeedBatch; continuous actions; those cells keep no mid-cell checkpoints)")  # fmt: skip
     for protocol in (uniform, o2o):
         protocol.add_argument(
             "--study-hyperparams", action=argparse.BooleanOptionalAction, default=True,

@@ -135,3 +135,25 @@ def test_what_seed_batch_refuses(pendulum_small, cartpole_random):
         SeedBatch(DiscreteCQL, [0, 1], dataset=cartpole_random.id, offline_steps=10)
     with pytest.raises(ValueError, match="lagrange=True"):
         SeedBatch(CQL, [0, 1], lagrange=True, **kwargs)
+
+
+def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(pendulum_small, tmp_path):
+    """``run_experiment(batch_seeds=True)`` (the CLI's ``--batch-seeds``): the same per-cell files as the cells trained
+    one by one, the same evaluations (to float rounding), and each result names the seeds it trained with."""
+    import json
+
+    from sb3_offline.experiments.runner import Cell, run_experiment
+
+    cells = [Cell("offline", "iql", seed, 40, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1,
+                  hyperparams={"batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]}}) for seed in (0, 1)]  # fmt: skip
+    together = run_experiment(cells, str(tmp_path / "together"), jobs=0, progress=False, batch_seeds=True)
+    alone = run_experiment(cells, str(tmp_path / "alone"), jobs=0, progress=False)
+    for cell in cells:
+        files = sorted(p.name for p in (tmp_path / "together" / "cells" / cell.name).iterdir())
+        assert files == ["evaluations.npz", "model.zip", "result.json"]
+        result = json.loads((tmp_path / "together" / "cells" / cell.name / "result.json").read_text())
+        assert result["batched_with"] == [0, 1] and result["timesteps"] == 40
+        a, b = (np.load(tmp_path / run / "cells" / cell.name / "evaluations.npz") for run in ("together", "alone"))
+        np.testing.assert_array_equal(a["timesteps"], [20, 40])
+        np.testing.assert_allclose(a["results"], b["results"], rtol=1e-3)
+    assert together.keys() == alone.keys()

@@ -133,8 +133,24 @@ class SeedBatch:
         if kwargs.get("lagrange"):
             raise ValueError("SeedBatch does not take lagrange=True yet: alpha' is fitted to the batch's conservative "
                              "gap, which needs each replica's own gap; train those seeds one by one.")  # fmt: skip
-        self.algorithm_class, self.seeds = algorithm_class, seeds
-        self._models = [algorithm_class(policy, env, seed=s, **kwargs) for s in seeds]
+        self._setup([algorithm_class(policy, env, seed=s, **kwargs) for s in seeds])
+
+    @classmethod
+    def of_models(cls, models: Sequence[OfflineAlgorithm]) -> SeedBatch:
+        """A batch of models built already, one per seed, of one class and configuration (fresh: untrained)."""
+        batch = cls.__new__(cls)
+        if len({type(m) for m in models}) != 1:
+            raise ValueError("the models of a SeedBatch are of one class")
+        if any(m.num_timesteps for m in models):
+            raise ValueError("SeedBatch.of_models takes untrained models")
+        batch._setup(list(models))
+        return batch
+
+    def _setup(self, models: list[OfflineAlgorithm]) -> None:
+        self.algorithm_class, self.seeds = type(models[0]), [m.seed for m in models]
+        if len(set(self.seeds)) != len(self.seeds) or None in self.seeds:
+            raise ValueError(f"the models of a SeedBatch have distinct seeds: {self.seeds}")
+        self._models = models
         first = self._models[0]
         if first.online_steps:
             raise ValueError("SeedBatch trains the offline phase; online_steps must be 0 (train each model online after).")
@@ -217,6 +233,8 @@ class SeedBatch:
             if hasattr(driver, attr):
                 setattr(model, attr, getattr(driver, attr))
         model.sampler_state = model._sampler_state()
+        if not hasattr(model, "_logger") and hasattr(driver, "_logger"):  # callbacks on the replica log where it trained
+            model._logger = driver._logger
         return model
 
     def models(self) -> list[OfflineAlgorithm]:

@@ -216,6 +216,95 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     return {"result": result, "evaluations": npz, "model": model_zip}
 
 
+def same_but_seed(cell: Cell) -> tuple:
+    """What the cells trained side by side (``--batch-seeds``) share: all but their seed."""
+    return (cell.protocol, cell.algo, cell.variant, cell.env, cell.dataset, cell.steps, cell.eval_freq,
+            cell.eval_episodes, json.dumps(cell.hyperparams, sort_keys=True, default=str),
+            json.dumps(cell.options, sort_keys=True, default=str))  # fmt: skip
+
+
+def batchable(cell: Cell) -> bool:
+    """A cell the batched path trains: the offline protocol, an algorithm with continuous actions."""
+    from gymnasium import spaces
+
+    return cell.protocol == "offline" and spaces.Box in model_class(cell).action_space_types
+
+
+def train_cells_together(cells: list[Cell]) -> list[dict[str, Any]]:
+    """The cells of one (algorithm, dataset, settings), one per seed, trained side by side by one update
+    (:class:`~sb3_offline.common.seed_batch.SeedBatch`), each replica evaluated as :func:`train_cell` evaluates its
+    cell; returns each cell's output as :func:`train_cell` does. Each cell's ``seconds`` is its share of the group's
+    time, and its result names the seeds it trained with (``batched_with``). No mid-cell checkpoints: an interrupted
+    group starts again."""
+    import tempfile
+
+    import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_offline import run
+    from sb3_offline.common.callbacks import OnTimesteps
+    from sb3_offline.common.seed_batch import SeedBatch
+
+    if len({same_but_seed(c) for c in cells}) != 1 or not all(batchable(c) for c in cells):
+        raise ValueError("cells trained together differ only by their seed, on the offline protocol")
+    th.set_num_threads(1)
+    start = time.time()
+    with tempfile.TemporaryDirectory(prefix="sb3-offline-cells-") as tmp:
+        models, evaluations, env_ids = [], [], []
+        for k, cell in enumerate(cells):
+            train_env, eval_env = _envs(cell)
+            env_ids.append(eval_env.spec.id if eval_env.spec is not None else cell.env)
+            eval_env = Monitor(eval_env)
+            # (SB3's EvalCallback keeps its evaluations only with a log_path)
+            evaluations.append(run.evaluation_callback(eval_env, cell.eval_episodes, log_path=os.path.join(tmp, str(k))))
+            models.append(_build(cell, train_env, env_ids[-1]))
+            run.seed_eval_env(eval_env, cell.seed)
+        batch = SeedBatch.of_models(models)
+
+        class EvaluateReplicas(BaseCallback):
+            def _on_step(self) -> bool:
+                for k, evaluation in enumerate(evaluations):
+                    model = batch.model(k)
+                    if getattr(evaluation, "model", None) is not model:  # (SB3 sets model only in init_callback)
+                        evaluation.init_callback(model)
+                    evaluation.on_step()
+                return True
+
+        every = [OnTimesteps(cells[0].eval_freq, EvaluateReplicas())] if cells[0].eval_freq > 0 else []
+        batch.learn(cells[0].steps, callback=every)
+        seconds = round((time.time() - start) / len(cells), 2)
+        outputs = []
+        for k, (cell, evaluation) in enumerate(zip(cells, evaluations)):
+            model = batch.model(k)
+            run.final_evaluation(model, evaluation)
+            result = {"cell": asdict(cell), "env_id": env_ids[k], **run.summarize(model, evaluation, cell.dataset),
+                      "seconds": seconds, "resumed_from": None, "batched_with": [c.seed for c in cells]}  # fmt: skip
+            npz, zip_path = os.path.join(tmp, f"{k}.npz"), os.path.join(tmp, f"{k}.zip")
+            run.write_evaluations(evaluation, npz)
+            model.save(zip_path)
+            with open(npz, "rb") as f, open(zip_path, "rb") as g:
+                outputs.append({"result": result, "evaluations": f.read(), "model": g.read()})
+    return outputs
+
+
+def seed_groups(cells: list[Cell]) -> list[list[Cell]]:
+    """The cells to train side by side: those that differ only by their seed, in their order (a cell that the
+    batched path does not take is a group of its own)."""
+    groups: dict[tuple, list[Cell]] = {}
+    for cell in cells:
+        key = same_but_seed(cell) if batchable(cell) else ("alone", cell.name)
+        groups.setdefault(key, []).append(cell)
+    return list(groups.values())
+
+
+def _train_group(group: list[Cell], folder: str, checkpoint_freq: int) -> list[dict[str, Any]]:
+    """A group's outputs: side by side when it has several cells, else :func:`train_cell` (with checkpoints)."""
+    if len(group) > 1:
+        return train_cells_together(group)
+    return [train_cell(group[0], checkpoint_folder(folder, group[0]), checkpoint_freq)]
+
+
 def model_step(checkpoint: str | None) -> int | None:
     """The timestep of a checkpoint folder (``step-<N>``), or ``None``."""
     return int(os.path.basename(checkpoint).split("-", 1)[1]) if checkpoint else None
@@ -418,9 +507,13 @@ def run_experiment(
     command: str | None = None,
     reference: float | None = None,
     checkpoint_freq: int = 0,
+    batch_seeds: bool = False,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
     process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results.
+
+    ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol, continuous actions) train
+    side by side, one group per job (:func:`train_cells_together`; those groups keep no mid-cell checkpoints).
 
     ``checkpoint_freq`` > 0: each running cell saves a checkpoint every that many timesteps in
     ``folder/checkpoints/<cell>/`` and a rerun goes on from there (on Ray, the nodes must see ``folder``).
@@ -448,7 +541,28 @@ def run_experiment(
         done += 1
         report(min(jobs or 1, still_pending))
 
-    if ray_address is not None:
+    if batch_seeds and ray_address is not None:
+        raise ValueError("batch_seeds runs the groups on local processes; it does not take Ray yet")
+    if batch_seeds:
+        groups = seed_groups(todo)
+        if jobs == 0:
+            with interrupts_end_workers():
+                for group in groups:
+                    report(len(group))
+                    for cell, output in zip(group, _train_group(group, folder, checkpoint_freq)):
+                        store_and_clean(folder, cell, output)
+                        done += 1
+        elif groups:
+            with worker_pool(min(jobs, len(groups))) as pool:
+                pending = {pool.submit(_train_group, g, folder, checkpoint_freq): g for g in groups}
+                while pending:
+                    finished_now, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in finished_now:
+                        group = pending.pop(future)
+                        for cell, output in zip(group, future.result()):
+                            store_and_clean(folder, cell, output)
+                            cell_done(sum(len(g) for g in pending.values()))
+    elif ray_address is not None:
         if todo:
             _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done, checkpoint_freq)
     elif jobs == 0:

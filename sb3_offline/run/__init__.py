@@ -145,7 +145,7 @@ def train_and_evaluate(
 
 def final_evaluation(model: Any, evaluation: EvalCallback) -> None:
     """Evaluate ``model`` now through ``evaluation`` unless its last evaluation was at ``model.num_timesteps``."""
-    if evaluation.model is None:  # no training ran (nothing left of the schedule): set up as learn() would
+    if getattr(evaluation, "model", None) is None:  # no training ran (nothing left of the schedule): set up as learn() would
         evaluation.init_callback(model)
     if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
         evaluation.on_step()
