@@ -38,9 +38,9 @@ def _timed(fn, steps: int) -> float:
     return time.perf_counter() - start
 
 
-def measure(name: str, k: int, steps: int, pairs: int, data) -> dict:
+def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu") -> dict:
     cls, extra = ALGORITHMS[name]
-    kwargs = {"dataset": data, "offline_steps": 10**9, "batch_size": 256, "device": "cpu",
+    kwargs = {"dataset": data, "offline_steps": 10**9, "batch_size": 256, "device": device,
               "policy_kwargs": {"net_arch": [256, 256]}, **extra}  # fmt: skip
     single = cls("MlpPolicy", None, seed=0, **kwargs)
     single.set_logger(configure(None, []))
@@ -49,13 +49,22 @@ def measure(name: str, k: int, steps: int, pairs: int, data) -> dict:
     single.learn(3)
     batch.learn(3)
     ratios, single_rates, batched_rates = [], [], []
+    sync = th.cuda.synchronize if str(single.device).startswith("cuda") else (lambda: None)
+
+    def timed(fn) -> float:
+        sync()
+        seconds = _timed(fn, steps)
+        sync()
+        return seconds
+
     for _ in range(pairs):
-        t_single = _timed(lambda n: single.learn(n, reset_num_timesteps=False), steps)
-        t_batched = _timed(lambda n: batch.driver.learn(n, reset_num_timesteps=False), steps)
+        t_single = timed(lambda n: single.learn(n, reset_num_timesteps=False))
+        t_batched = timed(lambda n: batch.driver.learn(n, reset_num_timesteps=False))
         single_rates.append(steps / t_single)
         batched_rates.append(k * steps / t_batched)
         ratios.append(batched_rates[-1] / single_rates[-1])
-    return {"algorithm": name, "K": k, "threads": th.get_num_threads(), "steps": steps,
+    return {"algorithm": name, "K": k, "device": str(single.device), "threads": th.get_num_threads(), "steps": steps,
+            "batched_step_seconds": statistics.median(k / r for r in batched_rates),
             "one_seed_updates_per_s": statistics.median(single_rates),
             "batched_updates_per_s_per_seed": statistics.median(batched_rates),
             "speedup_pairs": [round(r, 3) for r in ratios], "speedup": statistics.median(ratios)}  # fmt: skip
