@@ -64,16 +64,19 @@ class EnsembleCritic(BaseModel):
         pay, so the plain path is used there.
         """
         inputs = th.cat([features, actions], dim=-1)
-        # (seeds side by side, sb3_offline.common.seed_batch, stack the members: the plain path)
-        plain = self.n_critics == 1 or inputs.device.type != "cpu" or getattr(self, "replica_batch", None) is not None
-        if plain or not th.is_grad_enabled():
+        if self.n_critics == 1 or inputs.device.type != "cpu" or not th.is_grad_enabled():
             return self.q_net(inputs).min(dim=0).values
         with th.no_grad():
             member = self.q_net(inputs).argmin(dim=0).squeeze(-1)
+        # Seeds side by side (sb3_offline.common.seed_batch): member j of replica k is the stacked weight j * K + k.
+        replicas, batch = getattr(self, "replicas", 1), getattr(self, "replica_batch", None)
+        if batch is not None:
+            replica = th.arange(len(member), device=member.device) // batch % replicas
+            member = member * replicas + replica
         order = th.argsort(member, stable=True)
-        counts = th.bincount(member, minlength=self.n_critics).tolist()
+        counts = th.bincount(member, minlength=self.n_critics * replicas).tolist()
         pieces = [
-            self.q_net.member_forward(j, inputs.index_select(0, rows))
+            self.q_net.weights_forward(j, inputs.index_select(0, rows))
             for j, rows in enumerate(order.split(counts))
             if len(rows)
         ]

@@ -80,6 +80,16 @@ def per_row(value: th.Tensor, rows: int, replicas: int) -> th.Tensor:
     return value.expand(replicas, rows // replicas, *shape).reshape(rows, *shape)
 
 
+def replica_major(x: th.Tensor, replicas: int, batch: int, back: bool = False) -> th.Tensor:
+    """Rows (dimension -2) in blocks ``[blocks, K, B]`` reordered replica by replica, ``[K, blocks, B]`` (``back``:
+    the other way), so that a network can run every layer on each replica's rows as one contiguous group and copy
+    its input and output once, instead of every layer's."""
+    *lead, rows, features = x.shape
+    blocks = rows // (replicas * batch)
+    shape = (blocks, replicas) if not back else (replicas, blocks)
+    return x.reshape(*lead, *shape, batch, features).transpose(-4, -3).reshape(*lead, rows, features)
+
+
 def replica_means(values: th.Tensor, replicas: int) -> th.Tensor:
     """Each replica's mean of ``values`` (rows on dimension 0): ``[K]``."""
     return values.reshape(replicas, -1).mean(dim=1)
@@ -159,16 +169,23 @@ class ReplicaEnsembleLinear(nn.Module):
             layer.weight.copy_(self.weight.view(self.n, self.replicas, *self.weight.shape[1:])[:, k])
             layer.bias.copy_(self.bias.view(self.n, self.replicas, *self.bias.shape[1:])[:, k])
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
+    def forward(self, x: th.Tensor, per_replica: int | None = None) -> th.Tensor:
+        """``per_replica``: the input's rows are replica-major (each replica's ``per_replica`` rows together), as
+        :func:`replica_major` orders them; by default they are in blocks of ``replica_batch``."""
         if x.dim() == 2:
             x = x.expand(self.n, *x.shape)
         n, rows, features = x.shape
-        k, b = self.replicas, self.replica_batch or rows // self.replicas
+        k, b = self.replicas, per_replica or self.replica_batch or rows // self.replicas
         if rows == k * b:  # [n, K * B, in] is [n * K, B, in]
             return th.baddbmm(self.bias, x.reshape(n * k, b, features), self.weight).view(n, rows, self.out_features)
         members = x.reshape(n, -1, k, b, features).transpose(1, 2).reshape(n * k, -1, features)  # [n K, blocks B, in]
         out = th.baddbmm(self.bias, members, self.weight).view(n, k, -1, b, self.out_features)
         return out.transpose(1, 2).reshape(n, rows, self.out_features)
+
+    def members_forward(self, x: th.Tensor) -> th.Tensor:
+        """Every (member, replica) on its own rows: ``[n * K, rows, in]`` -> ``[n * K, rows, out]`` (the layout
+        ``EnsembleMLP`` runs its stacked layers in)."""
+        return th.baddbmm(self.bias, x, self.weight)
 
     def member_forward(self, j: int, x: th.Tensor) -> th.Tensor:
         """Member ``j`` of every replica on rows ``x`` ``[rows, in]`` (as ``EnsembleLinear``'s member ``j`` alone)."""

@@ -63,6 +63,34 @@ class EnsembleMLP(nn.Sequential):
         super().__init__(*layers)
         self.n = n
 
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        batch = getattr(self, "replica_batch", None)  # seeds side by side (sb3_offline.common.replica_layers)
+        if batch is None:
+            return super().forward(x)
+        # The rows reordered replica by replica once (when they come in several blocks: n sampled actions per
+        # state), then every layer on [members x replicas, rows of one replica, features] with no view in between
+        # (an in-place activation on a view's output would make autograd copy it back whole), one view out.
+        from sb3_offline.common.replica_layers import ReplicaEnsembleLinear, replica_major
+
+        k, rows = self.replicas, x.shape[-2]
+        blocks = rows // (k * batch)
+        if blocks > 1:
+            x = replica_major(x, k, batch)
+        x = (x.expand(self.n, *x.shape) if x.dim() == 2 else x).reshape(self.n * k, rows // k, x.shape[-1])
+        for layer in self:
+            x = layer.members_forward(x) if isinstance(layer, ReplicaEnsembleLinear) else layer(x)
+        x = x.view(self.n, rows, x.shape[-1])
+        return replica_major(x, k, batch, back=True) if blocks > 1 else x
+
+    def weights_forward(self, j: int, x: th.Tensor) -> th.Tensor:
+        """The network of the layers' ``j``-th weights alone on rows ``x`` [rows, in] -> [rows, out]: member ``j`` of an
+        ordinary ensemble, or one replica's member of a stacked one (:class:`~.replica_layers.ReplicaEnsembleLinear`,
+        index ``member * K + replica``)."""
+        for layer in self:
+            weight = getattr(layer, "weight", None)
+            x = th.addmm(layer.bias[j], x, weight[j]) if weight is not None and weight.dim() == 3 else layer(x)
+        return x
+
     def member_forward(self, j: int, x: th.Tensor) -> th.Tensor:
         """Member ``j`` alone on its own rows ``x`` [rows, in] -> [rows, out] (same weights, no other member computed)."""
         for layer in self:
