@@ -171,9 +171,9 @@ def test_bc_coef_pulls_the_actor_to_the_data_offline_only(minari_root, monkeypat
                 coefs.append(used.pop() if used else 0.0)  # the coefficient the last gradient step's loss used
                 return True
 
-        def spy(q_pi, actions_pi, actions, coef):
+        def spy(q_pi, actions_pi, actions, coef, replicas=1):
             used.append(coef)
-            return normalized_bc_loss(q_pi, actions_pi, actions, coef)
+            return normalized_bc_loss(q_pi, actions_pi, actions, coef, replicas)
 
         monkeypatch.setattr(afu_module, "normalized_bc_loss", spy)
         model.set_logger(configure(None, []))
@@ -201,9 +201,9 @@ def test_bc_coef_online_and_save_load(pendulum_small, tmp_path, monkeypatch):
                 policy_kwargs={"net_arch": [16]})  # fmt: skip
     used = []
 
-    def spy(q_pi, actions_pi, actions, coef):
+    def spy(q_pi, actions_pi, actions, coef, replicas=1):
         used.append(coef)
-        return normalized_bc_loss(q_pi, actions_pi, actions, coef)
+        return normalized_bc_loss(q_pi, actions_pi, actions, coef, replicas)
 
     monkeypatch.setattr(afu_module, "normalized_bc_loss", spy)
     model.learn()

@@ -132,18 +132,21 @@ def test_offline_to_online_keeps_the_mixing_ratio_in_every_batch(pendulum_small)
                   batch_size=32, cql_alpha=5.0, cql_alpha_online=1.0, seed=0, policy_kwargs={"net_arch": [16]})  # fmt: skip
     assert model.replay_buffer.mixing_ratio == 0.5
     seen = []
-    sample = model.replay_buffer.sample_packed
+    sample = model.replay_buffer._sample_parts  # each batch's offline and online rows (what sample() draws)
     n_offline = model.replay_buffer.n_offline
 
     def spy(batch_size):
-        rows = sample(batch_size)
+        parts, stores = sample(batch_size)
+        if model.replay_buffer.online is None:  # the offline phase: no online part to mix with yet
+            return parts, stores
+        rows = th.cat(parts)
         # Offline rows are the dataset's: find each whole row (observation, action, reward, ...) in it.
         offline = model.replay_buffer.offline[:, :-1]  # not the MC return column
         in_offline = (rows[:, None, :-1] == offline[None]).all(-1).any(-1)
         seen.append((int(in_offline.sum()), model.current_cql_alpha))
-        return rows
+        return parts, stores
 
-    model.replay_buffer.sample_packed = spy
+    model.replay_buffer._sample_parts = spy
     model.learn()
     rb = model.replay_buffer
     assert rb.n_offline == n_offline and rb.n_online == 40 and rb.n_pending == 10  # 2 whole episodes, 1 under way
