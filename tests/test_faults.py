@@ -181,3 +181,20 @@ def test_offline_to_online_on_datasets_of_one_s_own(tmp_path, pendulum_small):
     assert evaluations["timesteps"].tolist() == [20, 40]
     assert main(["experiment", "offline-to-online", "--datasets", pendulum_small.id, "--env", "Pendulum-v1",
                  "--algos", "iql", "-f", str(folder)]) == 2  # fmt: skip
+
+
+def test_an_error_raised_while_a_ctrl_c_is_handled_counts_as_the_ctrl_c():
+    """A Ctrl-C inside ``torch.save`` (an evaluation saving its best model) surfaces as the zip writer's RuntimeError
+    with the KeyboardInterrupt as its context: the run stops there as for a Ctrl-C; other errors are errors."""
+    from sb3_offline.run import _from_interrupt
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos") from None
+    except RuntimeError as error:
+        chained = error
+    chained.__context__ = KeyboardInterrupt()
+    assert _from_interrupt(chained) and _from_interrupt(KeyboardInterrupt())
+    assert not _from_interrupt(RuntimeError("a real error")) and not _from_interrupt(ValueError())

@@ -135,12 +135,24 @@ def train_and_evaluate(
     try:
         model.learn(total_timesteps, callback=[*every, *callbacks], progress_bar=progress_bar,
                     reset_num_timesteps=reset_num_timesteps)  # fmt: skip
-    except KeyboardInterrupt:
-        if not stop_on_interrupt:
+    except BaseException as error:  # noqa: BLE001 - re-raised unless it is a Ctrl-C (see _from_interrupt)
+        if not (stop_on_interrupt and _from_interrupt(error)):
             raise
         interrupted = True
     final_evaluation(model, evaluation)
     return interrupted
+
+
+def _from_interrupt(error: BaseException) -> bool:
+    """A Ctrl-C, or an error raised while one was being handled: a KeyboardInterrupt inside ``torch.save`` (an
+    evaluation saving the best model) surfaces as the zip writer's RuntimeError, with the interrupt as its context."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return False
 
 
 def final_evaluation(model: Any, evaluation: EvalCallback) -> None:
