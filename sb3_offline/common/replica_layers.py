@@ -90,11 +90,6 @@ def replica_major(x: th.Tensor, replicas: int, batch: int, back: bool = False) -
     return x.reshape(*lead, *shape, batch, features).transpose(-4, -3).reshape(*lead, rows, features)
 
 
-def replica_means(values: th.Tensor, replicas: int) -> th.Tensor:
-    """Each replica's mean of ``values`` (rows on dimension 0): ``[K]``."""
-    return values.reshape(replicas, -1).mean(dim=1)
-
-
 def _per_replica(x: th.Tensor, weight: th.Tensor, bias: th.Tensor, batch: int | None) -> th.Tensor:
     """Rows ``[..., rows, in]`` (replica ``(r // batch) % K`` for row ``r``) through weights ``[K, in, out]``."""
     *lead, rows, features = x.shape
@@ -169,13 +164,11 @@ class ReplicaEnsembleLinear(nn.Module):
             layer.weight.copy_(self.weight.view(self.n, self.replicas, *self.weight.shape[1:])[:, k])
             layer.bias.copy_(self.bias.view(self.n, self.replicas, *self.bias.shape[1:])[:, k])
 
-    def forward(self, x: th.Tensor, per_replica: int | None = None) -> th.Tensor:
-        """``per_replica``: the input's rows are replica-major (each replica's ``per_replica`` rows together), as
-        :func:`replica_major` orders them; by default they are in blocks of ``replica_batch``."""
+    def forward(self, x: th.Tensor) -> th.Tensor:
         if x.dim() == 2:
             x = x.expand(self.n, *x.shape)
         n, rows, features = x.shape
-        k, b = self.replicas, per_replica or self.replica_batch or rows // self.replicas
+        k, b = self.replicas, self.replica_batch or rows // self.replicas
         if rows == k * b:  # [n, K * B, in] is [n * K, B, in]
             return th.baddbmm(self.bias, x.reshape(n * k, b, features), self.weight).view(n, rows, self.out_features)
         members = x.reshape(n, -1, k, b, features).transpose(1, 2).reshape(n * k, -1, features)  # [n K, blocks B, in]

@@ -278,9 +278,4 @@ class SeedBatch:
                     }  # fmt: skip
 
 
-def seeds_side_by_side(algorithm_class: type[OfflineAlgorithm], seeds: Sequence[int], **kwargs: Any) -> list[Any]:
-    """Train ``seeds`` at once (:class:`SeedBatch`) and return the ordinary models, one per seed."""
-    return SeedBatch(algorithm_class, seeds, **kwargs).learn().models()
-
-
-__all__ = ["ReplicaBuffer", "SeedBatch", "seeds_side_by_side", "stack_modules"]
+__all__ = ["ReplicaBuffer", "SeedBatch", "stack_modules"]
