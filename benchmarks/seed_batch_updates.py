@@ -2,12 +2,15 @@
 torch thread, the study's 2x256 networks, on HalfCheetah-shaped data (obs 17, act 6, 100k rows), batch 256.
 
     python benchmarks/seed_batch_updates.py [--steps 20] [--ks 1 2 5 10] [--algos iql afu sacn edac calql] [--pairs 2]
+        [--compile]
 
 For each algorithm and ``K``: a one-seed model and a ``SeedBatch`` of ``K`` seeds, both through their own offline
 training loop (``learn``: sampling, update, bookkeeping), timed in pairs (one-seed, then batched). ``K`` separate
 runs take ``K`` times one run's time, so the one-seed rate is the per-seed rate of separate runs; the batched
 per-seed rate is ``K * steps / time``. ``speedup`` is their ratio, pair by pair (the issue's goal on this CPU:
->= 1.3 at ``K = 5``). Prints one JSON line per (algorithm, K) and a summary.
+>= 1.3 at ``K = 5``). With ``--compile``, each pair also times a ``SeedBatch(..., torch_compile=True)`` (compiled
+before the timing), and ``compile_speedup`` is its rate over the eager batch's. Prints one JSON line per
+(algorithm, K) and a summary.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ def _timed(fn, steps: int) -> float:
     return time.perf_counter() - start
 
 
-def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu") -> dict:
+def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu", compiled: bool = False) -> dict:
     cls, extra = ALGORITHMS[name]
     kwargs = {"dataset": data, "offline_steps": 10**9, "batch_size": 256, "device": device,
               "policy_kwargs": {"net_arch": [256, 256]}, **extra}  # fmt: skip
@@ -48,6 +51,13 @@ def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu"
     batch.driver.set_logger(configure(None, []))
     single.learn(3)
     batch.learn(3)
+    if compiled:
+        batch_c = SeedBatch(cls, list(range(k)), torch_compile=True, **kwargs)
+        batch_c.driver.set_logger(configure(None, []))
+        start = time.perf_counter()
+        batch_c.learn(3)
+        compile_seconds = time.perf_counter() - start
+    compiled_rates = []
     ratios, single_rates, batched_rates = [], [], []
     sync = th.cuda.synchronize if str(single.device).startswith("cuda") else (lambda: None)
 
@@ -63,11 +73,20 @@ def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu"
         single_rates.append(steps / t_single)
         batched_rates.append(k * steps / t_batched)
         ratios.append(batched_rates[-1] / single_rates[-1])
+        if compiled:
+            compiled_rates.append(k * steps / timed(lambda n: batch_c.driver.learn(n, reset_num_timesteps=False)))
+    extra_fields = {}
+    if compiled:
+        gains = [c / b for c, b in zip(compiled_rates, batched_rates)]
+        extra_fields = {"compile_seconds": round(compile_seconds, 1),
+                        "compiled_updates_per_s_per_seed": statistics.median(compiled_rates),
+                        "compile_speedup_pairs": [round(g, 3) for g in gains],
+                        "compile_speedup": statistics.median(gains)}  # fmt: skip
     return {"algorithm": name, "K": k, "device": str(single.device), "threads": th.get_num_threads(), "steps": steps,
             "batched_step_seconds": statistics.median(k / r for r in batched_rates),
             "one_seed_updates_per_s": statistics.median(single_rates),
             "batched_updates_per_s_per_seed": statistics.median(batched_rates),
-            "speedup_pairs": [round(r, 3) for r in ratios], "speedup": statistics.median(ratios)}  # fmt: skip
+            "speedup_pairs": [round(r, 3) for r in ratios], "speedup": statistics.median(ratios), **extra_fields}  # fmt: skip
 
 
 def main() -> None:
@@ -77,16 +96,20 @@ def main() -> None:
     parser.add_argument("--ks", type=int, nargs="+", default=[1, 2, 5, 10])
     parser.add_argument("--algos", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS))
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--compile", action="store_true", help="also time the batched update under torch_compile")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     data = synthetic_data()
     rows = []
     for name in args.algos:
         for k in args.ks:
-            rows.append(measure(name, k, args.steps, args.pairs, data))
+            rows.append(measure(name, k, args.steps, args.pairs, data, compiled=args.compile))
             print(json.dumps(rows[-1]), flush=True)
     summary = {f"{r['algorithm']}@K={r['K']}": round(r["speedup"], 3) for r in rows}
     print(json.dumps({"speedup_per_seed": summary}))
+    if args.compile:
+        print(json.dumps({"compile_speedup": {f"{r['algorithm']}@K={r['K']}": round(r["compile_speedup"], 3)
+                                              for r in rows}}))  # fmt: skip
 
 
 if __name__ == "__main__":

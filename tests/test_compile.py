@@ -36,3 +36,18 @@ def test_compiled_update_matches_eager_and_never_recompiles(pendulum_small):
     assert compiled.policy.optimizer.param_groups[1]["lr"].item() == pytest.approx(actor_lr)
     for key, value in eager.policy.state_dict().items():
         th.testing.assert_close(compiled.policy.state_dict()[key], value, atol=1e-4, rtol=1e-4)
+
+
+def test_compiled_seeds_side_by_side_match_eager(pendulum_small):
+    """torch_compile=True on a SeedBatch compiles the batched update (all replicas in one graph), and gives the eager
+    batched training."""
+    from sb3_offline import SeedBatch
+
+    kwargs = {"dataset": pendulum_small.id, "offline_steps": 30, "batch_size": 16,
+              "policy_kwargs": {"net_arch": [16, 16]}}  # fmt: skip
+    eager = SeedBatch(IQL, [0, 1], **kwargs).learn()
+    compiled = SeedBatch(IQL, [0, 1], torch_compile=True, **kwargs).learn()
+    assert compiled.driver._step_fn is not None and compiled.driver._step_fn != compiled.driver._gradient_step
+    for a, b in zip(eager.models(), compiled.models()):
+        for key, value in a.policy.state_dict().items():
+            th.testing.assert_close(b.policy.state_dict()[key], value, atol=1e-5, rtol=1e-5)

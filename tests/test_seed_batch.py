@@ -9,7 +9,7 @@ from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.replica_layers import ReplicaEnsembleLinear, ReplicaGenerators, ReplicaLinear
 from sb3_offline.common.seed_batch import SeedBatch
 from sb3_offline.common.torch_layers import EnsembleLinear
-from sb3_offline.discrete import DiscreteCQL
+from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL, DiscreteQRCQL
 
 ALGORITHMS = {
     "iql": (IQL, {}),
@@ -17,6 +17,7 @@ ALGORITHMS = {
     "sacn": (SACN, {"n_critics": 2}),
     "edac": (EDAC, {"n_critics": 3}),
     "cql": (CQL, {"n_actions": 4}),
+    "cql-lagrange": (CQL, {"n_actions": 4, "lagrange": True, "target_action_gap": 5.0}),
     "calql": (CalQL, {"n_actions": 4}),
 }
 
@@ -45,7 +46,35 @@ def test_batched_replicas_reproduce_separate_seeded_runs(name, pendulum_small):
         assert _max_difference(model, alone) < tolerance
         if hasattr(alone, "log_ent_coef"):
             assert abs(float(model.log_ent_coef.detach() - alone.log_ent_coef.detach())) < 1e-5
+        if getattr(alone, "log_alpha_prime", None) is not None:  # each replica's own Lagrange multiplier
+            assert abs(float(model.log_alpha_prime.detach() - alone.log_alpha_prime.detach())) < 1e-5
         assert th.equal(model.replay_buffer.generator.get_state(), alone.replay_buffer.generator.get_state())
+
+
+DISCRETE = {"cql": DiscreteCQL, "bcq": DiscreteBCQ, "iql": DiscreteIQL, "qrcql": DiscreteQRCQL}
+
+
+@pytest.mark.parametrize("name", list(DISCRETE))
+def test_discrete_replicas_reproduce_separate_runs_with_their_own_gradient_clipping(name, cartpole_random):
+    """The DQN family clips the gradients' norm: each replica by its own norm. With a bound every step hits (0.05),
+    and hard target copies every 20 steps, each replica ends at its one-seed run's weights after 100 steps."""
+    cls = DISCRETE[name]
+    kwargs = {"dataset": cartpole_random.id, "offline_steps": 100, "batch_size": 16,
+              "policy_kwargs": {"net_arch": [16, 16]}}  # fmt: skip
+    if cls is DiscreteIQL:  # Polyak-averaged target, no clipping
+        kwargs["tau"] = 0.05
+    else:
+        kwargs.update(max_grad_norm=0.05, target_update_interval=20)
+    if cls is DiscreteQRCQL:
+        kwargs["policy_kwargs"]["n_quantiles"] = 5
+    batch = SeedBatch(cls, [0, 1, 2], **kwargs)
+    models = batch.learn().models()
+    for seed, model in zip([0, 1, 2], models):
+        alone = cls("MlpPolicy", None, seed=seed, **kwargs).learn()
+        assert _max_difference(model, alone) < 1e-5
+        obs = np.asarray(cartpole_random.sample_episodes(1)[0].observations[:8], np.float32)
+        np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], alone.predict(obs, deterministic=True)[0])
+    assert _max_difference(models[0], models[1]) > 1e-3
 
 
 @pytest.mark.parametrize("name", ["edac", "sacn"])
@@ -123,6 +152,33 @@ def test_replica_layers_keep_each_replica_s_rows_apart():
     th.testing.assert_close(draw[:, b : 2 * b], th.randn((n, b, 2), generator=th.Generator().manual_seed(2)))
 
 
+def test_gradient_clipping_per_replica_is_each_replica_s_own_clip_grad_norm():
+    """Linear and ensemble layers stacked: each replica's clipped gradients are what clip_grad_norm_ gives it alone."""
+    from sb3_offline.common.replica_layers import clip_grad_norm_per_replica
+
+    th.manual_seed(0)
+    k = 3
+    alone = [(th.nn.Linear(4, 3), EnsembleLinear(2, 3, 2)) for _ in range(k)]
+    linear = ReplicaLinear.stack([a for a, _ in alone])
+    ensemble = ReplicaEnsembleLinear.stack([e for _, e in alone])
+    for m in (linear, ensemble):
+        m.replica_batch = 5
+    x = th.randn(k * 5, 4)
+    scale = th.tensor([1.0, 30.0, 0.01]).repeat_interleave(5).view(-1, 1, 1)  # norms far above and below the bound
+    (ensemble(linear(x)).square() * scale.transpose(0, 1)).sum().backward()
+    for r, (a, e) in enumerate(alone):
+        xr = x[r * 5 : (r + 1) * 5]
+        (e(a(xr)).square() * scale[r * 5 : (r + 1) * 5].transpose(0, 1)).sum().backward()
+        th.nn.utils.clip_grad_norm_([*a.parameters(), *e.parameters()], 1.0)
+    members = {id(p): ensemble.n for p in ensemble.parameters()}
+    norms = clip_grad_norm_per_replica([*linear.parameters(), *ensemble.parameters()], 1.0, k, members)
+    assert norms[1] > 1.0 > norms[2]
+    for r, (a, e) in enumerate(alone):
+        th.testing.assert_close(linear.weight.grad[r], a.weight.grad.t())
+        th.testing.assert_close(ensemble.weight.grad.view(2, k, 3, 2)[:, r], e.weight.grad)
+        th.testing.assert_close(ensemble.bias.grad.view(2, k, 1, 2)[:, r], e.bias.grad)
+
+
 def test_what_seed_batch_refuses(pendulum_small, cartpole_random):
     kwargs = _kwargs(pendulum_small, 10)
     with pytest.raises(ValueError, match="seeds=\\[...\\], one per replica"):
@@ -131,20 +187,18 @@ def test_what_seed_batch_refuses(pendulum_small, cartpole_random):
         SeedBatch(IQL, [1, 1], **kwargs)
     with pytest.raises(ValueError, match="online_steps must be 0"):
         SeedBatch(IQL, [0, 1], env="Pendulum-v1", online_steps=10, **kwargs)
-    with pytest.raises(ValueError, match="continuous actions"):
-        SeedBatch(DiscreteCQL, [0, 1], dataset=cartpole_random.id, offline_steps=10)
-    with pytest.raises(ValueError, match="lagrange=True"):
-        SeedBatch(CQL, [0, 1], lagrange=True, **kwargs)
 
 
-def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(pendulum_small, tmp_path):
+@pytest.mark.parametrize("algo, fixture", [("iql", "pendulum_small"), ("discrete_cql", "cartpole_random")])
+def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(algo, fixture, request, tmp_path):
     """``run_experiment(batch_seeds=True)`` (the CLI's ``--batch-seeds``): the same per-cell files as the cells trained
     one by one, the same evaluations (to float rounding), and each result names the seeds it trained with."""
     import json
 
     from sb3_offline.experiments.runner import Cell, run_experiment
 
-    cells = [Cell("offline", "iql", seed, 40, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1,
+    dataset = request.getfixturevalue(fixture)
+    cells = [Cell("offline", algo, seed, 40, dataset=dataset.id, eval_freq=20, eval_episodes=1,
                   hyperparams={"batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]}}) for seed in (0, 1)]  # fmt: skip
     together = run_experiment(cells, str(tmp_path / "together"), jobs=0, progress=False, batch_seeds=True)
     alone = run_experiment(cells, str(tmp_path / "alone"), jobs=0, progress=False)

@@ -282,16 +282,22 @@ class CQL(SACStyleAlgorithm):
         q_pi = self.calibrate(q_ood[:, n:], data.mc_returns.reshape(1, 1, batch))
         q_ood = th.cat([q_ood[:, :n], q_pi], dim=1)
         td = (q_data - target.view(1, batch)).square().mean(dim=1).sum()
-        gap = conservative_penalty(
-            q_ood, log_density, q_data, self.cql_temperature, self.cql_clip_diff_min, self.cql_clip_diff_max
-        )  # [N]
         cql_alpha = self.current_cql_alpha
         if self.lagrange:
             assert self.log_alpha_prime is not None
-            alpha_prime = self.log_alpha_prime.exp().clamp(0.0, 1e6)
-            conservative = (alpha_prime.detach() * cql_alpha * (gap - self.target_action_gap)).sum()
+            # Each replica's own gap (rows k * B .. (k + 1) * B - 1 are replica k's), for its own alpha'.
+            r = self.replicas
+            gap = conservative_penalty(
+                q_ood.view(*q_ood.shape[:2], r, -1), log_density.view(log_density.shape[0], r, -1),
+                q_data.view(q_data.shape[0], r, -1), self.cql_temperature, self.cql_clip_diff_min, self.cql_clip_diff_max,
+            )  # [N, replicas]
+            alpha_prime = self.log_alpha_prime.exp().clamp(0.0, 1e6).view(-1)  # [replicas]
+            conservative = (alpha_prime.detach() * cql_alpha * (gap - self.target_action_gap)).sum(dim=0).mean()
             alpha_prime_loss = -(alpha_prime * cql_alpha * (gap.detach() - self.target_action_gap)).mean()
         else:
+            gap = conservative_penalty(
+                q_ood, log_density, q_data, self.cql_temperature, self.cql_clip_diff_min, self.cql_clip_diff_max
+            )  # [N]
             alpha_prime = th.ones(1, device=q.device)
             conservative = cql_alpha * gap.sum()
             alpha_prime_loss = th.zeros((), device=q.device)

@@ -22,6 +22,7 @@ from sb3_offline.common.callbacks import ScheduleProgressBarCallback
 from sb3_offline.common.checks import TrainingMonitor, check_hyperparameters, check_not_vec_normalized
 from sb3_offline.common.dataset_binding import DatasetBinding, check_env_matches_dataset, reward_normalizer
 from sb3_offline.common.persistence import Persistence
+from sb3_offline.common.replica_layers import clip_grad_norm_per_replica
 from sb3_offline.datasets.loading import DatasetError, check_spaces
 from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_env, flatten_observation
 
@@ -296,7 +297,11 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         optimizer.zero_grad(set_to_none=True)
         self._backward(loss)
         if max_grad_norm is not None:
-            th.nn.utils.clip_grad_norm_([p for group in optimizer.param_groups for p in group["params"]], max_grad_norm)
+            params = [p for group in optimizer.param_groups for p in group["params"]]
+            if self.replicas == 1:
+                th.nn.utils.clip_grad_norm_(params, max_grad_norm)
+            else:  # each replica's own norm (SeedBatch's driver knows the ensemble parameters' layout)
+                clip_grad_norm_per_replica(params, max_grad_norm, self.replicas, self._replica_members)
         optimizer.step()
         return {("train/" + k[5:] + "_loss" if k.startswith("loss/") else k): v.detach() for k, v in terms.items()}
 

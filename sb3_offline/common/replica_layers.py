@@ -80,6 +80,22 @@ def per_row(value: th.Tensor, rows: int, replicas: int) -> th.Tensor:
     return value.expand(replicas, rows // replicas, *shape).reshape(rows, *shape)
 
 
+def clip_grad_norm_per_replica(params: Sequence[th.Tensor], max_norm: float, replicas: int,
+                                members: dict[int, int]) -> th.Tensor:  # fmt: skip
+    """``torch.nn.utils.clip_grad_norm_`` for each replica on its own: each replica's gradients (its slice of every
+    stacked parameter) scaled by ``min(1, max_norm / (norm_k + 1e-6))``, ``norm_k`` the L2 norm of its own slices.
+    ``members``: the ensemble members ``n`` of a :class:`ReplicaEnsembleLinear` parameter (by ``id``; its replica is
+    the second axis of ``[n, K, ...]``); every other parameter has the replica axis first. Returns the ``K`` norms."""
+    grads = [(p.grad.view(members.get(id(p), 1), replicas, -1)) for p in params if p.grad is not None]
+    if not grads:
+        return th.zeros(replicas)
+    norms = th.stack([g.square().sum(dim=(0, 2)) for g in grads]).sum(dim=0).sqrt()
+    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(1, replicas, 1))
+    return norms
+
+
 def replica_major(x: th.Tensor, replicas: int, batch: int, back: bool = False) -> th.Tensor:
     """Rows (dimension -2) in blocks ``[blocks, K, B]`` reordered replica by replica, ``[K, blocks, B]`` (``back``:
     the other way), so that a network can run every layer on each replica's rows as one contiguous group and copy

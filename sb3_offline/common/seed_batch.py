@@ -21,7 +21,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.type_aliases import MaybeCallback
 from torch import nn
 
@@ -125,14 +124,6 @@ class SeedBatch:
         seeds = [int(s) for s in seeds]
         if len(seeds) < 1 or len(set(seeds)) != len(seeds):
             raise ValueError(f"seeds must be distinct, and at least one: {seeds}")
-        if kwargs.get("torch_compile"):
-            raise ValueError("SeedBatch runs the eager update; torch_compile is not supported with batched seeds yet.")
-        if spaces.Box not in algorithm_class.action_space_types:
-            raise ValueError(f"SeedBatch trains the algorithms with continuous actions, not {algorithm_class.__name__} "
-                             "(its gradient clipping is over all parameters, which would couple the replicas).")  # fmt: skip
-        if kwargs.get("lagrange"):
-            raise ValueError("SeedBatch does not take lagrange=True yet: alpha' is fitted to the batch's conservative "
-                             "gap, which needs each replica's own gap; train those seeds one by one.")  # fmt: skip
         self._setup([algorithm_class(policy, env, seed=s, **kwargs) for s in seeds])
 
     @classmethod
@@ -185,6 +176,9 @@ class SeedBatch:
         driver = copy.copy(first)
         driver.replicas = self.replicas
         driver.policy = stack_modules([m.policy for m in models], first.batch_size)
+        # The ensemble parameters' members, for gradient clipping replica by replica (their replica axis is second).
+        driver._replica_members = {id(p): module.n for module in driver.policy.modules()
+                                   if isinstance(module, ReplicaEnsembleLinear) for p in module.parameters()}  # fmt: skip
         # Each original parameter (of the first replica) -> its stacked counterpart, for the optimizers.
         stacked = dict(driver.policy.named_parameters())
         params = {id(p): stacked[name] for name, p in first.policy.named_parameters()}

@@ -178,6 +178,10 @@ class DiscreteIQL(OfflineAlgorithm):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        self._create_aliases()
+
+    def _create_aliases(self) -> None:
+        """The target and online Q parameters, for the Polyak update (again when the policy is replaced)."""
         self._target_params = list(self.policy.q_net_target.parameters())
         self._online_params = list(self.policy.q_net.parameters())
 

@@ -224,10 +224,8 @@ def same_but_seed(cell: Cell) -> tuple:
 
 
 def batchable(cell: Cell) -> bool:
-    """A cell the batched path trains: the offline protocol, an algorithm with continuous actions."""
-    from gymnasium import spaces
-
-    return cell.protocol == "offline" and spaces.Box in model_class(cell).action_space_types
+    """A cell the batched path trains: the offline protocol (any algorithm; ``SeedBatch`` takes MLP policies)."""
+    return cell.protocol == "offline"
 
 
 def train_cells_together(cells: list[Cell]) -> list[dict[str, Any]]:
@@ -512,7 +510,7 @@ def run_experiment(
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
     process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results.
 
-    ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol, continuous actions) train
+    ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol) train
     side by side, one group per job (:func:`train_cells_together`; those groups keep no mid-cell checkpoints).
 
     ``checkpoint_freq`` > 0: each running cell saves a checkpoint every that many timesteps in
