@@ -8,6 +8,8 @@
 2. The seed EDAC deck's runtime comparison on our code: the time of an epoch (1,000 updates) of EDAC (N = 10) against
    SAC (SAC-N with N = 2) (the deck: 1.44), and the peak GPU memory of SAC-N with N = 500 (the deck: 5.1 GB), on
    HalfCheetah shapes with 3x256 networks, batch 256.
+3. The compiled batched update: ``torch_compile=True`` and ``"reduce-overhead"`` (CUDA graphs) against the eager
+   batch, for IQL and SAC-N(2) at K = 1 and 5 (``compile_speedup``); a mode that fails prints its error instead.
 
 ``--device auto`` takes CUDA when there is one; on a CPU it says so and runs part 1 on the CPU at 1 thread (the
 same figures as ``seed_batch_updates.py``), skipping the memory figure. Prints JSON lines.
@@ -54,6 +56,9 @@ def main() -> None:
         th.set_num_threads(1)
         print(json.dumps({"note": "no GPU here: part 1 on the CPU at 1 thread, part 2 without the memory figure"}))
     data = synthetic_data()
+    import torch._dynamo
+
+    torch._dynamo.config.recompile_limit = 256  # part 3 compiles one step per measured batch
     rows = []
     for name in args.algos:
         for k in args.ks:
@@ -72,6 +77,14 @@ def main() -> None:
         deck["sac500_peak_gb"] = th.cuda.max_memory_allocated() / 1e9
         deck["deck_sac500_gb"] = 5.1
     print(json.dumps(deck), flush=True)
+    for mode in (True, "reduce-overhead"):
+        for name in ("iql", "sacn"):
+            for k in (1, 5):
+                try:
+                    row = measure(name, k, args.steps, 2, data, device, compiled=mode)
+                    print(json.dumps({"compile_mode": mode, **row}), flush=True)
+                except Exception as error:  # a mode torch cannot compile this step in: say so, go on
+                    print(json.dumps({"compile_mode": mode, "algorithm": name, "K": k, "error": repr(error)[:500]}))
 
 
 if __name__ == "__main__":

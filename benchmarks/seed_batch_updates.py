@@ -41,7 +41,8 @@ def _timed(fn, steps: int) -> float:
     return time.perf_counter() - start
 
 
-def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu", compiled: bool = False) -> dict:
+def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu", compiled: bool | str = False) -> dict:
+    """``compiled``: also time the batch under ``torch_compile=compiled`` (True, or a torch.compile mode's name)."""
     cls, extra = ALGORITHMS[name]
     kwargs = {"dataset": data, "offline_steps": 10**9, "batch_size": 256, "device": device,
               "policy_kwargs": {"net_arch": [256, 256]}, **extra}  # fmt: skip
@@ -52,7 +53,7 @@ def measure(name: str, k: int, steps: int, pairs: int, data, device: str = "cpu"
     single.learn(3)
     batch.learn(3)
     if compiled:
-        batch_c = SeedBatch(cls, list(range(k)), torch_compile=True, **kwargs)
+        batch_c = SeedBatch(cls, list(range(k)), torch_compile=compiled, **kwargs)
         batch_c.driver.set_logger(configure(None, []))
         start = time.perf_counter()
         batch_c.learn(3)
@@ -99,6 +100,10 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also time the batched update under torch_compile")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    if args.compile:  # every measured batch compiles its own step: let dynamo keep them all (its default keeps 8)
+        import torch._dynamo
+
+        torch._dynamo.config.recompile_limit = 256
     data = synthetic_data()
     rows = []
     for name in args.algos:

@@ -46,8 +46,14 @@ def test_compiled_seeds_side_by_side_match_eager(pendulum_small):
     kwargs = {"dataset": pendulum_small.id, "offline_steps": 30, "batch_size": 16,
               "policy_kwargs": {"net_arch": [16, 16]}}  # fmt: skip
     eager = SeedBatch(IQL, [0, 1], **kwargs).learn()
-    compiled = SeedBatch(IQL, [0, 1], torch_compile=True, **kwargs).learn()
+    # (a mode by name goes to torch.compile: "reduce-overhead" is CUDA graphs on a GPU, torch's default on a CPU)
+    compiled = SeedBatch(IQL, [0, 1], torch_compile="reduce-overhead", **kwargs).learn()
     assert compiled.driver._step_fn is not None and compiled.driver._step_fn != compiled.driver._gradient_step
     for a, b in zip(eager.models(), compiled.models()):
         for key, value in a.policy.state_dict().items():
             th.testing.assert_close(b.policy.state_dict()[key], value, atol=1e-5, rtol=1e-5)
+
+
+def test_torch_compile_takes_a_mode_by_name_and_refuses_others(pendulum_small):
+    with pytest.raises(ValueError, match="torch.compile's modes"):
+        IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=1, torch_compile="fast")

@@ -104,7 +104,7 @@ class CQL(SACStyleAlgorithm):
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         offline_log_interval: int = 1000,
-        torch_compile: bool = False,
+        torch_compile: bool | str = False,
         validation_fraction: float = 0.0,
         validation_episodes: int | list[int] | None = None,
         stats_window_size: int = 100,

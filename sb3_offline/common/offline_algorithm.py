@@ -29,6 +29,10 @@ from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_e
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 
+# torch.compile's modes, which ``torch_compile`` takes by name.
+COMPILE_MODES = ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs")
+
+
 class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAlgorithm):
     """Base class of the offline algorithms: a dataset in an :class:`OfflineReplayBuffer`, ``offline_steps``
     gradient steps on it, then online interaction as in SB3's off-policy algorithms.
@@ -61,8 +65,11 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
     :param offline_log_interval: gradient steps between two log dumps in the offline phase (online, SB3's
         ``log_interval`` counts episodes as usual).
     :param torch_compile: compile the gradient step (forward, backward, optimizer step, Polyak update) with
-        ``torch.compile``: faster per update (about 1.2x on a CPU here), at the cost of a compilation of some seconds
-        at the first update. Learning rates become tensors so that schedules do not trigger recompilation.
+        ``torch.compile``, at the cost of a compilation of some seconds at the first update. Learning rates become
+        tensors so that schedules do not trigger recompilation. ``True`` is torch's default mode; a mode's name
+        (``"reduce-overhead"``: CUDA graphs on a GPU, ``"max-autotune"``, ``"max-autotune-no-cudagraphs"``) is passed
+        to ``torch.compile``. Off by default: whether it pays depends on the device and the shapes
+        (``benchmarks/seed_batch_updates.py --compile`` times it).
 
     Other parameters are those of SB3's ``OffPolicyAlgorithm``; ``learning_starts`` counts in ``num_timesteps``,
     offline steps included, so after an offline phase there is no random warm-up unless asked for.
@@ -98,7 +105,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         offline_log_interval: int = 1000,
-        torch_compile: bool = False,
+        torch_compile: bool | str = False,
         validation_fraction: float = 0.0,
         validation_episodes: int | list[int] | None = None,
         stats_window_size: int = 100,
@@ -155,6 +162,9 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                 )
             self.reward_normalizer = reward_normalizer(self._split(self._offline_data)[0])
         self.offline_log_interval = offline_log_interval
+        if not isinstance(torch_compile, bool) and torch_compile not in COMPILE_MODES:
+            raise ValueError(f"torch_compile is True, False or one of torch.compile's modes {COMPILE_MODES}, "
+                             f"not {torch_compile!r}")  # fmt: skip
         self.torch_compile = torch_compile
         self._step_fn = None
         self._log_keys: list[str] = []
@@ -287,7 +297,8 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                     for group in optimizer.param_groups:
                         if not isinstance(group["lr"], th.Tensor):
                             group["lr"] = th.tensor(float(group["lr"]), device=self.device)
-                self._step_fn = th.compile(self._gradient_step)
+                mode = self.torch_compile if isinstance(self.torch_compile, str) else None
+                self._step_fn = th.compile(self._gradient_step, mode=mode)
         self._accumulate_logs(**self._step_fn(data))
 
     def _step_on(self, terms: dict[str, th.Tensor], optimizer: th.optim.Optimizer, max_grad_norm: float | None = None):

@@ -11,7 +11,7 @@ model, which then saves, loads, predicts and trains on as the one-seed run would
 
 Nothing couples the replicas: losses are summed over them (``OfflineAlgorithm.replicas`` scales each batch mean by
 ``K``), per-replica scalars (temperatures, Lagrange multipliers, learned log-stds) are stacked and reach only their
-rows, and random draws come from each replica's own streams.
+rows, gradient norms are clipped replica by replica, and random draws come from each replica's own streams.
 """
 
 from __future__ import annotations
@@ -110,7 +110,8 @@ class SeedBatch:
         batch.learn()
         models = batch.models()  # five IQL models, each as its one-seed run would have left it
 
-    :param algorithm_class: an offline algorithm with continuous actions (IQL, AFU, EDAC, SAC-N, CQL, Cal-QL).
+    :param algorithm_class: any offline algorithm of the package (IQL, AFU, EDAC, SAC-N, CQL, Cal-QL, and the
+        discrete DiscreteCQL, DiscreteQRCQL, DiscreteBCQ, DiscreteIQL).
     :param seeds: one seed per replica.
     :param policy: the policy, ``"MlpPolicy"`` (MLP networks: each layer gets a replica axis).
     :param env: optional (the offline phase needs none); the replicas share it for evaluation only.
