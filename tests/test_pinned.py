@@ -13,7 +13,7 @@ import pytest
 from sb3_offline.datasets import fingerprint as fp
 from sb3_offline.datasets import load_offline_data, recipes
 
-PINNED = [env for env in ("pendulum", "mountaincar-continuous", "cartpole") if recipes.pinned_folder(env)]
+PINNED = [env for env in ("pendulum", "mountaincar-continuous", "cartpole", "acrobot") if recipes.pinned_folder(env)]
 
 
 def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
@@ -22,8 +22,8 @@ def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
         return recipes.make_dataset(f"sb3-offline/{env_key}/{kind}-v0", verbose=0, n_steps=n_steps, **kwargs)
 
 
-def test_the_pendulum_mountaincar_and_cartpole_recipes_are_pinned():
-    assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole"]
+def test_the_pendulum_mountaincar_cartpole_and_acrobot_recipes_are_pinned():
+    assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot"]
     for env_key in PINNED:
         folder = recipes.pinned_folder(env_key)
         assert recipes.check_pinned_files(folder) == []
