@@ -13,17 +13,19 @@ import pytest
 from sb3_offline.datasets import fingerprint as fp
 from sb3_offline.datasets import load_offline_data, recipes
 
-PINNED = [env for env in ("pendulum", "mountaincar-continuous", "cartpole", "acrobot") if recipes.pinned_folder(env)]
+PINNED = [env for env in recipes.RECIPE_ENVS if recipes.pinned_folder(env)]
 
 
 def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a mismatch with the reference is a warning: fail on it
+        # A mismatch with the reference is a UserWarning: fail on it. (Not on every warning: Box2D's SWIG module warns
+        # while it initializes, and an error raised there crashes the interpreter.)
+        warnings.simplefilter("error", UserWarning)
         return recipes.make_dataset(f"sb3-offline/{env_key}/{kind}-v0", verbose=0, n_steps=n_steps, **kwargs)
 
 
-def test_the_pendulum_mountaincar_cartpole_and_acrobot_recipes_are_pinned():
-    assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot"]
+def test_every_recipe_but_halfcheetah_is_pinned():
+    assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot", "lunarlander"]
     for env_key in PINNED:
         folder = recipes.pinned_folder(env_key)
         assert recipes.check_pinned_files(folder) == []

@@ -11,10 +11,10 @@ the *medium* policy (D4RL: "about 1/3 the performance of the expert"). Then, as 
 
 Reference scores (for :func:`normalized_score`) are the random policy's and the expert's mean returns.
 
-**Pinned recipes.** For ``pendulum``, ``mountaincar-continuous``, ``cartpole`` and ``acrobot`` the package ships
-what makes the data (under ``sb3_offline/datasets/pinned/<env>/``): the medium and expert SAC (DQN) checkpoints (SB3
-zips), the transitions of the behaviour run that ``medium-replay`` holds, the reference scores and the reference
-fingerprint of every kind (see :mod:`sb3_offline.datasets.fingerprint`). Building one of these recipes with the
+**Pinned recipes.** For ``pendulum``, ``mountaincar-continuous``, ``cartpole``, ``acrobot`` and ``lunarlander`` the
+package ships what makes the data (under ``sb3_offline/datasets/pinned/<env>/``): the medium and expert SAC (DQN)
+checkpoints (SB3 zips), the transitions of the behaviour run that ``medium-replay`` holds, the reference scores and the
+reference fingerprint of every kind (see :mod:`sb3_offline.datasets.fingerprint`). Building one of these recipes with the
 default seed 0 is then only a seeded collection, the same on every machine up to float rounding. The build is
 checked against the reference, and a warning names both when they differ.
 ``make_dataset(..., train_behaviour=True)`` (or another seed) trains the behaviour locally instead, as
