@@ -211,3 +211,24 @@ def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(algo, fixture, reque
         np.testing.assert_array_equal(a["timesteps"], [20, 40])
         np.testing.assert_allclose(a["results"], b["results"], rtol=1e-3)
     assert together.keys() == alone.keys()
+
+
+def test_the_runner_trains_cells_seed_batch_cannot_stack_one_by_one(minari_root, tmp_path):
+    """``--batch-seeds`` on image observations (CnnPolicy): SeedBatch refuses to stack them (NotBatchable), and the
+    runner trains those cells one by one instead of stopping the experiment."""
+    import json
+
+    from sb3_offline.common.seed_batch import NotBatchable
+    from sb3_offline.datasets import collect_dataset
+    from sb3_offline.experiments.runner import Cell, run_experiment
+
+    data = collect_dataset("tests/toyatari/batch-v0", "ToyAtari-v0", "random", n_steps=120, seed=0)
+    kwargs = {"dataset": data.id, "offline_steps": 2, "batch_size": 4}
+    with pytest.raises(NotBatchable, match="flat observations"):
+        SeedBatch(DiscreteCQL, [0, 1], policy="CnnPolicy", **kwargs)
+    cells = [Cell("offline", "discrete_cql", seed, 4, dataset=data.id, eval_freq=0, eval_episodes=1,
+                  hyperparams={"policy": "CnnPolicy", "batch_size": 4}) for seed in (0, 1)]  # fmt: skip
+    run_experiment(cells, str(tmp_path / "run"), jobs=0, progress=False, batch_seeds=True)
+    for cell in cells:
+        result = json.loads((tmp_path / "run" / "cells" / cell.name / "result.json").read_text())
+        assert result["timesteps"] == 4 and "batched_with" not in result

@@ -162,7 +162,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                 )
             self.reward_normalizer = reward_normalizer(self._split(self._offline_data)[0])
         self.offline_log_interval = offline_log_interval
-        if not isinstance(torch_compile, bool) and torch_compile not in COMPILE_MODES:
+        if isinstance(torch_compile, str) and torch_compile not in COMPILE_MODES:
             raise ValueError(f"torch_compile is True, False or one of torch.compile's modes {COMPILE_MODES}, "
                              f"not {torch_compile!r}")  # fmt: skip
         self.torch_compile = torch_compile

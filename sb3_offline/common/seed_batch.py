@@ -34,6 +34,10 @@ _COUNTERS = ("num_timesteps", "_total_timesteps", "_num_timesteps_at_start", "of
              "_current_progress_remaining", "_running_phase", "start_time")  # fmt: skip
 
 
+class NotBatchable(ValueError):
+    """Models that ``SeedBatch`` cannot stack (CNN policies, image observations): train them one by one."""
+
+
 def _take(module: nn.Module | None, tensor: th.Tensor, k: int, name: str) -> th.Tensor:
     """Replica ``k``'s part of a stacked parameter (or of a tensor shaped like it: an optimizer moment), in the
     layout of the ordinary module's parameter ``name``."""
@@ -63,7 +67,7 @@ def stack_modules(modules: Sequence[nn.Module], batch_size: int | None = None) -
             setattr(stacked.get_submodule(parent_name) if parent_name else stacked, child, layer)
             continue
         if isinstance(module, (nn.modules.conv._ConvNd, nn.RNNBase, nn.modules.batchnorm._NormBase, nn.LayerNorm)):
-            raise ValueError(f"{type(module).__name__} layers ({name}) cannot be stacked: batched seeds take MLP policies.")
+            raise NotBatchable(f"{type(module).__name__} layers ({name}) cannot be stacked: batched seeds take MLP policies.")
         for param_name, param in list(module.named_parameters(recurse=False)):
             values = th.stack([r.get_parameter(param_name).detach() for r in replicas])
             setattr(module, param_name, nn.Parameter(values, requires_grad=param.requires_grad))
@@ -150,7 +154,7 @@ class SeedBatch:
             if not isinstance(model.replay_buffer, OfflineReplayBuffer) or model.replay_buffer.n_offline == 0:
                 raise ValueError("SeedBatch trains on a dataset: pass dataset=.")
             if model.replay_buffer.image_shape is not None:
-                raise ValueError("SeedBatch takes flat observations (MLP policies), not images.")
+                raise NotBatchable("SeedBatch takes flat observations (MLP policies), not images.")
         self._share_offline_rows()
         self.driver = self._make_driver()
 
@@ -258,7 +262,9 @@ class SeedBatch:
             owners[id(getattr(driver, name))] = (None, name)
         for mine, theirs in self._optimizer_pairs(model):
             for group_mine, group_theirs in zip(mine.param_groups, theirs.param_groups):
-                group_mine.update({key: v for key, v in group_theirs.items() if key != "params"})
+                # (a tensor learning rate, under torch_compile, cloned: each model keeps its own)
+                group_mine.update({key: v.clone() if th.is_tensor(v) else v for key, v in group_theirs.items()
+                                   if key != "params"})  # fmt: skip
                 for p_mine, p_theirs in zip(group_mine["params"], group_theirs["params"]):
                     state = theirs.state.get(p_theirs)
                     if not state:
@@ -273,4 +279,4 @@ class SeedBatch:
                     }  # fmt: skip
 
 
-__all__ = ["ReplicaBuffer", "SeedBatch", "stack_modules"]
+__all__ = ["NotBatchable", "ReplicaBuffer", "SeedBatch", "stack_modules"]

@@ -224,7 +224,8 @@ def same_but_seed(cell: Cell) -> tuple:
 
 
 def batchable(cell: Cell) -> bool:
-    """A cell the batched path trains: the offline protocol (any algorithm; ``SeedBatch`` takes MLP policies)."""
+    """A cell the batched path may train: the offline protocol (any algorithm; a group whose models ``SeedBatch``
+    cannot stack, CNN policies, trains cell by cell)."""
     return cell.protocol == "offline"
 
 
@@ -297,10 +298,16 @@ def seed_groups(cells: list[Cell]) -> list[list[Cell]]:
 
 
 def _train_group(group: list[Cell], folder: str, checkpoint_freq: int) -> list[dict[str, Any]]:
-    """A group's outputs: side by side when it has several cells, else :func:`train_cell` (with checkpoints)."""
+    """A group's outputs: side by side when it has several cells, else (or when ``SeedBatch`` cannot stack its
+    models: CNN policies) each cell by :func:`train_cell`, with checkpoints."""
     if len(group) > 1:
-        return train_cells_together(group)
-    return [train_cell(group[0], checkpoint_folder(folder, group[0]), checkpoint_freq)]
+        from sb3_offline.common.seed_batch import NotBatchable
+
+        try:
+            return train_cells_together(group)
+        except NotBatchable:
+            pass
+    return [train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq) for cell in group]
 
 
 def model_step(checkpoint: str | None) -> int | None:
