@@ -202,12 +202,24 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             return int(hyperparams["offline_steps"]) if "offline_steps" in hyperparams else yml_offline_steps(algo, target)
         return args.steps
 
+    ablations = args.ablate or []
+    for label, algo, name, _ in ablations:
+        if algo not in args.algos:
+            raise CLIError(f"--ablate {label}: {algo} is not among --algos ({' '.join(args.algos)})")
+        if name in ("offline_steps", "online_steps"):
+            raise CLIError(f"--ablate {label}: the schedule is the experiment's; {name} cannot be ablated")
+    if len({label for label, *_ in ablations}) < len(ablations):
+        raise CLIError("--ablate: two changes have the same label; give each its own (label=algo.key:value)")
+    # Each --ablate item is one more setting of its algorithm, the rest unchanged: (label, hyperparams) per algorithm.
+    settings = {algo: [("", {})] + [(lb, {n: v}) for lb, a, n, v in ablations if a == algo] for algo in args.algos}
     cells = [
         Cell(args.protocol, algo, seed, steps(algo, target), eval_freq=args.eval_freq,
-             eval_episodes=args.eval_episodes, hyperparams=algo_hyperparams(algo, target), **{key: target})  # fmt: skip
+             eval_episodes=args.eval_episodes, hyperparams={**algo_hyperparams(algo, target), **change},
+             variant=label, **{key: target})  # fmt: skip
         for target in targets
         for seed in range(args.seeds)  # seed by seed: a run cut short has every algorithm's first seeds
         for algo in args.algos
+        for label, change in settings[algo]
     ]
     name = args.env if args.protocol != "offline" and args.env else targets[0]
     folder = args.folder or os.path.join("experiments", f"{args.protocol}-{name.replace('/', '-')}")
@@ -377,6 +389,34 @@ class _ParseGrid(argparse.Action):
         setattr(namespace, self.dest, out)
 
 
+class _ParseAblate(argparse.Action):
+    """``--ablate [label=]algo.key:value ...`` -> ``[(label, algo, key, value)]``: one changed setting per item, the
+    value whole (commas included, as in ``dict(...)``); the label names the variant (default ``key=value``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from sb3_offline.experiments.select import variant_label
+
+        out = []
+        for item in values:
+            name, sep, value = item.partition(":")
+            label, eq, name = name.rpartition("=") if "=" in name else ("", "", name)
+            algo, dot, key = name.partition(".")
+            if not sep or not dot or not algo or not key or not value or (eq and not label):
+                raise argparse.ArgumentError(self, f"{item!r}: write [label=]algo.key:value (e.g. no-max-backup="
+                                             "calql.max_target_backup:False)")  # fmt: skip
+            if label and not re.fullmatch(r"[A-Za-z0-9][\w.\-]*", label):
+                raise argparse.ArgumentError(self, f"{item!r}: a label is letters, digits, '_', '-' and '.'")
+            try:
+                parsed = parse_value(key, value)
+            except ValueError as e:
+                raise argparse.ArgumentError(self, str(e)) from e
+            label = label or variant_label({key: parsed})
+            if not re.fullmatch(r"[A-Za-z0-9][\w.\-=]*", label):  # it names the cells' folders
+                raise argparse.ArgumentError(self, f"{item!r}: name this change (label=algo.key:value)")
+            out.append((label, algo, key, parsed))
+        setattr(namespace, self.dest, out)
+
+
 def _count(minimum: int):
     """An argparse type: an int of at least ``minimum``, else the option's own error (no traceback)."""
 
@@ -495,6 +535,11 @@ def build_parser() -> argparse.ArgumentParser:
     for protocol in (uniform, offline, o2o):
         protocol.add_argument("--eval-freq", type=_count(1), default=1000)
         protocol.add_argument("--reference-return", type=float, help="a fixed return of the env: the regret against it")
+        protocol.add_argument(
+            "--ablate", nargs="+", action=_ParseAblate, default=[],
+            help="one more run of an algorithm per item, with one setting changed ([label=]algo.key:value, e.g. "
+            "no-max-backup=calql.max_target_backup:False), beside the unchanged one",
+        )  # fmt: skip
         protocol.set_defaults(func=cmd_experiment, command="experiment")
     select.set_defaults(func=cmd_select, command="experiment")
     for protocol in (uniform, offline, o2o, select):

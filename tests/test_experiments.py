@@ -368,3 +368,36 @@ def test_a_run_folder_refuses_cells_on_other_bytes_of_its_dataset(tmp_path, pend
     json.dump(result, open(path, "w"))
     with pytest.raises(ValueError, match="other bytes under one name"):
         run_experiment([*cells, dataclasses.replace(cells[0], seed=2)], folder, jobs=0, progress=False)
+
+
+def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_path, capsys):
+    folder = tmp_path / "run"
+    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "ddpg", "--seeds", "1", "--steps", "100",
+            "--eval-freq", "100", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32",
+            "--ablate", "sac.gamma:0.9", "wide=sac.policy_kwargs:dict(net_arch=[24, 8])"]  # fmt: skip
+    assert main(argv) == 0
+    cells = sorted(os.listdir(folder / "cells"))
+    assert cells == ["ddpg__Pendulum-v1__seed0", "sac[gamma=0.9]__Pendulum-v1__seed0", "sac[wide]__Pendulum-v1__seed0",
+                     "sac__Pendulum-v1__seed0"]  # fmt: skip
+    from stable_baselines3 import SAC
+
+    def trained(cell):
+        return SAC.load(folder / "cells" / cell / "model.zip")
+
+    plain, gamma, wide = (trained(f"sac{v}__Pendulum-v1__seed0") for v in ("", "[gamma=0.9]", "[wide]"))
+    assert (plain.gamma, gamma.gamma, wide.gamma) == (0.99, 0.9, 0.99)
+    assert [layer.out_features for layer in wide.actor.latent_pi if hasattr(layer, "out_features")] == [24, 8]
+    assert [layer.out_features for layer in plain.actor.latent_pi if hasattr(layer, "out_features")] == [16]
+    results = json.load(open(folder / "results.json"))
+    assert {"sac/Pendulum-v1", "sac[gamma=0.9]/Pendulum-v1", "sac[wide]/Pendulum-v1", "ddpg/Pendulum-v1"} == set(results)
+    # Refused, each with its reason: an algorithm not in --algos, the schedule, a label twice, a value with no name.
+    base = argv[: argv.index("--ablate")]
+    for ablate, reason in ((["td3.gamma:0.9"], "td3 is not among --algos"),
+                           (["sac.offline_steps:10"], "cannot be ablated"),
+                           (["x=sac.gamma:0.9", "x=sac.tau:0.1"], "the same label")):  # fmt: skip
+        assert main([*base, "--ablate", *ablate]) == 2
+        assert reason in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*base, "--ablate", "sac.policy_kwargs:dict(net_arch=[8])"])
+    assert "name this change" in capsys.readouterr().err

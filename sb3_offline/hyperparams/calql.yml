@@ -37,6 +37,14 @@ sb3-offline/pendulum/medium-expert-v0: *calql_pendulum
 sb3-offline/pendulum/expert-v0: *calql_pendulum
 sb3-offline/pendulum/random-v0: *calql_pendulum
 Pendulum-v1: *calql_pendulum
+# This project's MountainCar recipes: the Pendulum entry's values at 10k offline + 10k online steps, a budget this
+# CPU affords for the defaults ablation (about 0.7 core-hours a cell here: `sb3-offline experiment offline-to-online
+# --datasets sb3-offline/mountaincar-continuous/medium-v0 --algos calql --no-study-hyperparams --plan`).
+sb3-offline/mountaincar-continuous/medium-v0: &calql_mountaincar
+  <<: *calql_pendulum
+  offline_steps: 10000
+  online_steps: 10000
+sb3-offline/mountaincar-continuous/medium-replay-v0: *calql_mountaincar
 # The seed study's other environments, by env id and budget (200k offline steps,
 # Cal-QL then 200k online); datasets of your own, e.g. from SAC or AFU evaluation episodes.
 LunarLanderContinuous-v3: &calql_seed_study
