@@ -57,3 +57,19 @@ def test_compiled_seeds_side_by_side_match_eager(pendulum_small):
 def test_torch_compile_takes_a_mode_by_name_and_refuses_others(pendulum_small):
     with pytest.raises(ValueError, match="torch.compile's modes"):
         IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=1, torch_compile="fast")
+
+
+def test_every_model_compiled_in_one_process_compiles_its_own_step(pendulum_small):
+    # Dynamo gives one code object at most 8 compiled graphs (recompile_limit): when every model's step shared its
+    # class's code, the ninth model compiled in a process ran eagerly.
+    from torch._dynamo.utils import counters
+
+    added = []
+    for seed in range(10):
+        before = counters["stats"]["unique_graphs"]
+        model = IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=3, seed=seed, batch_size=16,
+                    policy_kwargs={"net_arch": [8]}, torch_compile=True)  # fmt: skip
+        model.set_logger(configure(None, []))
+        model.learn(3)
+        added.append(counters["stats"]["unique_graphs"] - before)
+    assert all(n > 0 for n in added), added

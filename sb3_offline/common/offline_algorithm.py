@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 import warnings
 from typing import Any, TypeVar
 
@@ -31,6 +32,17 @@ SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 # torch.compile's modes, which ``torch_compile`` takes by name.
 COMPILE_MODES = ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs")
+
+
+def _own_code(method: Any) -> Any:
+    """``method`` bound to a copy of its function's code object. Dynamo keeps its compiled graphs per code object and
+    gives each at most ``recompile_limit`` (8) of them: with one code object for all the models of a class, the
+    ninth model compiled in a process ran eagerly, said only in dynamo's log. With its own code, each model has its
+    own cache and limit, and the cache goes with the model."""
+    fn = method.__func__
+    own = types.FunctionType(fn.__code__.replace(), fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
+    own.__kwdefaults__, own.__qualname__ = fn.__kwdefaults__, fn.__qualname__
+    return types.MethodType(own, method.__self__)
 
 
 class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAlgorithm):
@@ -298,7 +310,7 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                         if not isinstance(group["lr"], th.Tensor):
                             group["lr"] = th.tensor(float(group["lr"]), device=self.device)
                 mode = self.torch_compile if isinstance(self.torch_compile, str) else None
-                self._step_fn = th.compile(self._gradient_step, mode=mode)
+                self._step_fn = th.compile(_own_code(self._gradient_step), mode=mode)
         self._accumulate_logs(**self._step_fn(data))
 
     def _step_on(self, terms: dict[str, th.Tensor], optimizer: th.optim.Optimizer, max_grad_norm: float | None = None):
