@@ -1,18 +1,26 @@
-"""Learning checks: each algorithm, at a budget CI can afford, clearly beats the random reference.
+"""Learning checks: each algorithm, at a budget CI can afford, clearly beats its data.
 
-Normalized scores are on D4RL's scale (random 0, expert 100); the pinned Pendulum medium recipe's own data scores 20.2
-(`sb3-offline collect --recipe --dataset-id sb3-offline/pendulum/medium-v0` prints it).
-Thresholds sit well below what was measured (stated per test), so that a change that breaks learning fails while
-run-to-run noise does not. The figures in the docstrings were measured on earlier, unpinned builds of the recipes;
-every threshold also holds on the pinned data the recipes are built from now.
+The fast checks, run in CI: every algorithm, offline from random data of ``ToyReach`` (``tests/toy_env.py``: a 1-D
+reach that pays the position at every step), with small networks, 1,000 gradient steps, must score well above the
+data. They take seconds each and fail when the critic's targets, the actor's step or the conservative terms are
+broken (a model that does not learn stays near the data's return).
+
+The ``slow`` checks (``python -m pytest tests/test_learning.py -m slow``) train each algorithm on the pinned Pendulum
+and CartPole recipes at the yml's settings, minutes each: the fast checks cover the same behaviour (an algorithm that
+learns offline), so CI leaves them out. Normalized scores are on D4RL's scale (random 0, expert 100); the pinned
+Pendulum medium recipe's own data scores 20.2 (`sb3-offline collect --recipe --dataset-id sb3-offline/pendulum/medium-v0`
+prints it). Thresholds sit well below what was measured (stated per test), so that a change that breaks learning fails
+while run-to-run noise does not. The figures in the docstrings were measured on earlier, unpinned builds of the
+recipes; every threshold also holds on the pinned data the recipes are built from now.
 """
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sb3_offline import AFU, EDAC, IQL, SACN, DiscreteBCQ, DiscreteCQL, DiscreteIQL, normalized_score
+from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL, DiscreteBCQ, DiscreteCQL, DiscreteIQL, normalized_score
 from sb3_offline.discrete import DiscreteQRCQL
 
 
@@ -34,6 +42,7 @@ def _best_of_checkpoints(model, dataset_id, chunks: int, chunk_steps: int, first
     return scores
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cls", [SACN, EDAC])
 def test_ensemble_methods_beat_random_on_pendulum_medium(pendulum_medium, cls):
     """SAC-N and EDAC (N = 10, sacn.yml / edac.yml's settings for this recipe) are not stable on this one-dimensional
@@ -50,6 +59,7 @@ def test_ensemble_methods_beat_random_on_pendulum_medium(pendulum_medium, cls):
     assert max(scores) > 30.0, scores
 
 
+@pytest.mark.slow
 def test_afu_learns_online_on_pendulum():
     """Pendulum is one of gymnasium's two continuous classic-control tasks; the other, MountainCarContinuous, is an
     exploration problem (a sparse goal reward behind a cost on every action) that tells little about the critic.
@@ -65,6 +75,7 @@ def test_afu_learns_online_on_pendulum():
     assert mean > -900, mean
 
 
+@pytest.mark.slow
 def test_afu_offline_beats_random_on_pendulum_random_data(pendulum_random_recipe):
     """AFU from a fixed dataset alone: the random recipe (broad coverage, the spirit of the seed study's
     off-policy-from-uniform-samples protocol). Measured (seed 0, 1 thread): normalized 93.4 / 101.0 / 101.3 after
@@ -80,6 +91,7 @@ def test_afu_offline_beats_random_on_pendulum_random_data(pendulum_random_recipe
     assert score > 40.0, score
 
 
+@pytest.mark.slow
 def test_afu_with_bc_beats_random_on_pendulum_medium(pendulum_medium):
     """AFU on the narrow medium recipe needs the actor held near the data: plain AFU (alpha or beta, rho 0.2-0.5, raw
     or normalized observations) sits at about -40 from 1.5k to 30k steps, its actor pushing one way where Q's
@@ -94,6 +106,7 @@ def test_afu_with_bc_beats_random_on_pendulum_medium(pendulum_medium):
     assert max(scores) > 10.0, scores
 
 
+@pytest.mark.slow
 def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
     """IQL offline on the medium recipe with iql.yml's budget for it, 20k gradient steps. Threshold 20. Measured:
     47.3 (seeded evaluation reset, as here: 61.4 and 19.7 in two runs whose evaluation episodes were not seeded, which
@@ -106,6 +119,7 @@ def test_iql_beats_random_on_pendulum_medium(pendulum_medium):
     assert score > 20, score
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "cls, kwargs",
     [
@@ -140,3 +154,68 @@ def test_the_discrete_algorithms_beat_their_data_on_cartpole_medium(minari_root,
         scores.append(evaluate_policy(model, env, n_eval_episodes=10, deterministic=True)[0])
     print(f"{cls.__name__} CartPole medium after 2k and 4k steps: {scores} (the data's episodes: {own:.1f})")
     assert max(scores) > own, (scores, own)
+
+
+# The fast checks. Random data on ToyReach return about -11 (printed); moving right at full speed, about 18.
+_TOY = {"policy_kwargs": {"net_arch": [64, 64]}, "batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9}
+
+
+@pytest.fixture(scope="module")
+def reach_random(minari_root):
+    from sb3_offline.datasets import collect_dataset
+
+    return {
+        "box": collect_dataset("tests/reach/random-v0", "ToyReach-v0", "random", n_steps=4000, seed=0),
+        "discrete": collect_dataset("tests/reach-discrete/random-v0", "ToyReachDiscrete-v0", "random", n_steps=4000,
+                                    seed=0),  # fmt: skip
+    }
+
+
+def _toy_return(model, env_id: str) -> float:
+    env = gym.make(env_id)
+    env.reset(seed=123)
+    return float(evaluate_policy(model, env, n_eval_episodes=20, deterministic=True, warn=False)[0])
+
+
+@pytest.mark.parametrize(
+    "cls, kwargs",
+    [
+        (IQL, {}),
+        (SACN, {"n_critics": 5}),
+        (EDAC, {"n_critics": 5}),
+        (CQL, {"actor_learning_rate": 1e-3, "n_actions": 4, "cql_alpha": 1.0}),
+        (CalQL, {"actor_learning_rate": 1e-3, "n_actions": 4, "cql_alpha": 1.0}),
+        (AFU, {}),
+        (DiscreteCQL, {"target_update_interval": 100}),
+        (DiscreteBCQ, {"target_update_interval": 100}),
+        (DiscreteIQL, {}),
+        (DiscreteQRCQL, {"target_update_interval": 100, "policy_kwargs": {"net_arch": [64, 64], "n_quantiles": 25}}),
+    ],
+    ids=["IQL", "SACN", "EDAC", "CQL", "CalQL", "AFU", "DiscreteCQL", "DiscreteBCQ", "DiscreteIQL", "DiscreteQRCQL"],
+)
+def test_every_algorithm_learns_toy_reach_offline_from_random_data(reach_random, cls, kwargs):
+    """1,000 offline steps from 4,000 random transitions, then 20 seeded deterministic episodes; the bar is a return
+    of 2 (the data: -10.8 with Box actions, -9.5 with Discrete ones). Measured (1 thread) for seeds 0 / 1 / 2: IQL
+    7.5 / 7.0 / 7.1, SAC-N (5 critics) 13.0 / 11.9 / 12.0, EDAC 13.0 / 11.8 / 12.0, CQL (alpha 1) 8.1 / 6.9 / 9.5,
+    Cal-QL (alpha 1) 7.5 / 9.2 / 9.4, AFU 15.4 / 14.9 / 14.3; the Discrete algorithms 15.2-18.1 for seeds 1 and 2.
+    With the default alpha 10, CQL and Cal-QL take about 2,000 steps to get there."""
+    from sb3_offline.datasets import load_offline_data
+
+    discrete = cls.__name__.startswith("Discrete")
+    dataset = reach_random["discrete" if discrete else "box"]
+    own = float(load_offline_data(dataset.id).episode_returns().mean())
+    model = cls("MlpPolicy", None, dataset=dataset.id, offline_steps=1_000, seed=0, **{**_TOY, **kwargs})
+    model.learn()
+    score = _toy_return(model, "ToyReachDiscrete-v0" if discrete else "ToyReach-v0")
+    print(f"{cls.__name__} ToyReach after 1k offline steps: {score:.2f} (the data's episodes: {own:.2f})")
+    assert own < -5.0 and np.isfinite(score) and score > 2.0, (score, own)
+
+
+def test_afu_learns_toy_reach_online():
+    """AFU online from scratch (200 random steps first), 1,000 env steps. Measured (1 thread) for seeds 0 / 1 / 2:
+    12.1 / 11.1 / 11.7; bar 2."""
+    model = AFU("MlpPolicy", "ToyReach-v0", learning_starts=200, seed=0, **_TOY)
+    model.learn(1_000)
+    score = _toy_return(model, "ToyReach-v0")
+    print(f"AFU online ToyReach after 1k steps: {score:.2f}")
+    assert score > 2.0, score

@@ -194,3 +194,28 @@ class ToyAtariEnv(gym.Env):
         self.cell = int(np.clip(self.cell + (0, -1, 1)[int(action)], 0, self.cells - 1))
         done = self.cell == self.cells - 1
         return self._obs(), float(done), done, False, {}
+
+
+class ToyReachEnv(gym.Env):
+    """A 1-D reach: x starts in [-1, 0], moves by ``0.15 a`` (a clipped to [-1, 1], x to [-1, 1]) and every step pays
+    the new x (registered with a 25-step limit). Moving right at full speed is best from everywhere (a return near
+    19 from x = -0.5); random actions score about -12. Small networks learn it offline from random data in a few
+    hundred steps, so a learning check on it fails fast when the critic's targets, the actor's step or the
+    conservative terms are broken. ``discrete=True`` (``ToyReachDiscrete-v0``): actions 0, 1, 2 move by -0.15, 0,
+    +0.15."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, discrete: bool = False):
+        self.discrete = discrete
+        self.action_space = spaces.Discrete(3) if discrete else spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = float(self.np_random.uniform(-1.0, 0.0))
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action):
+        a = float(action) - 1.0 if self.discrete else float(np.clip(np.asarray(action).reshape(-1)[0], -1, 1))
+        self.x = float(np.clip(self.x + 0.15 * a, -1.0, 1.0))
+        return np.array([self.x], np.float32), self.x, False, False, {}
