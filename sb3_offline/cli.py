@@ -157,6 +157,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *DISCRETE_ALGOS, *SB3_ALGOS])}")
     if args.protocol == "offline" and any(name in SB3_ALGOS for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
+    ablations = args.ablate or []
+    for label, algo, name, _ in ablations:  # checked before anything runs (the offline-to-online source runs included)
+        if algo not in args.algos:
+            raise CLIError(f"--ablate {label}: {algo} is not among --algos ({' '.join(args.algos)})")
+        if name in ("offline_steps", "online_steps"):
+            raise CLIError(f"--ablate {label}: the schedule is the experiment's; {name} cannot be ablated")
+    if len({(algo, label) for label, algo, *_ in ablations}) < len(ablations):
+        raise CLIError("--ablate: two changes of one algorithm have the same label; give each its own "
+                       "(label=algo.key:value)")  # fmt: skip
     hyperparams = dict(args.hyperparams or {})
     schedules: dict[tuple[str, str], tuple[int, int]] = {}
     if args.protocol == "offline-to-online" and args.datasets:  # given datasets: no source runs
@@ -202,14 +211,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             return int(hyperparams["offline_steps"]) if "offline_steps" in hyperparams else yml_offline_steps(algo, target)
         return args.steps
 
-    ablations = args.ablate or []
-    for label, algo, name, _ in ablations:
-        if algo not in args.algos:
-            raise CLIError(f"--ablate {label}: {algo} is not among --algos ({' '.join(args.algos)})")
-        if name in ("offline_steps", "online_steps"):
-            raise CLIError(f"--ablate {label}: the schedule is the experiment's; {name} cannot be ablated")
-    if len({label for label, *_ in ablations}) < len(ablations):
-        raise CLIError("--ablate: two changes have the same label; give each its own (label=algo.key:value)")
     # Each --ablate item is one more setting of its algorithm, the rest unchanged: (label, hyperparams) per algorithm.
     settings = {algo: [("", {})] + [(lb, {n: v}) for lb, a, n, v in ablations if a == algo] for algo in args.algos}
     cells = [
@@ -414,7 +415,7 @@ class _ParseAblate(argparse.Action):
             if not re.fullmatch(r"[A-Za-z0-9][\w.\-=]*", label):  # it names the cells' folders
                 raise argparse.ArgumentError(self, f"{item!r}: name this change (label=algo.key:value)")
             out.append((label, algo, key, parsed))
-        setattr(namespace, self.dest, out)
+        setattr(namespace, self.dest, [*(getattr(namespace, self.dest, None) or []), *out])  # --ablate twice: both
 
 
 def _count(minimum: int):

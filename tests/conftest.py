@@ -25,7 +25,7 @@ gym.register("ToyWalk-v0", entry_point="toy_env:ToyEnv", max_episode_steps=12)
 # A PointMaze-like goal env with Dict observations (observation, achieved_goal, desired_goal): see test_published.py.
 gym.register("ToyGoal-v0", entry_point="toy_env:ToyGoalEnv", max_episode_steps=50)
 gym.register("ToyChain-v0", entry_point="toy_env:ToyChainEnv", max_episode_steps=50)
-# A sparse-reward reach that small networks learn in a few hundred steps: the fast learning checks (test_learning.py).
+# A reach towards a goal side that small networks learn in a few hundred steps: the fast learning checks (test_learning.py).
 gym.register("ToyReach-v0", entry_point="toy_env:ToyReachEnv", max_episode_steps=25)
 gym.register("ToyReachDiscrete-v0", entry_point="toy_env:ToyReachEnv", max_episode_steps=25, kwargs={"discrete": True})
 # MiniGrid's Dict layout (direction, a 7x7x3 image, a mission text) with Discrete actions: see test_discrete.py.

@@ -60,8 +60,9 @@ def test_torch_compile_takes_a_mode_by_name_and_refuses_others(pendulum_small):
 
 
 def test_every_model_compiled_in_one_process_compiles_its_own_step(pendulum_small):
-    # Dynamo gives one code object at most 8 compiled graphs (recompile_limit): when every model's step shared its
-    # class's code, the ninth model compiled in a process ran eagerly.
+    # Dynamo gives one code object at most recompile_limit (8) compiled graphs: when every model's step shared its
+    # class's code, the ninth model compiled in a process ran eagerly (a lower limit does not show it: the frames the
+    # step calls then compile on their own).
     from torch._dynamo.utils import counters
 
     added = []

@@ -401,3 +401,8 @@ def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_pa
     with pytest.raises(SystemExit):
         main([*base, "--ablate", "sac.policy_kwargs:dict(net_arch=[8])"])
     assert "name this change" in capsys.readouterr().err
+    # --ablate given twice keeps both; one default label for two algorithms names two different variants
+    from sb3_offline.cli import build_parser
+
+    args = build_parser().parse_args([*base, "--ablate", "sac.gamma:0.9", "--ablate", "ddpg.gamma:0.9"])
+    assert args.ablate == [("gamma=0.9", "sac", "gamma", 0.9), ("gamma=0.9", "ddpg", "gamma", 0.9)]

@@ -1,17 +1,19 @@
 """Learning checks: each algorithm, at a budget CI can afford, clearly beats its data.
 
 The fast checks, run in CI: every algorithm, offline from random data of ``ToyReach`` (``tests/toy_env.py``: a 1-D
-reach that pays the position at every step), with small networks, 1,000 gradient steps, must score well above the
-data. They take seconds each and fail when the critic's targets, the actor's step or the conservative terms are
-broken (a model that does not learn stays near the data's return).
+reach towards a goal side given in the observation), with small networks, 1,000 gradient steps, must head for the
+goal on both sides. They take seconds each, and a model that does not learn, or ignores its observation, fails them.
+They check that learning works end to end, not each term: a pessimism term switched off, or one-step targets, could
+still pass on data that cover every action (the loss tests check each term against a brute-force computation).
 
 The ``slow`` checks (``python -m pytest tests/test_learning.py -m slow``) train each algorithm on the pinned Pendulum
-and CartPole recipes at the yml's settings, minutes each: the fast checks cover the same behaviour (an algorithm that
-learns offline), so CI leaves them out. Normalized scores are on D4RL's scale (random 0, expert 100); the pinned
-Pendulum medium recipe's own data scores 20.2 (`sb3-offline collect --recipe --dataset-id sb3-offline/pendulum/medium-v0`
-prints it). Thresholds sit well below what was measured (stated per test), so that a change that breaks learning fails
-while run-to-run noise does not. The figures in the docstrings were measured on earlier, unpinned builds of the
-recipes; every threshold also holds on the pinned data the recipes are built from now.
+and CartPole recipes at the yml's settings, minutes each. CI leaves them out: the fast checks cover what they check,
+that each algorithm learns (offline, and AFU online), on a cheaper task. Normalized scores are on D4RL's scale
+(random 0, expert 100); the pinned Pendulum medium recipe's own data scores 20.2 (`sb3-offline collect --recipe
+--dataset-id sb3-offline/pendulum/medium-v0` prints it). Thresholds sit well below what was measured (stated per
+test), so that a change that breaks learning fails while run-to-run noise does not. The figures in the docstrings
+were measured on earlier, unpinned builds of the recipes; every threshold also holds on the pinned data the recipes
+are built from now.
 """
 
 import gymnasium as gym
@@ -156,7 +158,9 @@ def test_the_discrete_algorithms_beat_their_data_on_cartpole_medium(minari_root,
     assert max(scores) > own, (scores, own)
 
 
-# The fast checks. Random data on ToyReach return about -11 (printed); moving right at full speed, about 18.
+# The fast checks: ToyReach's score is the worse of the two goal sides' mean returns (10 seeded episodes each). The
+# best policy scores 20.75; random actions -4.6, standing still -4.4, a fixed push to the right -5.7: a policy that
+# ignores the goal in its observation scores below zero on one side.
 _TOY = {"policy_kwargs": {"net_arch": [64, 64]}, "batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9}
 
 
@@ -171,10 +175,20 @@ def reach_random(minari_root):
     }
 
 
-def _toy_return(model, env_id: str) -> float:
+def _toy_score(model, env_id: str) -> float:
     env = gym.make(env_id)
-    env.reset(seed=123)
-    return float(evaluate_policy(model, env, n_eval_episodes=20, deterministic=True, warn=False)[0])
+    sides = []
+    for goal in (-1.0, 1.0):
+        total = 0.0
+        for k in range(10):
+            obs, _ = env.reset(seed=100 + k, options={"goal": goal})
+            done = False
+            while not done:
+                action, _ = model.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, _ = env.step(action)
+                total, done = total + float(reward), terminated or truncated
+        sides.append(total / 10)
+    return min(sides)
 
 
 @pytest.mark.parametrize(
@@ -194,11 +208,11 @@ def _toy_return(model, env_id: str) -> float:
     ids=["IQL", "SACN", "EDAC", "CQL", "CalQL", "AFU", "DiscreteCQL", "DiscreteBCQ", "DiscreteIQL", "DiscreteQRCQL"],
 )
 def test_every_algorithm_learns_toy_reach_offline_from_random_data(reach_random, cls, kwargs):
-    """1,000 offline steps from 4,000 random transitions, then 20 seeded deterministic episodes; the bar is a return
-    of 2 (the data: -10.8 with Box actions, -9.5 with Discrete ones). Measured (1 thread) for seeds 0 / 1 / 2: IQL
-    7.5 / 7.0 / 7.1, SAC-N (5 critics) 13.0 / 11.9 / 12.0, EDAC 13.0 / 11.8 / 12.0, CQL (alpha 1) 8.1 / 6.9 / 9.5,
-    Cal-QL (alpha 1) 7.5 / 9.2 / 9.4, AFU 15.4 / 14.9 / 14.3; the Discrete algorithms 15.2-18.1 for seeds 1 and 2.
-    With the default alpha 10, CQL and Cal-QL take about 2,000 steps to get there."""
+    """1,000 offline steps from 4,000 random transitions (their episodes return -0.5 with Box actions, -0.8 with
+    Discrete ones); the bar is a score of 8. Measured (1 thread) for seeds 0 / 1 / 2: IQL 12.1 / 13.1 / 13.1, SAC-N
+    (5 critics) 17.6 / 17.3 / 17.1, EDAC 17.6 / 17.2 / 17.0, CQL (alpha 1) 11.8 / 14.6 / 12.3, Cal-QL (alpha 1)
+    16.6 / 16.2 / 14.8, AFU 17.6 / 17.9 / 18.4, DiscreteCQL, DiscreteBCQ and DiscreteQRCQL 20.75 each, DiscreteIQL
+    18.8 / 13.0 / 14.4. With the default alpha 10, CQL and Cal-QL learn it more slowly."""
     from sb3_offline.datasets import load_offline_data
 
     discrete = cls.__name__.startswith("Discrete")
@@ -206,16 +220,16 @@ def test_every_algorithm_learns_toy_reach_offline_from_random_data(reach_random,
     own = float(load_offline_data(dataset.id).episode_returns().mean())
     model = cls("MlpPolicy", None, dataset=dataset.id, offline_steps=1_000, seed=0, **{**_TOY, **kwargs})
     model.learn()
-    score = _toy_return(model, "ToyReachDiscrete-v0" if discrete else "ToyReach-v0")
+    score = _toy_score(model, "ToyReachDiscrete-v0" if discrete else "ToyReach-v0")
     print(f"{cls.__name__} ToyReach after 1k offline steps: {score:.2f} (the data's episodes: {own:.2f})")
-    assert own < -5.0 and np.isfinite(score) and score > 2.0, (score, own)
+    assert own < 1.0 and np.isfinite(score) and score > 8.0, (score, own)
 
 
 def test_afu_learns_toy_reach_online():
     """AFU online from scratch (200 random steps first), 1,000 env steps. Measured (1 thread) for seeds 0 / 1 / 2:
-    12.1 / 11.1 / 11.7; bar 2."""
+    16.7 / 15.2 / 15.5; bar 8."""
     model = AFU("MlpPolicy", "ToyReach-v0", learning_starts=200, seed=0, **_TOY)
     model.learn(1_000)
-    score = _toy_return(model, "ToyReach-v0")
+    score = _toy_score(model, "ToyReach-v0")
     print(f"AFU online ToyReach after 1k steps: {score:.2f}")
-    assert score > 2.0, score
+    assert score > 8.0, score

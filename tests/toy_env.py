@@ -197,14 +197,14 @@ class ToyAtariEnv(gym.Env):
 
 
 class ToyReachEnv(gym.Env):
-    """A 1-D reach: x starts in [-1, 0], moves by ``0.15 a`` (a clipped to [-1, 1], x to [-1, 1]) and every step pays
-    the new x (registered with a 25-step limit). Moving right at full speed is best from everywhere (a return near
-    19 from x = -0.5); random actions score about -12. Small networks learn it offline from random data in a few
-    hundred steps, so a learning check on it fails fast when the critic's targets, the actor's step or the
-    conservative terms are broken. ``discrete=True`` (``ToyReachDiscrete-v0``): actions 0, 1, 2 move by -0.15, 0,
-    +0.15."""
+    """A 1-D reach towards a goal side: the observation is ``[x, g]``, x starts in [-0.5, 0.5], the goal side g is -1
+    or +1 (drawn at reset, or ``reset(options={"goal": g})``), x moves by ``0.15 a`` (a clipped to [-1, 1], x to
+    [-1, 1]) and each step pays ``g x``. Reaching the far edge of the wrong side, ``g x <= -0.95``, ends the episode
+    with 2 more taken off (registered with a 25-step limit). The best policy heads for its goal at full speed; a
+    policy that ignores g (a fixed push) does well on one side and badly on the other. ``discrete=True``
+    (``ToyReachDiscrete-v0``): actions 0, 1, 2 move by -0.15, 0, +0.15."""
 
-    observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
     def __init__(self, discrete: bool = False):
         self.discrete = discrete
@@ -212,10 +212,16 @@ class ToyReachEnv(gym.Env):
 
     def reset(self, seed=None, options=None):
         super().reset(seed=seed)
-        self.x = float(self.np_random.uniform(-1.0, 0.0))
-        return np.array([self.x], np.float32), {}
+        self.x = float(self.np_random.uniform(-0.5, 0.5))
+        goal = (options or {}).get("goal")
+        self.g = float(goal) if goal is not None else float(self.np_random.choice([-1.0, 1.0]))
+        return self._obs(), {}
+
+    def _obs(self):
+        return np.array([self.x, self.g], np.float32)
 
     def step(self, action):
         a = float(action) - 1.0 if self.discrete else float(np.clip(np.asarray(action).reshape(-1)[0], -1, 1))
         self.x = float(np.clip(self.x + 0.15 * a, -1.0, 1.0))
-        return np.array([self.x], np.float32), self.x, False, False, {}
+        lost = self.g * self.x <= -0.95
+        return self._obs(), self.g * self.x - 2.0 * lost, lost, False, {}

@@ -39,6 +39,8 @@ def _own_code(method: Any) -> Any:
     gives each at most ``recompile_limit`` (8) of them: with one code object for all the models of a class, the
     ninth model compiled in a process ran eagerly, said only in dynamo's log. With its own code, each model has its
     own cache and limit, and the cache goes with the model."""
+    if not isinstance(method, types.MethodType) or not isinstance(method.__func__, types.FunctionType):
+        return method  # a step that is not a plain method (a partial, a callable object): compiled as it is
     fn = method.__func__
     own = types.FunctionType(fn.__code__.replace(), fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
     own.__kwdefaults__, own.__qualname__ = fn.__kwdefaults__, fn.__qualname__

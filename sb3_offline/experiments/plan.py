@@ -82,7 +82,8 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
     rows = []
     for cell in cells:
-        key = (cell.protocol, cell.algo, cell.dataset or cell.env or "")
+        # a variant (a selection grid's point, an --ablate change) may cost otherwise: each is measured on its own
+        key = (cell.protocol, f"{cell.algo}[{cell.variant}]" if cell.variant else cell.algo, cell.dataset or cell.env or "")
         if key not in measured:
             probe = cell
             if cell.dataset is not None and not dataset_exists(cell.dataset) and env_id is not None:
