@@ -73,3 +73,19 @@ def test_last_one_percent_of_the_evaluations():
     scores = np.tile(np.arange(200.0), (3, 1))
     np.testing.assert_array_equal(np.sort(last_evaluations(scores)), [198.0] * 3 + [199.0] * 3)
     assert last_evaluations(np.ones((2, 10))).shape == (2,)  # at least one point per run
+
+
+def test_the_bootstrap_s_iqm_is_rliable_s_aggregate_iqm():
+    """The IQM the bootstrap takes of each replicate (NumPy, for speed) is rliable's ``aggregate_iqm`` of the same
+    values, for every number of runs (the trimmed count changes at multiples of 4) and with ties."""
+    from rliable import metrics
+
+    from sb3_offline.experiments.metrics import _column_iqms
+
+    rng = np.random.default_rng(0)
+    for runs in range(1, 14):
+        x = rng.normal(size=(runs, 1, 5))
+        x[0, 0, 0] = x[-1, 0, 0]  # a tie
+        np.testing.assert_allclose(_column_iqms(x), [metrics.aggregate_iqm(x[:, :, t]) for t in range(5)], rtol=1e-12)
+        flat = rng.normal(size=(runs, 3))
+        assert _column_iqms(flat.reshape(-1, 1))[0] == pytest.approx(metrics.aggregate_iqm(flat), rel=1e-12)

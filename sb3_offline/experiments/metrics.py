@@ -29,13 +29,13 @@ def iqm(scores) -> float:
 def iqm_interval(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
     """(IQM, low, high): the IQM of ``(runs, tasks)`` scores and its stratified-bootstrap confidence interval
     (rliable's ``get_interval_estimates``, runs resampled within each task)."""
-    library, metrics = _rliable()
+    library, _ = _rliable()
     scores = np.asarray(scores, dtype=np.float64)
     if scores.ndim == 1:
         scores = scores[:, None]
     np.random.seed(seed)  # rliable's bootstrap draws from NumPy's global generator
     point, interval = library.get_interval_estimates(
-        {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps, confidence_interval_size=confidence
+        {"x": scores}, lambda x: _column_iqms(x.reshape(-1, 1)), reps=reps, confidence_interval_size=confidence
     )
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
@@ -53,11 +53,13 @@ def mean_intervals(scores, confidence: float = 0.95, reps: int = 2000, seed: int
 
 
 def _column_iqms(x: np.ndarray) -> np.ndarray:
-    """rliable's ``aggregate_iqm`` (SciPy's 25 % trimmed mean of all the values) of each slice ``x[..., t]``, in one
-    call rather than one per evaluation point."""
-    from scipy.stats import trim_mean
-
-    return trim_mean(x.reshape(-1, x.shape[-1]), 0.25, axis=0)
+    """rliable's ``aggregate_iqm`` of each slice ``x[..., t]`` at once: SciPy's 25 % trimmed mean of its values (the
+    mean of the sorted values from ``int(n / 4)`` to ``n - int(n / 4)``, as ``scipy.stats.trim_mean`` cuts them), in
+    NumPy. The bootstrap calls it once per replicate; SciPy's own call costs about a millisecond there, which made a
+    page of intervals minutes long (``tests/test_metrics.py`` checks it against ``aggregate_iqm``)."""
+    x = np.sort(x.reshape(-1, x.shape[-1]), axis=0)
+    cut = int(0.25 * x.shape[0])
+    return x[cut : x.shape[0] - cut].mean(axis=0)
 
 
 def curve_statistics(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> dict[str, np.ndarray]:
