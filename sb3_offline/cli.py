@@ -147,6 +147,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_hyperparam_names(protocol: str, algos: list[str], hyperparams: dict[str, Any], ablations: list) -> None:
+    """A misspelled -params or --ablate key, refused before anything runs (not at the first cell's build, perhaps
+    hours later)."""
+    from sb3_offline.experiments.runner import Cell, model_class
+    from sb3_offline.hyperparams import check_names
+
+    for algo in algos:
+        cls = model_class(Cell(protocol, algo, 0, 0))
+        check_names(cls, hyperparams, "-params")
+        for label, _, name, _ in (a for a in ablations if a[1] == algo):
+            check_names(cls, [name], label if label.startswith("--") else f"--ablate {label}")
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
     from sb3_offline.experiments.runner import Cell, run_experiment
@@ -167,7 +180,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         raise CLIError("--ablate: two changes of one algorithm have the same label; give each its own "
                        "(label=algo.key:value)")  # fmt: skip
     hyperparams = dict(args.hyperparams or {})
+    _check_hyperparam_names(args.protocol, args.algos, hyperparams, ablations)
     schedules: dict[tuple[str, str], tuple[int, int]] = {}
+    build_source: tuple[Any, ...] | None = None
     if args.protocol == "offline-to-online" and args.datasets:  # given datasets: no source runs
         if args.env is not None:
             raise CLIError("give --env (the source runs' env) or --datasets (datasets of your own), not both")
@@ -176,7 +191,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                 schedules[(algo, target)] = _o2o_schedule(algo, target, args, hyperparams)
         targets, key = args.datasets, "dataset"
     elif args.protocol == "offline-to-online":
-        from sb3_offline.experiments.offline_to_online import source_dataset, source_dataset_id
+        from sb3_offline.experiments.offline_to_online import source_dataset_id
 
         if args.env is None or args.offline_steps is None or args.online_steps is None:
             raise CLIError("give --env, --offline-steps and --online-steps (the source runs' env and the schedule), "
@@ -187,8 +202,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         dataset = source_dataset_id(args.env, sources, source_steps, args.eval_freq, args.eval_episodes)
         if not args.quiet:
             print(f"source dataset {dataset}: evaluation episodes of {', '.join(sources)} online runs", file=sys.stderr)
-        if not args.plan:
-            source_dataset(dataset, args.env, sources, source_steps, args.eval_freq, args.eval_episodes, jobs=args.jobs)
+        build_source = (dataset, args.env, sources, source_steps, args.eval_freq, args.eval_episodes)
         targets, key, args.steps = [dataset], "dataset", args.offline_steps + args.online_steps
         hyperparams["offline_steps"] = args.offline_steps
     else:
@@ -229,6 +243,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     if args.plan:
         return print_plan(args, cells, folder)
+    from sb3_offline.experiments.runner import check_same_cells
+
+    check_same_cells(folder, cells)  # before the source runs, which take as long as a cell
+    if build_source is not None:
+        from sb3_offline.experiments.offline_to_online import folder_source
+
+        folder_source(folder, *build_source, jobs=args.jobs)
     results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
                              command=command, reference=args.reference_return,
                              checkpoint_freq=args.checkpoint_freq,
@@ -261,6 +282,8 @@ def cmd_select(args: argparse.Namespace) -> int:
     for name in args.algos:
         if name not in ALGOS:
             raise CLIError(f"the select protocol trains offline: {name!r} is not one of {', '.join(ALGOS)}")
+    grid = [(f"--grid {algo}.{key}", algo, key, None) for algo, keys in (args.grid or {}).items() for key in keys]
+    _check_hyperparam_names("select", args.algos, dict(args.hyperparams or {}), grid)
     cells = [
         cell
         for dataset in args.datasets

@@ -3,8 +3,9 @@
     python scripts/pin_recipes.py pendulum mountaincar-continuous
 
 writes sb3_offline/datasets/pinned/<env>/ (medium.zip, expert.zip, replay.npz, scores.json, reference.json) and
-prints the size of each file and the time taken, as JSON. Users never run this: building a pinned recipe is only a
-seeded collection from these files.
+prints the size of each file and the time taken, as JSON. ``--references-only`` keeps the shipped behaviour and
+writes only reference.json again (after a change of how the recipes are collected). Users never run this: building
+a pinned recipe is only a seeded collection from these files.
 """
 
 from __future__ import annotations
@@ -16,19 +17,20 @@ import time
 
 import torch as th
 
-from sb3_offline.datasets.recipes import PINNED_DIR, pin_behaviour
+from sb3_offline.datasets.recipes import PINNED_DIR, pin_behaviour, write_reference
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("envs", nargs="+", help="recipe env keys, e.g. pendulum mountaincar-continuous")
     parser.add_argument("--out", default=PINNED_DIR)
+    parser.add_argument("--references-only", action="store_true", help="keep the behaviour; rewrite reference.json")
     args = parser.parse_args()
     th.set_num_threads(1)
     report = {}
     for env_key in args.envs:
         start = time.time()
-        folder = pin_behaviour(env_key, args.out)
+        folder = (write_reference if args.references_only else pin_behaviour)(env_key, args.out)
         report[env_key] = {
             "seconds": round(time.time() - start, 1),
             "bytes": {name: os.path.getsize(os.path.join(folder, name)) for name in sorted(os.listdir(folder))},

@@ -406,3 +406,94 @@ def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_pa
 
     args = build_parser().parse_args([*base, "--ablate", "sac.gamma:0.9", "--ablate", "ddpg.gamma:0.9"])
     assert args.ablate == [("gamma=0.9", "sac", "gamma", 0.9), ("gamma=0.9", "ddpg", "gamma", 0.9)]
+
+
+def _finished_as(folder, cell, stored_cell):
+    """A finished cell's folder whose ``result.json`` records ``stored_cell`` (nothing trained)."""
+    path = os.path.join(folder, "cells", cell.name)
+    os.makedirs(path)
+    json.dump({"cell": stored_cell}, open(os.path.join(path, "result.json"), "w"))
+
+
+def test_a_finished_cell_of_other_settings_is_not_counted_as_done(tmp_path):
+    """Cell folders are named by algorithm, label, data and seed: a finished cell trained with another --steps or
+    -params value under the same name must stop the run, not be skipped as done."""
+    from sb3_offline.experiments.runner import check_same_cells
+
+    folder = str(tmp_path / "run")
+    cell = _cells()[0]
+    stored = json.loads(json.dumps(dataclasses.asdict(cell)))
+    _finished_as(folder, cell, stored)
+    check_same_cells(folder, [cell])  # the same settings: done
+    older = {k: v for k, v in stored.items() if k not in ("variant", "options")}  # a result of an older version
+    check_same_cells(folder, [dataclasses.replace(cell, hyperparams={**TINY, "policy_kwargs": {"net_arch": (16,)}})])
+    with pytest.raises(ValueError, match=r"steps: 200 there, 400 asked"):
+        run_experiment([dataclasses.replace(cell, steps=400)], folder, jobs=0, progress=False)
+    with pytest.raises(ValueError, match=r"hyperparams: .*batch_size.*64.*asked"):
+        check_same_cells(folder, [dataclasses.replace(cell, hyperparams={**TINY, "batch_size": 64})])
+    os.remove(os.path.join(folder, "cells", cell.name, "result.json"))
+    json.dump({"cell": older}, open(os.path.join(folder, "cells", cell.name, "result.json"), "w"))
+    check_same_cells(folder, [cell])
+
+
+def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, capsys):
+    """offline-to-online --env trains its sources (as long as a cell) only once the run folder is known to fit."""
+    from sb3_offline.datasets.loading import dataset_exists
+
+    folder = tmp_path / "run"
+    argv = ["experiment", "offline-to-online", "--env", "MountainCarContinuous-v0", "--algos", "iql", "--seeds", "1",
+            "--offline-steps", "50", "--online-steps", "50", "--source-steps", "120", "--sources", "sac",
+            "--eval-freq", "50", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0"]  # fmt: skip
+    dataset = "experiments/mountaincarcontinuous/sac-120-eval1x50-seed0-v0"
+    cell = Cell("offline-to-online", "iql", 0, 100, dataset=dataset, eval_freq=50, eval_episodes=1)
+    _finished_as(str(folder), cell, {**dataclasses.asdict(cell), "steps": 60})
+    assert main(argv) == 2
+    assert "trained with other settings" in capsys.readouterr().err
+    assert not dataset_exists(dataset)
+
+
+@pytest.mark.parametrize("words", [
+    ["offline-to-online", "--env", "MountainCarContinuous-v0", "--offline-steps", "50", "--online-steps", "50",
+     "--source-steps", "130", "--sources", "sac", "--ablate", "iql.expectle:0.8"],
+    ["offline-to-online", "--env", "MountainCarContinuous-v0", "--offline-steps", "50", "--online-steps", "50",
+     "--source-steps", "130", "--sources", "sac", "-params", "batchsize:32"],
+    ["select", "--datasets", "sb3-offline/mountaincar-continuous/expert-v0", "--steps", "50",
+     "--grid", "iql.expectle:0.7,0.9"],
+])  # fmt: skip
+def test_a_misspelled_hyperparameter_is_refused_before_anything_runs(tmp_path, minari_root, capsys, words):
+    from sb3_offline.datasets.loading import dataset_exists
+
+    argv = ["experiment", *words, "--algos", "iql", "--seeds", "1", "-f", str(tmp_path / "run"), "--jobs", "0"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "unknown hyperparameter(s) " in err and "for IQL" in err and "Valid keys:" in err
+    assert not dataset_exists("experiments/mountaincarcontinuous/sac-130-eval10x1000-seed0-v0")
+    assert not dataset_exists("sb3-offline/mountaincar-continuous/expert-v0") and not (tmp_path / "run").exists()
+
+
+def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_path, minari_root, monkeypatch):
+    """The source's seeds and actions go into the run folder; in a datasets root without the source, the same command
+    writes it again by playing them (the same sha256), and a changed action is detected, not trained on."""
+    from sb3_offline.datasets.loading import DatasetError, dataset_exists
+    from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source, replay_source
+    from sb3_offline.run import dataset_summary
+
+    folder = str(tmp_path / "run")
+    dataset = "experiments/mountaincarcontinuous/sac-140-eval2x70-seed0-v0"
+    args = (dataset, "MountainCarContinuous-v0", ("sac",), 140, 70, 2)
+    folder_source(folder, *args, jobs=0)
+    original = dataset_summary(dataset)["sha256"]
+    saved = dict(np.load(os.path.join(folder, SOURCE_FILE)))
+    assert saved["lengths"].tolist() == [999] * 4 and saved["actions"].shape == (3996, 1)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "elsewhere"))
+    assert not dataset_exists(dataset)
+    folder_source(folder, *args, jobs=0)  # played again: no source run (it would take minutes on a real source)
+    assert dataset_summary(dataset)["sha256"] == original
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "third"))
+    saved["actions"][5] = -saved["actions"][5]
+    np.savez(tmp_path / "tampered.npz", **saved)
+    with pytest.raises(DatasetError, match="other bytes"):
+        replay_source(str(tmp_path / "tampered.npz"))
+    assert not dataset_exists(dataset)
+    with pytest.raises(ValueError, match="makes the source"):
+        folder_source(folder, "experiments/mountaincarcontinuous/sac-150-eval2x70-seed0-v0", *args[1:], jobs=0)

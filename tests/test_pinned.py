@@ -122,3 +122,32 @@ def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monk
     ds = _build("tiny", "medium")
     assert ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"] == json.load(open(os.path.join(folder, "reference.json")))[
         "fingerprints"]["medium"]["sha256"]  # fmt: skip
+
+
+def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():
+    """Q-values a quarter float32 ulp apart tie in float32 (and which one wins then depends on the processor's
+    kernels); the collection's actor decides them in float64, and keeps DQN's epsilon-greedy draws otherwise."""
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3 import DQN
+
+    from sb3_offline.datasets.collect import make_actor
+
+    env = gym.make("CartPole-v1")
+    model = DQN("MlpPolicy", env, policy_kwargs={"net_arch": []}, seed=0)
+    layer = model.q_net.q_net[0]
+    with th.no_grad():  # Q0 = o0, Q1 = o0 + o1
+        layer.weight.zero_()
+        layer.bias.zero_()
+        layer.weight[0, 0] = layer.weight[1, 0] = layer.weight[1, 1] = 1.0
+    obs = np.array([1.0, 2.0**-25, 0.0, 0.0], dtype=np.float32)
+    assert model.predict(obs, deterministic=True)[0] == 0  # float32: 1 + 2^-25 rounds to 1, a tie, the first wins
+    assert make_actor(model, env, deterministic=True)(obs) == 1
+    model.exploration_rate = 0.5
+    rng_state = model.action_space.np_random.bit_generator.state
+    np.random.seed(3)
+    expected = [model.predict(np.zeros(4, np.float32))[0] for _ in range(50)]
+    model.action_space.np_random.bit_generator.state = rng_state
+    np.random.seed(3)
+    actor = make_actor(model, env)
+    assert [actor(np.zeros(4, np.float32)) for _ in range(50)] == expected and 0 < np.mean(expected) < 1

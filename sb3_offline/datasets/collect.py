@@ -34,10 +34,46 @@ from sb3_offline.files import fsync_path, temp_tag
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
 
 
+def _float64_greedy(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The greedy action of an SB3 DQN on flat observations, from its Q-values in float64 (``None`` for anything
+    else). Its float32 Q-values of two actions can be one ulp apart (on the Acrobot recipe, 3 of 380 medium episodes
+    have such a step), and which one is larger then depends on the processor's matrix kernels: one flipped action
+    and the rest of the episode differs. In float64 a tie that close is about 10^9 times rarer."""
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    if not isinstance(model, DQN) or not isinstance(model.q_net.features_extractor, FlattenExtractor):
+        return None
+    import copy
+
+    q_net = copy.deepcopy(model.q_net).to("cpu").double()
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            x = q_net.features_extractor(th.as_tensor(np.asarray(obs), dtype=th.float64).reshape(1, -1))
+            return np.asarray(int(q_net.q_net(x).argmax(dim=1)[0]))
+
+    return act
+
+
+def _epsilon_greedy(model: Any, greedy: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+    """``DQN.predict(obs, deterministic=False)``, the same draws in the same order, with ``greedy`` for its argmax."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        if np.random.rand() < model.exploration_rate:
+            return np.array(model.action_space.sample())
+        return greedy(obs)
+
+    return act
+
+
 def make_actor(policy: PolicyLike, env: gym.Env, deterministic: bool = False) -> Callable[[np.ndarray], np.ndarray]:
     """Turn ``policy`` into a function from one observation to one env action."""
     if policy is None or (isinstance(policy, str) and policy == "random"):
         return lambda obs: env.action_space.sample()
+    greedy = _float64_greedy(policy)
+    if greedy is not None:
+        return greedy if deterministic else _epsilon_greedy(policy, greedy)
     if hasattr(policy, "predict"):
         return lambda obs: policy.predict(obs, deterministic=deterministic)[0]
     if callable(policy):

@@ -233,16 +233,33 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> 
     global PINNED_DIR
     shipped = PINNED_DIR
     with tempfile.TemporaryDirectory() as root, _datasets_path(root):
-        PINNED_DIR = out_dir  # the recipes below are built from the files just written
+        PINNED_DIR = out_dir
         try:
             folder = build_behaviour(env_key, 0, verbose)
             target = os.path.join(out_dir, env_key)
             os.makedirs(target, exist_ok=True)
             for name in PINNED_FILES:
                 shutil.copy(os.path.join(folder, name), os.path.join(target, name))
+        finally:
+            PINNED_DIR = shipped
+    return write_reference(env_key, out_dir, verbose)
+
+
+def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> str:
+    """Build every kind of ``env_key``'s recipes from the files in ``out_dir/<env_key>/`` (in a temporary datasets
+    root) and write their reference fingerprints there (``reference.json``). After a change of how a recipe is
+    collected, this alone renews the reference (``python scripts/pin_recipes.py --references-only``)."""
+    import tempfile
+
+    global PINNED_DIR
+    shipped = PINNED_DIR
+    target = os.path.join(out_dir, env_key)
+    with tempfile.TemporaryDirectory() as root, _datasets_path(root):
+        PINNED_DIR = out_dir
+        try:
             reference: dict[str, Any] = {"files": {name: _sha256(os.path.join(target, name)) for name in PINNED_FILES}}
             with open(os.path.join(target, "reference.json"), "w") as f:
-                json.dump(reference, f)
+                json.dump(reference, f)  # the files' hashes first: the builds below check them
             reference["fingerprints"] = {}
             for kind in KINDS:
                 ds = make_dataset(f"{NAMESPACE}/{env_key}/{kind}-v0", verbose=verbose)

@@ -69,7 +69,6 @@ def source_dataset(
 ) -> str:
     """The dataset of the evaluation episodes of online runs of ``sources`` (one run each, in parallel); built
     once: an existing ``dataset_id`` is returned as it is. Returns the id."""
-    from sb3_offline.datasets import collect
     from sb3_offline.datasets.loading import dataset_exists
 
     if dataset_exists(dataset_id):
@@ -82,12 +81,129 @@ def source_dataset(
     import dataclasses
 
     episodes = [dataclasses.replace(e, id=k) for k, e in enumerate(e for run in runs for e in run)]
-    returns = [float(np.sum(e.rewards)) for e in episodes]
     description = (
         f"Evaluation episodes of online runs of {', '.join(sources)} on {env_id} ({steps} steps each, {eval_episodes} "
         f"deterministic episodes every {eval_freq} steps, seed {seed}): the seed study's offline-to-online data."
     )
+    _write_source(dataset_id, episodes, env_id, sources, description)
+    return dataset_id
+
+
+def _write_source(dataset_id: str, episodes: list[Any], env_id: str, sources, description: str) -> None:
+    from sb3_offline.datasets import collect
+
+    returns = [float(np.sum(e.rewards)) for e in episodes]
     metadata = {"sb3_offline_sources": list(sources), "sb3_offline_mean_return": float(np.mean(returns))}
     collect.write_dataset(dataset_id, episodes, env_id, algorithm_name="+".join(sources), description=description,
                           extra_metadata=metadata)  # fmt: skip
+
+
+# A source dataset is the work of two online runs (about 1.3 core-hours for the LunarLander headline), and their
+# float32 training goes another way on another processor: a fresh clone elsewhere cannot train the same source again.
+# What makes its bytes is small, though: each episode's reset seed and its actions. The run folder keeps those
+# (``source.npz``, a few MB), and any machine plays them again in the env to write the same dataset, which is checked
+# against the sha256 of the original.
+SOURCE_FILE = "source.npz"
+
+
+def save_source(dataset_id: str, path: str) -> str:
+    """Write what makes the source dataset ``dataset_id`` (its episodes' seeds and actions, its env, description and
+    sha256) to ``path``, atomically. Returns ``path``."""
+    import json
+
+    from sb3_offline.datasets.loading import open_stored
+    from sb3_offline.files import atomic_open
+    from sb3_offline.run import dataset_summary
+
+    dataset = open_stored(dataset_id)
+    episodes = list(dataset.iterate_episodes())
+    seeds = [m.get("seed") for m in dataset.storage.get_episode_metadata([ep.id for ep in episodes])]
+    if any(seed is None for seed in seeds):
+        raise ValueError(f"{dataset_id}: an episode without its reset seed cannot be played again")
+    metadata = dataset.storage.metadata
+    spec = dataset.spec.env_spec
+    about = {
+        "dataset": dataset_id, "env_id": spec.id if spec is not None else None,
+        "sources": list(metadata.get("sb3_offline_sources", [])), "description": metadata.get("description") or "",
+        "sha256": (dataset_summary(dataset_id) or {}).get("sha256"),
+    }  # fmt: skip
+    with atomic_open(path, "wb") as f:
+        np.savez_compressed(
+            f,
+            about=np.array(json.dumps(about)),
+            seeds=np.array(seeds, dtype=np.int64),
+            lengths=np.array([len(ep.actions) for ep in episodes], dtype=np.int64),
+            actions=np.concatenate([np.asarray(ep.actions) for ep in episodes]),
+        )
+    return path
+
+
+def replay_source(path: str) -> str:
+    """Write the source dataset that ``path`` (:func:`save_source`) describes, by playing its actions again from each
+    episode's seed; returns its id. Raises :class:`~sb3_offline.datasets.loading.DatasetError` when an episode ends
+    at another step than it did, or the dataset written is not the original's bytes (this machine's env computes
+    otherwise)."""
+    import json
+
+    import gymnasium as gym
+
+    from sb3_offline.datasets import rollout_episodes
+    from sb3_offline.datasets.loading import DatasetError
+    from sb3_offline.run import dataset_summary
+
+    with np.load(path) as saved:
+        about = json.loads(str(saved["about"]))
+        seeds, lengths, actions = saved["seeds"], saved["lengths"], saved["actions"]
+    env = gym.make(about["env_id"])
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    episodes = []
+    for k, (seed, length) in enumerate(zip(seeds.tolist(), lengths.tolist())):
+        recorded = iter(actions[starts[k] : starts[k + 1]])
+
+        def act(obs, recorded=recorded, k=k, length=length):
+            action = next(recorded, None)
+            if action is None:
+                raise DatasetError(f"{path}: episode {k} did not end after its {length} recorded actions here")
+            return action
+
+        (episode,) = rollout_episodes(env, act, n_episodes=1, seed=seed, first_episode_id=k)
+        if len(episode.actions) != length:
+            raise DatasetError(f"{path}: episode {k} ended after {len(episode.actions)} of its {length} steps here")
+        episodes.append(episode)
+    _write_source(about["dataset"], episodes, about["env_id"], about["sources"], about["description"])
+    sha = (dataset_summary(about["dataset"]) or {}).get("sha256")
+    if about["sha256"] and sha != about["sha256"]:
+        import minari
+
+        minari.delete_dataset(about["dataset"])
+        raise DatasetError(
+            f"{path}: playing its actions again wrote other bytes (sha256 {str(sha)[:16]}... for "
+            f"{about['sha256'][:16]}...): this machine's {about['env_id']} computes otherwise"
+        )
+    return about["dataset"]
+
+
+def folder_source(folder: str, dataset_id: str, env_id: str, sources: tuple[str, ...], steps: int, eval_freq: int,
+                  eval_episodes: int, jobs: int | None = None) -> str:  # fmt: skip
+    """The source dataset of the run folder ``folder``: on this machine already, else played again from the folder's
+    ``source.npz`` (a fresh clone, another machine), else trained by :func:`source_dataset`; the folder then keeps
+    its seeds and actions (:func:`save_source`). Returns its id."""
+    import json
+
+    from sb3_offline.datasets.loading import dataset_exists
+
+    path = os.path.join(folder, SOURCE_FILE)
+    if os.path.isfile(path):
+        with np.load(path) as saved:
+            kept = json.loads(str(saved["about"]))["dataset"]
+        if kept != dataset_id:
+            raise ValueError(f"{path} makes the source {kept!r}, and this command's is {dataset_id!r}: run into a new "
+                             "folder (-f)")  # fmt: skip
+        if not dataset_exists(dataset_id):
+            return replay_source(path)
+    source_dataset(dataset_id, env_id, sources, steps, eval_freq, eval_episodes, jobs=jobs)
+    if not os.path.isfile(path):
+        os.makedirs(folder, exist_ok=True)
+        save_source(dataset_id, path)
     return dataset_id
+

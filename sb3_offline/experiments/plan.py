@@ -13,7 +13,7 @@ import os
 import time
 from typing import Any
 
-from sb3_offline.experiments.runner import Cell, _build, _envs, finished
+from sb3_offline.experiments.runner import Cell, _build, _envs, check_same_cells, finished
 
 
 def _timed_learn(model: Any, steps: int) -> float:
@@ -78,6 +78,7 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
 
     from sb3_offline.datasets.loading import dataset_exists
 
+    check_same_cells(folder, cells)  # a plan that counts a cell of other settings as done would be wrong too
     th.set_num_threads(1)
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
     rows = []

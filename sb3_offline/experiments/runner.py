@@ -466,6 +466,36 @@ def check_same_data(folder: str, cells: list[Cell]) -> None:
             )
 
 
+def _as_stored(cell: Cell) -> dict[str, Any]:
+    """A cell as its ``result.json`` holds it (JSON's types: tuples as lists)."""
+    return json.loads(json.dumps(asdict(cell), default=str))
+
+
+def check_same_cells(folder: str, cells: list[Cell]) -> None:
+    """Refuse to count a finished cell as done when it was trained with other settings than the command asks for now
+    (its folder is named by algorithm, label, data and seed only, so another ``--steps``, ``-params`` value or
+    ``--ablate`` value under a label that is there already would be skipped as finished)."""
+    defaults = asdict(Cell("", "", 0, 0))  # for the fields a result of an older version does not have
+    for cell in cells:
+        path = os.path.join(folder, "cells", cell.name, "result.json")
+        if not os.path.isfile(path):
+            continue
+        with open(path) as f:
+            stored_cell = json.load(f).get("cell")
+        if stored_cell is None:  # a result from before cells were recorded: nothing to compare with
+            continue
+        stored = json.loads(json.dumps({**defaults, **stored_cell}, default=str))
+        asked = _as_stored(cell)
+        differ = sorted(k for k in asked if stored.get(k) != asked[k])
+        if differ:
+            details = "; ".join(f"{k}: {stored.get(k)!r} there, {asked[k]!r} asked" for k in differ)
+            raise ValueError(
+                f"{folder}: the finished cell {cell.name} was trained with other settings than this command asks for "
+                f"({details}). Give the new setting its own label (--ablate label=algo.key:value), or run into a new "
+                "folder (-f)."
+            )
+
+
 def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0) -> None:
     """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
 
@@ -531,6 +561,7 @@ def run_experiment(
         json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
     check_same_data(folder, cells)
+    check_same_cells(folder, cells)
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     done = len(cells) - len(todo)

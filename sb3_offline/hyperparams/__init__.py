@@ -82,6 +82,18 @@ def _constructor_parameters(algo_class: type) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def check_names(algo_class: type, names, source: str) -> None:
+    """Refuse hyperparameter names that ``algo_class(...)`` does not take (the message lists the valid ones)."""
+    valid = [p for p in _constructor_parameters(algo_class) if p not in ("self", "env", "dataset")]
+    valid = [p for p in valid if not p.startswith("_")]
+    unknown = sorted(set(names) - set(valid) - set(SPECIAL_KEYS))
+    if unknown:
+        raise ValueError(
+            f"{source}: unknown hyperparameter(s) {', '.join(unknown)} for {algo_class.__name__}. "
+            f"Valid keys: {', '.join(sorted({*valid, *SPECIAL_KEYS}))}"
+        )
+
+
 def load_hyperparams(
     algo_class: type,
     algo: str,
@@ -98,15 +110,8 @@ def load_hyperparams(
     """
     path = conf_file or os.path.join(HYPERPARAMS_DIR, f"{algo}.yml")
     key, params = lookup(read_yaml(path), [dataset, env_id], path)
-    valid = [p for p in _constructor_parameters(algo_class) if p not in ("self", "env", "dataset")]
-    valid = [p for p in valid if not p.startswith("_")]
-    for source, entries in ((f"{path} [{key}]", params), ("-params", overrides or {})):
-        unknown = sorted(set(entries) - set(valid) - set(SPECIAL_KEYS))
-        if unknown:
-            raise ValueError(
-                f"{source}: unknown hyperparameter(s) {', '.join(unknown)} for {algo_class.__name__}. "
-                f"Valid keys: {', '.join(sorted({*valid, *SPECIAL_KEYS}))}"
-            )
+    check_names(algo_class, params, f"{path} [{key}]")
+    check_names(algo_class, overrides or {}, "-params")
     params.update(overrides or {})
     special = {k: params.pop(k) for k in SPECIAL_KEYS if k in params}
     for name in list(params):
