@@ -497,3 +497,33 @@ def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_pa
     assert not dataset_exists(dataset)
     with pytest.raises(ValueError, match="makes the source"):
         folder_source(folder, "experiments/mountaincarcontinuous/sac-150-eval2x70-seed0-v0", *args[1:], jobs=0)
+
+
+def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_built_before_the_check(
+    tmp_path, pendulum_small, monkeypatch
+):
+    """A worker may build a recipe dataset itself (after the driver's check) or run on another node: the driver
+    checks each trained cell's fingerprint again before it stores it; and a missing recipe is built by the driver,
+    so that the check before the run sees it."""
+    from sb3_offline import datasets
+    from sb3_offline.datasets import recipes
+    from sb3_offline.experiments.runner import check_same_data, check_stored_data, store_and_clean
+
+    folder = str(tmp_path / "run")
+    cells = [Cell("offline", "iql", seed, 20, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1, hyperparams=TINY)
+             for seed in (0, 1)]  # fmt: skip
+    run_experiment(cells[:1], folder, jobs=0, progress=False)
+    recorded = json.load(open(os.path.join(folder, "cells", cells[0].name, "result.json")))["dataset_fingerprint"]
+    check_stored_data(folder, cells, cells[1], {"dataset_fingerprint": recorded})
+    other = {"result": {"dataset_fingerprint": {**recorded, "sha256": "1" * 64}}, "evaluations": b""}
+    with pytest.raises(ValueError, match="other bytes under one name"):
+        store_and_clean(folder, cells[1], other, cells)
+    assert not os.path.exists(os.path.join(folder, "cells", cells[1].name))
+    absent = dataclasses.replace(cells[0], dataset="sb3-offline/pendulum/expert-v0")
+    os.makedirs(os.path.join(folder, "cells", absent.name))
+    json.dump({"dataset_fingerprint": recorded}, open(os.path.join(folder, "cells", absent.name, "result.json"), "w"))
+    built = []
+    monkeypatch.setattr(datasets, "open_dataset", built.append)
+    monkeypatch.setattr(recipes, "is_recipe_id", lambda d: d == absent.dataset)
+    check_same_data(folder, [absent])
+    assert built == [absent.dataset]

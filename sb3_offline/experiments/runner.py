@@ -342,17 +342,20 @@ def checkpoint_folder(folder: str, cell: Cell) -> str:
     return os.path.join(os.path.abspath(folder), "checkpoints", cell.name)
 
 
-def store_and_clean(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any]:
-    """:func:`store_cell`, then the cell's checkpoints go: the finished cell supersedes them."""
+def store_and_clean(folder: str, cell: Cell, output: dict[str, Any], cells: list[Cell] | None = None) -> dict[str, Any]:
+    """:func:`store_cell`, then the cell's checkpoints go: the finished cell supersedes them. ``cells``: the
+    experiment's, whose finished ones the new cell's data must match (:func:`check_stored_data`)."""
+    check_stored_data(folder, cells or [], cell, output["result"])
     result = store_cell(folder, cell, output)
     shutil.rmtree(checkpoint_folder(folder, cell), ignore_errors=True)
     return result
 
 
-def run_cell(cell: Cell, folder: str, checkpoint_freq: int = 0) -> dict[str, Any]:
+def run_cell(cell: Cell, folder: str, checkpoint_freq: int = 0, cells: list[Cell] | None = None) -> dict[str, Any]:
     """Train one cell here (from its last checkpoint, if it has one) and store it in ``folder``; returns its
     ``result.json``."""
-    return store_and_clean(folder, cell, train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq))
+    output = train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq)
+    return store_and_clean(folder, cell, output, cells)
 
 
 def _exit_with_parent(parent: int, every: float = 0.5) -> None:
@@ -441,29 +444,53 @@ def clean_killed_cells(folder: str) -> list[str]:
     return removed
 
 
+def _recorded_fingerprints(folder: str, cells: list[Cell], dataset: str) -> set[str]:
+    """The sha256 of ``dataset`` as the finished cells of ``folder`` among ``cells`` recorded it."""
+    recorded = set()
+    for cell in (c for c in cells if c.dataset == dataset and finished(folder, c)):
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            sha = (json.load(f).get("dataset_fingerprint") or {}).get("sha256")
+        if sha:
+            recorded.add(sha)
+    return recorded
+
+
+def _other_bytes(folder: str, dataset: str, recorded: set[str], current: str) -> ValueError:
+    return ValueError(
+        f"{folder}: its finished cells were trained on dataset {dataset!r} with fingerprint "
+        f"{', '.join(sorted(recorded))[:16]}..., and the dataset of that id here is {current[:16]}...: other "
+        "bytes under one name. Restore the dataset they used, or run into a new folder (-f)."
+    )
+
+
 def check_same_data(folder: str, cells: list[Cell]) -> None:
     """Refuse to add cells to a run folder whose finished cells were trained on other bytes of the same dataset id
     (each ``result.json`` records the data's fingerprint): a fresh clone that rebuilt a dataset differently, or a
-    dataset collected again, would mix two datasets under one name."""
+    dataset collected again, would mix two datasets under one name. A missing recipe dataset is built first (here,
+    not in a worker after this check)."""
+    from sb3_offline.datasets import open_dataset
     from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.datasets.recipes import is_recipe_id
     from sb3_offline.run import dataset_summary
 
     for dataset in sorted({c.dataset for c in cells if c.dataset is not None}):
-        recorded = set()
-        for cell in (c for c in cells if c.dataset == dataset and finished(folder, c)):
-            with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
-                sha = (json.load(f).get("dataset_fingerprint") or {}).get("sha256")
-            if sha:
-                recorded.add(sha)
+        recorded = _recorded_fingerprints(folder, cells, dataset)
+        if recorded and not dataset_exists(dataset) and is_recipe_id(dataset):
+            open_dataset(dataset)
         if not recorded or not dataset_exists(dataset):
             continue
         current = (dataset_summary(dataset) or {}).get("sha256")
         if current and recorded - {current}:
-            raise ValueError(
-                f"{folder}: its finished cells were trained on dataset {dataset!r} with fingerprint "
-                f"{', '.join(sorted(recorded))[:16]}..., and the dataset of that id here is {current[:16]}...: other "
-                "bytes under one name. Restore the dataset they used, or run into a new folder (-f)."
-            )
+            raise _other_bytes(folder, dataset, recorded, current)
+
+
+def check_stored_data(folder: str, cells: list[Cell], cell: Cell, result: dict[str, Any]) -> None:
+    """A trained cell's data against the folder's finished cells before it is stored (its worker may have built the
+    dataset itself, or run on another node)."""
+    current = (result.get("dataset_fingerprint") or {}).get("sha256")
+    recorded = _recorded_fingerprints(folder, cells, cell.dataset) if cell.dataset and current else set()
+    if recorded - {current}:
+        raise _other_bytes(folder, cell.dataset, recorded, current)
 
 
 def _as_stored(cell: Cell) -> dict[str, Any]:
@@ -496,7 +523,8 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
             )
 
 
-def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0) -> None:
+def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0,
+                cells: list[Cell] | None = None) -> None:  # fmt: skip
     """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
 
     ``address``: ``"auto"`` (the cluster this machine belongs to), a ``ray://`` URL, or ``"local"`` (start a local
@@ -522,7 +550,7 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
                 cell = pending.pop(ref)
-                store_and_clean(folder, cell, ray.get(ref))
+                store_and_clean(folder, cell, ray.get(ref), cells or todo)
                 on_done(len(pending))
     finally:
         if started:
@@ -586,7 +614,7 @@ def run_experiment(
                 for group in groups:
                     report(len(group))
                     for cell, output in zip(group, _train_group(group, folder, checkpoint_freq)):
-                        store_and_clean(folder, cell, output)
+                        store_and_clean(folder, cell, output, cells)
                         done += 1
         elif groups:
             with worker_pool(min(jobs, len(groups))) as pool:
@@ -596,16 +624,16 @@ def run_experiment(
                     for future in finished_now:
                         group = pending.pop(future)
                         for cell, output in zip(group, future.result()):
-                            store_and_clean(folder, cell, output)
+                            store_and_clean(folder, cell, output, cells)
                             cell_done(sum(len(g) for g in pending.values()))
     elif ray_address is not None:
         if todo:
-            _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done, checkpoint_freq)
+            _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done, checkpoint_freq, cells)
     elif jobs == 0:
         with interrupts_end_workers():
             for cell in todo:
                 report(1)
-                run_cell(cell, folder, checkpoint_freq)
+                run_cell(cell, folder, checkpoint_freq, cells)
                 done += 1
     elif todo:
         with worker_pool(min(jobs, len(todo))) as pool:
@@ -616,7 +644,7 @@ def run_experiment(
                 for future in finished_now:
                     cell = pending.pop(future)
                     # a failed cell stops the experiment with its error (the others' checkpoints stay)
-                    store_and_clean(folder, cell, future.result())
+                    store_and_clean(folder, cell, future.result(), cells)
                     cell_done(len(pending))
     results = collect_results(cells, folder, reference)
     with atomic_open(os.path.join(folder, "results.json")) as f:
