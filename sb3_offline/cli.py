@@ -254,6 +254,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                              command=command, reference=args.reference_return,
                              checkpoint_freq=args.checkpoint_freq,
                              batch_seeds=getattr(args, "batch_seeds", False))  # fmt: skip
+    if not results:  # drained: the runner said so
+        return 0
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -297,8 +299,9 @@ def cmd_select(args: argparse.Namespace) -> int:
     import shlex
 
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
-    run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
-                   command=command, checkpoint_freq=args.checkpoint_freq)  # fmt: skip
+    if not run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
+                          command=command, checkpoint_freq=args.checkpoint_freq):  # fmt: skip
+        return 0  # drained: the runner said so
     results = selection_results(folder)
     with open(os.path.join(folder, "selection.json"), "w") as f:
         json.dump(results, f, indent=2)

@@ -91,8 +91,8 @@ def test_resuming_after_a_kill_runs_only_the_unfinished_cells(tmp_path, monkeypa
     killed = os.path.join(folder, "cells", f".{lost.name}.tmp-999999-{HOST}-{'0' * 12}")
     os.rename(os.path.join(folder, "cells", lost.name), killed)
     ran = []
-    real = runner.run_cell
-    monkeypatch.setattr(runner, "run_cell", lambda cell, f, *a: ran.append(cell.name) or real(cell, f, *a))
+    real = runner.train_cell
+    monkeypatch.setattr(runner, "train_cell", lambda cell, *a: ran.append(cell.name) or real(cell, *a))
     results = run_experiment(cells, folder, jobs=0, progress=False)
     assert ran == [lost.name]
     assert os.stat(kept).st_mtime_ns == stamp  # a finished cell is not run again
@@ -527,3 +527,49 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     monkeypatch.setattr(recipes, "is_recipe_id", lambda d: d == absent.dataset)
     check_same_data(folder, [absent])
     assert built == [absent.dataset]
+
+
+def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path, monkeypatch):
+    """``touch RUN_FOLDER/DRAIN``: the cell in progress is stored, no new one starts, nothing is lost; the next run of
+    the command removes the request and goes on."""
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=100)
+    real = runner.train_cell
+
+    def first_then_drain(cell, *a):
+        output = real(cell, *a)
+        open(os.path.join(folder, runner.DRAIN_FILE), "w").close()
+        return output
+
+    monkeypatch.setattr(runner, "train_cell", first_then_drain)
+    assert run_experiment(cells, folder, jobs=0, progress=False) == {}
+    assert sorted(os.listdir(os.path.join(folder, "cells"))) == [cells[0].name]
+    assert not os.path.exists(os.path.join(folder, "results.json"))
+    monkeypatch.setattr(runner, "train_cell", real)
+    results = run_experiment(cells, folder, jobs=0, progress=False)
+    assert not os.path.exists(os.path.join(folder, runner.DRAIN_FILE))
+    assert results["afu/Pendulum-v1"]["seeds"] == [0, 1] and len(os.listdir(os.path.join(folder, "cells"))) == 4
+
+
+def test_a_drain_request_reaches_a_process_pool(tmp_path):
+    """With worker processes, cells are handed out as workers free up: a request made while the first runs leaves
+    the rest unstarted."""
+    import threading
+
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=300)
+    stop = threading.Event()
+
+    def keep_requesting():  # again and again: the run removes a request made before it started
+        while not stop.wait(0.05):
+            if os.path.isdir(folder):
+                open(os.path.join(folder, runner.DRAIN_FILE), "w").close()
+
+    threading.Thread(target=keep_requesting, daemon=True).start()
+    try:
+        assert run_experiment(cells, folder, jobs=1, progress=False) == {}
+    finally:
+        stop.set()
+    assert len(os.listdir(os.path.join(folder, "cells"))) <= 1
+    timing = json.load(open(os.path.join(folder, "timing.json")))
+    assert timing[-1]["drained"] is True

@@ -351,13 +351,6 @@ def store_and_clean(folder: str, cell: Cell, output: dict[str, Any], cells: list
     return result
 
 
-def run_cell(cell: Cell, folder: str, checkpoint_freq: int = 0, cells: list[Cell] | None = None) -> dict[str, Any]:
-    """Train one cell here (from its last checkpoint, if it has one) and store it in ``folder``; returns its
-    ``result.json``."""
-    output = train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq)
-    return store_and_clean(folder, cell, output, cells)
-
-
 def _exit_with_parent(parent: int, every: float = 0.5) -> None:
     """Exit this process as soon as its parent is gone (re-parented: a killed driver's workers must not live on)."""
     while True:
@@ -426,6 +419,11 @@ def worker_pool(jobs: int):
         end_pool(pool)
         raise
     pool.shutdown(wait=True)
+
+
+# ``touch RUN_FOLDER/DRAIN``: the running cells finish and are stored, no new one starts, and the run ends (local
+# processes; the same command goes on later). For a machine or a job whose time is about to run out.
+DRAIN_FILE = "DRAIN"
 
 
 def finished(folder: str, cell: Cell) -> bool:
@@ -573,7 +571,8 @@ def run_experiment(
     batch_seeds: bool = False,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
-    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results.
+    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results, or ``{}`` when a
+    drain request (:data:`DRAIN_FILE` in ``folder``) stopped the run before every cell had finished.
 
     ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol) train
     side by side, one group per job (:func:`train_cells_together`; those groups keep no mid-cell checkpoints).
@@ -588,15 +587,21 @@ def run_experiment(
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
         json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
+    with contextlib.suppress(FileNotFoundError):  # a drain request is for the run it was made to: not this one
+        os.remove(os.path.join(folder, DRAIN_FILE))
     check_same_data(folder, cells)
     check_same_cells(folder, cells)
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     done = len(cells) - len(todo)
 
+    last = [""]
+
     def report(running: int) -> None:
-        if progress:
-            print(f"cells: {done} done, {running} running, {len(cells) - done - running} left", file=sys.stderr, flush=True)
+        line = f"cells: {done} done, {running} running, {len(cells) - done - running} left"
+        if progress and line != last[0]:
+            print(line, file=sys.stderr, flush=True)
+            last[0] = line
 
     report(0)
 
@@ -607,45 +612,53 @@ def run_experiment(
 
     if batch_seeds and ray_address is not None:
         raise ValueError("batch_seeds runs the groups on local processes; it does not take Ray yet")
-    if batch_seeds:
-        groups = seed_groups(todo)
-        if jobs == 0:
-            with interrupts_end_workers():
-                for group in groups:
-                    report(len(group))
-                    for cell, output in zip(group, _train_group(group, folder, checkpoint_freq)):
-                        store_and_clean(folder, cell, output, cells)
-                        done += 1
-        elif groups:
-            with worker_pool(min(jobs, len(groups))) as pool:
-                pending = {pool.submit(_train_group, g, folder, checkpoint_freq): g for g in groups}
-                while pending:
-                    finished_now, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for future in finished_now:
-                        group = pending.pop(future)
-                        for cell, output in zip(group, future.result()):
-                            store_and_clean(folder, cell, output, cells)
-                            cell_done(sum(len(g) for g in pending.values()))
-    elif ray_address is not None:
+    drain = os.path.join(folder, DRAIN_FILE)
+
+    def store_group(group: list[Cell], outputs: list[dict[str, Any]]) -> None:
+        nonlocal done
+        for cell, output in zip(group, outputs):
+            store_and_clean(folder, cell, output, cells)
+            done += 1
+        report(0)
+
+    if batch_seeds:  # one task per group of seeds, each task's cells stored as one
+        tasks = [(_train_group, (g, folder, checkpoint_freq), g) for g in seed_groups(todo)]
+    else:
+        tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq), [c]) for c in todo]
+    if ray_address is not None:
         if todo:
             _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done, checkpoint_freq, cells)
     elif jobs == 0:
         with interrupts_end_workers():
-            for cell in todo:
-                report(1)
-                run_cell(cell, folder, checkpoint_freq, cells)
-                done += 1
-    elif todo:
-        with worker_pool(min(jobs, len(todo))) as pool:
-            pending = {pool.submit(train_cell, c, checkpoint_folder(folder, c), checkpoint_freq): c for c in todo}
-            report(min(jobs, len(pending)))
-            while pending:
-                finished_now, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for function, arguments, group in tasks:
+                if os.path.exists(drain):
+                    break
+                report(len(group))
+                outputs = function(*arguments)
+                store_group(group, outputs if batch_seeds else [outputs])
+    elif tasks:
+        with worker_pool(min(jobs, len(tasks))) as pool:
+            pending: dict[Any, list[Cell]] = {}
+            while tasks or pending:
+                # Submitted as workers free up, not all at once: a drain request then starts nothing new.
+                while tasks and len(pending) < jobs and not os.path.exists(drain):
+                    function, arguments, group = tasks.pop(0)
+                    pending[pool.submit(function, *arguments)] = group
+                report(sum(len(g) for g in pending.values()))
+                if not pending:
+                    break
+                finished_now, _ = wait(pending, timeout=5.0, return_when=FIRST_COMPLETED)
                 for future in finished_now:
-                    cell = pending.pop(future)
+                    group = pending.pop(future)
                     # a failed cell stops the experiment with its error (the others' checkpoints stay)
-                    store_and_clean(folder, cell, future.result(), cells)
-                    cell_done(len(pending))
+                    outputs = future.result()
+                    store_group(group, outputs if batch_seeds else [outputs])
+    if done < len(cells) and os.path.exists(drain):
+        print(f"stopped as {drain} asked: {done} of {len(cells)} cells finished; the same command goes on",
+              file=sys.stderr, flush=True)  # fmt: skip
+        _record_timing(folder, {"cells_run": done - (len(cells) - len(todo)), "jobs": jobs, "ray": False,
+                                "wall_seconds": round(time.time() - started, 1), "drained": True})  # fmt: skip
+        return {}
     results = collect_results(cells, folder, reference)
     with atomic_open(os.path.join(folder, "results.json")) as f:
         json.dump(results, f, indent=2)
