@@ -243,17 +243,20 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     if args.plan:
         return print_plan(args, cells, folder)
-    from sb3_offline.experiments.runner import check_same_cells
+    from sb3_offline.experiments.runner import LOCK_FILE, check_same_cells
+    from sb3_offline.files import exclusive_use
 
     check_same_cells(folder, cells)  # before the source runs, which take as long as a cell
-    if build_source is not None:
-        from sb3_offline.experiments.offline_to_online import folder_source
+    os.makedirs(folder, exist_ok=True)
+    with exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"):  # the source runs included
+        if build_source is not None:
+            from sb3_offline.experiments.offline_to_online import folder_source
 
-        folder_source(folder, *build_source, jobs=args.jobs)
-    results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
-                             command=command, reference=args.reference_return,
-                             checkpoint_freq=args.checkpoint_freq,
-                             batch_seeds=getattr(args, "batch_seeds", False))  # fmt: skip
+            folder_source(folder, *build_source, jobs=args.jobs)
+        results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
+                                 command=command, reference=args.reference_return,
+                                 checkpoint_freq=args.checkpoint_freq,
+                                 batch_seeds=getattr(args, "batch_seeds", False))  # fmt: skip
     if not results:  # drained: the runner said so
         return 0
     for name, entry in results.items():
@@ -623,7 +626,10 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = words  # the command, as typed (kept by `experiment`)
     if getattr(args, "command", None) == "collect" and not args.recipe and args.n_steps is None and args.n_episodes is None:
         args.n_steps = 10_000
-    user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError)
+    from sb3_offline.files import InUseError
+
+    user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError,
+                   InUseError)  # fmt: skip
     try:
         return args.func(args)
     except (*user_errors, TrainingDivergedError) as e:

@@ -123,3 +123,62 @@ def saved_model_data(path: Any) -> dict[str, Any] | None:
             return json.loads(archive.read("data"))
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         return None
+
+
+class InUseError(RuntimeError):
+    """Another process holds the :func:`exclusive_use` of a path."""
+
+
+def _lock_holder(path: str) -> dict[str, Any]:
+    import json
+
+    try:
+        with open(path) as f:
+            holder = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    return holder if isinstance(holder, dict) else {}
+
+
+def _take_lock(path: str, what: str) -> bool:
+    """Create the lock file ``path`` for this process; ``False`` when this process holds it already."""
+    import json
+    import time
+
+    mine = {"pid": os.getpid(), "host": HOST, "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            holder = _lock_holder(path)
+            here = holder.get("host") == HOST
+            if here and holder.get("pid") == os.getpid():  # an outer block of this process holds it
+                return False
+            if here and isinstance(holder.get("pid"), int) and not pid_alive(holder["pid"]):
+                with contextlib.suppress(FileNotFoundError):
+                    os.remove(path)  # its process is gone: take it over
+                continue
+            who = f"process {holder.get('pid')} " + ("on this machine" if here else "on another machine")
+            raise InUseError(f"{what} is in use by {who} since {holder.get('started', '?')}: wait for it or stop it. "
+                             f"If it is gone, remove {path}.") from None  # fmt: skip
+        with os.fdopen(fd, "w") as f:
+            json.dump(mine, f)
+        return True
+    raise InUseError(f"{what}: {path} keeps coming back; another process takes it as this one does")
+
+
+@contextlib.contextmanager
+def exclusive_use(path: str | os.PathLike, what: str) -> Iterator[None]:
+    """Hold ``path`` (a lock file, created with ``O_EXCL``: its pid, host and start) for the block, so that a second
+    process asking for it is refused with :class:`InUseError` instead of doing the same work beside the first.
+    A lock left by a process of this host that no longer lives is taken over; one of another host is refused
+    with how to remove it (whether its writer lives cannot be known from here). Within a block that holds it, the
+    same process may ask again (the outer block releases it)."""
+    path = os.fspath(path)
+    taken = _take_lock(path, what)
+    try:
+        yield
+    finally:
+        if taken:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(path)

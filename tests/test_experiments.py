@@ -573,3 +573,32 @@ def test_a_drain_request_reaches_a_process_pool(tmp_path):
     assert len(os.listdir(os.path.join(folder, "cells"))) <= 1
     timing = json.load(open(os.path.join(folder, "timing.json")))
     assert timing[-1]["drained"] is True
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
+    """Two drivers on one folder would train the same cells twice: the second is refused while the first lives; a
+    lock whose process is gone (a killed driver) is taken over; another machine's is refused with how to remove it."""
+    from sb3_offline.files import InUseError
+
+    folder = tmp_path / "run"
+    folder.mkdir()
+    lock = folder / runner.LOCK_FILE
+    cells = _cells(steps=100)[:1]
+    alive = subprocess.Popen(["sleep", "60"])
+    try:
+        lock.write_text(json.dumps({"pid": alive.pid, "host": HOST, "started": "then"}))
+        with pytest.raises(InUseError, match=rf"in use by process {alive.pid} on this machine since then"):
+            run_experiment(cells, str(folder), jobs=0, progress=False)
+        argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--seeds", "1", "--steps", "100",
+                "-f", str(folder), "--jobs", "0"]  # fmt: skip
+        assert main(argv) == 2 and "in use by process" in capsys.readouterr().err
+        assert not (folder / "cells").exists()
+    finally:
+        alive.kill()
+        alive.wait()
+    lock.write_text(json.dumps({"pid": alive.pid, "host": HOST, "started": "then"}))  # its process is gone
+    run_experiment(cells, str(folder), jobs=0, progress=False)
+    assert (folder / "cells" / cells[0].name / "result.json").exists() and not lock.exists()
+    lock.write_text(json.dumps({"pid": 1, "host": "0" * 8, "started": "then"}))
+    with pytest.raises(InUseError, match=r"on another machine.*If it is gone, remove .*\.running"):
+        run_experiment(cells, str(folder), jobs=0, progress=False)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.files import atomic_open, pid_alive, temp_tag, writer_pid
+from sb3_offline.files import atomic_open, exclusive_use, pid_alive, temp_tag, writer_pid
 from sb3_offline.registry import SB3_ALGOS, algo_class
 
 
@@ -424,6 +424,8 @@ def worker_pool(jobs: int):
 # ``touch RUN_FOLDER/DRAIN``: the running cells finish and are stored, no new one starts, and the run ends (local
 # processes; the same command goes on later). For a machine or a job whose time is about to run out.
 DRAIN_FILE = "DRAIN"
+# Held by the run that uses the folder (its pid and host): a second run of the command into it is refused.
+LOCK_FILE = ".running"
 
 
 def finished(folder: str, cell: Cell) -> bool:
@@ -582,8 +584,14 @@ def run_experiment(
 
     ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it).
     ``reference``: a fixed reference return of the env, for the regret against it (``reference_regret``)."""
-    started = time.time()
     os.makedirs(folder, exist_ok=True)
+    with exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"):
+        return _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq,
+                               batch_seeds)  # fmt: skip
+
+
+def _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds):
+    started = time.time()
     with atomic_open(os.path.join(folder, "experiment.json")) as f:
         json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
