@@ -337,10 +337,15 @@ def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams
 def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
     """``--plan``: the cells and their measured estimate, nothing run (see :mod:`sb3_offline.experiments.plan`)."""
     from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.experiments.offline_to_online import SOURCE_FILE
     from sb3_offline.experiments.plan import plan, source_plan
 
     out = plan(cells, folder, env_id=getattr(args, "env", None))
-    if args.protocol == "offline-to-online" and not args.datasets and not dataset_exists(cells[0].dataset):
+    kept = os.path.join(folder, SOURCE_FILE)
+    source_missing = args.protocol == "offline-to-online" and not args.datasets and not dataset_exists(cells[0].dataset)
+    if source_missing and os.path.isfile(kept):
+        print(f"source: played again from {kept} (no source runs)")
+    elif source_missing:
         source_steps = args.source_steps or args.offline_steps
         out["source_runs"] = source_plan(args.env, tuple(args.sources), source_steps, args.eval_freq, args.eval_episodes)
         out["core_hours"] = round(out["core_hours"] + out["source_runs"]["core_hours"], 2)

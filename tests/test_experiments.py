@@ -471,7 +471,7 @@ def test_a_misspelled_hyperparameter_is_refused_before_anything_runs(tmp_path, m
     assert not dataset_exists("sb3-offline/mountaincar-continuous/expert-v0") and not (tmp_path / "run").exists()
 
 
-def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_path, minari_root, monkeypatch):
+def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_path, minari_root, monkeypatch, capsys):
     """The source's seeds and actions go into the run folder; in a datasets root without the source, the same command
     writes it again by playing them (the same sha256), and a changed action is detected, not trained on."""
     from sb3_offline.datasets.loading import DatasetError, dataset_exists
@@ -487,6 +487,13 @@ def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_pa
     assert saved["lengths"].tolist() == [999] * 4 and saved["actions"].shape == (3996, 1)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "elsewhere"))
     assert not dataset_exists(dataset)
+    argv = ["experiment", "offline-to-online", "--env", "MountainCarContinuous-v0", "--algos", "iql", "--seeds", "1",
+            "--offline-steps", "70", "--online-steps", "70", "--source-steps", "140", "--sources", "sac",
+            "--eval-freq", "70", "--eval-episodes", "2", "-f", folder, "--plan"]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"source: played again from {os.path.join(folder, SOURCE_FILE)}" in out
+    assert "source_runs" not in json.loads(out.strip().splitlines()[-1]) and not dataset_exists(dataset)
     folder_source(folder, *args, jobs=0)  # played again: no source run (it would take minutes on a real source)
     assert dataset_summary(dataset)["sha256"] == original
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "third"))
