@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -243,22 +244,26 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     if args.plan:
         return print_plan(args, cells, folder)
-    from sb3_offline.experiments.runner import LOCK_FILE, check_same_cells
-    from sb3_offline.files import exclusive_use
+    from sb3_offline.experiments.runner import DRAIN_FILE, LOCK_FILE, check_same_cells, interrupts_end_workers
+    from sb3_offline.files import Drained, exclusive_use
 
     check_same_cells(folder, cells)  # before the source runs, which take as long as a cell
     os.makedirs(folder, exist_ok=True)
-    with exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"):  # the source runs included
+    # the source runs inside the folder's lock too; SIGTERM raises, so that the lock goes whatever ends the command
+    with interrupts_end_workers(), exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"):
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(os.path.join(folder, DRAIN_FILE))  # a request made to an earlier run
         if build_source is not None:
             from sb3_offline.experiments.offline_to_online import folder_source
 
             folder_source(folder, *build_source, jobs=args.jobs)
+            if os.path.exists(os.path.join(folder, DRAIN_FILE)):
+                raise Drained(f"stopped as {os.path.join(folder, DRAIN_FILE)} asked, after the source runs; the "
+                              "same command goes on")  # fmt: skip
         results = run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
                                  command=command, reference=args.reference_return,
                                  checkpoint_freq=args.checkpoint_freq,
                                  batch_seeds=getattr(args, "batch_seeds", False))  # fmt: skip
-    if not results:  # drained: the runner said so
-        return 0
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -302,9 +307,8 @@ def cmd_select(args: argparse.Namespace) -> int:
     import shlex
 
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
-    if not run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
-                          command=command, checkpoint_freq=args.checkpoint_freq):  # fmt: skip
-        return 0  # drained: the runner said so
+    run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
+                   command=command, checkpoint_freq=args.checkpoint_freq)  # fmt: skip
     results = selection_results(folder)
     with open(os.path.join(folder, "selection.json"), "w") as f:
         json.dump(results, f, indent=2)
@@ -635,8 +639,13 @@ def main(argv: list[str] | None = None) -> int:
 
     user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError,
                    InUseError)  # fmt: skip
+    from sb3_offline.files import Drained
+
     try:
         return args.func(args)
+    except Drained as e:  # asked for: not an error, and not a finished run either (job scripts tell them apart)
+        print(f"sb3-offline {args.command}: {e}", file=sys.stderr)
+        return 3
     except (*user_errors, TrainingDivergedError) as e:
         library_error = isinstance(e, (ValueError, KeyError)) and not isinstance(
             e, (CLIError, DatasetError, TrainingDivergedError)

@@ -125,6 +125,11 @@ def saved_model_data(path: Any) -> dict[str, Any] | None:
         return None
 
 
+class Drained(RuntimeError):
+    """A run stopped by a drain request (a ``DRAIN`` file in its run folder) before all its work had finished:
+    nothing is lost, and the same command goes on."""
+
+
 class InUseError(RuntimeError):
     """Another process holds the :func:`exclusive_use` of a path."""
 
@@ -140,44 +145,79 @@ def _lock_holder(path: str) -> dict[str, Any]:
     return holder if isinstance(holder, dict) else {}
 
 
+def _link_or_create(source: str, path: str) -> bool:
+    """Make ``path`` hold ``source``'s content if ``path`` does not exist; ``False`` if it does. A hard link (whole
+    at once), or where the file system has none an exclusive create and a write."""
+    try:
+        os.link(source, path)
+        return True
+    except FileExistsError:
+        return False
+    except OSError:
+        pass
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as f, open(source) as content:
+        f.write(content.read())
+    return True
+
+
 def _take_lock(path: str, what: str) -> bool:
     """Create the lock file ``path`` for this process; ``False`` when this process holds it already."""
     import json
     import time
 
     mine = {"pid": os.getpid(), "host": HOST, "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            holder = _lock_holder(path)
-            here = holder.get("host") == HOST
-            if here and holder.get("pid") == os.getpid():  # an outer block of this process holds it
-                return False
-            if here and isinstance(holder.get("pid"), int) and not pid_alive(holder["pid"]):
-                with contextlib.suppress(FileNotFoundError):
-                    os.remove(path)  # its process is gone: take it over
-                continue
-            who = f"process {holder.get('pid')} " + ("on this machine" if here else "on another machine")
-            raise InUseError(f"{what} is in use by {who} since {holder.get('started', '?')}: wait for it or stop it. "
-                             f"If it is gone, remove {path}.") from None  # fmt: skip
-        with os.fdopen(fd, "w") as f:
+    for _ in range(3):
+        # Written whole beside it, then linked into place: the lock never exists without its content
+        tmp = f"{path}{temp_tag()}"
+        with open(tmp, "w") as f:
             json.dump(mine, f)
-        return True
-    raise InUseError(f"{what}: {path} keeps coming back; another process takes it as this one does")
+        try:
+            if _link_or_create(tmp, path):
+                return True
+        finally:
+            os.remove(tmp)
+        holder = _lock_holder(path)
+        here = holder.get("host") == HOST
+        if here and holder.get("pid") == os.getpid():  # an outer block of this process holds it
+            return False
+        if here and isinstance(holder.get("pid"), int) and not pid_alive(holder["pid"]):
+            # Its process is gone: moved aside (one mover wins), and put back if what was moved is not what was
+            # judged (another process took it over in between).
+            aside = f"{path}{temp_tag()}"
+            try:
+                os.rename(path, aside)
+            except FileNotFoundError:
+                continue
+            if _lock_holder(aside) != holder:
+                _link_or_create(aside, path)
+                os.remove(aside)
+                continue
+            os.remove(aside)
+            continue
+        who = f"process {holder.get('pid')} " + ("on this machine" if here else "on another machine")
+        if not holder:
+            who = "an unknown process (its lock file does not read)"
+        raise InUseError(f"{what} is in use by {who} since {holder.get('started', '?')}: wait for it or stop it. "
+                         f"If it is gone, remove {path}.")  # fmt: skip
+    raise InUseError(f"{what}: {path} is being taken by another process as this one asks for it; try again")
 
 
 @contextlib.contextmanager
-def exclusive_use(path: str | os.PathLike, what: str) -> Iterator[None]:
-    """Hold ``path`` (a lock file, created with ``O_EXCL``: its pid, host and start) for the block, so that a second
+def exclusive_use(path: str | os.PathLike, what: str) -> Iterator[bool]:
+    """Hold ``path`` (a lock file, created whole with its pid, host and start) for the block, so that a second
     process asking for it is refused with :class:`InUseError` instead of doing the same work beside the first.
     A lock left by a process of this host that no longer lives is taken over; one of another host is refused
     with how to remove it (whether its writer lives cannot be known from here). Within a block that holds it, the
-    same process may ask again (the outer block releases it)."""
+    same process may ask again (the outer block releases it). Yields whether this block took it (``False`` inside an
+    outer one)."""
     path = os.fspath(path)
     taken = _take_lock(path, what)
     try:
-        yield
+        yield taken
     finally:
         if taken:
             with contextlib.suppress(FileNotFoundError):

@@ -7,6 +7,7 @@ import dataclasses
 import json
 import os
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -502,6 +503,11 @@ def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_pa
     with pytest.raises(DatasetError, match="other bytes"):
         replay_source(str(tmp_path / "tampered.npz"))
     assert not dataset_exists(dataset)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "elsewhere"))  # the source there, and other bytes kept
+    np.savez(os.path.join(folder, SOURCE_FILE), **{**dict(np.load(os.path.join(folder, SOURCE_FILE))),
+             "about": np.array(json.dumps({**json.loads(str(saved["about"])), "sha256": "0" * 64}))})  # fmt: skip
+    with pytest.raises(ValueError, match="is not the source"):
+        folder_source(folder, *args, jobs=0)
     with pytest.raises(ValueError, match="makes the source"):
         folder_source(folder, "experiments/mountaincarcontinuous/sac-150-eval2x70-seed0-v0", *args[1:], jobs=0)
 
@@ -536,9 +542,11 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     assert built == [absent.dataset]
 
 
-def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path, monkeypatch):
-    """``touch RUN_FOLDER/DRAIN``: the cell in progress is stored, no new one starts, nothing is lost; the next run of
-    the command removes the request and goes on."""
+def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path, monkeypatch, capsys):
+    """``touch RUN_FOLDER/DRAIN``: the cell in progress is stored, no new one starts, nothing is lost, the command
+    ends with status 3; the next run of the command removes the request and goes on."""
+    from sb3_offline.files import Drained
+
     folder = str(tmp_path / "run")
     cells = _cells(steps=100)
     real = runner.train_cell
@@ -549,9 +557,15 @@ def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path,
         return output
 
     monkeypatch.setattr(runner, "train_cell", first_then_drain)
-    assert run_experiment(cells, folder, jobs=0, progress=False) == {}
+    with pytest.raises(Drained, match="1 of 4 cells finished"):
+        run_experiment(cells, folder, jobs=0, progress=False)
     assert sorted(os.listdir(os.path.join(folder, "cells"))) == [cells[0].name]
     assert not os.path.exists(os.path.join(folder, "results.json"))
+    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "afu", "--seeds", "2", "--steps", "100",
+            "--eval-freq", "100", "--eval-episodes", "1", "-f", folder, "--jobs", "0", "--no-study-hyperparams",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    assert main(argv) == 3  # the request is removed at the start; the next cell asks again
+    assert "stopped as" in capsys.readouterr().err and len(os.listdir(os.path.join(folder, "cells"))) == 2
     monkeypatch.setattr(runner, "train_cell", real)
     results = run_experiment(cells, folder, jobs=0, progress=False)
     assert not os.path.exists(os.path.join(folder, runner.DRAIN_FILE))
@@ -559,27 +573,25 @@ def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path,
 
 
 def test_a_drain_request_reaches_a_process_pool(tmp_path):
-    """With worker processes, cells are handed out as workers free up: a request made while the first runs leaves
-    the rest unstarted."""
+    """With worker processes, cells are handed out as workers free up: a request made while the first one runs (its
+    first checkpoint is there) lets it finish and be stored, and starts no other."""
     import threading
 
+    from sb3_offline.files import Drained
+
     folder = str(tmp_path / "run")
-    cells = _cells(steps=300)
-    stop = threading.Event()
+    cells = _cells(steps=400)
 
-    def keep_requesting():  # again and again: the run removes a request made before it started
-        while not stop.wait(0.05):
-            if os.path.isdir(folder):
-                open(os.path.join(folder, runner.DRAIN_FILE), "w").close()
+    def request_once_running():
+        while not os.path.isdir(os.path.join(folder, "checkpoints")):
+            time.sleep(0.01)
+        open(os.path.join(folder, runner.DRAIN_FILE), "w").close()
 
-    threading.Thread(target=keep_requesting, daemon=True).start()
-    try:
-        assert run_experiment(cells, folder, jobs=1, progress=False) == {}
-    finally:
-        stop.set()
-    assert len(os.listdir(os.path.join(folder, "cells"))) <= 1
-    timing = json.load(open(os.path.join(folder, "timing.json")))
-    assert timing[-1]["drained"] is True
+    threading.Thread(target=request_once_running, daemon=True).start()
+    with pytest.raises(Drained, match="1 of 4 cells finished"):
+        run_experiment(cells, folder, jobs=1, progress=False, checkpoint_freq=100)
+    assert os.listdir(os.path.join(folder, "cells")) == [cells[0].name]
+    assert json.load(open(os.path.join(folder, "timing.json")))[-1]["drained"] is True
 
 
 def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
@@ -609,3 +621,7 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
     lock.write_text(json.dumps({"pid": 1, "host": "0" * 8, "started": "then"}))
     with pytest.raises(InUseError, match=r"on another machine.*If it is gone, remove .*\.running"):
         run_experiment(cells, str(folder), jobs=0, progress=False)
+    lock.write_text("")
+    with pytest.raises(InUseError, match=r"an unknown process \(its lock file does not read\)"):
+        run_experiment(cells, str(folder), jobs=0, progress=False)
+    assert lock.read_text() == ""  # refused, not removed

@@ -151,3 +151,6 @@ def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():
     np.random.seed(3)
     actor = make_actor(model, env)
     assert [actor(np.zeros(4, np.float32)) for _ in range(50)] == expected and 0 < np.mean(expected) < 1
+    frozen = DQN("MlpPolicy", gym.make("FrozenLake-v1"), seed=0)  # a Discrete observation: SB3 one-hot encodes it
+    assert make_actor(frozen, frozen.get_env(), deterministic=True)(np.int64(3)) == frozen.predict(3, deterministic=True)[0]
+

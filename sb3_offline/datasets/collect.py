@@ -37,21 +37,29 @@ PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> a
 def _float64_greedy(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
     """The greedy action of an SB3 DQN on flat observations, from its Q-values in float64 (``None`` for anything
     else). Its float32 Q-values of two actions can be one ulp apart (on the Acrobot recipe, 3 of 380 medium episodes
-    have such a step), and which one is larger then depends on the processor's matrix kernels: one flipped action
-    and the rest of the episode differs. In float64 a tie that close is about 10^9 times rarer."""
+    have such a step: ``scripts/q_ties.py``), and which one is larger then depends on the processor's matrix kernels:
+    one flipped action and the rest of the episode differs. In float64 a tie that close is about 10^9 times rarer.
+
+    Only where SB3's preprocessing is a cast to float32 and a flatten (a float32, non-image ``Box``, as the
+    recipes' envs have); anything else acts through ``predict``."""
+    from gymnasium import spaces
     from stable_baselines3 import DQN
+    from stable_baselines3.common.preprocessing import is_image_space
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     if not isinstance(model, DQN) or not isinstance(model.q_net.features_extractor, FlattenExtractor):
+        return None
+    space = model.observation_space
+    if not isinstance(space, spaces.Box) or space.dtype != np.float32 or is_image_space(space):
         return None
     import copy
 
     q_net = copy.deepcopy(model.q_net).to("cpu").double()
 
     def act(obs: np.ndarray) -> np.ndarray:
-        with th.no_grad():
-            x = q_net.features_extractor(th.as_tensor(np.asarray(obs), dtype=th.float64).reshape(1, -1))
-            return np.asarray(int(q_net.q_net(x).argmax(dim=1)[0]))
+        with th.no_grad():  # SB3 casts the observation to float32 first: so does this
+            x = th.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1)).double()
+            return np.asarray(int(q_net.q_net(q_net.features_extractor(x)).argmax(dim=1)[0]))
 
     return act
 

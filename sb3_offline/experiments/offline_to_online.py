@@ -172,13 +172,13 @@ def replay_source(path: str) -> str:
         episodes.append(episode)
     _write_source(about["dataset"], episodes, about["env_id"], about["sources"], about["description"])
     sha = (dataset_summary(about["dataset"]) or {}).get("sha256")
-    if about["sha256"] and sha != about["sha256"]:
+    if sha != about["sha256"]:  # (a source without a recorded sha256 is not checked: it is refused as other bytes)
         import minari
 
         minari.delete_dataset(about["dataset"])
         raise DatasetError(
             f"{path}: playing its actions again wrote other bytes (sha256 {str(sha)[:16]}... for "
-            f"{about['sha256'][:16]}...): this machine's {about['env_id']} computes otherwise"
+            f"{str(about['sha256'])[:16]}...): this machine's {about['env_id']} computes otherwise"
         )
     return about["dataset"]
 
@@ -191,16 +191,24 @@ def folder_source(folder: str, dataset_id: str, env_id: str, sources: tuple[str,
     import json
 
     from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.run import dataset_summary
 
     path = os.path.join(folder, SOURCE_FILE)
     if os.path.isfile(path):
         with np.load(path) as saved:
-            kept = json.loads(str(saved["about"]))["dataset"]
-        if kept != dataset_id:
-            raise ValueError(f"{path} makes the source {kept!r}, and this command's is {dataset_id!r}: run into a new "
-                             "folder (-f)")  # fmt: skip
+            about = json.loads(str(saved["about"]))
+        if about["dataset"] != dataset_id:
+            raise ValueError(f"{path} makes the source {about['dataset']!r}, and this command's is {dataset_id!r}: run "
+                             "into a new folder (-f)")  # fmt: skip
         if not dataset_exists(dataset_id):
             return replay_source(path)
+        here = (dataset_summary(dataset_id) or {}).get("sha256")
+        if here != about["sha256"]:
+            raise ValueError(
+                f"the dataset {dataset_id} here (sha256 {str(here)[:16]}...) is not the source {path} keeps "
+                f"({about['sha256'][:16]}...): remove it (minari.delete_dataset) and the command plays the kept one "
+                "again, or run into a new folder (-f)"
+            )
     source_dataset(dataset_id, env_id, sources, steps, eval_freq, eval_episodes, jobs=jobs)
     if not os.path.isfile(path):
         os.makedirs(folder, exist_ok=True)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.files import atomic_open, exclusive_use, pid_alive, temp_tag, writer_pid
+from sb3_offline.files import Drained, atomic_open, exclusive_use, pid_alive, temp_tag, writer_pid
 from sb3_offline.registry import SB3_ALGOS, algo_class
 
 
@@ -424,6 +424,8 @@ def worker_pool(jobs: int):
 # ``touch RUN_FOLDER/DRAIN``: the running cells finish and are stored, no new one starts, and the run ends (local
 # processes; the same command goes on later). For a machine or a job whose time is about to run out.
 DRAIN_FILE = "DRAIN"
+
+
 # Held by the run that uses the folder (its pid and host): a second run of the command into it is refused.
 LOCK_FILE = ".running"
 
@@ -467,16 +469,16 @@ def check_same_data(folder: str, cells: list[Cell]) -> None:
     """Refuse to add cells to a run folder whose finished cells were trained on other bytes of the same dataset id
     (each ``result.json`` records the data's fingerprint): a fresh clone that rebuilt a dataset differently, or a
     dataset collected again, would mix two datasets under one name. A missing recipe dataset is built first (here,
-    not in a worker after this check)."""
+    not in the workers after this check, and not in several of them at once)."""
     from sb3_offline.datasets import open_dataset
     from sb3_offline.datasets.loading import dataset_exists
     from sb3_offline.datasets.recipes import is_recipe_id
     from sb3_offline.run import dataset_summary
 
     for dataset in sorted({c.dataset for c in cells if c.dataset is not None}):
-        recorded = _recorded_fingerprints(folder, cells, dataset)
-        if recorded and not dataset_exists(dataset) and is_recipe_id(dataset):
+        if not dataset_exists(dataset) and is_recipe_id(dataset):  # once here, not in each worker at once
             open_dataset(dataset)
+        recorded = _recorded_fingerprints(folder, cells, dataset)
         if not recorded or not dataset_exists(dataset):
             continue
         current = (dataset_summary(dataset) or {}).get("sha256")
@@ -573,8 +575,8 @@ def run_experiment(
     batch_seeds: bool = False,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
-    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results, or ``{}`` when a
-    drain request (:data:`DRAIN_FILE` in ``folder``) stopped the run before every cell had finished.
+    process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results; raises
+    :class:`Drained` when a drain request (:data:`DRAIN_FILE` in ``folder``) stopped it before every cell had finished.
 
     ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol) train
     side by side, one group per job (:func:`train_cells_together`; those groups keep no mid-cell checkpoints).
@@ -585,20 +587,22 @@ def run_experiment(
     ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it).
     ``reference``: a fixed reference return of the env, for the regret against it (``reference_regret``)."""
     os.makedirs(folder, exist_ok=True)
-    with exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"):
+    # SIGTERM raises from here on, so that the lock goes whatever ends the run
+    with interrupts_end_workers(), exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}") as taken:
+        if taken:  # a drain request is for the run it was made to: not this one (an outer holder removed its own)
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(os.path.join(folder, DRAIN_FILE))
         return _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq,
                                batch_seeds)  # fmt: skip
 
 
 def _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds):
     started = time.time()
-    with atomic_open(os.path.join(folder, "experiment.json")) as f:
-        json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     clean_killed_cells(folder)
-    with contextlib.suppress(FileNotFoundError):  # a drain request is for the run it was made to: not this one
-        os.remove(os.path.join(folder, DRAIN_FILE))
     check_same_data(folder, cells)
     check_same_cells(folder, cells)
+    with atomic_open(os.path.join(folder, "experiment.json")) as f:  # a refused command leaves the record as it was
+        json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     done = len(cells) - len(todo)
@@ -627,7 +631,6 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
         for cell, output in zip(group, outputs):
             store_and_clean(folder, cell, output, cells)
             done += 1
-        report(0)
 
     if batch_seeds:  # one task per group of seeds, each task's cells stored as one
         tasks = [(_train_group, (g, folder, checkpoint_freq), g) for g in seed_groups(todo)]
@@ -661,12 +664,11 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
                     # a failed cell stops the experiment with its error (the others' checkpoints stay)
                     outputs = future.result()
                     store_group(group, outputs if batch_seeds else [outputs])
+    report(0)
     if done < len(cells) and os.path.exists(drain):
-        print(f"stopped as {drain} asked: {done} of {len(cells)} cells finished; the same command goes on",
-              file=sys.stderr, flush=True)  # fmt: skip
         _record_timing(folder, {"cells_run": done - (len(cells) - len(todo)), "jobs": jobs, "ray": False,
                                 "wall_seconds": round(time.time() - started, 1), "drained": True})  # fmt: skip
-        return {}
+        raise Drained(f"stopped as {drain} asked: {done} of {len(cells)} cells finished; the same command goes on")
     results = collect_results(cells, folder, reference)
     with atomic_open(os.path.join(folder, "results.json")) as f:
         json.dump(results, f, indent=2)
