@@ -119,6 +119,27 @@ def _one_action_data() -> OfflineData:
     return OfflineData(packed, np.arange(10, 201, 10), obs_space, spaces.Discrete(2), "tests/one-action")
 
 
+@pytest.mark.parametrize("rows,n", [(7, 5), (32, 200)])
+def test_the_quantile_huber_td_is_sb3_contrib_s_loss(rows, n):
+    """The fused quantile-Huber loss against sb3-contrib's ``quantile_huber_loss``: the same value and gradient, on
+    pairs on both sides of kappa = 1 and of zero."""
+    from sb3_contrib.common.utils import quantile_huber_loss
+
+    from sb3_offline.discrete.qrcql import quantile_huber_td
+
+    gen = th.Generator().manual_seed(rows)
+    target = th.randn(rows, n, generator=gen) * 2.0
+    grads, values = [], []
+    for loss in (lambda c: quantile_huber_loss(c, target, sum_over_quantiles=True), lambda c: quantile_huber_td(c, target)):
+        current = (th.randn(rows, n, generator=th.Generator().manual_seed(0)) * 2.0).requires_grad_()
+        value = loss(current)
+        value.backward()
+        values.append(value.item())
+        grads.append(current.grad)
+    assert values[1] == pytest.approx(values[0], rel=1e-6)
+    assert th.equal(grads[1], grads[0])
+
+
 @pytest.mark.parametrize("cls", [DiscreteCQL, DiscreteQRCQL])
 def test_the_penalty_pushes_down_the_action_the_data_never_takes(cls):
     data = _one_action_data()

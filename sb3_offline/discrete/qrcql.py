@@ -2,12 +2,13 @@
 quantile network trained offline by the quantile-Huber TD loss plus the conservative penalty on the quantile mean,
 ``cql_alpha * mean_s[logsumexp_a Q(s, a) - Q(s, a_data)]`` with ``Q(s, a) = mean_tau Z_tau(s, a)``.
 
-The TD part is sb3-contrib's ``QRDQN.train``: the target network's quantile mean picks the next action, the target
-is ``r + gamma (1 - terminated) Z_target(s', a')``, and the loss is ``quantile_huber_loss(..., sum_over_quantiles=True)``
-(kappa 1). Defaults are the authors' Atari settings (``../shared/research/DISCRETE.md``): 200 quantiles, learning rate
-5e-5 with Adam ``eps = 0.01 / batch_size``, batch 32, a hard target copy every 2,000 gradient steps (their 8,000
-agent steps at one update per 4), no gradient clipping. ``cql_alpha`` defaults to 1.0, the authors' value on 10 % of
-the DQN replay data (4.0 on 1 %). Needs sb3-contrib (``pip install "sb3-offline[contrib]"``).
+The TD part is sb3-contrib's ``QRDQN.train``: the target network's quantile mean picks the next action, the target is
+``r + gamma (1 - terminated) Z_target(s', a')``, and the loss is ``quantile_huber_loss(..., sum_over_quantiles=True)``
+(kappa 1), computed as :func:`quantile_huber_td` does. Defaults are the authors' Atari settings
+(``../shared/research/DISCRETE.md``): 200 quantiles, learning rate 5e-5 with Adam ``eps = 0.01 / batch_size``, batch
+32, a hard target copy every 2,000 gradient steps (their 8,000 agent steps at one update per 4), no gradient clipping.
+``cql_alpha`` defaults to 1.0, the authors' value on 10 % of the DQN replay data (4.0 on 1 %). Needs sb3-contrib
+(``pip install "sb3-offline[contrib]"``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
 from sb3_offline.discrete.base import DiscreteQLearning, DiscreteQMixin
 
 try:
-    from sb3_contrib.common.utils import quantile_huber_loss
     from sb3_contrib.qrdqn.policies import QRDQNPolicy
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("DiscreteQRCQL builds on sb3-contrib's QR-DQN: pip install 'sb3-offline[contrib]'") from e
@@ -48,6 +48,22 @@ class QuantileCnnPolicy(QuantileQPolicy):
 
     def __init__(self, *args: Any, features_extractor_class: type = NatureCNN, **kwargs: Any):
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
+def quantile_huber_td(current: th.Tensor, target: th.Tensor) -> th.Tensor:
+    """sb3-contrib's ``quantile_huber_loss(current, target, sum_over_quantiles=True)`` for ``[B, N]`` quantiles
+    (kappa 1): ``mean_{b, j} sum_i |tau_i - 1{target_j < current_i}| huber(target_j - current_i)``, in fewer passes
+    over the ``[B, N, N]`` pairs: ``F.huber_loss`` on broadcast views is one fused kernel forward and one backward, and
+    the asymmetric weight one comparison and one ``where``. The value and the gradient are sb3-contrib's (equal to the
+    bit on the inputs ``tests/test_discrete.py`` draws); at 200 quantiles the loss and its backward take a fraction
+    of the time (``python benchmarks/qr_loss.py``)."""
+    n, m = current.shape[-1], target.shape[-1]
+    tau = (th.arange(n, device=current.device, dtype=current.dtype) + 0.5) / n  # the current quantiles' levels
+    pairs = current.unsqueeze(-1).expand(*current.shape, m)  # [B, N, M], views: nothing is copied
+    targets = target.unsqueeze(-2).expand_as(pairs)
+    huber = th.nn.functional.huber_loss(pairs, targets, reduction="none", delta=1.0)
+    weight = th.where(targets < pairs, 1.0 - tau[:, None], tau[:, None])
+    return (weight * huber).sum() / (current.shape[0] * m)
 
 
 class DiscreteQRCQL(DiscreteQLearning):
@@ -88,7 +104,7 @@ class DiscreteQRCQL(DiscreteQLearning):
         q_all = quantiles.mean(dim=1)
         q_data = q_all.gather(1, data.actions.long())
         penalty = (th.logsumexp(q_all, dim=1, keepdim=True) - q_data).mean()
-        td = quantile_huber_loss(current, target, sum_over_quantiles=True)
+        td = quantile_huber_td(current, target)
         return {"loss/td": td, "loss/cql": self.cql_alpha * penalty, "train/cql_penalty": penalty.detach(),
                 "train/q": q_data.detach().mean()}  # fmt: skip
 
