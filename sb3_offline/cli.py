@@ -553,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     offline.add_argument("--batch-seeds", action="store_true",
                          help="train the seeds of each (algorithm, dataset) side by side, one update for all "
-                         "(SeedBatch; MLP policies; those cells keep no mid-cell checkpoints)")  # fmt: skip
+                         "(SeedBatch; MLP policies; one checkpoint per group)")  # fmt: skip
     for protocol in (uniform, o2o):
         protocol.add_argument(
             "--study-hyperparams", action=argparse.BooleanOptionalAction, default=True,

@@ -166,3 +166,54 @@ def test_no_checkpoint_at_the_last_step_and_a_resume_there_still_stores_the_cell
     resumed = train_cell(cell, str(tmp_path / "ck2"), 100)
     assert resumed["result"]["resumed_from"] == 200
     np.testing.assert_array_equal(np.load(io.BytesIO(resumed["evaluations"]))["results"], whole["results"])
+
+
+def _group() -> list[Cell]:
+    return [Cell("offline", "iql", seed, 800, dataset="tests/pendulum/random-v0", eval_freq=100, eval_episodes=1,
+                 hyperparams=TINY) for seed in (0, 1)]  # fmt: skip
+
+
+def test_a_batched_group_killed_mid_run_resumes_to_the_same_evaluations(tmp_path, pendulum_small):
+    """``--batch-seeds``: the group's driver killed (SIGKILL) after the group's first checkpoint; the same command
+    goes on from it, and every seed ends with the evaluations of a group that never stopped, bit for bit."""
+    import torch as th
+
+    from sb3_offline.experiments.runner import group_checkpoint_folder, train_cells_together
+
+    th.set_num_threads(1)
+    cells = _group()
+    uninterrupted = [np.load(io.BytesIO(o["evaluations"])) for o in train_cells_together(cells)]
+    folder = str(tmp_path / "run")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": root}
+    code = textwrap.dedent(f"""
+        from sb3_offline.experiments.runner import run_experiment
+        from tests.test_checkpoint import _group
+        run_experiment(_group(), {folder!r}, jobs=1, progress=False, checkpoint_freq=100, batch_seeds=True)
+    """)
+    driver = subprocess.Popen([sys.executable, "-c", code], env=env, cwd=root)
+    latest = os.path.join(group_checkpoint_folder(folder, cells), "latest.json")
+    deadline = time.time() + 240
+    while not os.path.isfile(latest) and driver.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    assert driver.poll() is None, "the group ended before its first checkpoint: nothing was interrupted"
+    workers = _children(driver.pid)
+    os.kill(driver.pid, signal.SIGKILL)
+    driver.wait(30)
+    deadline = time.time() + 10
+    while any(_alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in workers if _alive(p)], "processes of the killed run are still alive"
+    with open(latest) as f:
+        interrupted_at = int(json.load(f)["step"].split("-")[1])
+    assert 0 < interrupted_at < 800 and not os.path.exists(os.path.join(folder, "cells", cells[0].name))
+
+    rerun = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, timeout=300)
+    assert rerun.returncode == 0
+    for cell, expected in zip(cells, uninterrupted):
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            assert json.load(f)["resumed_from"] >= interrupted_at
+        resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
+        assert resumed["timesteps"].tolist() == expected["timesteps"].tolist()
+        np.testing.assert_array_equal(resumed["results"], expected["results"])  # bit for bit
+    assert not os.path.exists(group_checkpoint_folder(folder, cells))  # the stored group drops its checkpoints

@@ -232,3 +232,63 @@ def test_the_runner_trains_cells_seed_batch_cannot_stack_one_by_one(minari_root,
     for cell in cells:
         result = json.loads((tmp_path / "run" / "cells" / cell.name / "result.json").read_text())
         assert result["timesteps"] == 4 and "batched_with" not in result
+
+
+@pytest.mark.parametrize("algo, fixture", [("iql", "pendulum_small"), ("discrete_cql", "cartpole_random"),
+                                           ("calql", "pendulum_small")])  # fmt: skip
+def test_a_group_stopped_after_a_checkpoint_resumes_to_the_same_evaluations(algo, fixture, request, tmp_path,
+                                                                            monkeypatch):  # fmt: skip
+    """Seeds side by side keep one checkpoint for the group; a group stopped after one goes on from it to the very
+    evaluations (bit for bit) and weights of a group that never stopped. (The same under SIGKILL of the driver:
+    ``test_a_batched_group_killed_mid_run_resumes_to_the_same_evaluations``.)"""
+    import io
+    import os
+
+    from sb3_offline.experiments import checkpoint
+    from sb3_offline.experiments.runner import Cell, model_class, train_cells_together
+
+    th.set_num_threads(1)
+    dataset = request.getfixturevalue(fixture)
+    cells = [Cell("offline", algo, seed, 60, dataset=dataset.id, eval_freq=20, eval_episodes=1,
+                  hyperparams={"batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]}}) for seed in (0, 1, 2)]  # fmt: skip
+    whole = train_cells_together(cells)
+
+    class Stopped(Exception):
+        pass
+
+    real = checkpoint.save_group_checkpoint
+    saved = []
+
+    def save_then_stop(folder, models, *args):
+        saved.append(models[0].num_timesteps)
+        real(folder, models, *args)
+        if models[0].num_timesteps == 30:
+            raise Stopped
+
+    monkeypatch.setattr(checkpoint, "save_group_checkpoint", save_then_stop)
+    folder = str(tmp_path / "group")
+    with pytest.raises(Stopped):
+        train_cells_together(cells, folder, 15)
+    assert saved == [15, 30] and sorted(os.listdir(folder)) == ["latest.json", "step-30"]
+    assert sorted(os.listdir(os.path.join(folder, "step-30"))) == ["replay_buffers.pkl", "replica-0", "replica-1",
+                                                                   "replica-2"]  # fmt: skip
+    resumed = train_cells_together(cells, folder, 15)
+    assert saved == [15, 30, 45]  # none at the last step
+    for a, b in zip(whole, resumed):
+        assert b["result"]["resumed_from"] == 30 and a["result"]["resumed_from"] is None
+        x, y = np.load(io.BytesIO(a["evaluations"])), np.load(io.BytesIO(b["evaluations"]))
+        assert x["timesteps"].tolist() == y["timesteps"].tolist() == [20, 40, 60]
+        np.testing.assert_array_equal(x["results"], y["results"])
+        p, q = (model_class(cells[0]).load(io.BytesIO(o["model"])) for o in (a, b))
+        for u, v in zip(p.policy.parameters(), q.policy.parameters()):
+            assert th.equal(u, v)
+
+
+def test_seed_batch_resumes_only_replicas_saved_together(pendulum_small):
+    kwargs = _kwargs(pendulum_small, 20)
+    models = SeedBatch(IQL, [0, 1], **kwargs).learn(10).models()
+    with pytest.raises(ValueError, match="untrained models"):
+        SeedBatch.of_models(models)
+    other = IQL("MlpPolicy", None, seed=2, **kwargs)
+    with pytest.raises(ValueError, match="saved at one step"):
+        SeedBatch.of_models([*models, other], resume=True)

@@ -132,14 +132,22 @@ class SeedBatch:
         self._setup([algorithm_class(policy, env, seed=s, **kwargs) for s in seeds])
 
     @classmethod
-    def of_models(cls, models: Sequence[OfflineAlgorithm]) -> SeedBatch:
-        """A batch of models built already, one per seed, of one class and configuration (fresh: untrained)."""
+    def of_models(cls, models: Sequence[OfflineAlgorithm], resume: bool = False) -> SeedBatch:
+        """A batch of models built already, one per seed, of one class and configuration: fresh (untrained), or with
+        ``resume`` trained part way together and saved (a checkpoint of this batch's replicas, taken out with
+        :meth:`model` at one step and loaded again): the batch goes on as if it never stopped, optimizer moments
+        included."""
         batch = cls.__new__(cls)
         if len({type(m) for m in models}) != 1:
             raise ValueError("the models of a SeedBatch are of one class")
-        if any(m.num_timesteps for m in models):
-            raise ValueError("SeedBatch.of_models takes untrained models")
+        if resume:
+            if len({(m.num_timesteps, m.offline_steps_done) for m in models}) != 1:
+                raise ValueError("SeedBatch.of_models(resume=True) takes replicas saved at one step")
+        elif any(m.num_timesteps for m in models):
+            raise ValueError("SeedBatch.of_models takes untrained models (resume=True: replicas of a batch saved part way)")
         batch._setup(list(models))
+        if resume:
+            batch._stack_optimizer_states()
         return batch
 
     def _setup(self, models: list[OfflineAlgorithm]) -> None:
@@ -209,11 +217,12 @@ class SeedBatch:
         return driver
 
     def learn(self, total_timesteps: int | None = None, callback: MaybeCallback = None, progress_bar: bool = False,
-              log_interval: int = 4) -> SeedBatch:  # fmt: skip
-        """The replicas' offline steps, all at once (``total_timesteps`` as in the algorithm's ``learn``). Callbacks see
-        the driver: ``num_timesteps`` and the logger are the replicas' common ones; take a replica out with
-        :meth:`model` to evaluate it."""
-        self.driver.learn(total_timesteps, callback=callback, progress_bar=progress_bar, log_interval=log_interval)
+              log_interval: int = 4, reset_num_timesteps: bool = True) -> SeedBatch:  # fmt: skip
+        """The replicas' offline steps, all at once (``total_timesteps`` and ``reset_num_timesteps`` as in the
+        algorithm's ``learn``). Callbacks see the driver: ``num_timesteps`` and the logger are the replicas' common
+        ones; take a replica out with :meth:`model` to evaluate it."""
+        self.driver.learn(total_timesteps, callback=callback, progress_bar=progress_bar, log_interval=log_interval,
+                          reset_num_timesteps=reset_num_timesteps)  # fmt: skip
         return self
 
     def model(self, k: int) -> OfflineAlgorithm:
@@ -251,8 +260,9 @@ class SeedBatch:
             if isinstance(value, th.optim.Optimizer):
                 yield value, getattr(driver, attr)
 
-    def _copy_optimizer_states(self, k: int) -> None:
-        model, driver = self._models[k], self.driver
+    def _owners(self) -> dict[int, tuple[nn.Module | None, str]]:
+        """Each stacked tensor of the driver (by id) -> its module and its name there (``None`` for the model's own)."""
+        driver = self.driver
         owners: dict[int, tuple[nn.Module | None, str]] = {}
         stacked_modules = dict(driver.policy.named_modules())
         for name, param in driver.policy.named_parameters():
@@ -260,6 +270,40 @@ class SeedBatch:
             owners[id(param)] = (stacked_modules[owner], leaf)
         for name in self._variables:
             owners[id(getattr(driver, name))] = (None, name)
+        return owners
+
+    def _stack_optimizer_states(self) -> None:
+        """The inverse of :meth:`_copy_optimizer_states`: every replica's optimizer state (moments, step counts and
+        group settings) into the driver's optimizers, each replica's moments in its rows."""
+        owners = self._owners()
+        pairs = [list(self._optimizer_pairs(model)) for model in self._models]
+        for i, (_, theirs) in enumerate(pairs[0]):
+            for g, group_theirs in enumerate(theirs.param_groups):
+                group_mine = pairs[0][i][0].param_groups[g]
+                group_theirs.update({key: v.clone() if th.is_tensor(v) else v for key, v in group_mine.items()
+                                     if key != "params"})  # fmt: skip
+                for j, p_theirs in enumerate(group_theirs["params"]):
+                    states = [pair[i][0].state.get(pair[i][0].param_groups[g]["params"][j]) for pair in pairs]
+                    if not any(states):
+                        continue
+                    if not all(states):
+                        raise ValueError("the replicas' optimizers were not all stepped: they were not saved together")
+                    owner, leaf = owners[id(p_theirs)]
+                    shape = pairs[0][i][0].param_groups[g]["params"][j].shape
+                    stacked: dict[str, Any] = {}
+                    for key, value in states[0].items():
+                        if th.is_tensor(value) and value.shape == shape and key != "step":  # a moment, per replica
+                            out = th.empty_like(p_theirs, memory_format=th.contiguous_format)
+                            for k, state in enumerate(states):
+                                _take(owner, out, k, leaf).copy_(state[key])
+                            stacked[key] = out
+                        else:  # the step count: one for all (they stepped together)
+                            stacked[key] = value.clone() if th.is_tensor(value) else copy.deepcopy(value)
+                    theirs.state[p_theirs] = stacked
+
+    def _copy_optimizer_states(self, k: int) -> None:
+        model = self._models[k]
+        owners = self._owners()
         for mine, theirs in self._optimizer_pairs(model):
             for group_mine, group_theirs in zip(mine.param_groups, theirs.param_groups):
                 # (a tensor learning rate, under torch_compile, cloned: each model keeps its own)

@@ -20,7 +20,9 @@ then goes its own way, as a run of another seed would. On CUDA the kernels are n
 resumed run is as close as two uninterrupted ones are.
 
 Layout: ``<checkpoint folder>/step-<N>/`` (``model.zip``, ``replay_buffer.pkl``, ``state.pkl``), each written in a
-temporary folder and renamed into place, then ``latest.json`` (atomically) names it and older ones are removed.
+temporary folder and renamed into place, then ``latest.json`` (atomically) names it and older ones are removed. Seeds
+trained side by side (``--batch-seeds``) keep one checkpoint for the group: ``step-<N>/replica-<k>/`` per seed and
+one ``replay_buffers.pkl`` (:func:`save_group_checkpoint`), so the group resumes together or not at all.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 
 from sb3_offline.files import atomic_open, fsync_path, pid_alive, temp_tag, writer_pid
 
@@ -156,39 +159,49 @@ def _set_global_random_state(state: dict[str, Any]) -> None:
         th.cuda.set_rng_state_all(state["cuda"])
 
 
-def latest_checkpoint(folder: str) -> str | None:
-    """The folder of the newest whole checkpoint in ``folder``, or ``None``."""
+def latest_checkpoint(folder: str, marker: str = "state.pkl") -> str | None:
+    """The folder of the newest whole checkpoint in ``folder`` (one holding ``marker``), or ``None``."""
     try:
         with open(os.path.join(folder, "latest.json")) as f:
             path = os.path.join(folder, json.load(f)["step"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return path if os.path.isfile(os.path.join(path, "state.pkl")) else None
+    return path if os.path.isfile(os.path.join(path, marker)) else None
 
 
-def save_checkpoint(folder: str, model: Any, evaluation: EvalCallback, eval_env: Any, extra: dict[str, Any]) -> str:
-    """Write a checkpoint of ``model`` (and of its evaluation callback and envs) into ``folder``; returns its path."""
+def _state(model: Any, evaluation: EvalCallback, eval_env: Any, extra: dict[str, Any], random_state: dict[str, Any]):
+    """What ``state.pkl`` holds beside a model's zip and replay buffer."""
+    train_env, evaluation_env = find_resumable(model.get_env()), find_resumable(eval_env)
+    return {
+        "num_timesteps": model.num_timesteps,
+        "random": random_state,
+        "action_space": copy.deepcopy(model.action_space.np_random.bit_generator.state),
+        "train_env": train_env.snapshot() if train_env is not None else None,
+        "eval_env": evaluation_env.snapshot() if evaluation_env is not None else None,
+        "evaluation": {k: copy.deepcopy(getattr(evaluation, k)) for k in _EVALUATION_FIELDS},
+        "extra": extra,
+    }
+
+
+def _write_model(where: str, model: Any, state: dict[str, Any]) -> None:
+    os.makedirs(where, exist_ok=True)
+    model.save(os.path.join(where, "model.zip"))
+    with open(os.path.join(where, "state.pkl"), "wb") as f:
+        pickle.dump(state, f)
+
+
+def _commit(folder: str, name: str, write) -> str:
+    """``write(tmp)`` fills a temporary folder, synced and renamed to ``folder/name`` whole; then ``latest.json``
+    (atomically) names it and the older checkpoints go."""
     os.makedirs(folder, exist_ok=True)
-    name = f"step-{model.num_timesteps}"
     tmp = os.path.join(folder, f".{name}{temp_tag()}")
     os.makedirs(tmp)
     try:
-        model.save(os.path.join(tmp, "model.zip"))
-        model.save_replay_buffer(os.path.join(tmp, "replay_buffer.pkl"))
-        train_env, evaluation_env = find_resumable(model.get_env()), find_resumable(eval_env)
-        state = {
-            "num_timesteps": model.num_timesteps,
-            "random": _global_random_state(),
-            "action_space": copy.deepcopy(model.action_space.np_random.bit_generator.state),
-            "train_env": train_env.snapshot() if train_env is not None else None,
-            "eval_env": evaluation_env.snapshot() if evaluation_env is not None else None,
-            "evaluation": {k: copy.deepcopy(getattr(evaluation, k)) for k in _EVALUATION_FIELDS},
-            "extra": extra,
-        }
-        with open(os.path.join(tmp, "state.pkl"), "wb") as f:
-            pickle.dump(state, f)
-        for entry in os.listdir(tmp):
-            fsync_path(os.path.join(tmp, entry))
+        write(tmp)
+        for root, _, files in os.walk(tmp):
+            for entry in files:
+                fsync_path(os.path.join(root, entry))
+            fsync_path(root)
         target = os.path.join(folder, name)
         shutil.rmtree(target, ignore_errors=True)
         os.replace(tmp, target)
@@ -205,6 +218,43 @@ def save_checkpoint(folder: str, model: Any, evaluation: EvalCallback, eval_env:
         if entry.startswith("step-") or (pid is not None and not pid_alive(pid)):
             shutil.rmtree(path, ignore_errors=True)
     return target
+
+
+def save_checkpoint(folder: str, model: Any, evaluation: EvalCallback, eval_env: Any, extra: dict[str, Any]) -> str:
+    """Write a checkpoint of ``model`` (and of its evaluation callback and envs) into ``folder``; returns its path."""
+
+    def write(tmp: str) -> None:
+        _write_model(tmp, model, _state(model, evaluation, eval_env, extra, _global_random_state()))
+        model.save_replay_buffer(os.path.join(tmp, "replay_buffer.pkl"))
+
+    return _commit(folder, f"step-{model.num_timesteps}", write)
+
+
+GROUP_MARKER = "replay_buffers.pkl"
+
+
+def save_group_checkpoint(folder: str, models: list[Any], evaluations: list[EvalCallback], eval_envs: list[Any],
+                          extra: dict[str, Any]) -> str:  # fmt: skip
+    """One checkpoint of seeds trained side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), whole or not
+    at all: ``step-<N>/replica-<k>/`` per replica (``model.zip``, ``state.pkl``, as :func:`save_checkpoint`), and one
+    ``replay_buffers.pkl`` for all (one pickle: the dataset rows the replicas share are written once).
+    ``models``: the replicas as ordinary models, taken out of the batch at this step."""
+    if len({m.num_timesteps for m in models}) != 1:
+        raise ValueError("the replicas of one checkpoint are at one step")
+    random_state = _global_random_state()
+
+    def write(tmp: str) -> None:
+        for k, (model, evaluation, eval_env) in enumerate(zip(models, evaluations, eval_envs)):
+            _write_model(os.path.join(tmp, f"replica-{k}"), model,
+                         _state(model, evaluation, eval_env, extra, random_state))  # fmt: skip
+        save_to_pkl(os.path.join(tmp, GROUP_MARKER), [m.replay_buffer for m in models])
+
+    return _commit(folder, f"step-{models[0].num_timesteps}", write)
+
+
+def load_group_buffers(checkpoint: str) -> list[Any]:
+    """The replicas' replay buffers of a group checkpoint, in replica order."""
+    return load_from_pkl(os.path.join(checkpoint, GROUP_MARKER))
 
 
 def load_checkpoint_state(path: str) -> dict[str, Any]:
@@ -233,12 +283,15 @@ def restore_checkpoint(model: Any, state: dict[str, Any], evaluation: EvalCallba
 
 class CellCheckpoint(BaseCallback):
     """Saves a checkpoint every ``every`` timesteps, at the first point after that where the state is whole (see the
-    module's docstring)."""
+    module's docstring). ``write``: what saves it instead of :func:`save_checkpoint` of the model (a group of seeds
+    trained side by side: :func:`save_group_checkpoint`)."""
 
-    def __init__(self, folder: str, every: int, evaluation: EvalCallback, eval_env: Any, extra=None):
+    def __init__(self, folder: str, every: int, evaluation: EvalCallback | None, eval_env: Any, extra=None,
+                 write=None):  # fmt: skip
         super().__init__()
         self.folder, self.every, self.evaluation, self.eval_env = folder, every, evaluation, eval_env
         self.extra = extra or (lambda: {})
+        self.write = write
         self._due = every
         self._at_episode_start = True
         self.saved: list[int] = []
@@ -249,7 +302,10 @@ class CellCheckpoint(BaseCallback):
 
     def _save(self) -> None:
         now = self.model.num_timesteps
-        save_checkpoint(self.folder, self.model, self.evaluation, self.eval_env, self.extra())
+        if self.write is not None:
+            self.write()
+        else:
+            save_checkpoint(self.folder, self.model, self.evaluation, self.eval_env, self.extra())
         self.saved.append(now)
         self._due = (now // self.every + 1) * self.every
 

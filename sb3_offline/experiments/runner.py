@@ -132,8 +132,9 @@ def _build(cell: Cell, env: Any, eval_env_id: str | None):
     return cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
 
 
-def _resume(cell: Cell, checkpoint: str, env: Any):
-    """The model of a cell as its checkpoint left it: networks, optimizers, counts and replay buffer."""
+def _resume(cell: Cell, checkpoint: str, env: Any, replay_buffer: Any = None):
+    """The model of a cell as its checkpoint left it: networks, optimizers, counts and replay buffer (``replay_buffer``:
+    given, as a group checkpoint keeps the replicas' buffers in one file)."""
     cls = model_class(cell)
     # force_reset=False: the env is put back where the checkpoint found it, not reset (restore_checkpoint)
     model = cls.load(os.path.join(checkpoint, "model.zip"), env=env, force_reset=False)
@@ -141,7 +142,11 @@ def _resume(cell: Cell, checkpoint: str, env: Any):
         from sb3_offline.experiments.uniform import feed_uniform_transitions
 
         feed_uniform_transitions(model)  # before the buffer: its pickle names the uniform buffer class
-    model.load_replay_buffer(os.path.join(checkpoint, "replay_buffer.pkl"))
+    if replay_buffer is not None:
+        replay_buffer.device = model.device
+        model.replay_buffer = replay_buffer
+    else:
+        model.load_replay_buffer(os.path.join(checkpoint, "replay_buffer.pkl"))
     return model
 
 
@@ -229,12 +234,16 @@ def batchable(cell: Cell) -> bool:
     return cell.protocol == "offline"
 
 
-def train_cells_together(cells: list[Cell]) -> list[dict[str, Any]]:
+def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
+                         checkpoint_freq: int = 0) -> list[dict[str, Any]]:  # fmt: skip
     """The cells of one (algorithm, dataset, settings), one per seed, trained side by side by one update
     (:class:`~sb3_offline.common.seed_batch.SeedBatch`), each replica evaluated as :func:`train_cell` evaluates its
     cell; returns each cell's output as :func:`train_cell` does. Each cell's ``seconds`` is its share of the group's
-    time, and its result names the seeds it trained with (``batched_with``). No mid-cell checkpoints: an interrupted
-    group starts again."""
+    time, and its result names the seeds it trained with (``batched_with``).
+
+    ``checkpoint_dir`` and ``checkpoint_freq`` > 0: one checkpoint of the whole group every ``checkpoint_freq``
+    timesteps (:func:`~sb3_offline.experiments.checkpoint.save_group_checkpoint`), and the group goes on from the last
+    one there, to the evaluations of a group that never stopped."""
     import tempfile
 
     import torch as th
@@ -244,22 +253,36 @@ def train_cells_together(cells: list[Cell]) -> list[dict[str, Any]]:
     from sb3_offline import run
     from sb3_offline.common.callbacks import OnTimesteps
     from sb3_offline.common.seed_batch import SeedBatch
+    from sb3_offline.experiments import checkpoint as ckpt
 
     if len({same_but_seed(c) for c in cells}) != 1 or not all(batchable(c) for c in cells):
         raise ValueError("cells trained together differ only by their seed, on the offline protocol")
     th.set_num_threads(1)
     start = time.time()
+    checkpoint = ckpt.latest_checkpoint(checkpoint_dir, ckpt.GROUP_MARKER) if checkpoint_dir else None
+    buffers = ckpt.load_group_buffers(checkpoint) if checkpoint is not None else None
+    if buffers is not None and len(buffers) != len(cells):
+        checkpoint = buffers = None  # (another group's: start again)
+    spent = 0.0
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cells-") as tmp:
-        models, evaluations, env_ids = [], [], []
+        models, evaluations, eval_envs, env_ids = [], [], [], []
         for k, cell in enumerate(cells):
             train_env, eval_env = _envs(cell)
             env_ids.append(eval_env.spec.id if eval_env.spec is not None else cell.env)
             eval_env = Monitor(eval_env)
             # (SB3's EvalCallback keeps its evaluations only with a log_path)
             evaluations.append(run.evaluation_callback(eval_env, cell.eval_episodes, log_path=os.path.join(tmp, str(k))))
-            models.append(_build(cell, train_env, env_ids[-1]))
-            run.seed_eval_env(eval_env, cell.seed)
-        batch = SeedBatch.of_models(models)
+            eval_envs.append(eval_env)
+            if checkpoint is not None:
+                replica = os.path.join(checkpoint, f"replica-{k}")
+                models.append(_resume(cell, replica, train_env, buffers[k]))
+                state = ckpt.load_checkpoint_state(replica)
+                ckpt.restore_checkpoint(models[-1], state, evaluations[-1], eval_env)
+                spent = float(state["extra"].get("seconds", 0.0))
+            else:
+                models.append(_build(cell, train_env, env_ids[-1]))
+                run.seed_eval_env(eval_env, cell.seed)
+        batch = SeedBatch.of_models(models, resume=checkpoint is not None)
 
         class EvaluateReplicas(BaseCallback):
             def _on_step(self) -> bool:
@@ -270,15 +293,23 @@ def train_cells_together(cells: list[Cell]) -> list[dict[str, Any]]:
                     evaluation.on_step()
                 return True
 
-        every = [OnTimesteps(cells[0].eval_freq, EvaluateReplicas())] if cells[0].eval_freq > 0 else []
-        batch.learn(cells[0].steps, callback=every)
-        seconds = round((time.time() - start) / len(cells), 2)
+        def save() -> None:
+            ckpt.save_group_checkpoint(checkpoint_dir, batch.models(), evaluations, eval_envs,
+                                       {"seconds": spent + time.time() - start})  # fmt: skip
+
+        callbacks: list[Any] = [OnTimesteps(cells[0].eval_freq, EvaluateReplicas())] if cells[0].eval_freq > 0 else []
+        if checkpoint_dir and checkpoint_freq > 0:
+            callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, None, None, write=save))
+        batch.learn(max(0, cells[0].steps - batch.driver.num_timesteps), callback=callbacks,
+                    reset_num_timesteps=checkpoint is None)  # fmt: skip
+        seconds = round((spent + time.time() - start) / len(cells), 2)
         outputs = []
         for k, (cell, evaluation) in enumerate(zip(cells, evaluations)):
             model = batch.model(k)
             run.final_evaluation(model, evaluation)
             result = {"cell": asdict(cell), "env_id": env_ids[k], **run.summarize(model, evaluation, cell.dataset),
-                      "seconds": seconds, "resumed_from": None, "batched_with": [c.seed for c in cells]}  # fmt: skip
+                      "seconds": seconds, "resumed_from": model_step(checkpoint),
+                      "batched_with": [c.seed for c in cells]}  # fmt: skip
             npz, zip_path = os.path.join(tmp, f"{k}.npz"), os.path.join(tmp, f"{k}.zip")
             run.write_evaluations(evaluation, npz)
             model.save(zip_path)
@@ -304,7 +335,7 @@ def _train_group(group: list[Cell], folder: str, checkpoint_freq: int) -> list[d
         from sb3_offline.common.seed_batch import NotBatchable
 
         try:
-            return train_cells_together(group)
+            return train_cells_together(group, group_checkpoint_folder(folder, group), checkpoint_freq)
         except NotBatchable:
             pass
     return [train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq) for cell in group]
@@ -340,6 +371,12 @@ def store_cell(folder: str, cell: Cell, output: dict[str, Any]) -> dict[str, Any
 def checkpoint_folder(folder: str, cell: Cell) -> str:
     """Where a cell of the run folder ``folder`` keeps its mid-cell checkpoints while it runs."""
     return os.path.join(os.path.abspath(folder), "checkpoints", cell.name)
+
+
+def group_checkpoint_folder(folder: str, group: list[Cell]) -> str:
+    """Where seeds trained side by side keep their group's checkpoints (``<algo>__<data>__seeds0-1-2``)."""
+    name = group[0].name.rsplit("__seed", 1)[0] + "__seeds" + "-".join(str(c.seed) for c in group)
+    return os.path.join(os.path.abspath(folder), "checkpoints", name)
 
 
 def store_and_clean(folder: str, cell: Cell, output: dict[str, Any], cells: list[Cell] | None = None) -> dict[str, Any]:
@@ -579,7 +616,8 @@ def run_experiment(
     :class:`Drained` when a drain request (:data:`DRAIN_FILE` in ``folder``) stopped it before every cell had finished.
 
     ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol) train
-    side by side, one group per job (:func:`train_cells_together`; those groups keep no mid-cell checkpoints).
+    side by side, one group per job (:func:`train_cells_together`), with one checkpoint for the whole group in
+    ``folder/checkpoints/<algo>__<data>__seeds<s1-s2-...>/``.
 
     ``checkpoint_freq`` > 0: each running cell saves a checkpoint every that many timesteps in
     ``folder/checkpoints/<cell>/`` and a rerun goes on from there (on Ray, the nodes must see ``folder``).
@@ -631,6 +669,8 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
         for cell, output in zip(group, outputs):
             store_and_clean(folder, cell, output, cells)
             done += 1
+        if len(group) > 1:
+            shutil.rmtree(group_checkpoint_folder(folder, group), ignore_errors=True)
 
     if batch_seeds:  # one task per group of seeds, each task's cells stored as one
         tasks = [(_train_group, (g, folder, checkpoint_freq), g) for g in seed_groups(todo)]
