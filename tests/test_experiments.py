@@ -437,6 +437,32 @@ def test_a_finished_cell_of_other_settings_is_not_counted_as_done(tmp_path):
     check_same_cells(folder, [cell])
 
 
+def test_a_finished_cell_whose_yml_entry_changed_since_is_not_counted_as_done(tmp_path, pendulum_small, monkeypatch):
+    """A cell records the model arguments it was built with (its settings over the yml entry it read). The same
+    settings with an edited yml entry build another model: the rerun stops, naming the key, instead of mixing the two
+    in one table."""
+    import sb3_offline.hyperparams as hyperparams
+
+    folder = str(tmp_path / "run")
+    cell = Cell("offline", "iql", 0, 20, dataset=pendulum_small.id, eval_freq=0, eval_episodes=1, hyperparams=TINY)
+    run_experiment([cell], folder, jobs=0, progress=False)
+    result = json.load(open(os.path.join(folder, "cells", cell.name, "result.json")))
+    arguments = result["model_arguments"]
+    assert arguments["policy"] == "MlpPolicy" and arguments["offline_steps"] == 20 and arguments["batch_size"] == 32
+    assert "expectile" in arguments  # from the yml entry, not the cell's own hyperparameters
+    run_experiment([cell], folder, jobs=0, progress=False)  # unchanged: done
+
+    real = hyperparams.load_hyperparams
+
+    def edited(*args, **kwargs):
+        key, params, special = real(*args, **kwargs)
+        return key, {**params, "expectile": params["expectile"] + 0.05}, special
+
+    monkeypatch.setattr(hyperparams, "load_hyperparams", edited)
+    with pytest.raises(ValueError, match=r"other model arguments .*expectile: 0\.7 there, 0\.75 now"):
+        run_experiment([cell], folder, jobs=0, progress=False)
+
+
 def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, capsys):
     """offline-to-online --env trains its sources (as long as a cell) only once the run folder is known to fit."""
     from sb3_offline.datasets.loading import dataset_exists

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import signal
 import sys
@@ -99,21 +100,20 @@ def _envs(cell: Cell) -> tuple[Any, Any]:
     return ResumableEnv(train_env), ResumableEnv(eval_env)
 
 
-def _build(cell: Cell, env: Any, eval_env_id: str | None):
-    """The model of a cell, new, on its training env ``env``."""
+def model_arguments(cell: Cell, eval_env_id: str | None) -> tuple[str, dict[str, Any]]:
+    """The policy and the keyword arguments a cell's model is built with (``dataset`` and ``seed`` apart): the cell's
+    own hyperparameters over the packaged yml's entry for its data (offline protocols), or over the protocol's
+    defaults (uniform)."""
     import copy
 
-    cls = model_class(cell)
     kwargs = copy.deepcopy(cell.hyperparams)  # SB3 writes into policy_kwargs: each cell its own copy
     if cell.protocol == "uniform":
-        from sb3_offline.experiments.uniform import feed_uniform_transitions
-
         if cell.algo not in SB3_ALGOS:
             kwargs.setdefault("offline_steps", 0)
         # One gradient step per sample from the first on: the data are uniform already, so a random warm-up adds
         # nothing (and AFU's 10,000-step default would leave short runs untrained).
         kwargs.setdefault("learning_starts", 0)
-        return feed_uniform_transitions(cls("MlpPolicy", env, seed=cell.seed, **kwargs))
+        return "MlpPolicy", kwargs
     from sb3_offline.run import hyperparams_for
 
     assert cell.dataset is not None
@@ -129,7 +129,29 @@ def _build(cell: Cell, env: Any, eval_env_id: str | None):
         name = "sacn" if cell.algo == "sac" else cell.algo
         _, params, special = hyperparams_for(cell.algo, cell.dataset, eval_env_id, kwargs, name=name)
         params["online_steps"] = cell.steps - params.get("offline_steps", 0)
-    return cls(special.get("policy", "MlpPolicy"), env, dataset=cell.dataset, seed=cell.seed, **params)
+    return special.get("policy", "MlpPolicy"), params
+
+
+def described_arguments(cell: Cell, eval_env_id: str | None) -> dict[str, Any]:
+    """:func:`model_arguments` as a cell's ``result.json`` records them (``model_arguments``): JSON, with classes,
+    schedules and other objects by their repr (memory addresses left out), and the policy under ``policy``."""
+    policy, params = model_arguments(cell, eval_env_id)
+
+    def describe(value: Any) -> str:
+        return re.sub(r" at 0x[0-9a-fA-F]+", "", repr(value))
+
+    return json.loads(json.dumps({"policy": policy, **params}, default=describe, sort_keys=True))
+
+
+def _build(cell: Cell, env: Any, eval_env_id: str | None):
+    """The model of a cell, new, on its training env ``env``."""
+    cls = model_class(cell)
+    policy, params = model_arguments(cell, eval_env_id)
+    if cell.protocol == "uniform":
+        from sb3_offline.experiments.uniform import feed_uniform_transitions
+
+        return feed_uniform_transitions(cls(policy, env, seed=cell.seed, **params))
+    return cls(policy, env, dataset=cell.dataset, seed=cell.seed, **params)
 
 
 def _resume(cell: Cell, checkpoint: str, env: Any, replay_buffer: Any = None):
@@ -205,6 +227,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         result: dict[str, Any] = {
             "cell": asdict(cell),
             "env_id": eval_env_id,
+            "model_arguments": described_arguments(cell, eval_env_id),
             **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
             "resumed_from": model_step(checkpoint),
@@ -307,7 +330,8 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
         for k, (cell, evaluation) in enumerate(zip(cells, evaluations)):
             model = batch.model(k)
             run.final_evaluation(model, evaluation)
-            result = {"cell": asdict(cell), "env_id": env_ids[k], **run.summarize(model, evaluation, cell.dataset),
+            result = {"cell": asdict(cell), "env_id": env_ids[k], "model_arguments": described_arguments(cell, env_ids[k]),
+                      **run.summarize(model, evaluation, cell.dataset),
                       "seconds": seconds, "resumed_from": model_step(checkpoint),
                       "batched_with": [c.seed for c in cells]}  # fmt: skip
             npz, zip_path = os.path.join(tmp, f"{k}.npz"), os.path.join(tmp, f"{k}.zip")
@@ -547,7 +571,8 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
         if not os.path.isfile(path):
             continue
         with open(path) as f:
-            stored_cell = json.load(f).get("cell")
+            result = json.load(f)
+        stored_cell = result.get("cell")
         if stored_cell is None:  # a result from before cells were recorded: nothing to compare with
             continue
         stored = json.loads(json.dumps({**defaults, **stored_cell}, default=str))
@@ -560,6 +585,20 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
                 f"({details}). Give the new setting its own label (--ablate label=algo.key:value), or run into a new "
                 "folder (-f)."
             )
+        if "model_arguments" in result:  # (older results did not record them)
+            _check_same_arguments(folder, cell, result["model_arguments"], described_arguments(cell, result.get("env_id")))
+
+
+def _check_same_arguments(folder: str, cell: Cell, stored: dict[str, Any], now: dict[str, Any]) -> None:
+    """The same cell settings can build another model when a yml entry it reads changed since it was trained."""
+    differ = sorted(k for k in {*stored, *now} if stored.get(k) != now.get(k))
+    if differ:
+        details = "; ".join(f"{k}: {stored.get(k, '(not set)')!r} there, {now.get(k, '(not set)')!r} now" for k in differ)
+        raise ValueError(
+            f"{folder}: the finished cell {cell.name} was trained with other model arguments than its settings give "
+            f"now ({details}): the hyperparameter yml entry it reads has changed since. Put the entry back, or run "
+            "into a new folder (-f) so that the table does not mix the two."
+        )
 
 
 def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0,
