@@ -220,6 +220,29 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in text
 
 
+def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
+    """The study's order by regret on LunarLander is AFU < SAC < Cal-QL < IQL. Each pair of the algorithms present
+    holds, is reversed, or is not separated, by the 95 % intervals of the regret."""
+    from sb3_offline.experiments.report import study_ordering
+
+    def entry(algo, regret, low, high):
+        return {"algo": algo, "seeds": [0, 1, 2], "study_regret": regret, "study_regret_low": low,
+                "study_regret_high": high}  # fmt: skip
+
+    results = {"a": entry("afu", 10.0, 8.0, 12.0), "s": entry("sac", 11.0, 9.0, 13.0),
+               "c": entry("calql", 5.0, 4.0, 6.0), "i": entry("iql", 30.0, 25.0, 35.0)}  # fmt: skip
+    text = study_ordering(results, in_progress=True)[0]
+    assert "lowest first: afu < sac < calql < iql. Here (3 seeds): calql < afu < sac < iql so far." in text
+    assert "afu < sac is not separated (the intervals overlap)" in text
+    assert "afu < calql is reversed" in text and "sac < calql is reversed" in text
+    assert "afu < iql holds" in text and "calql < iql holds" in text and text.count(";") == 5  # all 6 pairs
+    assert study_ordering({"a": results["a"]}) == []  # one algorithm: nothing to order
+    one = {k: {**e, "seeds": [0]} for k, e in results.items() if k in "as"}
+    assert "Here (1 seed): afu < sac. Pair by pair, with the 95 % intervals of the regret: afu < sac is not judged yet" in (
+        study_ordering(one)[0])  # fmt: skip
+    assert study_ordering({"a": results["a"], "x": entry("td3", 1.0, 0.0, 2.0)}) == []  # not one of the study's
+
+
 def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):
     """Figures 22-31 of the study: V over (theta, theta_dot) and the deterministic action; V is AFU's and IQL's own
     state-value network, the critic at the policy's action for the others."""

@@ -14,6 +14,7 @@ from sb3_offline.experiments.metrics import (  # noqa: E402
     last_evaluations,
     reference_regret,
     study_regret,
+    study_regret_interval,
     summary,
 )
 
@@ -67,6 +68,22 @@ def test_regrets():
     assert out["study_regret"] == pytest.approx(1.0)  # online points 2 and 3: (3-2) + (3-3)
     assert out["reference_regret"] == pytest.approx(3.0)  # (4-2) + (4-3)
     assert out["final_iqm"] == pytest.approx(3.0)
+
+
+def test_the_regret_interval_resamples_whole_runs():
+    """The regret's interval comes from rliable's bootstrap over the runs (each replicate's curves make its regret):
+    runs that agree give a zero-width interval at the regret; runs that disagree give one around it, and the
+    interval contains the regrets of the runs' extremes."""
+    same = np.tile([0.0, 1.0, 2.0, 3.0], (4, 1))
+    assert study_regret_interval(same, reps=200) == pytest.approx((6.0, 6.0, 6.0))  # (3-0) + (3-1) + (3-2) + 0
+    rng = np.random.default_rng(0)
+    runs = np.cumsum(rng.normal(size=(5, 30)), axis=1) + rng.normal(scale=5.0, size=(5, 1))
+    regret, low, high = study_regret_interval(runs, reps=500)
+    stats = curve_statistics(runs, reps=10)
+    assert regret == pytest.approx(study_regret(stats["iqm"], stats["q3"]))
+    assert low < regret < high
+    assert summary(runs, online_from=10, reps=200)["study_regret_low"] == pytest.approx(
+        study_regret_interval(runs[:, 10:], reps=200)[1])
 
 
 def test_last_one_percent_of_the_evaluations():

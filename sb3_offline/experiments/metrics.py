@@ -90,6 +90,26 @@ def study_regret(iqm_curve, q3_curve) -> float:
     return float(np.sum(q3_curve.max() - iqm_curve))
 
 
+def study_regret_interval(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """(regret, low, high): :func:`study_regret` of ``(runs, points)`` scores (the IQM and Q3 across runs at each
+    point) and its bootstrap confidence interval (rliable's ``get_interval_estimates``: the runs resampled with their
+    whole curves, and the regret computed again from each replicate's curves)."""
+    library, _ = _rliable()
+    scores = np.asarray(scores, dtype=np.float64)
+
+    # rliable resamples the runs of each task (and of each point of a curve) on their own; the regret needs whole
+    # curves, so the bootstrap resamples the runs' indices (one task) and each replicate takes those runs' curves.
+    def regret(rows: np.ndarray) -> np.ndarray:
+        x = scores[rows.astype(int).ravel()]
+        return np.array([study_regret(_column_iqms(x), np.percentile(x, 75, axis=0))])
+
+    np.random.seed(seed)
+    point, interval = library.get_interval_estimates(
+        {"x": np.arange(len(scores), dtype=np.float64)[:, None]}, regret, reps=reps, confidence_interval_size=confidence
+    )
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
 def reference_regret(iqm_curve, reference: float) -> float:
     """Regret against a fixed reference return (the same for every algorithm on an env): ``sum_t (ref - IQM_t)``."""
     return float(np.sum(reference - np.asarray(iqm_curve, dtype=np.float64)))
@@ -110,6 +130,8 @@ def summary(scores, online_from: int = 0, reference: float | None = None, **kwar
     out: dict[str, Any] = {k: v.tolist() for k, v in stats.items()}
     out["final_iqm"], out["final_iqm_low"], out["final_iqm_high"] = final
     out["study_regret"] = study_regret(stats["iqm"][online_from:], stats["q3"][online_from:])
+    _, out["study_regret_low"], out["study_regret_high"] = study_regret_interval(np.asarray(scores)[:, online_from:],
+                                                                                 **kwargs)  # fmt: skip
     if reference is not None:
         out["reference_regret"] = reference_regret(stats["iqm"][online_from:], reference)
     return out

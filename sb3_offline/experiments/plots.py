@@ -111,11 +111,18 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
         fig, ax = plt.subplots(figsize=(6, 4))
         algos = [e["algo"] for e in entries]
         regrets = [e["study_regret"] for e in entries]
-        ax.bar(algos, regrets)
-        ax.set(ylabel="regret (sum of best Q3 - IQM)", title=target)
+        if all("study_regret_low" in e for e in entries):  # (results of older versions have no interval)
+            lows, highs = [e["study_regret_low"] for e in entries], [e["study_regret_high"] for e in entries]
+            errors = [[r - lo for r, lo in zip(regrets, lows)], [hi - r for r, hi in zip(regrets, highs)]]
+            ax.bar(algos, regrets, yerr=errors, capsize=4)
+            regret_rows = [list(r) for r in zip(algos, regrets, lows, highs)]
+            columns = ["algo", "study_regret", "low", "high"]
+        else:
+            ax.bar(algos, regrets)
+            regret_rows, columns = [list(r) for r in zip(algos, regrets)], ["algo", "study_regret"]
+        ax.set(ylabel="regret (sum of best Q3 - IQM), 95 % CI", title=target)
         written += _save(fig, plt, out_dir, f"regret-{name}")
-        regret_rows = [list(r) for r in zip(algos, regrets)]
-        _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), ["algo", "study_regret"], regret_rows)
+        _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), columns, regret_rows)
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))
         for entry in entries:
             written += _grid_plots(folder, entry, out_dir)

@@ -116,8 +116,9 @@ def _offline_pivot(results: dict) -> list[str]:
     return lines
 
 
-def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any]) -> list[str]:
-    """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids beside the page."""
+def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any], regret: bool = False) -> list[str]:
+    """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids (and with ``regret``
+    its regret bars) beside the page."""
     from sb3_offline.experiments.plots import plot_run
 
     os.makedirs(figures_dir, exist_ok=True)
@@ -125,7 +126,7 @@ def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, An
     prefix = os.path.basename(os.path.normpath(folder))
     for path in plot_run(folder, results):
         name = os.path.basename(path)
-        if name.endswith(".png") and name.startswith(("curves-", "grid-")):
+        if name.endswith(".png") and name.startswith(("curves-", "grid-", *(("regret-",) if regret else ()))):
             target = os.path.join(figures_dir, f"{prefix}-{name}")
             shutil.copyfile(path, target)
             lines += [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir)})", ""]
@@ -194,7 +195,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     header = "| target | algo | final IQM [95 % CI] |"
     if normalized:
         header += " normalized final IQM [95 % CI] |"
-    header += " regret (the study's definition) |"
+    header += " regret (the study's definition) [95 % CI] |"
     if study:
         header += f" {label} |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
@@ -203,15 +204,56 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         if normalized:
             score = entry.get("final_normalized_iqm")
             row += " {:.1f} [{:.1f}, {:.1f}] |".format(*score) if score else " |"
-        row += f" {entry['study_regret']:.0f} |"
+        row += f" {_regret(entry)} |"
         if study:
             theirs = study.get(entry["target"], {}).get(entry["algo"])
             row += f" {theirs} |" if theirs is not None else " |"
         lines.append(row)
     lines.append("")
+    if protocol == "offline-to-online" and study:
+        lines += study_ordering(results, finished_cells < len(cells))
     if figures_dir is not None:
-        lines += _figures(folder, figures_dir, page_dir, results)
+        lines += _figures(folder, figures_dir, page_dir, results, regret=protocol == "offline-to-online")
     return lines
+
+
+def _regret(entry: dict[str, Any]) -> str:
+    if "study_regret_low" not in entry:
+        return f"{entry['study_regret']:.0f}"
+    return f"{entry['study_regret']:.0f} [{entry['study_regret_low']:.0f}, {entry['study_regret_high']:.0f}]"
+
+
+def study_ordering(results: dict[str, Any], in_progress: bool = False) -> list[str]:
+    """Whether the seed study's ordering by regret (AFU < SAC < Cal-QL < IQL on LunarLander) holds here: each pair of
+    the algorithms here, in the study's order, as separated the study's way, the other way, or not separated (the 95 %
+    intervals of the regret overlap)."""
+    entries = {e["algo"]: e for e in results.values() if e["algo"] in STUDY_O2O_LUNAR and "study_regret_low" in e}
+    if len(entries) < 2:
+        return []
+    study_order = sorted(STUDY_O2O_LUNAR, key=lambda a: STUDY_O2O_LUNAR[a][1])
+    here = sorted(entries, key=lambda a: entries[a]["study_regret"])
+    verdicts = []
+    for i, a in enumerate(o for o in study_order if o in entries):
+        for b in [o for o in study_order if o in entries][i + 1 :]:
+            x, y = entries[a], entries[b]
+            if min(len(x.get("seeds", [])), len(y.get("seeds", []))) < 2:
+                verdict = "is not judged yet (one seed has no interval)"
+            elif x["study_regret_high"] < y["study_regret_low"]:
+                verdict = "holds"
+            elif y["study_regret_high"] < x["study_regret_low"]:
+                verdict = "is reversed"
+            else:
+                verdict = "is not separated (the intervals overlap)"
+            verdicts.append(f"{a} < {b} {verdict}")
+    seeds = sorted({len(e.get("seeds", [])) for e in entries.values()} - {0})
+    scale = f" ({'/'.join(map(str, seeds))} seed{'s' if seeds != [1] else ''})" if seeds else ""
+    return [
+        f"The study's ordering by regret, lowest first: {' < '.join(study_order)}. Here{scale}: "
+        f"{' < '.join(here)}{' so far' if in_progress else ''}. Pair by pair, with the 95 % intervals of the regret: "
+        f"{'; '.join(verdicts)}. Each regret sums over its own run's evaluation points, so the order compares across "
+        "the two, the magnitudes do not.",
+        "",
+    ]
 
 
 def _selection(folder: str, figures_dir: str | None, page_dir: str) -> list[str]:
