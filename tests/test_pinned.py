@@ -154,3 +154,29 @@ def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():
     frozen = DQN("MlpPolicy", gym.make("FrozenLake-v1"), seed=0)  # a Discrete observation: SB3 one-hot encodes it
     assert make_actor(frozen, frozen.get_env(), deterministic=True)(np.int64(3)) == frozen.predict(3, deterministic=True)[0]
 
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "HalfCheetah-v5"])
+def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env_id):
+    """``replay_actions_only`` recipes (HalfCheetah) ship the behaviour run's actions and first reset seed only: played
+    again, they give back SB3's replay buffer bit for bit, episode ends included; a changed action is caught."""
+    import torch as th
+    from stable_baselines3 import SAC
+
+    th.set_num_threads(1)
+    model = SAC("MlpPolicy", env_id, seed=3, learning_starts=50, policy_kwargs={"net_arch": [16]}, device="cpu")
+    model.learn(260 if env_id == "Pendulum-v1" else 1100)  # Pendulum's episodes end at 200 steps, HalfCheetah's 1000
+    rb, n = model.replay_buffer, model.replay_buffer.pos
+    replay = {"observations": rb.observations[:n, 0], "next_observations": rb.next_observations[:n, 0],
+              "actions": model.policy.unscale_action(rb.actions[:n, 0]), "rewards": rb.rewards[:n, 0],
+              "dones": rb.dones[:n, 0], "timeouts": rb.timeouts[:n, 0]}  # fmt: skip
+    assert replay["dones"].sum() == 1
+    compact = recipes.compact_replay(replay, env_id, 3)
+    assert sorted(compact) == ["actions", "first_reset_seed"]
+    again = recipes.replay_transitions(env_id, compact["actions"], int(compact["first_reset_seed"]))
+    for key, value in replay.items():
+        np.testing.assert_array_equal(again[key], value)
+    changed = {**replay, "actions": replay["actions"].copy()}
+    changed["actions"][5] *= 0.5
+    with pytest.raises(ValueError, match="does not give back its observations"):
+        recipes.compact_replay(changed, env_id, 3)

@@ -63,6 +63,10 @@ class EnvRecipe:
     ref_episodes: int = 20
     sac_kwargs: dict[str, Any] = field(default_factory=dict)
     algo: str = "sac"
+    # ``replay.npz`` keeps only the actions of the behaviour run (and the seed of its first reset); ``medium-replay``
+    # plays them again in the env (:func:`replay_transitions`). For envs whose transitions would make the shipped
+    # files too large (HalfCheetah: 17 floats of observation twice per step against 6 of action).
+    replay_actions_only: bool = False
 
     @property
     def behaviour_class(self):
@@ -154,6 +158,7 @@ RECIPE_ENVS: dict[str, EnvRecipe] = {
         dataset_steps=200_000,
         checkpoint_every=10_000,
         sac_kwargs={"learning_starts": 10_000},
+        replay_actions_only=True,
     ),
 }
 
@@ -330,15 +335,17 @@ def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
     model.save(os.path.join(folder + ".tmp", "expert.zip"))
     model.policy.load_state_dict(checkpoints[medium][2])
     model.save(os.path.join(folder + ".tmp", "medium.zip"))
-    np.savez_compressed(
-        os.path.join(folder + ".tmp", "replay.npz"),
-        observations=rb.observations[:medium_step, 0],
-        next_observations=rb.next_observations[:medium_step, 0],
-        actions=replay_actions,
-        rewards=rb.rewards[:medium_step, 0],
-        dones=rb.dones[:medium_step, 0],
-        timeouts=rb.timeouts[:medium_step, 0],
-    )
+    replay = {
+        "observations": rb.observations[:medium_step, 0],
+        "next_observations": rb.next_observations[:medium_step, 0],
+        "actions": replay_actions,
+        "rewards": rb.rewards[:medium_step, 0],
+        "dones": rb.dones[:medium_step, 0],
+        "timeouts": rb.timeouts[:medium_step, 0],
+    }
+    if recipe.replay_actions_only:
+        replay = compact_replay(replay, recipe.env_id, seed)  # (SB3 seeds the env's first reset with the run's seed)
+    np.savez_compressed(os.path.join(folder + ".tmp", "replay.npz"), **replay)
     scores = {
         "env_id": recipe.env_id,
         "seed": seed,
@@ -360,6 +367,46 @@ def build_behaviour(env_key: str, seed: int = 0, verbose: int = 1) -> str:
         f"medium at step {medium_step} ({checkpoints[medium][1]:.1f})",
     )
     return folder
+
+
+def replay_transitions(env_id: str, actions: np.ndarray, seed: int) -> dict[str, np.ndarray]:
+    """The transitions of a behaviour run played again from its actions, as SB3's replay buffer held them: the env
+    made as SB3 makes it from an id, reset with ``seed`` first and without one after each episode's end (as a
+    ``DummyVecEnv`` resets), observations in the observation space's dtype, rewards, dones and timeouts as float32."""
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=seed)
+    rows: dict[str, list] = {"observations": [], "next_observations": [], "rewards": [], "dones": [], "timeouts": []}
+    for action in actions:
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        for key, value in (("observations", obs), ("next_observations", next_obs), ("rewards", reward),
+                           ("dones", terminated or truncated), ("timeouts", truncated and not terminated)):  # fmt: skip
+            rows[key].append(value)
+        obs = env.reset()[0] if terminated or truncated else next_obs
+    env.close()
+    dtype = env.observation_space.dtype
+    out = {key: np.asarray(rows[key], dtype=dtype if "observations" in key else np.float32) for key in rows}
+    out["actions"] = np.asarray(actions)
+    return out
+
+
+def compact_replay(replay: dict[str, np.ndarray], env_id: str, seed: int) -> dict[str, np.ndarray]:
+    """``replay`` (a behaviour run's transitions) as its actions and first reset seed only, once playing them again
+    here gives back every array bit for bit (a ValueError otherwise: the env is not deterministic here)."""
+    again = replay_transitions(env_id, replay["actions"], seed)
+    for key, value in replay.items():
+        if not np.array_equal(again[key], np.asarray(value).astype(again[key].dtype)) or again[key].shape != value.shape:
+            raise ValueError(f"{env_id}: playing the behaviour run's actions again does not give back its {key}")
+    return {"actions": replay["actions"], "first_reset_seed": np.array(seed, dtype=np.int64)}
+
+
+def load_replay(folder: str, recipe: EnvRecipe) -> dict[str, np.ndarray]:
+    """The behaviour run's transitions that ``medium-replay`` holds: stored whole, or played again from their
+    actions (:func:`compact_replay`)."""
+    with np.load(os.path.join(folder, "replay.npz")) as saved:
+        replay = dict(saved)
+    if "observations" in replay:
+        return replay
+    return replay_transitions(recipe.env_id, replay["actions"], int(replay["first_reset_seed"]))
 
 
 def replay_episodes(replay: dict[str, np.ndarray]) -> list[EpisodeBuffer]:
@@ -439,8 +486,7 @@ def make_dataset(
         policy = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
         episodes = rollout_episodes(env, policy, n_steps=steps, seed=seed + (0 if kind == "medium" else 1_000_000))
     elif kind == "medium-replay":
-        with np.load(os.path.join(folder, "replay.npz")) as replay:
-            episodes = replay_episodes(dict(replay))
+        episodes = replay_episodes(load_replay(folder, recipe))
     else:
         parts = [
             make_dataset(f"{NAMESPACE}/{env_key}/{part}-v0", seed, verbose=verbose, train_behaviour=train_behaviour)
