@@ -621,6 +621,27 @@ def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path,
     assert results["afu/Pendulum-v1"]["seeds"] == [0, 1] and len(os.listdir(os.path.join(folder, "cells"))) == 4
 
 
+def test_a_drain_request_reaches_ray(tmp_path):
+    """On Ray, cells are handed out as CPUs free up: a request made while the first ones run starts no other."""
+    pytest.importorskip("ray")
+    import threading
+
+    from sb3_offline.files import Drained
+
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=400)
+
+    def request_once_running():
+        while not os.path.isdir(os.path.join(folder, "checkpoints")):
+            time.sleep(0.01)
+        open(os.path.join(folder, runner.DRAIN_FILE), "w").close()
+
+    threading.Thread(target=request_once_running, daemon=True).start()
+    with pytest.raises(Drained, match="1 of 4 cells finished"):
+        run_experiment(cells, folder, jobs=1, progress=False, ray_address="local", checkpoint_freq=100)
+    assert os.listdir(os.path.join(folder, "cells")) == [cells[0].name]
+
+
 def test_a_drain_request_reaches_a_process_pool(tmp_path):
     """With worker processes, cells are handed out as workers free up: a request made while the first one runs (its
     first checkpoint is there) lets it finish and be stored, and starts no other."""

@@ -606,7 +606,9 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
     """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
 
     ``address``: ``"auto"`` (the cluster this machine belongs to), a ``ray://`` URL, or ``"local"`` (start a local
-    instance of ``jobs`` CPUs, as the tests do)."""
+    instance of ``jobs`` CPUs, as the tests do). Cells are handed out as the cluster's CPUs free up (at most as many
+    at once as it has, or ``jobs`` when that is more), so that a drain request (:data:`DRAIN_FILE` in ``folder``)
+    starts no new one."""
     try:
         import ray
     except ImportError as e:
@@ -623,9 +625,16 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
             ray.init(address=address, log_to_driver=False, runtime_env=runtime)
     try:
         remote = ray.remote(num_cpus=1)(train_cell)
-        pending = {remote.remote(c, checkpoint_folder(folder, c), checkpoint_freq): c for c in todo}
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
+        at_once = max(jobs, int(ray.cluster_resources().get("CPU", 0)))
+        waiting, pending = list(todo), {}
+        drain = os.path.join(folder, DRAIN_FILE)
+        while waiting or pending:
+            while waiting and len(pending) < at_once and not os.path.exists(drain):
+                cell = waiting.pop(0)
+                pending[remote.remote(cell, checkpoint_folder(folder, cell), checkpoint_freq)] = cell
+            if not pending:
+                break
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=5.0)
             for ref in ready:
                 cell = pending.pop(ref)
                 store_and_clean(folder, cell, ray.get(ref), cells or todo)
