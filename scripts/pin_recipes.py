@@ -4,7 +4,9 @@
 
 writes sb3_offline/datasets/pinned/<env>/ (medium.zip, expert.zip, replay.npz, scores.json, reference.json) and
 prints the size of each file and the time taken, as JSON. ``--references-only`` keeps the shipped behaviour and
-writes only reference.json again (after a change of how the recipes are collected). Users never run this: building
+writes only reference.json again (after a change of how the recipes are collected). ``--trained`` pins the seed-0
+behaviour trained already under the datasets root (``build_behaviour(env, 0)``) instead of training one. Users never
+run this: building
 a pinned recipe is only a seeded collection from these files.
 """
 
@@ -25,12 +27,16 @@ def main() -> None:
     parser.add_argument("envs", nargs="+", help="recipe env keys, e.g. pendulum mountaincar-continuous")
     parser.add_argument("--out", default=PINNED_DIR)
     parser.add_argument("--references-only", action="store_true", help="keep the behaviour; rewrite reference.json")
+    parser.add_argument("--trained", action="store_true", help="pin the behaviour trained already under the datasets root")
     args = parser.parse_args()
     th.set_num_threads(1)
     report = {}
     for env_key in args.envs:
         start = time.time()
-        folder = (write_reference if args.references_only else pin_behaviour)(env_key, args.out)
+        if args.references_only:
+            folder = write_reference(env_key, args.out)
+        else:
+            folder = pin_behaviour(env_key, args.out, trained=args.trained)
         report[env_key] = {
             "seconds": round(time.time() - start, 1),
             "bytes": {name: os.path.getsize(os.path.join(folder, name)) for name in sorted(os.listdir(folder))},

@@ -695,3 +695,34 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
     with pytest.raises(InUseError, match=r"an unknown process \(its lock file does not read\)"):
         run_experiment(cells, str(folder), jobs=0, progress=False)
     assert lock.read_text() == ""  # refused, not removed
+
+
+def test_a_stale_lock_taken_over_by_another_process_meanwhile_is_put_back(tmp_path, monkeypatch):
+    """Two processes find the same dead holder's lock: one moves it aside and takes the folder; the other, moving aside
+    what is there by then, finds the first one's lock, puts it back and is refused. Neither removes the other's."""
+    from sb3_offline import files
+    from sb3_offline.files import InUseError, exclusive_use
+
+    lock = tmp_path / ".running"
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    lock.write_text(json.dumps({"pid": dead.pid, "host": HOST, "started": "then"}))
+    alive = subprocess.Popen(["sleep", "60"])
+    theirs = {"pid": alive.pid, "host": HOST, "started": "now"}
+    real_rename = os.rename
+
+    def taken_over_first(source, target):  # the other process wins the race just before this one moves the lock
+        if os.fspath(source) == str(lock) and json.loads(lock.read_text())["pid"] == dead.pid:
+            lock.write_text(json.dumps(theirs))
+        return real_rename(source, target)
+
+    monkeypatch.setattr(files.os, "rename", taken_over_first)
+    try:
+        with pytest.raises(InUseError, match=rf"in use by process {alive.pid} on this machine since now"):
+            with exclusive_use(lock, "the run folder"):
+                pass
+        assert json.loads(lock.read_text()) == theirs  # put back, whole
+        assert sorted(p.name for p in tmp_path.iterdir()) == [".running"]  # nothing left aside
+    finally:
+        alive.kill()
+        alive.wait()

@@ -229,25 +229,45 @@ def check_pinned_files(folder: str) -> list[str]:
     return changed
 
 
-def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> str:
+def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1, trained: bool = False) -> str:
     """Train the seed-0 behaviour of ``env_key`` (see :func:`build_behaviour`), copy what makes its recipes into
     ``out_dir/<env_key>/`` and write their reference fingerprints (``reference.json``). Maintainers run this once
-    per env (``python scripts/pin_recipes.py``); users build from what it wrote."""
+    per env (``python scripts/pin_recipes.py``); users build from what it wrote. ``trained``: take the seed-0
+    behaviour trained already under this datasets root (``build_behaviour(env_key, 0)``, or a
+    ``make_dataset(..., train_behaviour=True)``) instead of training one."""
     import tempfile
 
     global PINNED_DIR
     shipped = PINNED_DIR
+    target = os.path.join(out_dir, env_key)
+    if trained:
+        folder = behaviour_dir(env_key, 0)
+        if not os.path.isfile(os.path.join(folder, "scores.json")):
+            raise FileNotFoundError(f"no trained {env_key} behaviour at {folder}: train it first (build_behaviour)")
+        _copy_behaviour(env_key, folder, target)
+        return write_reference(env_key, out_dir, verbose)
     with tempfile.TemporaryDirectory() as root, _datasets_path(root):
         PINNED_DIR = out_dir
         try:
-            folder = build_behaviour(env_key, 0, verbose)
-            target = os.path.join(out_dir, env_key)
-            os.makedirs(target, exist_ok=True)
-            for name in PINNED_FILES:
-                shutil.copy(os.path.join(folder, name), os.path.join(target, name))
+            _copy_behaviour(env_key, build_behaviour(env_key, 0, verbose), target)
         finally:
             PINNED_DIR = shipped
     return write_reference(env_key, out_dir, verbose)
+
+
+def _copy_behaviour(env_key: str, folder: str, target: str) -> None:
+    """The files that make ``env_key``'s recipes, from a behaviour folder into ``target`` (a replay kept whole by an
+    earlier version, for a ``replay_actions_only`` recipe, as its actions: :func:`compact_replay`)."""
+    os.makedirs(target, exist_ok=True)
+    for name in PINNED_FILES:
+        shutil.copy(os.path.join(folder, name), os.path.join(target, name))
+    recipe = RECIPE_ENVS[env_key]
+    with np.load(os.path.join(target, "replay.npz")) as saved:
+        replay = dict(saved)
+    if recipe.replay_actions_only and "observations" in replay:
+        with open(os.path.join(folder, "scores.json")) as f:
+            seed = int(json.load(f)["seed"])
+        np.savez_compressed(os.path.join(target, "replay.npz"), **compact_replay(replay, recipe.env_id, seed))
 
 
 def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> str:
