@@ -226,8 +226,8 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
     from sb3_offline.experiments.report import study_ordering
 
     def entry(algo, regret, low, high):
-        return {"algo": algo, "seeds": [0, 1, 2], "study_regret": regret, "study_regret_low": low,
-                "study_regret_high": high}  # fmt: skip
+        return {"algo": algo, "target": "experiments/lunarlandercontinuous/x-v0", "seeds": [0, 1, 2],
+                "study_regret": regret, "study_regret_low": low, "study_regret_high": high}  # fmt: skip
 
     results = {"a": entry("afu", 10.0, 8.0, 12.0), "s": entry("sac", 11.0, 9.0, 13.0),
                "c": entry("calql", 5.0, 4.0, 6.0), "i": entry("iql", 30.0, 25.0, 35.0)}  # fmt: skip
@@ -241,6 +241,8 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
     assert "Here (1 seed): afu < sac. Pair by pair, with the 95 % intervals of the regret: afu < sac is not judged yet" in (
         study_ordering(one)[0])  # fmt: skip
     assert study_ordering({"a": results["a"], "x": entry("td3", 1.0, 0.0, 2.0)}) == []  # not one of the study's
+    other = {"a": results["a"], "s": {**results["s"], "target": "Pendulum-v1"}}
+    assert study_ordering(other) == []  # only LunarLander's entries are held against the study's LunarLander order
 
 
 def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):
@@ -484,6 +486,76 @@ def test_a_finished_cell_whose_yml_entry_changed_since_is_not_counted_as_done(tm
     monkeypatch.setattr(hyperparams, "load_hyperparams", edited)
     with pytest.raises(ValueError, match=r"other model arguments .*expectile: 0\.7 there, 0\.75 now"):
         run_experiment([cell], folder, jobs=0, progress=False)
+
+
+def test_model_arguments_read_the_same_in_every_process():
+    """The record compares as text: sets sorted, numpy scalars as Python's, NaN equal to itself, keys of mixed types
+    sorted by their text, objects by their repr without the memory address."""
+    from sb3_offline.experiments.runner import _canonical, _check_same_arguments
+
+    class Thing:
+        pass
+
+    value = {"s": {3, 1, 2}, "n": np.float32(0.5), "i": np.int64(3), "nan": float("nan"), 2: "two", "b": True,
+             "t": (1, 2), "o": Thing()}  # fmt: skip
+    out = _canonical(value)
+    assert out["s"] == [1, 2, 3] and out["n"] == 0.5 and type(out["i"]) is int and out["nan"] == "nan"
+    assert list(out) == ["2", "b", "i", "n", "nan", "o", "s", "t"] and " at 0x" not in out["o"]
+    assert json.dumps(out) == json.dumps(_canonical(dict(reversed(list(value.items())))))
+    _check_same_arguments("run", _cells()[0], out, _canonical(value))  # the same: no error
+
+
+def test_a_checkpoint_keeps_the_model_arguments_it_was_built_with(tmp_path, pendulum_small, monkeypatch):
+    """A cell resumed from a checkpoint records the arguments its model was built with, and one whose yml entry was
+    edited since its checkpoint stops instead of training its second part under other settings."""
+    import sb3_offline.hyperparams as hyperparams
+    from sb3_offline.experiments import checkpoint
+
+    cell = Cell("offline", "iql", 0, 200, dataset=pendulum_small.id, eval_freq=100, eval_episodes=1, hyperparams=TINY)
+    folder = str(tmp_path / "ck")
+
+    class Stopped(Exception):
+        pass
+
+    real = checkpoint.save_checkpoint
+
+    def save_then_stop(where, model, *args):
+        real(where, model, *args)
+        raise Stopped
+
+    monkeypatch.setattr(checkpoint, "save_checkpoint", save_then_stop)
+    with pytest.raises(Stopped):
+        runner.train_cell(cell, folder, 100)
+    monkeypatch.setattr(checkpoint, "save_checkpoint", real)
+    state = checkpoint.load_checkpoint_state(checkpoint.latest_checkpoint(folder))
+    assert state["extra"]["model_arguments"]["expectile"] == 0.7
+    real_load = hyperparams.load_hyperparams
+
+    def edited(*args, **kwargs):
+        key, params, special = real_load(*args, **kwargs)
+        return key, {**params, "expectile": 0.9}, special
+
+    monkeypatch.setattr(hyperparams, "load_hyperparams", edited)
+    with pytest.raises(ValueError, match=r"the checkpoint of the cell .*\(expectile: 0\.7 there, 0\.9 now\)"):
+        runner.train_cell(cell, folder, 100)
+    monkeypatch.setattr(hyperparams, "load_hyperparams", real_load)
+    result = runner.train_cell(cell, folder, 100)["result"]
+    assert result["resumed_from"] == 100 and result["model_arguments"] == state["extra"]["model_arguments"]
+
+
+def test_checkpoints_that_finished_cells_supersede_are_removed_at_the_start(tmp_path):
+    """A group stored part way (or cells finished another way) leaves checkpoints nothing resumes: the next run removes
+    those whose cells have all finished, and keeps those of unfinished cells."""
+    folder = tmp_path / "run"
+    cells = [Cell("offline", "iql", s, 10, dataset="d/x-v0") for s in (0, 1, 2)]
+    for cell in cells[:2]:
+        _finished_as(str(folder), cell, dataclasses.asdict(cell))
+    root = folder / "checkpoints"
+    for name in ("iql__d-x-v0__seeds0-1", "iql__d-x-v0__seeds0-1-2", cells[0].name, cells[2].name, "other__seeds"):
+        (root / name).mkdir(parents=True)
+    removed = runner.clean_finished_checkpoints(str(folder), cells)
+    assert sorted(removed) == sorted(["iql__d-x-v0__seeds0-1", cells[0].name])
+    assert sorted(p.name for p in root.iterdir()) == sorted(["iql__d-x-v0__seeds0-1-2", cells[2].name, "other__seeds"])
 
 
 def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, capsys):

@@ -157,11 +157,13 @@ def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():
 
 
 @pytest.mark.parametrize("env_id", ["Pendulum-v1", "HalfCheetah-v5"])
-def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env_id):
+def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env_id, tmp_path):
     """``replay_actions_only`` recipes (HalfCheetah) ship the behaviour run's actions and first reset seed only: played
     again, they give back SB3's replay buffer bit for bit, episode ends included; a changed action is caught."""
     import torch as th
     from stable_baselines3 import SAC
+
+    from sb3_offline.datasets.loading import DatasetError
 
     th.set_num_threads(1)
     model = SAC("MlpPolicy", env_id, seed=3, learning_starts=50, policy_kwargs={"net_arch": [16]}, device="cpu")
@@ -172,10 +174,20 @@ def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env
               "dones": rb.dones[:n, 0], "timeouts": rb.timeouts[:n, 0]}  # fmt: skip
     assert replay["dones"].sum() == 1
     compact = recipes.compact_replay(replay, env_id, 3)
-    assert sorted(compact) == ["actions", "first_reset_seed"]
+    assert sorted(compact) == ["actions", "first_reset_seed", "sha256"]
     again = recipes.replay_transitions(env_id, compact["actions"], int(compact["first_reset_seed"]))
     for key, value in replay.items():
         np.testing.assert_array_equal(again[key], value)
+    # medium-replay plays them again, checked against the digest of what the pinning machine got
+    folder = tmp_path / "behaviour"
+    folder.mkdir()
+    np.savez_compressed(folder / "replay.npz", **compact)
+    recipe = recipes.EnvRecipe(env_id, 0, 0, 1, replay_actions_only=True)
+    loaded = recipes.load_replay(str(folder), recipe)
+    assert all(np.array_equal(loaded[k], replay[k]) for k in replay)
+    np.savez_compressed(folder / "replay.npz", **{**compact, "sha256": np.array("0" * 64)})
+    with pytest.raises(DatasetError, match="gave other transitions than on the machine that pinned them"):
+        recipes.load_replay(str(folder), recipe)
     changed = {**replay, "actions": replay["actions"].copy()}
     changed["actions"][5] *= 0.5
     with pytest.raises(ValueError, match="does not give back its observations"):

@@ -414,9 +414,19 @@ def compact_replay(replay: dict[str, np.ndarray], env_id: str, seed: int) -> dic
     here gives back every array bit for bit (a ValueError otherwise: the env is not deterministic here)."""
     again = replay_transitions(env_id, replay["actions"], seed)
     for key, value in replay.items():
-        if not np.array_equal(again[key], np.asarray(value).astype(again[key].dtype)) or again[key].shape != value.shape:
+        value = np.asarray(value)
+        if again[key].dtype != value.dtype or again[key].shape != value.shape or not np.array_equal(again[key], value):
             raise ValueError(f"{env_id}: playing the behaviour run's actions again does not give back its {key}")
-    return {"actions": replay["actions"], "first_reset_seed": np.array(seed, dtype=np.int64)}
+    return {"actions": replay["actions"], "first_reset_seed": np.array(seed, dtype=np.int64),
+            "sha256": np.array(_replay_sha256(again))}  # fmt: skip
+
+
+def _replay_sha256(replay: dict[str, np.ndarray]) -> str:
+    digest = hashlib.sha256()
+    for key in sorted(replay):
+        digest.update(key.encode())
+        digest.update(np.ascontiguousarray(replay[key]).tobytes())
+    return digest.hexdigest()
 
 
 def load_replay(folder: str, recipe: EnvRecipe) -> dict[str, np.ndarray]:
@@ -426,7 +436,16 @@ def load_replay(folder: str, recipe: EnvRecipe) -> dict[str, np.ndarray]:
         replay = dict(saved)
     if "observations" in replay:
         return replay
-    return replay_transitions(recipe.env_id, replay["actions"], int(replay["first_reset_seed"]))
+    again = replay_transitions(recipe.env_id, replay["actions"], int(replay["first_reset_seed"]))
+    if "sha256" in replay and _replay_sha256(again) != str(replay["sha256"]):
+        from sb3_offline.datasets.loading import DatasetError
+
+        raise DatasetError(
+            f"{recipe.env_id}: playing the pinned behaviour run's actions again ({os.path.join(folder, 'replay.npz')}) "
+            "gave other transitions than on the machine that pinned them: this machine's env computes otherwise "
+            "(another MuJoCo or gymnasium version?), so its medium-replay would not be the published data."
+        )
+    return again
 
 
 def replay_episodes(replay: dict[str, np.ndarray]) -> list[EpisodeBuffer]:

@@ -97,8 +97,8 @@ def study_regret_interval(scores, confidence: float = 0.95, reps: int = 2000, se
     library, _ = _rliable()
     scores = np.asarray(scores, dtype=np.float64)
 
-    # rliable resamples the runs of each task (and of each point of a curve) on their own; the regret needs whole
-    # curves, so the bootstrap resamples the runs' indices (one task) and each replicate takes those runs' curves.
+    # The bootstrap resamples the runs' indices (one task), and each replicate takes those runs' whole curves: the
+    # regret is a function of the curves (each point's IQM and Q3, and the best Q3 over the points).
     def regret(rows: np.ndarray) -> np.ndarray:
         x = scores[rows.astype(int).ravel()]
         return np.array([study_regret(_column_iqms(x), np.percentile(x, 75, axis=0))])

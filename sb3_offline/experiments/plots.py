@@ -113,14 +113,15 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
         regrets = [e["study_regret"] for e in entries]
         if all("study_regret_low" in e for e in entries):  # (results of older versions have no interval)
             lows, highs = [e["study_regret_low"] for e in entries], [e["study_regret_high"] for e in entries]
-            errors = [[r - lo for r, lo in zip(regrets, lows)], [hi - r for r, hi in zip(regrets, highs)]]
+            errors = [[max(0.0, r - lo) for r, lo in zip(regrets, lows)], [max(0.0, hi - r) for r, hi in zip(regrets, highs)]]
             ax.bar(algos, regrets, yerr=errors, capsize=4)
             regret_rows = [list(r) for r in zip(algos, regrets, lows, highs)]
-            columns = ["algo", "study_regret", "low", "high"]
+            columns, label = ["algo", "study_regret", "low", "high"], "regret (sum of best Q3 - IQM), 95 % CI"
         else:
             ax.bar(algos, regrets)
             regret_rows, columns = [list(r) for r in zip(algos, regrets)], ["algo", "study_regret"]
-        ax.set(ylabel="regret (sum of best Q3 - IQM), 95 % CI", title=target)
+            label = "regret (sum of best Q3 - IQM)"
+        ax.set(ylabel=label, title=target)
         written += _save(fig, plt, out_dir, f"regret-{name}")
         _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), columns, regret_rows)
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))

@@ -227,7 +227,8 @@ def study_ordering(results: dict[str, Any], in_progress: bool = False) -> list[s
     """Whether the seed study's ordering by regret (AFU < SAC < Cal-QL < IQL on LunarLander) holds here: each pair of
     the algorithms here, in the study's order, as separated the study's way, the other way, or not separated (the 95 %
     intervals of the regret overlap)."""
-    entries = {e["algo"]: e for e in results.values() if e["algo"] in STUDY_O2O_LUNAR and "study_regret_low" in e}
+    entries = {e["algo"]: e for e in results.values() if e["algo"] in STUDY_O2O_LUNAR and "study_regret_low" in e
+               and "lunarlander" in str(e.get("target", "")).lower()}  # fmt: skip
     if len(entries) < 2:
         return []
     study_order = sorted(STUDY_O2O_LUNAR, key=lambda a: STUDY_O2O_LUNAR[a][1])

@@ -132,15 +132,31 @@ def model_arguments(cell: Cell, eval_env_id: str | None) -> tuple[str, dict[str,
     return special.get("policy", "MlpPolicy"), params
 
 
+def _canonical(value: Any) -> Any:
+    """``value`` as JSON that reads the same in every process: dicts by their keys' text, sets sorted, numpy scalars
+    as Python's, NaN and infinities as text, and anything else by its repr (memory addresses left out)."""
+    import math
+
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (set, frozenset)):
+        return sorted((_canonical(v) for v in value), key=lambda v: json.dumps(v, sort_keys=True))
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return re.sub(r" at 0x[0-9a-fA-F]+", "", repr(value))
+
+
 def described_arguments(cell: Cell, eval_env_id: str | None) -> dict[str, Any]:
-    """:func:`model_arguments` as a cell's ``result.json`` records them (``model_arguments``): JSON, with classes,
-    schedules and other objects by their repr (memory addresses left out), and the policy under ``policy``."""
+    """:func:`model_arguments` as a cell's ``result.json`` records them (``model_arguments``): canonical JSON
+    (:func:`_canonical`: classes, schedules and other objects by their repr), the policy under ``policy``."""
     policy, params = model_arguments(cell, eval_env_id)
-
-    def describe(value: Any) -> str:
-        return re.sub(r" at 0x[0-9a-fA-F]+", "", repr(value))
-
-    return json.loads(json.dumps({"policy": policy, **params}, default=describe, sort_keys=True))
+    return _canonical({"policy": policy, **params})
 
 
 def _build(cell: Cell, env: Any, eval_env_id: str | None):
@@ -203,9 +219,11 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder)
         checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
         spent = 0.0
+        arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
-            model = _resume(cell, checkpoint, train_env)
             state = ckpt.load_checkpoint_state(checkpoint)
+            arguments = _resumable_arguments(checkpoint_dir, cell, state, arguments)
+            model = _resume(cell, checkpoint, train_env)
             ckpt.restore_checkpoint(model, state, evaluation, eval_env)
             spent = float(state["extra"].get("seconds", 0.0))
             if recorder is not None:
@@ -217,7 +235,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             returns.gamma = float(model.gamma)  # before the first evaluation, whatever the cell's gamma
 
         def extra() -> dict[str, Any]:
-            return {"seconds": spent + time.time() - start, **({"candidates": recorder.candidates} if recorder else {})}
+            return {"seconds": spent + time.time() - start, "model_arguments": arguments,
+                    **({"candidates": recorder.candidates} if recorder else {})}  # fmt: skip
 
         callbacks: list[Any] = []
         if checkpoint_dir and checkpoint_freq > 0:
@@ -227,7 +246,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         result: dict[str, Any] = {
             "cell": asdict(cell),
             "env_id": eval_env_id,
-            "model_arguments": described_arguments(cell, eval_env_id),
+            "model_arguments": arguments,
             **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
             "resumed_from": model_step(checkpoint),
@@ -288,18 +307,20 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
         checkpoint = buffers = None  # (another group's: start again)
     spent = 0.0
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cells-") as tmp:
-        models, evaluations, eval_envs, env_ids = [], [], [], []
+        models, evaluations, eval_envs, env_ids, arguments = [], [], [], [], []
         for k, cell in enumerate(cells):
             train_env, eval_env = _envs(cell)
             env_ids.append(eval_env.spec.id if eval_env.spec is not None else cell.env)
+            arguments.append(described_arguments(cell, env_ids[-1]))
             eval_env = Monitor(eval_env)
             # (SB3's EvalCallback keeps its evaluations only with a log_path)
             evaluations.append(run.evaluation_callback(eval_env, cell.eval_episodes, log_path=os.path.join(tmp, str(k))))
             eval_envs.append(eval_env)
             if checkpoint is not None:
                 replica = os.path.join(checkpoint, f"replica-{k}")
-                models.append(_resume(cell, replica, train_env, buffers[k]))
                 state = ckpt.load_checkpoint_state(replica)
+                arguments[-1] = _resumable_arguments(checkpoint_dir, cell, state, arguments[-1])
+                models.append(_resume(cell, replica, train_env, buffers[k]))
                 ckpt.restore_checkpoint(models[-1], state, evaluations[-1], eval_env)
                 spent = float(state["extra"].get("seconds", 0.0))
             else:
@@ -318,7 +339,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
 
         def save() -> None:
             ckpt.save_group_checkpoint(checkpoint_dir, batch.models(), evaluations, eval_envs,
-                                       {"seconds": spent + time.time() - start})  # fmt: skip
+                                       {"seconds": spent + time.time() - start, "model_arguments": arguments[0]})  # fmt: skip
 
         callbacks: list[Any] = [OnTimesteps(cells[0].eval_freq, EvaluateReplicas())] if cells[0].eval_freq > 0 else []
         if checkpoint_dir and checkpoint_freq > 0:
@@ -330,7 +351,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
         for k, (cell, evaluation) in enumerate(zip(cells, evaluations)):
             model = batch.model(k)
             run.final_evaluation(model, evaluation)
-            result = {"cell": asdict(cell), "env_id": env_ids[k], "model_arguments": described_arguments(cell, env_ids[k]),
+            result = {"cell": asdict(cell), "env_id": env_ids[k], "model_arguments": arguments[k],
                       **run.summarize(model, evaluation, cell.dataset),
                       "seconds": seconds, "resumed_from": model_step(checkpoint),
                       "batched_with": [c.seed for c in cells]}  # fmt: skip
@@ -507,6 +528,24 @@ def clean_killed_cells(folder: str) -> list[str]:
     return removed
 
 
+def clean_finished_checkpoints(folder: str, cells: list[Cell]) -> list[str]:
+    """Remove the checkpoints that finished cells supersede: a cell's own, and a seed group's whose cells have all
+    finished (left when a group was stored part way, or when its cells were finished another way). Returns their
+    names. A checkpoint of an unfinished cell stays, whatever command runs now."""
+    root = os.path.join(folder, "checkpoints")
+    done = {c.name for c in cells if finished(folder, c)}
+    removed = []
+    for entry in os.listdir(root) if os.path.isdir(root) else []:
+        base, _, seeds = entry.rpartition("__seeds")
+        names = {entry}
+        if base and seeds and all(part.isdigit() for part in seeds.split("-")):
+            names = {f"{base}__seed{s}" for s in seeds.split("-")}
+        if names <= done:
+            shutil.rmtree(os.path.join(root, entry), ignore_errors=True)
+            removed.append(entry)
+    return removed
+
+
 def _recorded_fingerprints(folder: str, cells: list[Cell], dataset: str) -> set[str]:
     """The sha256 of ``dataset`` as the finished cells of ``folder`` among ``cells`` recorded it."""
     recorded = set()
@@ -589,13 +628,26 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
             _check_same_arguments(folder, cell, result["model_arguments"], described_arguments(cell, result.get("env_id")))
 
 
-def _check_same_arguments(folder: str, cell: Cell, stored: dict[str, Any], now: dict[str, Any]) -> None:
+def _resumable_arguments(where: str, cell: Cell, state: dict[str, Any], now: dict[str, Any]) -> dict[str, Any]:
+    """The model arguments a checkpointed cell was built with, refused (:func:`_check_same_arguments`) when its yml
+    entry gives others now: the rest of the cell would train under other settings than its first part."""
+    stored = state["extra"].get("model_arguments")
+    if stored is None:  # a checkpoint of an older version: nothing to compare with
+        return now
+    _check_same_arguments(where, cell, stored, now, finished=False)
+    return stored
+
+
+def _check_same_arguments(folder: str, cell: Cell, stored: dict[str, Any], now: dict[str, Any],
+                          finished: bool = True) -> None:  # fmt: skip
     """The same cell settings can build another model when a yml entry it reads changed since it was trained."""
-    differ = sorted(k for k in {*stored, *now} if stored.get(k) != now.get(k))
+    same = lambda k: json.dumps(stored.get(k), sort_keys=True) == json.dumps(now.get(k), sort_keys=True)  # noqa: E731
+    differ = sorted(k for k in {*stored, *now} if not same(k))
     if differ:
         details = "; ".join(f"{k}: {stored.get(k, '(not set)')!r} there, {now.get(k, '(not set)')!r} now" for k in differ)
+        what = "the finished cell" if finished else "the checkpoint of the cell"
         raise ValueError(
-            f"{folder}: the finished cell {cell.name} was trained with other model arguments than its settings give "
+            f"{folder}: {what} {cell.name} was trained with other model arguments than its settings give "
             f"now ({details}): the hyperparameter yml entry it reads has changed since. Put the entry back, or run "
             "into a new folder (-f) so that the table does not mix the two."
         )
@@ -625,10 +677,10 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
             ray.init(address=address, log_to_driver=False, runtime_env=runtime)
     try:
         remote = ray.remote(num_cpus=1)(train_cell)
-        at_once = max(jobs, int(ray.cluster_resources().get("CPU", 0)))
         waiting, pending = list(todo), {}
         drain = os.path.join(folder, DRAIN_FILE)
         while waiting or pending:
+            at_once = max(jobs, int(ray.cluster_resources().get("CPU", 0)))  # (a cluster that scales grows it)
             while waiting and len(pending) < at_once and not os.path.exists(drain):
                 cell = waiting.pop(0)
                 pending[remote.remote(cell, checkpoint_folder(folder, cell), checkpoint_freq)] = cell
@@ -685,6 +737,7 @@ def run_experiment(
 def _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds):
     started = time.time()
     clean_killed_cells(folder)
+    clean_finished_checkpoints(folder, cells)
     check_same_data(folder, cells)
     check_same_cells(folder, cells)
     with atomic_open(os.path.join(folder, "experiment.json")) as f:  # a refused command leaves the record as it was
