@@ -192,3 +192,26 @@ def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env
     changed["actions"][5] *= 0.5
     with pytest.raises(ValueError, match="does not give back its observations"):
         recipes.compact_replay(changed, env_id, 3)
+
+
+def test_a_pinned_checkpoint_keeps_what_acting_needs(tmp_path):
+    """``acting_only``: the shipped behaviour zips act as the trained model does (the same stochastic actions from the
+    same torch seed) with their critics zeroed and compressed away, and still load as SB3 models."""
+    import torch as th
+    from stable_baselines3 import SAC
+
+    th.set_num_threads(1)
+    model = SAC("MlpPolicy", "Pendulum-v1", seed=0, learning_starts=10, policy_kwargs={"net_arch": [64, 64]}, device="cpu")
+    model.learn(30)
+    path = str(tmp_path / "behaviour.zip")
+    model.save(path)
+    before = os.path.getsize(path)
+    recipes.acting_only(path, SAC)
+    assert os.path.getsize(path) < before / 2
+    loaded = SAC.load(path, device="cpu")
+    assert all(float(p.abs().max()) == 0.0 for p in loaded.policy.critic.parameters())
+    observations = np.random.default_rng(0).normal(size=(20, 3)).astype(np.float32)
+    th.manual_seed(1)
+    mine = loaded.predict(observations, deterministic=False)[0]
+    th.manual_seed(1)
+    np.testing.assert_array_equal(mine, model.predict(observations, deterministic=False)[0])

@@ -257,11 +257,15 @@ def pin_behaviour(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1, tra
 
 def _copy_behaviour(env_key: str, folder: str, target: str) -> None:
     """The files that make ``env_key``'s recipes, from a behaviour folder into ``target`` (a replay kept whole by an
-    earlier version, for a ``replay_actions_only`` recipe, as its actions: :func:`compact_replay`)."""
+    earlier version, for a ``replay_actions_only`` recipe, as its actions: :func:`compact_replay`; the checkpoints of
+    a ``replay_actions_only`` recipe as :func:`acting_only` leaves them)."""
     os.makedirs(target, exist_ok=True)
     for name in PINNED_FILES:
         shutil.copy(os.path.join(folder, name), os.path.join(target, name))
     recipe = RECIPE_ENVS[env_key]
+    if recipe.replay_actions_only:
+        for name in ("medium.zip", "expert.zip"):
+            acting_only(os.path.join(target, name), recipe.behaviour_class)
     with np.load(os.path.join(target, "replay.npz")) as saved:
         replay = dict(saved)
     if recipe.replay_actions_only and "observations" in replay:
@@ -294,6 +298,32 @@ def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -
         finally:
             PINNED_DIR = shipped
     return target
+
+
+def acting_only(path: str, cls) -> None:
+    """Rewrite the SB3 checkpoint ``path`` (SAC, TD3 or DQN) as what acting needs: the policy's own network as it
+    is; the critics and target networks, which only training reads, zeroed; no optimizer moments; the zip
+    compressed (SB3 stores its members uncompressed, and zeros then take no room). ``cls.load`` reads it as before,
+    and ``predict`` gives the same actions."""
+    import tempfile
+    import zipfile
+
+    import torch as th
+
+    model = cls.load(path, device="cpu")
+    with th.no_grad():
+        for name in ("critic", "critic_target", "actor_target", "q_net_target"):
+            module = getattr(model.policy, name, None)
+            if module is not None:
+                for param in module.parameters():
+                    param.zero_()
+    _clear_optimizers(model)
+    with tempfile.TemporaryDirectory() as tmp:
+        plain = os.path.join(tmp, "model.zip")
+        model.save(plain)
+        with zipfile.ZipFile(plain) as source, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as out:
+            for item in source.infolist():
+                out.writestr(item.filename, source.read(item.filename))
 
 
 def _clear_optimizers(model) -> None:
