@@ -1,5 +1,5 @@
-"""EDAC trained offline on the HalfCheetah medium recipe (built on first use: a SAC behaviour run, ~25 min on 2
-cores), then evaluated in the env with its normalized score.
+"""EDAC trained offline on the HalfCheetah medium recipe (built on first use from the pinned behaviour, about two
+minutes), then evaluated in the env with its normalized score.
 
     python examples/edac_halfcheetah.py                                   # 10 critics, eta 1, 100k gradient steps
     python examples/edac_halfcheetah.py --dataset sb3-offline/pendulum/medium-v0 --steps 2000 --net-arch 256 256

@@ -24,8 +24,8 @@ def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
         return recipes.make_dataset(f"sb3-offline/{env_key}/{kind}-v0", verbose=0, n_steps=n_steps, **kwargs)
 
 
-def test_every_recipe_but_halfcheetah_is_pinned():
-    assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot", "lunarlander"]
+def test_every_recipe_is_pinned():
+    assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot", "lunarlander", "halfcheetah"]
     for env_key in PINNED:
         folder = recipes.pinned_folder(env_key)
         assert recipes.check_pinned_files(folder) == []

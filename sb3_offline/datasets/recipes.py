@@ -11,16 +11,16 @@ the *medium* policy (D4RL: "about 1/3 the performance of the expert"). Then, as 
 
 Reference scores (for :func:`normalized_score`) are the random policy's and the expert's mean returns.
 
-**Pinned recipes.** For ``pendulum``, ``mountaincar-continuous``, ``cartpole``, ``acrobot`` and ``lunarlander`` the
-package ships what makes the data (under ``sb3_offline/datasets/pinned/<env>/``): the medium and expert SAC (DQN)
-checkpoints (SB3 zips), the transitions of the behaviour run that ``medium-replay`` holds, the reference scores and the
-reference fingerprint of every kind (see :mod:`sb3_offline.datasets.fingerprint`). Building one of these recipes with the
-default seed 0 is then only a seeded collection, the same on every machine up to float rounding. The build is
-checked against the reference, and a warning names both when they differ.
-``make_dataset(..., train_behaviour=True)`` (or another seed) trains the behaviour locally instead, as
-``halfcheetah`` always does: its checkpoints are not shipped. A dataset's metadata says which
-(``sb3_offline_behaviour``: ``"pinned"`` or ``"trained locally"``). A trained behaviour is cached beside the datasets,
-so building a second recipe of the same env costs only its collection.
+**Pinned recipes.** For every env here (``pendulum``, ``mountaincar-continuous``, ``cartpole``, ``acrobot``,
+``lunarlander``, ``halfcheetah``) the package ships what makes the data (under ``sb3_offline/datasets/pinned/<env>/``):
+the medium and expert SAC (DQN) checkpoints (SB3 zips), the transitions of the behaviour run that ``medium-replay``
+holds (for ``halfcheetah`` its actions only, played again in the env: :func:`replay_transitions`), the reference scores
+and the reference fingerprint of every kind (see :mod:`sb3_offline.datasets.fingerprint`). Building one of these
+recipes with the default seed 0 is then only a seeded collection, the same on every machine up to float rounding. The
+build is checked against the reference, and a warning names both when they differ.
+``make_dataset(..., train_behaviour=True)`` (or another seed) trains the behaviour locally instead. A dataset's
+metadata says which (``sb3_offline_behaviour``: ``"pinned"`` or ``"trained locally"``). A trained behaviour is
+cached beside the datasets, so building a second recipe of the same env costs only its collection.
 """
 
 from __future__ import annotations
