@@ -25,3 +25,24 @@ sb3-offline/cartpole/medium-expert-v0: *dcql_cartpole
 sb3-offline/cartpole/expert-v0: *dcql_cartpole
 sb3-offline/cartpole/random-v0: *dcql_cartpole
 CartPole-v1: *dcql_cartpole
+
+# The Acrobot and LunarLander recipes: the CartPole entry's values (this project's budget for classic control on
+# 2 CPU cores; the default's Atari schedule copies its target every 8000 steps, too seldom for 20k) at the
+# offline tables' 20k steps (results/README.md).
+sb3-offline/acrobot/medium-v0: &dcql_classic
+  <<: *dcql_defaults
+  offline_steps: 20000
+  learning_rate: 1.0e-3
+  batch_size: 64
+  target_update_interval: 500
+sb3-offline/acrobot/medium-replay-v0: *dcql_classic
+sb3-offline/acrobot/medium-expert-v0: *dcql_classic
+sb3-offline/acrobot/expert-v0: *dcql_classic
+sb3-offline/acrobot/random-v0: *dcql_classic
+sb3-offline/lunarlander/medium-v0: *dcql_classic
+sb3-offline/lunarlander/medium-replay-v0: *dcql_classic
+sb3-offline/lunarlander/medium-expert-v0: *dcql_classic
+sb3-offline/lunarlander/expert-v0: *dcql_classic
+sb3-offline/lunarlander/random-v0: *dcql_classic
+Acrobot-v1: *dcql_classic
+LunarLander-v3: *dcql_classic

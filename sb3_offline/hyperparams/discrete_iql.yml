@@ -22,3 +22,20 @@ sb3-offline/cartpole/medium-expert-v0: *diql_cartpole
 sb3-offline/cartpole/expert-v0: *diql_cartpole
 sb3-offline/cartpole/random-v0: *diql_cartpole
 CartPole-v1: *diql_cartpole
+
+# The Acrobot and LunarLander recipes: the default's values (soft target updates suit short runs) at the offline
+# tables' 20k steps (results/README.md).
+sb3-offline/acrobot/medium-v0: &diql_classic
+  <<: *diql_defaults
+  offline_steps: 20000
+sb3-offline/acrobot/medium-replay-v0: *diql_classic
+sb3-offline/acrobot/medium-expert-v0: *diql_classic
+sb3-offline/acrobot/expert-v0: *diql_classic
+sb3-offline/acrobot/random-v0: *diql_classic
+sb3-offline/lunarlander/medium-v0: *diql_classic
+sb3-offline/lunarlander/medium-replay-v0: *diql_classic
+sb3-offline/lunarlander/medium-expert-v0: *diql_classic
+sb3-offline/lunarlander/expert-v0: *diql_classic
+sb3-offline/lunarlander/random-v0: *diql_classic
+Acrobot-v1: *diql_classic
+LunarLander-v3: *diql_classic

@@ -27,3 +27,25 @@ sb3-offline/cartpole/medium-expert-v0: *qrcql_cartpole
 sb3-offline/cartpole/expert-v0: *qrcql_cartpole
 sb3-offline/cartpole/random-v0: *qrcql_cartpole
 CartPole-v1: *qrcql_cartpole
+
+# The Acrobot and LunarLander recipes: the CartPole entry's values (this project's budget for classic control on
+# 2 CPU cores; the default's Atari schedule copies its target every 2000 steps, too seldom for 20k) at the
+# offline tables' 20k steps (results/README.md).
+sb3-offline/acrobot/medium-v0: &qrcql_classic
+  <<: *qrcql_defaults
+  offline_steps: 20000
+  learning_rate: 1.0e-3
+  batch_size: 64
+  target_update_interval: 500
+  policy_kwargs: "dict(net_arch=[256, 256], n_quantiles=50)"
+sb3-offline/acrobot/medium-replay-v0: *qrcql_classic
+sb3-offline/acrobot/medium-expert-v0: *qrcql_classic
+sb3-offline/acrobot/expert-v0: *qrcql_classic
+sb3-offline/acrobot/random-v0: *qrcql_classic
+sb3-offline/lunarlander/medium-v0: *qrcql_classic
+sb3-offline/lunarlander/medium-replay-v0: *qrcql_classic
+sb3-offline/lunarlander/medium-expert-v0: *qrcql_classic
+sb3-offline/lunarlander/expert-v0: *qrcql_classic
+sb3-offline/lunarlander/random-v0: *qrcql_classic
+Acrobot-v1: *qrcql_classic
+LunarLander-v3: *qrcql_classic
