@@ -213,6 +213,26 @@ def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(algo, fixture, reque
     assert together.keys() == alone.keys()
 
 
+def test_ray_trains_the_seeds_of_a_cell_side_by_side_too(pendulum_small, tmp_path):
+    """``--batch-seeds --ray-address``: one Ray task per group, the same files and evaluations as the local groups."""
+    pytest.importorskip("ray")
+    import json
+
+    from sb3_offline.experiments.runner import Cell, run_experiment
+
+    cells = [Cell("offline", algo, seed, 40, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1,
+                  hyperparams={"batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]}})
+             for algo in ("iql", "afu") for seed in (0, 1)]  # fmt: skip
+    on_ray = run_experiment(cells, str(tmp_path / "ray"), jobs=2, progress=False, batch_seeds=True, ray_address="local")
+    local = run_experiment(cells, str(tmp_path / "local"), jobs=0, progress=False, batch_seeds=True)
+    assert on_ray.keys() == local.keys()
+    for cell in cells:
+        result = json.loads((tmp_path / "ray" / "cells" / cell.name / "result.json").read_text())
+        assert result["batched_with"] == [0, 1]
+        a, b = (np.load(tmp_path / run / "cells" / cell.name / "evaluations.npz") for run in ("ray", "local"))
+        np.testing.assert_array_equal(a["results"], b["results"])
+
+
 def test_the_runner_trains_cells_seed_batch_cannot_stack_one_by_one(minari_root, tmp_path):
     """``--batch-seeds`` on image observations (CnnPolicy): SeedBatch refuses to stack them (NotBatchable), and the
     runner trains those cells one by one instead of stopping the experiment."""

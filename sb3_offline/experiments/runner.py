@@ -653,14 +653,14 @@ def _check_same_arguments(folder: str, cell: Cell, stored: dict[str, Any], now: 
         )
 
 
-def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done, checkpoint_freq: int = 0,
-                cells: list[Cell] | None = None) -> None:  # fmt: skip
-    """Each cell as a Ray task of one CPU (one torch thread); the driver stores the results as they come.
+def _run_on_ray(tasks: list[tuple[Any, tuple, list[Cell]]], drain: str, address: str, jobs: int, store) -> None:
+    """Each task (a cell, or with ``--batch-seeds`` a group of seeds: ``(function, arguments, cells)``) as a Ray task
+    of one CPU (one torch thread); the driver stores the outputs as they come (``store(cells, outputs)``).
 
     ``address``: ``"auto"`` (the cluster this machine belongs to), a ``ray://`` URL, or ``"local"`` (start a local
-    instance of ``jobs`` CPUs, as the tests do). Cells are handed out as the cluster's CPUs free up (at most as many
-    at once as it has, or ``jobs`` when that is more), so that a drain request (:data:`DRAIN_FILE` in ``folder``)
-    starts no new one."""
+    instance of ``jobs`` CPUs, as the tests do). Tasks are handed out as the cluster's CPUs free up (at most as many
+    at once as it has, or ``jobs`` when that is more), so that a drain request (the file ``drain``) starts no new
+    one."""
     try:
         import ray
     except ImportError as e:
@@ -676,21 +676,21 @@ def _run_on_ray(todo: list[Cell], folder: str, address: str, jobs: int, on_done,
         else:
             ray.init(address=address, log_to_driver=False, runtime_env=runtime)
     try:
-        remote = ray.remote(num_cpus=1)(train_cell)
-        waiting, pending = list(todo), {}
-        drain = os.path.join(folder, DRAIN_FILE)
+        remotes: dict[Any, Any] = {}
+        waiting, pending = list(tasks), {}
         while waiting or pending:
             at_once = max(jobs, int(ray.cluster_resources().get("CPU", 0)))  # (a cluster that scales grows it)
             while waiting and len(pending) < at_once and not os.path.exists(drain):
-                cell = waiting.pop(0)
-                pending[remote.remote(cell, checkpoint_folder(folder, cell), checkpoint_freq)] = cell
+                function, arguments, group = waiting.pop(0)
+                remote = remotes.setdefault(function, ray.remote(num_cpus=1)(function))
+                pending[remote.remote(*arguments)] = (function, group)
             if not pending:
                 break
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=5.0)
             for ref in ready:
-                cell = pending.pop(ref)
-                store_and_clean(folder, cell, ray.get(ref), cells or todo)
-                on_done(len(pending))
+                function, group = pending.pop(ref)
+                output = ray.get(ref)
+                store(group, output if function is _train_group else [output])
     finally:
         if started:
             ray.shutdown()
@@ -756,13 +756,6 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
 
     report(0)
 
-    def cell_done(still_pending: int) -> None:
-        nonlocal done
-        done += 1
-        report(min(jobs or 1, still_pending))
-
-    if batch_seeds and ray_address is not None:
-        raise ValueError("batch_seeds runs the groups on local processes; it does not take Ray yet")
     drain = os.path.join(folder, DRAIN_FILE)
 
     def store_group(group: list[Cell], outputs: list[dict[str, Any]]) -> None:
@@ -778,8 +771,12 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
     else:
         tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq), [c]) for c in todo]
     if ray_address is not None:
-        if todo:
-            _run_on_ray(todo, folder, ray_address, jobs or 1, cell_done, checkpoint_freq, cells)
+        if tasks:
+            def store_and_report(group: list[Cell], outputs: list[dict[str, Any]]) -> None:
+                store_group(group, outputs)
+                report(min(jobs or 1, len(todo) - (done - (len(cells) - len(todo)))))
+
+            _run_on_ray(tasks, drain, ray_address, jobs or 1, store_and_report)
     elif jobs == 0:
         with interrupts_end_workers():
             for function, arguments, group in tasks:
@@ -807,7 +804,7 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
                     store_group(group, outputs if batch_seeds else [outputs])
     report(0)
     if done < len(cells) and os.path.exists(drain):
-        _record_timing(folder, {"cells_run": done - (len(cells) - len(todo)), "jobs": jobs, "ray": False,
+        _record_timing(folder, {"cells_run": done - (len(cells) - len(todo)), "jobs": jobs, "ray": ray_address is not None,
                                 "wall_seconds": round(time.time() - started, 1), "drained": True})  # fmt: skip
         raise Drained(f"stopped as {drain} asked: {done} of {len(cells)} cells finished; the same command goes on")
     results = collect_results(cells, folder, reference)
