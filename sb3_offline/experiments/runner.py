@@ -682,8 +682,9 @@ def _run_on_ray(tasks: list[tuple[Any, tuple, list[Cell]]], drain: str, address:
             at_once = max(jobs, int(ray.cluster_resources().get("CPU", 0)))  # (a cluster that scales grows it)
             while waiting and len(pending) < at_once and not os.path.exists(drain):
                 function, arguments, group = waiting.pop(0)
-                remote = remotes.setdefault(function, ray.remote(num_cpus=1)(function))
-                pending[remote.remote(*arguments)] = (function, group)
+                if function not in remotes:  # (one remote function each: made once, exported once)
+                    remotes[function] = ray.remote(num_cpus=1)(function)
+                pending[remotes[function].remote(*arguments)] = (function, group)
             if not pending:
                 break
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=5.0)
