@@ -344,7 +344,7 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
     from sb3_offline.experiments.offline_to_online import SOURCE_FILE
     from sb3_offline.experiments.plan import plan, source_plan
 
-    out = plan(cells, folder, env_id=getattr(args, "env", None))
+    out = plan(cells, folder, env_id=getattr(args, "env", None), batch_seeds=getattr(args, "batch_seeds", False))
     kept = os.path.join(folder, SOURCE_FILE)
     source_missing = args.protocol == "offline-to-online" and not args.datasets and not dataset_exists(cells[0].dataset)
     if source_missing and os.path.isfile(kept):

@@ -66,6 +66,24 @@ def test_plan_measures_and_runs_nothing(tmp_path, capsys):
     assert "no cell was trained" in out and not (tmp_path / "run" / "cells").exists()
 
 
+def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulum_small, capsys):
+    """``--plan --batch-seeds``: each group of seeds is timed as it will train (SeedBatch), and its cells cost their
+    share of the group's steps; without the flag, each seed is timed alone."""
+    argv = ["experiment", "offline", "--datasets", pendulum_small.id, "--algos", "iql", "--seeds", "3", "--steps", "200",
+            "--eval-freq", "100", "--eval-episodes", "1", "-f", str(tmp_path / "run"), "--plan",
+            "-params", "batch_size:16", "policy_kwargs:dict(net_arch=[16])"]  # fmt: skip
+    assert main([*argv, "--batch-seeds"]) == 0
+    together = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    key = f"offline/iql/{pendulum_small.id}/3 seeds side by side"
+    assert together["rates"][key]["offline"] > 0 and not (tmp_path / "run" / "cells").exists()
+    evaluation = together["rates"][f"offline/iql/{pendulum_small.id}"]["evaluation"]
+    for cell in together["cells"]:  # 200 steps at the group's per-seed rate, and 3 evaluations of up to 200 steps
+        assert cell["seconds"] == pytest.approx(200 * together["rates"][key]["offline"] + 3 * 200 * evaluation, abs=0.1)
+    assert main(argv) == 0
+    alone = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert key not in alone["rates"] and alone["cells_to_run"] == 3
+
+
 @pytest.mark.parametrize("content,problem", [("default: {beta: [1, 2\n", "line 2"),
                                              ("default: !!python/object/apply:os.system ['true']\n", "line 1")])
 def test_a_yaml_file_that_is_not_plain_yaml_is_one_line(tmp_path, capsys, content, problem):

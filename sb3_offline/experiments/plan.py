@@ -3,7 +3,9 @@
 For each (protocol, algorithm, target) the plan times a short run of the cell's own model on one torch thread (a few
 warm-up steps, then ``n`` timed steps in each phase the cell has), and one evaluation step of its policy in the
 evaluation env. A cell's estimate is its steps at those rates plus its evaluations at the env's longest episode (an
-upper bound: early episodes often end sooner). The cells still to run and the finished ones are told apart.
+upper bound: early episodes often end sooner). The cells still to run and the finished ones are told apart. With
+``batch_seeds`` (``--batch-seeds``), each group of seeds still to run is timed as it will train, side by side
+(:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs its share of the group's steps.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import os
 import time
 from typing import Any
 
-from sb3_offline.experiments.runner import Cell, _build, _envs, check_same_cells, finished
+from sb3_offline.experiments.runner import Cell, _build, _envs, batchable, check_same_cells, finished, seed_groups
 
 
 def _timed_learn(model: Any, steps: int) -> float:
@@ -53,6 +55,26 @@ def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, f
     return rates
 
 
+def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20) -> float | None:
+    """Seconds per timestep of each of ``cells`` (a group of seeds) trained side by side: the group's time per
+    offline step over its size. ``None`` when ``SeedBatch`` cannot stack the models (they train one by one)."""
+    from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
+
+    models = []
+    for cell in cells:
+        probe = dataclasses.replace(cell, steps=warmup + steps)
+        train_env, eval_env = _envs(probe)
+        models.append(_build(probe, train_env, eval_env.spec.id if eval_env.spec is not None else cell.env))
+    try:
+        batch = SeedBatch.of_models(models)
+    except NotBatchable:
+        return None
+    batch.learn(warmup)
+    start = time.perf_counter()
+    batch.learn(steps, reset_num_timesteps=False)
+    return (time.perf_counter() - start) / steps / len(cells)
+
+
 def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int) -> float:
     """The estimated seconds of one cell at ``rates`` (see :func:`measure_rates`)."""
     offline = min(cell.steps, int(cell.hyperparams.get("offline_steps", 0))) if cell.protocol == "offline-to-online" else 0
@@ -68,9 +90,11 @@ def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int) -> flo
     )
 
 
-def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = None) -> dict[str, Any]:
+def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = None,
+         batch_seeds: bool = False) -> dict[str, Any]:  # fmt: skip
     """The plan of an experiment: per cell its estimate (and whether it is finished in ``folder``), and the total
-    core-hours of the cells still to run. Measures each (protocol, algorithm, target) once.
+    core-hours of the cells still to run. Measures each (protocol, algorithm, target) once, and with ``batch_seeds``
+    each group of seeds still to run once per group size.
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured as the uniform protocol's steps of
     its algorithm on ``env_id``, for both phases: an upper bound, as an offline step makes no env step."""
@@ -81,6 +105,17 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     check_same_cells(folder, cells)  # a plan that counts a cell of other settings as done would be wrong too
     th.set_num_threads(1)
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
+    group_rates: dict[str, float | None] = {}  # per (algorithm, data, group size): each seed's offline rate
+    batched: dict[str, float] = {}  # a cell still to run, in a group of seeds -> that rate
+    if batch_seeds:
+        groups = seed_groups([c for c in cells if not finished(folder, c)])
+        for group in (g for g in groups if len(g) > 1 and batchable(g[0])):
+            key = f"{group[0].protocol}/{group[0].algo}/{group[0].dataset}/{len(group)} seeds side by side"
+            if key not in group_rates:
+                group_rates[key] = measure_batched_rate(group, steps)
+            rate = group_rates[key]
+            if rate is not None:
+                batched.update({c.name: rate for c in group})
     rows = []
     for cell in cells:
         # a variant (a selection grid's point, an --ablate change) may cost otherwise: each is measured on its own
@@ -96,6 +131,8 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
                 rates["offline"] = rates["online"]
             measured[key] = (rates, int(limit or 1000))
         rates, episode_steps = measured[key]
+        if cell.name in batched:
+            rates = {**rates, "offline": batched[cell.name]}
         rows.append({
             "cell": cell.name, "steps": cell.steps, "done": finished(folder, cell),
             "seconds": round(cell_seconds(cell, rates, episode_steps), 1),
@@ -104,7 +141,8 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     return {
         "folder": os.path.abspath(folder),
         "cells": rows,
-        "rates": {"/".join(k): v[0] for k, v in measured.items()},
+        "rates": {**{"/".join(k): v[0] for k, v in measured.items()},
+                  **{k: {"offline": r} for k, r in group_rates.items() if r is not None}},
         "cells_to_run": sum(not r["done"] for r in rows),
         "core_hours": round(todo / 3600, 2),
     }
