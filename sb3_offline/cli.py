@@ -369,9 +369,16 @@ def cmd_plot(args: argparse.Namespace) -> int:
     """``sb3-offline plot RUN_FOLDER``: an experiment's curves, histograms and regret bars, with CSV beside each."""
     from sb3_offline.experiments.plots import plot_run
 
+    results = None
     if not os.path.isfile(os.path.join(args.run_folder, "results.json")):
-        raise CLIError(f"{args.run_folder} holds no results.json: give the folder of an `sb3-offline experiment` run")
-    for path in plot_run(args.run_folder):
+        if not os.path.isfile(os.path.join(args.run_folder, "experiment.json")):
+            raise CLIError(f"{args.run_folder} holds no experiment.json: give the folder of an `sb3-offline experiment` run")
+        from sb3_offline.experiments.report import folder_results
+
+        _, results, done = folder_results(args.run_folder)  # a run in progress (or drained): its finished cells
+        if not done:
+            raise CLIError(f"{args.run_folder}: no cell has finished yet, so there is nothing to plot")
+    for path in plot_run(args.run_folder, results):
         print(path)
     return 0
 

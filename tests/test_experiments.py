@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import subprocess
 import time
 
@@ -151,7 +152,17 @@ def test_plots_with_their_numbers_beside(tmp_path, capsys):
     np.testing.assert_allclose([float(r[2]) for r in sac], results["sac/Pendulum-v1"]["iqm"])
     with open(folder / "plots" / "histogram-Pendulum-v1.csv") as f:
         assert sum(1 for _ in f) == 1 + 2 * 2  # header, then the last point of each of 2 seeds, for 2 algorithms
-    assert main(["plot", str(tmp_path)]) == 2 and "holds no results.json" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path)]) == 2 and "holds no experiment.json" in capsys.readouterr().err
+    # a run in progress (drained, or stopped) has no results.json yet: its finished cells are plotted
+    os.remove(folder / "results.json")
+    shutil.rmtree(folder / "plots")
+    shutil.rmtree(folder / "cells" / _cells()[0].name)
+    assert main(["plot", str(folder)]) == 0
+    with open(folder / "plots" / "histogram-Pendulum-v1.csv") as f:
+        assert sum(1 for _ in f) == 1 + 2 + 1  # sac now has one finished seed
+    for name in os.listdir(folder / "cells"):
+        shutil.rmtree(folder / "cells" / name)
+    assert main(["plot", str(folder)]) == 2 and "no cell has finished yet" in capsys.readouterr().err
 
 
 def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, minari_root):

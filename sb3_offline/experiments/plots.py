@@ -33,6 +33,14 @@ def _pyplot():
     return plt
 
 
+def _title(target: str, width: int = 48) -> str:
+    """A plot's title: a long dataset id broken after its ``/`` so that it fits above the axes."""
+    if len(target) <= width or "/" not in target:
+        return target
+    head, _, tail = target.rpartition("/")
+    return f"{head}/\n{tail}"
+
+
 def _write_csv(path: str, header: list[str], rows: list[list[Any]]) -> None:
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
@@ -89,7 +97,7 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
             rows += [[entry["algo"], int(t[i]), entry["iqm"][i], entry["q1"][i], entry["q3"][i]] for i in range(len(t))]
         if switch is not None:
             ax.axvline(switch, color="k", linestyle="--", linewidth=1, label="offline -> online")
-        ax.set(xlabel="timesteps", ylabel="evaluation return (IQM, Q1-Q3)", title=target)
+        ax.set(xlabel="timesteps", ylabel="evaluation return (IQM, Q1-Q3)", title=_title(target))
         ax.legend()
         written += _save(fig, plt, out_dir, f"curves-{name}")
         _write_csv(os.path.join(out_dir, f"curves-{name}.csv"), ["algo", "timestep", "iqm", "q1", "q3"], rows)
@@ -102,7 +110,7 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
             values = last_evaluations(curves)
             ax.hist(values, bins=20, alpha=0.5, label=entry["algo"])
             rows += [[entry["algo"], float(v)] for v in values]
-        ax.set(xlabel="evaluation return, last 1 % of the points", ylabel="count", title=target)
+        ax.set(xlabel="evaluation return, last 1 % of the points", ylabel="count", title=_title(target))
         ax.legend()
         written += _save(fig, plt, out_dir, f"histogram-{name}")
         _write_csv(os.path.join(out_dir, f"histogram-{name}.csv"), ["algo", "return"], rows)
@@ -121,7 +129,7 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
             ax.bar(algos, regrets)
             regret_rows, columns = [list(r) for r in zip(algos, regrets)], ["algo", "study_regret"]
             label = "regret (sum of best Q3 - IQM)"
-        ax.set(ylabel=label, title=target)
+        ax.set(ylabel=label, title=_title(target))
         written += _save(fig, plt, out_dir, f"regret-{name}")
         _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), columns, regret_rows)
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))
