@@ -608,7 +608,7 @@ def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_pa
     """The source's seeds and actions go into the run folder; in a datasets root without the source, the same command
     writes it again by playing them (the same sha256), and a changed action is detected, not trained on."""
     from sb3_offline.datasets.loading import DatasetError, dataset_exists
-    from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source, replay_source
+    from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source, replay_source, source_actions
     from sb3_offline.run import dataset_summary
 
     folder = str(tmp_path / "run")
@@ -617,7 +617,9 @@ def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_pa
     folder_source(folder, *args, jobs=0)
     original = dataset_summary(dataset)["sha256"]
     saved = dict(np.load(os.path.join(folder, SOURCE_FILE)))
-    assert saved["lengths"].tolist() == [999] * 4 and saved["actions"].shape == (3996, 1)
+    actions = source_actions(saved)
+    assert saved["lengths"].tolist() == [999] * 4 and actions.shape == (3996, 1) and actions.dtype == np.float32
+    assert "actions" not in saved and saved["action_planes"].shape == (4, 3996)  # stored as byte planes
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "elsewhere"))
     assert not dataset_exists(dataset)
     argv = ["experiment", "offline-to-online", "--env", "MountainCarContinuous-v0", "--algos", "iql", "--seeds", "1",
@@ -630,8 +632,9 @@ def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_pa
     folder_source(folder, *args, jobs=0)  # played again: no source run (it would take minutes on a real source)
     assert dataset_summary(dataset)["sha256"] == original
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "third"))
-    saved["actions"][5] = -saved["actions"][5]
-    np.savez(tmp_path / "tampered.npz", **saved)
+    actions[5] = -actions[5]  # (written in the earlier layout, which is still read: plain actions)
+    np.savez(tmp_path / "tampered.npz", **{k: v for k, v in saved.items() if not k.startswith("action_")},
+             actions=actions)  # fmt: skip
     with pytest.raises(DatasetError, match="other bytes"):
         replay_source(str(tmp_path / "tampered.npz"))
     assert not dataset_exists(dataset)
@@ -704,13 +707,16 @@ def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path,
     assert results["afu/Pendulum-v1"]["seeds"] == [0, 1] and len(os.listdir(os.path.join(folder, "cells"))) == 4
 
 
-def test_a_drain_request_reaches_ray(tmp_path):
-    """On Ray, cells are handed out as CPUs free up: a request made while the first ones run starts no other."""
-    pytest.importorskip("ray")
+@pytest.mark.parametrize("ray_address", [None, "local"])
+def test_a_drain_request_reaches_a_process_pool_and_ray(tmp_path, ray_address):
+    """With worker processes (or Ray tasks), cells are handed out as workers (CPUs) free up: a request made while the
+    first one runs (its first checkpoint is there) lets it finish and be stored, and starts no other."""
     import threading
 
     from sb3_offline.files import Drained
 
+    if ray_address is not None:
+        pytest.importorskip("ray")
     folder = str(tmp_path / "run")
     cells = _cells(steps=400)
 
@@ -721,30 +727,10 @@ def test_a_drain_request_reaches_ray(tmp_path):
 
     threading.Thread(target=request_once_running, daemon=True).start()
     with pytest.raises(Drained, match="1 of 4 cells finished"):
-        run_experiment(cells, folder, jobs=1, progress=False, ray_address="local", checkpoint_freq=100)
+        run_experiment(cells, folder, jobs=1, progress=False, checkpoint_freq=100, ray_address=ray_address)
     assert os.listdir(os.path.join(folder, "cells")) == [cells[0].name]
-
-
-def test_a_drain_request_reaches_a_process_pool(tmp_path):
-    """With worker processes, cells are handed out as workers free up: a request made while the first one runs (its
-    first checkpoint is there) lets it finish and be stored, and starts no other."""
-    import threading
-
-    from sb3_offline.files import Drained
-
-    folder = str(tmp_path / "run")
-    cells = _cells(steps=400)
-
-    def request_once_running():
-        while not os.path.isdir(os.path.join(folder, "checkpoints")):
-            time.sleep(0.01)
-        open(os.path.join(folder, runner.DRAIN_FILE), "w").close()
-
-    threading.Thread(target=request_once_running, daemon=True).start()
-    with pytest.raises(Drained, match="1 of 4 cells finished"):
-        run_experiment(cells, folder, jobs=1, progress=False, checkpoint_freq=100)
-    assert os.listdir(os.path.join(folder, "cells")) == [cells[0].name]
-    assert json.load(open(os.path.join(folder, "timing.json")))[-1]["drained"] is True
+    timing = json.load(open(os.path.join(folder, "timing.json")))[-1]
+    assert timing["drained"] is True and timing["ray"] is (ray_address is not None)
 
 
 def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):

@@ -106,6 +106,25 @@ def _write_source(dataset_id: str, episodes: list[Any], env_id: str, sources, de
 SOURCE_FILE = "source.npz"
 
 
+def _packed_actions(actions: np.ndarray) -> dict[str, np.ndarray]:
+    """``actions`` as ``source.npz`` stores them: their bytes split into planes (every value's first byte, then every
+    value's second, ...), which compress a quarter better than the values side by side (float32 actions' exponent
+    bytes repeat; their last mantissa bytes do not)."""
+    actions = np.ascontiguousarray(actions)
+    planes = actions.view(np.uint8).reshape(-1, actions.dtype.itemsize).T
+    return {"action_planes": np.ascontiguousarray(planes), "action_shape": np.array(actions.shape, dtype=np.int64),
+            "action_dtype": np.array(actions.dtype.str)}  # fmt: skip
+
+
+def source_actions(saved: Any) -> np.ndarray:
+    """The actions of a ``source.npz`` (an open ``np.load``): packed (:func:`_packed_actions`), or as an earlier
+    version stored them (``actions``)."""
+    if "actions" in saved:
+        return saved["actions"]
+    planes, dtype = saved["action_planes"], np.dtype(str(saved["action_dtype"]))
+    return np.ascontiguousarray(planes.T).view(dtype).reshape(tuple(saved["action_shape"]))
+
+
 def save_source(dataset_id: str, path: str) -> str:
     """Write what makes the source dataset ``dataset_id`` (its episodes' seeds and actions, its env, description and
     sha256) to ``path``, atomically. Returns ``path``."""
@@ -133,7 +152,7 @@ def save_source(dataset_id: str, path: str) -> str:
             about=np.array(json.dumps(about)),
             seeds=np.array(seeds, dtype=np.int64),
             lengths=np.array([len(ep.actions) for ep in episodes], dtype=np.int64),
-            actions=np.concatenate([np.asarray(ep.actions) for ep in episodes]),
+            **_packed_actions(np.concatenate([np.asarray(ep.actions) for ep in episodes])),
         )
     return path
 
@@ -153,7 +172,7 @@ def replay_source(path: str) -> str:
 
     with np.load(path) as saved:
         about = json.loads(str(saved["about"]))
-        seeds, lengths, actions = saved["seeds"], saved["lengths"], saved["actions"]
+        seeds, lengths, actions = saved["seeds"], saved["lengths"], source_actions(saved)
     env = gym.make(about["env_id"])
     starts = np.concatenate([[0], np.cumsum(lengths)])
     episodes = []
