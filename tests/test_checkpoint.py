@@ -217,3 +217,121 @@ def test_a_batched_group_killed_mid_run_resumes_to_the_same_evaluations(tmp_path
         assert resumed["timesteps"].tolist() == expected["timesteps"].tolist()
         np.testing.assert_array_equal(resumed["results"], expected["results"])  # bit for bit
     assert not os.path.exists(group_checkpoint_folder(folder, cells))  # the stored group drops its checkpoints
+
+
+def _fake_checkpoint(folder: str, name: str, step: int, marker: str = "state.pkl") -> None:
+    """The files :func:`~sb3_offline.experiments.checkpoint.latest_checkpoint` looks for, without a model."""
+    where = os.path.join(folder, "checkpoints", name, f"step-{step}")
+    os.makedirs(where)
+    open(os.path.join(where, marker), "w").close()
+    with open(os.path.join(folder, "checkpoints", name, "latest.json"), "w") as f:
+        json.dump({"step": f"step-{step}"}, f)
+
+
+def test_seed_groups_pass_over_no_checkpoint(tmp_path):
+    """With ``--batch-seeds``, the checkpoints decide the groups first: a group checkpoint makes its group again when
+    all its seeds are asked for; a cell with a checkpoint of its own, or whose group cannot be made again, trains
+    alone (from its checkpoint); the rest group as usual."""
+    from sb3_offline.experiments.checkpoint import GROUP_MARKER
+    from sb3_offline.experiments.runner import replica_checkpoint, seed_groups
+
+    folder = str(tmp_path)
+    iql = [Cell("offline", "iql", s, 100, dataset="d/x-v0") for s in range(5)]
+    afu = [Cell("offline", "afu", s, 100, dataset="d/x-v0") for s in range(3)]
+    seeds = lambda groups: [[(c.algo, c.seed) for c in g] for g in groups]  # noqa: E731
+    assert seeds(seed_groups(iql + afu, folder)) == [[("iql", s) for s in range(5)], [("afu", s) for s in range(3)]]
+
+    _fake_checkpoint(folder, "iql__d-x-v0__seeds2-0", 300, GROUP_MARKER)  # a group of seeds 2 and 0, in that order
+    _fake_checkpoint(folder, "iql__d-x-v0__seed4", 200)  # seed 4 ran without --batch-seeds
+    _fake_checkpoint(folder, "afu__d-x-v0__seeds0-1", 100, GROUP_MARKER)  # seed 0 of it is not asked for below
+    os.makedirs(os.path.join(folder, "checkpoints", "afu__d-x-v0__seeds1-2"))  # no whole checkpoint: not one
+    groups = seed_groups(iql + afu[1:], folder)
+    assert seeds(groups) == [[("iql", 2), ("iql", 0)], [("iql", 4)], [("afu", 1)], [("iql", 1), ("iql", 3)],
+                             [("afu", 2)]]  # fmt: skip
+    step, k, group = replica_checkpoint(folder, afu[1])
+    assert step.endswith(os.path.join("afu__d-x-v0__seeds0-1", "step-100")) and (k, group) == (1, [0, 1])
+    assert replica_checkpoint(folder, afu[2]) is None and replica_checkpoint(folder, iql[4]) is None
+    assert replica_checkpoint(folder, iql[0])[1:] == (1, [2, 0])
+
+    _fake_checkpoint(folder, "iql__d-x-v0__seed0", 100)  # seed 0 has a checkpoint of its own: the group cannot resume
+    assert seeds(seed_groups(iql, folder)) == [[("iql", 0)], [("iql", 2)], [("iql", 4)], [("iql", 1), ("iql", 3)]]
+    assert seeds(seed_groups(iql)) == [[("iql", s) for s in range(5)]]  # (no folder: the settings alone)
+
+
+def _stop_the_group_after(monkeypatch, step: int):
+    """Make :func:`save_group_checkpoint` raise once it has written the checkpoint of ``step``."""
+    from sb3_offline.experiments import checkpoint
+
+    class Stopped(Exception):
+        pass
+
+    real = checkpoint.save_group_checkpoint
+
+    def save_then_stop(folder, models, *args):
+        real(folder, models, *args)
+        if models[0].num_timesteps >= step:
+            raise Stopped
+
+    monkeypatch.setattr(checkpoint, "save_group_checkpoint", save_then_stop)
+    return Stopped
+
+
+def _short_group(seeds=(0, 1)) -> list[Cell]:
+    return [Cell("offline", "iql", seed, 200, dataset="tests/pendulum/random-v0", eval_freq=50, eval_episodes=1,
+                 hyperparams=TINY) for seed in seeds]  # fmt: skip
+
+
+def test_a_group_checkpoint_goes_on_cell_by_cell_without_batch_seeds(tmp_path, pendulum_small, monkeypatch):
+    """A group stopped after its checkpoint, then run without ``--batch-seeds``: each cell goes on alone from its
+    replica (nothing trained is lost), with the group's evaluations up to there, and says so in its result."""
+    import torch as th
+
+    from sb3_offline.experiments.runner import group_checkpoint_folder, run_experiment, train_cells_together
+
+    th.set_num_threads(1)
+    cells = _short_group()
+    whole = [np.load(io.BytesIO(o["evaluations"])) for o in train_cells_together(cells)]
+    folder = str(tmp_path / "run")
+    Stopped = _stop_the_group_after(monkeypatch, 100)
+    with pytest.raises(Stopped):
+        run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
+    monkeypatch.undo()
+    assert os.path.isdir(group_checkpoint_folder(folder, cells))
+    run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100)
+    for cell, expected in zip(cells, whole):
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            result = json.load(f)
+        assert result["resumed_from"] == 100 and result["batched_with"] == [0, 1] and result["batched_until"] == 100
+        assert result["timesteps"] == 200
+        resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
+        assert resumed["timesteps"].tolist() == expected["timesteps"].tolist() == [50, 100, 150, 200]
+        np.testing.assert_array_equal(resumed["results"][:2], expected["results"][:2])  # the group's, up to there
+    assert os.listdir(os.path.join(folder, "checkpoints")) == []  # every seed in: the group's checkpoint goes
+
+
+def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, monkeypatch):
+    """A group of seeds 0 and 1 stopped after its checkpoint, then run with ``--seeds 3``: seeds 0 and 1 go on as the
+    group they were (to the evaluations of a group that never stopped, bit for bit), and seed 2 trains anew."""
+    import torch as th
+
+    from sb3_offline.experiments.runner import run_experiment, train_cells_together
+
+    th.set_num_threads(1)
+    pair = _short_group()
+    whole = [np.load(io.BytesIO(o["evaluations"])) for o in train_cells_together(pair)]
+    folder = str(tmp_path / "run")
+    Stopped = _stop_the_group_after(monkeypatch, 100)
+    with pytest.raises(Stopped):
+        run_experiment(pair, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
+    monkeypatch.undo()
+    three = _short_group((0, 1, 2))
+    run_experiment(three, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
+    results = []
+    for cell in three:
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            results.append(json.load(f))
+    assert [r["resumed_from"] for r in results] == [100, 100, None]
+    assert [r.get("batched_with") for r in results] == [[0, 1], [0, 1], None]
+    for cell, expected in zip(pair, whole):
+        resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
+        np.testing.assert_array_equal(resumed["results"], expected["results"])  # bit for bit

@@ -188,14 +188,17 @@ def _resume(cell: Cell, checkpoint: str, env: Any, replay_buffer: Any = None):
     return model
 
 
-def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: int = 0) -> dict[str, Any]:
+def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: int = 0,
+               replica: tuple[str, int, list[int]] | None = None) -> dict[str, Any]:  # fmt: skip
     """Train one cell with periodic deterministic evaluation (and a final one, whatever ``eval_freq``), in a temporary
     folder of the process that runs it (a local worker or a Ray node). Returns its ``result``, its
     ``evaluations.npz`` and the trained ``model.zip`` as bytes, for the driver to store: the run folder needs to be
     seen by the driver only.
 
     ``checkpoint_dir`` and ``checkpoint_freq`` > 0: a checkpoint every ``checkpoint_freq`` timesteps in
-    ``checkpoint_dir`` (:mod:`sb3_offline.experiments.checkpoint`), and the cell goes on from the last one there."""
+    ``checkpoint_dir`` (:mod:`sb3_offline.experiments.checkpoint`), and the cell goes on from the last one there.
+    ``replica``: where none is there, the cell's replica in a checkpoint of seeds trained side by side
+    (:func:`replica_checkpoint`), which the cell goes on from alone."""
     import tempfile
 
     import torch as th
@@ -218,14 +221,20 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         eval_env = Monitor(eval_env)
         evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder)
         checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
+        resumed_step = model_step(checkpoint)
+        buffer, share, group_seeds = None, 1, None
+        if checkpoint is None and replica is not None:  # the seeds' group checkpoint holds this cell's state
+            group_step, k, group_seeds = replica
+            checkpoint, resumed_step = os.path.join(group_step, f"replica-{k}"), model_step(group_step)
+            buffer, share = ckpt.load_group_buffers(group_step)[k], len(group_seeds)
         spent = 0.0
         arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
             state = ckpt.load_checkpoint_state(checkpoint)
-            arguments = _resumable_arguments(checkpoint_dir, cell, state, arguments)
-            model = _resume(cell, checkpoint, train_env)
+            arguments = _resumable_arguments(checkpoint_dir or checkpoint, cell, state, arguments)
+            model = _resume(cell, checkpoint, train_env, buffer)
             ckpt.restore_checkpoint(model, state, evaluation, eval_env)
-            spent = float(state["extra"].get("seconds", 0.0))
+            spent = float(state["extra"].get("seconds", 0.0)) / share  # (a group's time: the cell's share)
             if recorder is not None:
                 recorder.candidates = list(state["extra"].get("candidates", []))
         else:
@@ -249,7 +258,9 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             "model_arguments": arguments,
             **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
-            "resumed_from": model_step(checkpoint),
+            "resumed_from": resumed_step,
+            # trained side by side with these seeds up to resumed_from, then alone
+            **({"batched_with": group_seeds, "batched_until": resumed_step} if group_seeds is not None else {}),
             **({"candidates": recorder.candidates} if recorder is not None else {}),
         }
         # From the callback's lists, not its own file: a cell resumed from a checkpoint at its last step evaluates
@@ -363,14 +374,75 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
     return outputs
 
 
-def seed_groups(cells: list[Cell]) -> list[list[Cell]]:
+def seed_groups(cells: list[Cell], folder: str | None = None) -> list[list[Cell]]:
     """The cells to train side by side: those that differ only by their seed, in their order (a cell that the
-    batched path does not take is a group of its own)."""
+    batched path does not take is a group of its own).
+
+    ``folder``: the run folder, whose checkpoints decide first, so that none is passed over. A group checkpoint whose
+    seeds are all among ``cells`` (none with a checkpoint of its own) makes its group again, in its order; a cell
+    with a checkpoint of its own (one trained without ``--batch-seeds``), or whose group cannot be made again (some
+    of its seeds finished, or are not asked for), trains alone from its checkpoint."""
+    by_name = {c.name: c for c in cells}
     groups: dict[tuple, list[Cell]] = {}
+    placed: set[str] = set()
+    if folder is not None:
+        from sb3_offline.experiments.checkpoint import latest_checkpoint
+
+        own = {c.name for c in cells if latest_checkpoint(checkpoint_folder(folder, c)) is not None}
+        for path, _, seeds in group_checkpoints(folder):
+            base = os.path.basename(path).rpartition("__seeds")[0]
+            names = [f"{base}__seed{s}" for s in seeds]
+            members = [by_name[n] for n in names if n in by_name]
+            if (len(members) == len(names) and not own & set(names) and not placed & set(names)
+                    and len({same_but_seed(c) for c in members}) == 1):  # fmt: skip
+                groups[("checkpoint", path)] = members
+                placed.update(names)
+        for cell in cells:
+            if cell.name not in placed and (cell.name in own or replica_checkpoint(folder, cell) is not None):
+                groups[("alone", cell.name)] = [cell]
+                placed.add(cell.name)
     for cell in cells:
-        key = same_but_seed(cell) if batchable(cell) else ("alone", cell.name)
-        groups.setdefault(key, []).append(cell)
+        if cell.name not in placed:
+            key = same_but_seed(cell) if batchable(cell) else ("alone", cell.name)
+            groups.setdefault(key, []).append(cell)
     return list(groups.values())
+
+
+def _group_seeds(entry: str) -> tuple[str, list[int]] | None:
+    """``<algo>__<data>__seeds0-1-2`` (a group checkpoint folder's name) as ``(<algo>__<data>, [0, 1, 2])``."""
+    base, _, seeds = entry.rpartition("__seeds")
+    parts = seeds.split("-")
+    if base and seeds and all(part.isdigit() for part in parts):
+        return base, [int(part) for part in parts]
+    return None
+
+
+def group_checkpoints(folder: str) -> list[tuple[str, str, list[int]]]:
+    """The checkpoints of seed groups in the run folder ``folder``: (the group's checkpoint folder, its newest whole
+    checkpoint, its seeds in replica order), by name."""
+    from sb3_offline.experiments.checkpoint import GROUP_MARKER, latest_checkpoint
+
+    root = os.path.join(os.path.abspath(folder), "checkpoints")
+    out = []
+    for entry in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        parsed = _group_seeds(entry)
+        latest = latest_checkpoint(os.path.join(root, entry), GROUP_MARKER) if parsed else None
+        if latest is not None:
+            out.append((os.path.join(root, entry), latest, parsed[1]))
+    return out
+
+
+def replica_checkpoint(folder: str, cell: Cell) -> tuple[str, int, list[int]] | None:
+    """The newest whole group checkpoint in the run folder ``folder`` with a replica of ``cell``: (its step folder,
+    the replica's index, the group's seeds), or ``None``. A cell trained side by side and then run without
+    ``--batch-seeds``, or with seeds that make other groups, goes on from there (:func:`train_cell`)."""
+    base = cell.name.rsplit("__seed", 1)[0]
+    found = [(model_step(latest), latest, seeds) for path, latest, seeds in group_checkpoints(folder)
+             if os.path.basename(path).rpartition("__seeds")[0] == base and cell.seed in seeds]  # fmt: skip
+    if not found:
+        return None
+    _, latest, seeds = max(found, key=lambda f: f[0])
+    return latest, seeds.index(cell.seed), seeds
 
 
 def _train_group(group: list[Cell], folder: str, checkpoint_freq: int) -> list[dict[str, Any]]:
@@ -383,7 +455,8 @@ def _train_group(group: list[Cell], folder: str, checkpoint_freq: int) -> list[d
             return train_cells_together(group, group_checkpoint_folder(folder, group), checkpoint_freq)
         except NotBatchable:
             pass
-    return [train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq) for cell in group]
+    return [train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq, replica_checkpoint(folder, cell))
+            for cell in group]  # fmt: skip
 
 
 def model_step(checkpoint: str | None) -> int | None:
@@ -536,10 +609,8 @@ def clean_finished_checkpoints(folder: str, cells: list[Cell]) -> list[str]:
     done = {c.name for c in cells if finished(folder, c)}
     removed = []
     for entry in os.listdir(root) if os.path.isdir(root) else []:
-        base, _, seeds = entry.rpartition("__seeds")
-        names = {entry}
-        if base and seeds and all(part.isdigit() for part in seeds.split("-")):
-            names = {f"{base}__seed{s}" for s in seeds.split("-")}
+        parsed = _group_seeds(entry)
+        names = {f"{parsed[0]}__seed{s}" for s in parsed[1]} if parsed else {entry}
         if names <= done:
             shutil.rmtree(os.path.join(root, entry), ignore_errors=True)
             removed.append(entry)
@@ -764,13 +835,13 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
         for cell, output in zip(group, outputs):
             store_and_clean(folder, cell, output, cells)
             done += 1
-        if len(group) > 1:
-            shutil.rmtree(group_checkpoint_folder(folder, group), ignore_errors=True)
+        clean_finished_checkpoints(folder, cells)  # a group's, once all its seeds are in (together or alone)
 
     if batch_seeds:  # one task per group of seeds, each task's cells stored as one
-        tasks = [(_train_group, (g, folder, checkpoint_freq), g) for g in seed_groups(todo)]
+        tasks = [(_train_group, (g, folder, checkpoint_freq), g) for g in seed_groups(todo, folder)]
     else:
-        tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq), [c]) for c in todo]
+        tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq, replica_checkpoint(folder, c)), [c])
+                 for c in todo]  # fmt: skip
     if ray_address is not None:
         if tasks:
             def store_and_report(group: list[Cell], outputs: list[dict[str, Any]]) -> None:
