@@ -254,6 +254,36 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
     assert study_ordering({"a": results["a"], "x": entry("td3", 1.0, 0.0, 2.0)}) == []  # not one of the study's
     other = {"a": results["a"], "s": {**results["s"], "target": "Pendulum-v1"}}
     assert study_ordering(other) == []  # only LunarLander's entries are held against the study's LunarLander order
+    # with a fixed return to take the regret against, the same pairs by that regret too
+    fixed = {k: {**e, "reference": 200.0, "reference_regret": r, "reference_regret_low": r - 1,
+                 "reference_regret_high": r + 1} for (k, e), r in zip(results.items(), (5.0, 20.0, 10.0, 30.0))}  # fmt: skip
+    lines = study_ordering(fixed)
+    assert len(lines) == 4 and "Here (3 seeds): calql < afu < sac < iql." in lines[0]
+    assert lines[2].startswith("By the regret against 200, lowest first here: afu < calql < sac < iql. The study's "
+                               "order pair by pair, by it: afu < sac holds; afu < calql holds; afu < iql holds; "
+                               "sac < calql is reversed;")  # fmt: skip
+
+
+def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_path):
+    """Offline-to-online on LunarLander, where the command gave no ``--reference-return``: the page's regret is also
+    taken against 200, the return Gymnasium's LunarLander docstring calls a solution; an experiment's own reference
+    wins, and other envs get none."""
+    from sb3_offline.experiments.report import page_reference
+    from sb3_offline.experiments.runner import Cell
+
+    cell = Cell("offline-to-online", "afu", 0, 100, dataset="experiments/x-v0")
+    os.makedirs(tmp_path / "cells" / cell.name)
+
+    def reference(env_id, experiment=None, protocol="offline-to-online"):
+        with open(tmp_path / "cells" / cell.name / "result.json", "w") as f:
+            json.dump({"env_id": env_id}, f)
+        done = [Cell(protocol, "afu", 0, 100, dataset="experiments/x-v0")]
+        return page_reference(str(tmp_path), experiment or {"reference": None}, done)
+
+    assert reference("LunarLanderContinuous-v3") == 200.0
+    assert reference("LunarLanderContinuous-v3", {"reference": -50.0}) == -50.0
+    assert reference("Pendulum-v1") is None
+    assert reference("LunarLanderContinuous-v3", protocol="offline") is None
 
 
 def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):

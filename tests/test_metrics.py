@@ -13,6 +13,7 @@ from sb3_offline.experiments.metrics import (  # noqa: E402
     iqm_interval,
     last_evaluations,
     reference_regret,
+    reference_regret_interval,
     study_regret,
     study_regret_interval,
     summary,
@@ -84,6 +85,25 @@ def test_the_regret_interval_resamples_whole_runs():
     assert low < regret < high
     assert summary(runs, online_from=10, reps=200)["study_regret_low"] == pytest.approx(
         study_regret_interval(runs[:, 10:], reps=200)[1])
+
+
+def test_the_regret_against_a_fixed_return_has_an_interval_over_whole_runs():
+    """The regret against one return for every algorithm: the sum of (reference - IQM_t), with rliable's bootstrap
+    over the runs; a curve that stays flat and low does not score well by it, as it does by the study's."""
+    flat_low = np.full((4, 5), -100.0)
+    rising = np.tile([0.0, 50.0, 100.0, 150.0, 200.0], (4, 1))
+    assert reference_regret_interval(flat_low, 200.0, reps=100) == pytest.approx((1500.0, 1500.0, 1500.0))
+    assert reference_regret_interval(rising, 200.0, reps=100) == pytest.approx((500.0, 500.0, 500.0))
+    assert study_regret_interval(flat_low, reps=100)[0] == 0.0 < study_regret_interval(rising, reps=100)[0]
+    rng = np.random.default_rng(1)
+    runs = np.cumsum(rng.normal(size=(5, 30)), axis=1) + rng.normal(scale=5.0, size=(5, 1))
+    regret, low, high = reference_regret_interval(runs, 10.0, reps=500)
+    assert regret == pytest.approx(reference_regret(curve_statistics(runs, reps=10)["iqm"], 10.0))
+    assert low < regret < high
+    out = summary(runs, online_from=10, reference=10.0, reps=200)
+    assert out["reference"] == 10.0 and out["reference_regret_low"] == pytest.approx(
+        reference_regret_interval(runs[:, 10:], 10.0, reps=200)[1])  # fmt: skip
+    assert "reference_regret" not in summary(runs, reps=50)
 
 
 def test_last_one_percent_of_the_evaluations():

@@ -90,24 +90,37 @@ def study_regret(iqm_curve, q3_curve) -> float:
     return float(np.sum(q3_curve.max() - iqm_curve))
 
 
-def study_regret_interval(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
-    """(regret, low, high): :func:`study_regret` of ``(runs, points)`` scores (the IQM and Q3 across runs at each
-    point) and its bootstrap confidence interval (rliable's ``get_interval_estimates``: the runs resampled with their
-    whole curves, and the regret computed again from each replicate's curves)."""
+def _runs_bootstrap(scores, statistic, confidence: float, reps: int, seed: int) -> tuple[float, float, float]:
+    """(value, low, high): ``statistic`` of ``(runs, points)`` scores and its bootstrap confidence interval (rliable's
+    ``get_interval_estimates``: the runs resampled with their whole curves, and ``statistic`` computed again from
+    each replicate's runs)."""
     library, _ = _rliable()
     scores = np.asarray(scores, dtype=np.float64)
 
-    # The bootstrap resamples the runs' indices (one task), and each replicate takes those runs' whole curves: the
-    # regret is a function of the curves (each point's IQM and Q3, and the best Q3 over the points).
-    def regret(rows: np.ndarray) -> np.ndarray:
-        x = scores[rows.astype(int).ravel()]
-        return np.array([study_regret(_column_iqms(x), np.percentile(x, 75, axis=0))])
+    # The bootstrap resamples the runs' indices (one task), and each replicate takes those runs' whole curves: a
+    # regret is a function of the curves (each point's IQM, and for the study's the best Q3 over the points).
+    def of_rows(rows: np.ndarray) -> np.ndarray:
+        return np.array([statistic(scores[rows.astype(int).ravel()])])
 
     np.random.seed(seed)
     point, interval = library.get_interval_estimates(
-        {"x": np.arange(len(scores), dtype=np.float64)[:, None]}, regret, reps=reps, confidence_interval_size=confidence
+        {"x": np.arange(len(scores), dtype=np.float64)[:, None]}, of_rows, reps=reps, confidence_interval_size=confidence
     )
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+def study_regret_interval(scores, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """(regret, low, high): :func:`study_regret` of ``(runs, points)`` scores (the IQM and Q3 across runs at each
+    point) and its bootstrap confidence interval over the runs (:func:`_runs_bootstrap`)."""
+    return _runs_bootstrap(scores, lambda x: study_regret(_column_iqms(x), np.percentile(x, 75, axis=0)),
+                           confidence, reps, seed)  # fmt: skip
+
+
+def reference_regret_interval(scores, reference: float, confidence: float = 0.95, reps: int = 2000,
+                              seed: int = 0) -> tuple[float, float, float]:  # fmt: skip
+    """(regret, low, high): :func:`reference_regret` of ``(runs, points)`` scores against ``reference`` and its
+    bootstrap confidence interval over the runs (:func:`_runs_bootstrap`)."""
+    return _runs_bootstrap(scores, lambda x: reference_regret(_column_iqms(x), reference), confidence, reps, seed)
 
 
 def reference_regret(iqm_curve, reference: float) -> float:
@@ -133,5 +146,8 @@ def summary(scores, online_from: int = 0, reference: float | None = None, **kwar
     _, out["study_regret_low"], out["study_regret_high"] = study_regret_interval(np.asarray(scores)[:, online_from:],
                                                                                  **kwargs)  # fmt: skip
     if reference is not None:
+        out["reference"] = float(reference)
         out["reference_regret"] = reference_regret(stats["iqm"][online_from:], reference)
+        _, out["reference_regret_low"], out["reference_regret_high"] = reference_regret_interval(
+            np.asarray(scores)[:, online_from:], reference, **kwargs)  # fmt: skip
     return out

@@ -28,6 +28,11 @@ STUDY_UNIFORM = {
     "Pendulum-v1": {"afu": -134.0, "sac": -138.4, "ddpg": -133.7},
     "LunarLanderContinuous-v3": {"afu": -518.5, "sac": -500.9, "ddpg": -391.0},
 }
+# A fixed return per env for the regret against one level that every algorithm shares (the study's own regret takes
+# each algorithm's best Q3, so a curve that stays flat scores well): Gymnasium's LunarLander docstring counts an
+# episode "a solution if it scores at least 200 points". Used on the page where the experiment gave no
+# ``--reference-return`` of its own.
+SOLVED_RETURN = {"LunarLanderContinuous-v3": 200.0}
 # Offline-to-online on LunarLander, 200k + 200k steps, 5 seeds: final IQM and the study's regret.
 STUDY_O2O_LUNAR = {
     "afu": (269.9, 92.7e3),
@@ -142,7 +147,16 @@ def folder_results(folder: str) -> tuple[dict[str, Any], dict[str, Any], int]:
         experiment = json.load(f)
     cells = [Cell(**c) for c in experiment["cells"]]
     done = [c for c in cells if finished(folder, c)]
-    return experiment, collect_results(done, folder, experiment.get("reference")), len(done)
+    return experiment, collect_results(done, folder, page_reference(folder, experiment, done)), len(done)
+
+
+def page_reference(folder: str, experiment: dict[str, Any], done: list) -> float | None:
+    """The fixed return the page's regret is also taken against: the experiment's own (``--reference-return``), else,
+    offline-to-online, the env's :data:`SOLVED_RETURN` (read off a finished cell's evaluation env)."""
+    if experiment.get("reference") is not None or not done or done[0].protocol != "offline-to-online":
+        return experiment.get("reference")
+    with open(os.path.join(folder, "cells", done[0].name, "result.json")) as f:
+        return SOLVED_RETURN.get(json.load(f).get("env_id"))
 
 
 def flattened(entry: dict[str, Any]) -> bool:
@@ -196,6 +210,9 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     if normalized:
         header += " normalized final IQM [95 % CI] |"
     header += " regret (the study's definition) [95 % CI] |"
+    references = sorted({e["reference"] for e in results.values() if "reference_regret" in e})
+    if references:
+        header += f" regret against {references[0]:g} [95 % CI] |"
     if study:
         header += f" {label} |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
@@ -205,11 +222,21 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
             score = entry.get("final_normalized_iqm")
             row += " {:.1f} [{:.1f}, {:.1f}] |".format(*score) if score else " |"
         row += f" {_regret(entry)} |"
+        if references:
+            row += f" {_regret(entry, 'reference_regret')} |" if "reference_regret" in entry else " |"
         if study:
             theirs = study.get(entry["target"], {}).get(entry["algo"])
             row += f" {theirs} |" if theirs is not None else " |"
         lines.append(row)
     lines.append("")
+    if references:
+        source = ("an episode Gymnasium's LunarLander docstring counts as a solution scores at least 200"
+                  if experiment.get("reference") is None
+                  else "the experiment's `--reference-return`")  # fmt: skip
+        lines += [f"The study's regret sums, over the online evaluation points, each algorithm's own best Q3 minus its "
+                  f"IQM, so a curve that stays low and flat scores well. The regret against {references[0]:g} "
+                  f"({source}) sums {references[0]:g} minus the IQM over the same points: one level for every "
+                  "algorithm.", ""]  # fmt: skip
     if protocol == "offline-to-online" and study:
         lines += study_ordering(results, finished_cells < len(cells))
     if figures_dir is not None:
@@ -217,44 +244,62 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     return lines
 
 
-def _regret(entry: dict[str, Any]) -> str:
-    if "study_regret_low" not in entry:
-        return f"{entry['study_regret']:.0f}"
-    return f"{entry['study_regret']:.0f} [{entry['study_regret_low']:.0f}, {entry['study_regret_high']:.0f}]"
+def _regret(entry: dict[str, Any], key: str = "study_regret") -> str:
+    if f"{key}_low" not in entry:
+        return f"{entry[key]:.0f}"
+    return f"{entry[key]:.0f} [{entry[f'{key}_low']:.0f}, {entry[f'{key}_high']:.0f}]"
+
+
+def _pair_verdicts(entries: dict[str, dict[str, Any]], order: list[str], key: str) -> list[str]:
+    """Each pair of ``order`` (the algorithms in ``entries``): the regret ``key`` separates it that way ("holds"), the
+    other way ("is reversed"), or not (the 95 % intervals overlap)."""
+    present = [a for a in order if a in entries]
+    verdicts = []
+    for i, a in enumerate(present):
+        for b in present[i + 1 :]:
+            x, y = entries[a], entries[b]
+            if min(len(x.get("seeds", [])), len(y.get("seeds", []))) < 2:
+                verdict = "is not judged yet (one seed has no interval)"
+            elif x[f"{key}_high"] < y[f"{key}_low"]:
+                verdict = "holds"
+            elif y[f"{key}_high"] < x[f"{key}_low"]:
+                verdict = "is reversed"
+            else:
+                verdict = "is not separated (the intervals overlap)"
+            verdicts.append(f"{a} < {b} {verdict}")
+    return verdicts
 
 
 def study_ordering(results: dict[str, Any], in_progress: bool = False) -> list[str]:
     """Whether the seed study's ordering by regret (AFU < SAC < Cal-QL < IQL on LunarLander) holds here: each pair of
     the algorithms here, in the study's order, as separated the study's way, the other way, or not separated (the 95 %
-    intervals of the regret overlap)."""
+    intervals of the regret overlap). Then the same by the regret against a fixed return, where the entries have
+    one."""
     entries = {e["algo"]: e for e in results.values() if e["algo"] in STUDY_O2O_LUNAR and "study_regret_low" in e
                and "lunarlander" in str(e.get("target", "")).lower()}  # fmt: skip
     if len(entries) < 2:
         return []
     study_order = sorted(STUDY_O2O_LUNAR, key=lambda a: STUDY_O2O_LUNAR[a][1])
     here = sorted(entries, key=lambda a: entries[a]["study_regret"])
-    verdicts = []
-    for i, a in enumerate(o for o in study_order if o in entries):
-        for b in [o for o in study_order if o in entries][i + 1 :]:
-            x, y = entries[a], entries[b]
-            if min(len(x.get("seeds", [])), len(y.get("seeds", []))) < 2:
-                verdict = "is not judged yet (one seed has no interval)"
-            elif x["study_regret_high"] < y["study_regret_low"]:
-                verdict = "holds"
-            elif y["study_regret_high"] < x["study_regret_low"]:
-                verdict = "is reversed"
-            else:
-                verdict = "is not separated (the intervals overlap)"
-            verdicts.append(f"{a} < {b} {verdict}")
     seeds = sorted({len(e.get("seeds", [])) for e in entries.values()} - {0})
     scale = f" ({'/'.join(map(str, seeds))} seed{'s' if seeds != [1] else ''})" if seeds else ""
-    return [
+    so_far = " so far" if in_progress else ""
+    lines = [
         f"The study's ordering by regret, lowest first: {' < '.join(study_order)}. Here{scale}: "
-        f"{' < '.join(here)}{' so far' if in_progress else ''}. Pair by pair, with the 95 % intervals of the regret: "
-        f"{'; '.join(verdicts)}. Each regret sums over its own run's evaluation points, so the order compares across "
-        "the two, the magnitudes do not.",
+        f"{' < '.join(here)}{so_far}. Pair by pair, with the 95 % intervals of the regret: "
+        f"{'; '.join(_pair_verdicts(entries, study_order, 'study_regret'))}. Each regret sums over its own run's "
+        "evaluation points, so the order compares across the two, the magnitudes do not.",
         "",
     ]
+    if all("reference_regret_low" in e for e in entries.values()):
+        reference = next(iter(entries.values()))["reference"]
+        fixed = sorted(entries, key=lambda a: entries[a]["reference_regret"])
+        lines += [
+            f"By the regret against {reference:g}, lowest first here: {' < '.join(fixed)}{so_far}. The study's order "
+            f"pair by pair, by it: {'; '.join(_pair_verdicts(entries, study_order, 'reference_regret'))}.",
+            "",
+        ]
+    return lines
 
 
 def _selection(folder: str, figures_dir: str | None, page_dir: str) -> list[str]:

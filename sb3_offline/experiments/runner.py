@@ -909,7 +909,7 @@ def collect_results(cells: list[Cell], folder: str, reference: float | None = No
         groups.setdefault((algo, cell.dataset or cell.env or ""), []).append(cell)
     out: dict[str, Any] = {}
     for (algo, target), members in sorted(groups.items()):
-        curves, timesteps, finals, normalized = [], None, [], []
+        curves, timesteps, finals, normalized, env_ids = [], None, [], [], []
         for cell in sorted(members, key=lambda c: c.seed):
             evaluations = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
             curves.append(evaluations["results"].mean(axis=1))
@@ -919,13 +919,15 @@ def collect_results(cells: list[Cell], folder: str, reference: float | None = No
             # (``final_*``: the keys of cells finished before one training path summed up every run)
             finals.append(result["mean_return"] if "mean_return" in result else result["final_mean_return"])
             normalized.append(result.get("normalized_score", result.get("final_normalized_score")))
+            env_ids.append(result.get("env_id"))
         length = min(len(c) for c in curves)
         scores = np.array([c[:length] for c in curves])
         # The study's regret sums over the online evaluation points: after the offline steps, when there are some.
         offline = members[0].hyperparams.get("offline_steps", 0) if members[0].protocol == "offline-to-online" else 0
         online_from = int(np.sum(np.asarray(timesteps[:length]) <= offline)) if offline else 0
-        entry = {"algo": algo, "target": target, "seeds": [c.seed for c in sorted(members, key=lambda c: c.seed)],
-                 "timesteps": timesteps[:length], "final_returns": finals, "regret_from_timestep": offline,
+        entry = {"algo": algo, "target": target, "env_id": env_ids[0],
+                 "seeds": [c.seed for c in sorted(members, key=lambda c: c.seed)], "timesteps": timesteps[:length],
+                 "final_returns": finals, "regret_from_timestep": offline,
                  **summary(scores, online_from=online_from, reference=reference)}  # fmt: skip
         if all(v is not None for v in normalized):
             from sb3_offline.experiments.metrics import iqm_interval
