@@ -232,8 +232,10 @@ def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     """With ``--batch-seeds``, the checkpoints decide the groups first: a group checkpoint makes its group again when
     all its seeds are asked for; a cell with a checkpoint of its own, or whose group cannot be made again, trains
     alone (from its checkpoint); the rest group as usual."""
+    import shutil
+
     from sb3_offline.experiments.checkpoint import GROUP_MARKER
-    from sb3_offline.experiments.runner import replica_checkpoint, seed_groups
+    from sb3_offline.experiments.runner import replica_checkpoint, resume_point, seed_groups
 
     folder = str(tmp_path)
     iql = [Cell("offline", "iql", s, 100, dataset="d/x-v0") for s in range(5)]
@@ -253,9 +255,21 @@ def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     assert replica_checkpoint(folder, afu[2]) is None and replica_checkpoint(folder, iql[4]) is None
     assert replica_checkpoint(folder, iql[0])[1:] == (1, [2, 0])
 
-    _fake_checkpoint(folder, "iql__d-x-v0__seed0", 100)  # seed 0 has a checkpoint of its own: the group cannot resume
+    # seed 0's own checkpoint, older than the group's: the group's state is the newest, and the group goes on
+    _fake_checkpoint(folder, "iql__d-x-v0__seed0", 100)
+    assert seeds(seed_groups(iql, folder))[0] == [("iql", 2), ("iql", 0)]
+    assert resume_point(folder, iql[0])[0] == "replica"
+    # newer than the group's (seed 0 went on alone from it): seed 0 alone from its own, seed 2 alone from its replica
+    shutil.rmtree(os.path.join(folder, "checkpoints", "iql__d-x-v0__seed0"))
+    _fake_checkpoint(folder, "iql__d-x-v0__seed0", 400)
     assert seeds(seed_groups(iql, folder)) == [[("iql", 0)], [("iql", 2)], [("iql", 4)], [("iql", 1), ("iql", 3)]]
+    assert resume_point(folder, iql[0])[0] == "own" and resume_point(folder, iql[2])[0] == "replica"
     assert seeds(seed_groups(iql)) == [[("iql", s) for s in range(5)]]  # (no folder: the settings alone)
+
+    # two group checkpoints over the same seeds: the one further on makes its group, whatever the names' order
+    _fake_checkpoint(folder, "afu__d-x-v0__seeds1-2", 4000, GROUP_MARKER)
+    assert seeds(seed_groups(afu, folder)) == [[("afu", 1), ("afu", 2)], [("afu", 0)]]
+    assert replica_checkpoint(folder, afu[1])[0].endswith(os.path.join("afu__d-x-v0__seeds1-2", "step-4000"))
 
 
 def _stop_the_group_after(monkeypatch, step: int):
@@ -283,9 +297,11 @@ def _short_group(seeds=(0, 1)) -> list[Cell]:
 
 def test_a_group_checkpoint_goes_on_cell_by_cell_without_batch_seeds(tmp_path, pendulum_small, monkeypatch):
     """A group stopped after its checkpoint, then run without ``--batch-seeds``: each cell goes on alone from its
-    replica (nothing trained is lost), with the group's evaluations up to there, and says so in its result."""
+    replica (nothing trained is lost), with the group's evaluations up to there, and says so in its result, also
+    after a second stop past a checkpoint of its own."""
     import torch as th
 
+    from sb3_offline.experiments import checkpoint
     from sb3_offline.experiments.runner import group_checkpoint_folder, run_experiment, train_cells_together
 
     th.set_num_threads(1)
@@ -294,19 +310,68 @@ def test_a_group_checkpoint_goes_on_cell_by_cell_without_batch_seeds(tmp_path, p
     folder = str(tmp_path / "run")
     Stopped = _stop_the_group_after(monkeypatch, 100)
     with pytest.raises(Stopped):
-        run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
+        run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=50, batch_seeds=True)
     monkeypatch.undo()
     assert os.path.isdir(group_checkpoint_folder(folder, cells))
-    run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100)
-    for cell, expected in zip(cells, whole):
+
+    real = checkpoint.save_checkpoint
+
+    def save_then_stop(where, model, *args):  # the first cell, alone, stops after its own checkpoint at 150
+        real(where, model, *args)
+        if model.num_timesteps >= 150:
+            raise Stopped
+
+    monkeypatch.setattr(checkpoint, "save_checkpoint", save_then_stop)
+    with pytest.raises(Stopped):
+        run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=50)
+    monkeypatch.undo()
+    run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=50)
+    for cell, expected, resumed_from in zip(cells, whole, (150, 100)):
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             result = json.load(f)
-        assert result["resumed_from"] == 100 and result["batched_with"] == [0, 1] and result["batched_until"] == 100
-        assert result["timesteps"] == 200
+        assert result["resumed_from"] == resumed_from and result["timesteps"] == 200
+        assert result["batched_with"] == [0, 1] and result["batched_until"] == 100
         resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
         assert resumed["timesteps"].tolist() == expected["timesteps"].tolist() == [50, 100, 150, 200]
         np.testing.assert_array_equal(resumed["results"][:2], expected["results"][:2])  # the group's, up to there
     assert os.listdir(os.path.join(folder, "checkpoints")) == []  # every seed in: the group's checkpoint goes
+
+
+def test_a_cell_s_own_checkpoint_trains_it_alone_under_batch_seeds(tmp_path, pendulum_small, monkeypatch):
+    """A cell stopped after a checkpoint of its own, then run with ``--batch-seeds`` beside another seed: it goes on
+    alone from its checkpoint (to the evaluations of a run that never stopped), and the other trains anew."""
+    import torch as th
+
+    from sb3_offline.experiments import checkpoint
+    from sb3_offline.experiments.runner import run_experiment
+
+    th.set_num_threads(1)
+    cells = _short_group()
+    uninterrupted = np.load(io.BytesIO(train_cell(cells[0])["evaluations"]))
+
+    class Stopped(Exception):
+        pass
+
+    real = checkpoint.save_checkpoint
+
+    def save_then_stop(where, model, *args):
+        real(where, model, *args)
+        raise Stopped
+
+    monkeypatch.setattr(checkpoint, "save_checkpoint", save_then_stop)
+    folder = str(tmp_path / "run")
+    with pytest.raises(Stopped):
+        run_experiment(cells[:1], folder, jobs=0, progress=False, checkpoint_freq=100)
+    monkeypatch.undo()
+    run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
+    results = []
+    for cell in cells:
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            results.append(json.load(f))
+    assert [r["resumed_from"] for r in results] == [100, None]
+    assert "batched_with" not in results[0] and "batched_with" not in results[1]  # (a group of one: alone)
+    resumed = np.load(os.path.join(folder, "cells", cells[0].name, "evaluations.npz"))
+    np.testing.assert_array_equal(resumed["results"], uninterrupted["results"])
 
 
 def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, monkeypatch):

@@ -265,25 +265,31 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
 
 
 def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_path):
-    """Offline-to-online on LunarLander, where the command gave no ``--reference-return``: the page's regret is also
-    taken against 200, the return Gymnasium's LunarLander docstring calls a solution; an experiment's own reference
-    wins, and other envs get none."""
+    """Offline-to-online, where the command gave no ``--reference-return``: the page's regret is also taken against
+    200 for LunarLander (Gymnasium's docstring calls an episode of at least 200 a solution), each entry by its own
+    evaluation env; an experiment's own reference wins, and the offline table gets none."""
     from sb3_offline.experiments.report import page_reference
-    from sb3_offline.experiments.runner import Cell
+    from sb3_offline.experiments.runner import Cell, collect_results
 
-    cell = Cell("offline-to-online", "afu", 0, 100, dataset="experiments/x-v0")
-    os.makedirs(tmp_path / "cells" / cell.name)
+    def experiment(protocol="offline-to-online", reference=None):
+        return {"reference": reference, "cells": [{"protocol": protocol}]}
 
-    def reference(env_id, experiment=None, protocol="offline-to-online"):
+    assert page_reference(experiment()) == {"LunarLanderContinuous-v3": 200.0}
+    assert page_reference(experiment(reference=-50.0)) == -50.0
+    assert page_reference(experiment("offline")) is None
+    cells = []
+    for algo, env_id in (("afu", "LunarLanderContinuous-v3"), ("sac", "Pendulum-v1")):  # two envs in one experiment
+        cell = Cell("offline-to-online", algo, 0, 100, dataset=f"experiments/{algo}-v0")
+        os.makedirs(tmp_path / "cells" / cell.name)
+        np.savez(tmp_path / "cells" / cell.name / "evaluations.npz", timesteps=np.array([50, 100]),
+                 results=np.array([[100.0], [150.0]]), ep_lengths=np.ones((2, 1)))  # fmt: skip
         with open(tmp_path / "cells" / cell.name / "result.json", "w") as f:
-            json.dump({"env_id": env_id}, f)
-        done = [Cell(protocol, "afu", 0, 100, dataset="experiments/x-v0")]
-        return page_reference(str(tmp_path), experiment or {"reference": None}, done)
-
-    assert reference("LunarLanderContinuous-v3") == 200.0
-    assert reference("LunarLanderContinuous-v3", {"reference": -50.0}) == -50.0
-    assert reference("Pendulum-v1") is None
-    assert reference("LunarLanderContinuous-v3", protocol="offline") is None
+            json.dump({"env_id": env_id, "mean_return": 150.0}, f)
+        cells.append(cell)
+    results = collect_results(cells, str(tmp_path), page_reference(experiment()))
+    lunar, pendulum = results["afu/experiments/afu-v0"], results["sac/experiments/sac-v0"]
+    assert lunar["env_id"] == "LunarLanderContinuous-v3" and lunar["reference_regret"] == pytest.approx(150.0)
+    assert "reference_regret" not in pendulum and pendulum["env_id"] == "Pendulum-v1"
 
 
 def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):

@@ -147,16 +147,15 @@ def folder_results(folder: str) -> tuple[dict[str, Any], dict[str, Any], int]:
         experiment = json.load(f)
     cells = [Cell(**c) for c in experiment["cells"]]
     done = [c for c in cells if finished(folder, c)]
-    return experiment, collect_results(done, folder, page_reference(folder, experiment, done)), len(done)
+    return experiment, collect_results(done, folder, page_reference(experiment)), len(done)
 
 
-def page_reference(folder: str, experiment: dict[str, Any], done: list) -> float | None:
+def page_reference(experiment: dict[str, Any]) -> float | dict[str, float] | None:
     """The fixed return the page's regret is also taken against: the experiment's own (``--reference-return``), else,
-    offline-to-online, the env's :data:`SOLVED_RETURN` (read off a finished cell's evaluation env)."""
-    if experiment.get("reference") is not None or not done or done[0].protocol != "offline-to-online":
+    offline-to-online, :data:`SOLVED_RETURN` per evaluation env (each entry takes its own env's, if any)."""
+    if experiment.get("reference") is not None or experiment["cells"][0]["protocol"] != "offline-to-online":
         return experiment.get("reference")
-    with open(os.path.join(folder, "cells", done[0].name, "result.json")) as f:
-        return SOLVED_RETURN.get(json.load(f).get("env_id"))
+    return SOLVED_RETURN
 
 
 def flattened(entry: dict[str, Any]) -> bool:
@@ -212,7 +211,8 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     header += " regret (the study's definition) [95 % CI] |"
     references = sorted({e["reference"] for e in results.values() if "reference_regret" in e})
     if references:
-        header += f" regret against {references[0]:g} [95 % CI] |"
+        header += (f" regret against {references[0]:g} [95 % CI] |" if len(references) == 1
+                   else " regret against the env's fixed return [95 % CI] |")  # fmt: skip
     if study:
         header += f" {label} |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
@@ -223,20 +223,22 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
             row += " {:.1f} [{:.1f}, {:.1f}] |".format(*score) if score else " |"
         row += f" {_regret(entry)} |"
         if references:
-            row += f" {_regret(entry, 'reference_regret')} |" if "reference_regret" in entry else " |"
+            value = _regret(entry, "reference_regret") if "reference_regret" in entry else ""
+            if value and len(references) > 1:
+                value += " (against {:g})".format(entry["reference"])
+            row += f" {value} |"
         if study:
             theirs = study.get(entry["target"], {}).get(entry["algo"])
             row += f" {theirs} |" if theirs is not None else " |"
         lines.append(row)
     lines.append("")
     if references:
-        source = ("an episode Gymnasium's LunarLander docstring counts as a solution scores at least 200"
-                  if experiment.get("reference") is None
-                  else "the experiment's `--reference-return`")  # fmt: skip
+        fixed = f"{references[0]:g}" if len(references) == 1 else "the env's fixed return"
+        source = ("the experiment's `--reference-return`" if experiment.get("reference") is not None
+                  else "Gymnasium's LunarLander docstring counts an episode scoring at least 200 as a solution")  # fmt: skip
         lines += [f"The study's regret sums, over the online evaluation points, each algorithm's own best Q3 minus its "
-                  f"IQM, so a curve that stays low and flat scores well. The regret against {references[0]:g} "
-                  f"({source}) sums {references[0]:g} minus the IQM over the same points: one level for every "
-                  "algorithm.", ""]  # fmt: skip
+                  f"IQM, so a curve that stays low and flat scores well. The regret against {fixed} ({source}) sums "
+                  f"{fixed} minus the IQM over the same points: one level for every algorithm.", ""]  # fmt: skip
     if protocol == "offline-to-online" and study:
         lines += study_ordering(results, finished_cells < len(cells))
     if figures_dir is not None:

@@ -197,8 +197,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
 
     ``checkpoint_dir`` and ``checkpoint_freq`` > 0: a checkpoint every ``checkpoint_freq`` timesteps in
     ``checkpoint_dir`` (:mod:`sb3_offline.experiments.checkpoint`), and the cell goes on from the last one there.
-    ``replica``: where none is there, the cell's replica in a checkpoint of seeds trained side by side
-    (:func:`replica_checkpoint`), which the cell goes on from alone."""
+    ``replica``: the cell's replica in a checkpoint of seeds trained side by side, newer than any checkpoint of the
+    cell's own (:func:`resume_point` decides), which the cell goes on from alone."""
     import tempfile
 
     import torch as th
@@ -222,11 +222,13 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder)
         checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
         resumed_step = model_step(checkpoint)
-        buffer, share, group_seeds = None, 1, None
-        if checkpoint is None and replica is not None:  # the seeds' group checkpoint holds this cell's state
+        buffer, share, batched = None, 1, {}
+        if replica is not None:  # the seeds' group checkpoint holds this cell's newest state
             group_step, k, group_seeds = replica
             checkpoint, resumed_step = os.path.join(group_step, f"replica-{k}"), model_step(group_step)
             buffer, share = ckpt.load_group_buffers(group_step)[k], len(group_seeds)
+            # trained side by side with these seeds up to batched_until, then alone
+            batched = {"batched_with": list(group_seeds), "batched_until": resumed_step}
         spent = 0.0
         arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
@@ -235,6 +237,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             model = _resume(cell, checkpoint, train_env, buffer)
             ckpt.restore_checkpoint(model, state, evaluation, eval_env)
             spent = float(state["extra"].get("seconds", 0.0)) / share  # (a group's time: the cell's share)
+            batched = batched or dict(state["extra"].get("batched", {}))  # (its own checkpoint, after a group's)
             if recorder is not None:
                 recorder.candidates = list(state["extra"].get("candidates", []))
         else:
@@ -244,7 +247,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             returns.gamma = float(model.gamma)  # before the first evaluation, whatever the cell's gamma
 
         def extra() -> dict[str, Any]:
-            return {"seconds": spent + time.time() - start, "model_arguments": arguments,
+            return {"seconds": spent + time.time() - start, "model_arguments": arguments, "batched": batched,
                     **({"candidates": recorder.candidates} if recorder else {})}  # fmt: skip
 
         callbacks: list[Any] = []
@@ -259,8 +262,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
             "resumed_from": resumed_step,
-            # trained side by side with these seeds up to resumed_from, then alone
-            **({"batched_with": group_seeds, "batched_until": resumed_step} if group_seeds is not None else {}),
+            **batched,
             **({"candidates": recorder.candidates} if recorder is not None else {}),
         }
         # From the callback's lists, not its own file: a cell resumed from a checkpoint at its last step evaluates
@@ -378,27 +380,24 @@ def seed_groups(cells: list[Cell], folder: str | None = None) -> list[list[Cell]
     """The cells to train side by side: those that differ only by their seed, in their order (a cell that the
     batched path does not take is a group of its own).
 
-    ``folder``: the run folder, whose checkpoints decide first, so that none is passed over. A group checkpoint whose
-    seeds are all among ``cells`` (none with a checkpoint of its own) makes its group again, in its order; a cell
-    with a checkpoint of its own (one trained without ``--batch-seeds``), or whose group cannot be made again (some
-    of its seeds finished, or are not asked for), trains alone from its checkpoint."""
+    ``folder``: the run folder, whose checkpoints decide first, so that none is passed over: each cell goes on from
+    its newest state (:func:`resume_point`). A group checkpoint that holds the newest state of each of its seeds, all
+    among ``cells``, makes its group again, in its order; a cell whose newest state is a checkpoint of its own (it
+    ran without ``--batch-seeds``), or a replica whose group cannot be made again (some of its seeds finished, went
+    on alone, or are not asked for), trains alone from it."""
     by_name = {c.name: c for c in cells}
     groups: dict[tuple, list[Cell]] = {}
     placed: set[str] = set()
     if folder is not None:
-        from sb3_offline.experiments.checkpoint import latest_checkpoint
-
-        own = {c.name for c in cells if latest_checkpoint(checkpoint_folder(folder, c)) is not None}
-        for path, _, seeds in group_checkpoints(folder):
-            base = os.path.basename(path).rpartition("__seeds")[0]
-            names = [f"{base}__seed{s}" for s in seeds]
-            members = [by_name[n] for n in names if n in by_name]
-            if (len(members) == len(names) and not own & set(names) and not placed & set(names)
-                    and len({same_but_seed(c) for c in members}) == 1):  # fmt: skip
-                groups[("checkpoint", path)] = members
+        points = {c.name: resume_point(folder, c) for c in cells}
+        newest_first = sorted(group_checkpoints(folder), key=lambda g: -model_step(g[1]))
+        for path, latest, seeds in newest_first:
+            names = [f"{os.path.basename(path).rpartition('__seeds')[0]}__seed{s}" for s in seeds]
+            if all(n in by_name and n not in placed and (points[n] or ("", ""))[1] == latest for n in names):
+                groups[("checkpoint", path)] = [by_name[n] for n in names]
                 placed.update(names)
         for cell in cells:
-            if cell.name not in placed and (cell.name in own or replica_checkpoint(folder, cell) is not None):
+            if cell.name not in placed and points[cell.name] is not None:
                 groups[("alone", cell.name)] = [cell]
                 placed.add(cell.name)
     for cell in cells:
@@ -406,6 +405,25 @@ def seed_groups(cells: list[Cell], folder: str | None = None) -> list[list[Cell]
             key = same_but_seed(cell) if batchable(cell) else ("alone", cell.name)
             groups.setdefault(key, []).append(cell)
     return list(groups.values())
+
+
+def resume_point(folder: str, cell: Cell) -> tuple[str, str, Any] | None:
+    """Where ``cell`` of the run folder ``folder`` goes on from: its newest whole state, a checkpoint of its own
+    (``("own", path, None)``) or its replica in a group checkpoint (``("replica", step folder, (step folder, index,
+    seeds))``, :func:`replica_checkpoint`), the later step winning (its own on a tie); ``None`` when it has none."""
+    from sb3_offline.experiments.checkpoint import latest_checkpoint
+
+    own = latest_checkpoint(checkpoint_folder(folder, cell))
+    replica = replica_checkpoint(folder, cell)
+    if replica is not None and (own is None or model_step(replica[0]) > model_step(own)):
+        return "replica", replica[0], replica
+    return ("own", own, None) if own is not None else None
+
+
+def _replica_to_resume(folder: str, cell: Cell) -> tuple[str, int, list[int]] | None:
+    """The replica :func:`train_cell` goes on from, when it is newer than the cell's own checkpoint."""
+    point = resume_point(folder, cell)
+    return point[2] if point is not None and point[0] == "replica" else None
 
 
 def _group_seeds(entry: str) -> tuple[str, list[int]] | None:
@@ -455,7 +473,7 @@ def _train_group(group: list[Cell], folder: str, checkpoint_freq: int) -> list[d
             return train_cells_together(group, group_checkpoint_folder(folder, group), checkpoint_freq)
         except NotBatchable:
             pass
-    return [train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq, replica_checkpoint(folder, cell))
+    return [train_cell(cell, checkpoint_folder(folder, cell), checkpoint_freq, _replica_to_resume(folder, cell))
             for cell in group]  # fmt: skip
 
 
@@ -838,9 +856,10 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
         clean_finished_checkpoints(folder, cells)  # a group's, once all its seeds are in (together or alone)
 
     if batch_seeds:  # one task per group of seeds, each task's cells stored as one
-        tasks = [(_train_group, (g, folder, checkpoint_freq), g) for g in seed_groups(todo, folder)]
+        # (the folder made absolute here: a Ray worker's working directory may be another)
+        tasks = [(_train_group, (g, os.path.abspath(folder), checkpoint_freq), g) for g in seed_groups(todo, folder)]
     else:
-        tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq, replica_checkpoint(folder, c)), [c])
+        tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq, _replica_to_resume(folder, c)), [c])
                  for c in todo]  # fmt: skip
     if ray_address is not None:
         if tasks:
@@ -898,9 +917,9 @@ def _record_timing(folder: str, run: dict[str, Any]) -> None:
         json.dump([*runs, run], f, indent=2)
 
 
-def collect_results(cells: list[Cell], folder: str, reference: float | None = None) -> dict[str, Any]:
+def collect_results(cells: list[Cell], folder: str, reference: float | dict[str, float] | None = None) -> dict[str, Any]:
     """Per (algorithm, env or dataset): the curves of every seed, and their statistics across seeds (with the regret
-    against ``reference``, a fixed return for the env, when given)."""
+    against ``reference``, a fixed return for the env, when given: one for all, or per evaluation env id)."""
     from sb3_offline.experiments.metrics import summary
 
     groups: dict[tuple[str, str], list[Cell]] = {}
@@ -928,7 +947,8 @@ def collect_results(cells: list[Cell], folder: str, reference: float | None = No
         entry = {"algo": algo, "target": target, "env_id": env_ids[0],
                  "seeds": [c.seed for c in sorted(members, key=lambda c: c.seed)], "timesteps": timesteps[:length],
                  "final_returns": finals, "regret_from_timestep": offline,
-                 **summary(scores, online_from=online_from, reference=reference)}  # fmt: skip
+                 **summary(scores, online_from=online_from,
+                           reference=reference.get(env_ids[0]) if isinstance(reference, dict) else reference)}  # fmt: skip
         if all(v is not None for v in normalized):
             from sb3_offline.experiments.metrics import iqm_interval
 
