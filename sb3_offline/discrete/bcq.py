@@ -77,6 +77,7 @@ class DiscreteBCQ(DiscreteQLearning):
 
     :param threshold: the imitator's threshold of the allowed actions (d3rlpy's ``action_flexibility``).
     :param imitation_beta: weight of the imitator's logit regularizer ``mean(logits^2)``.
+
     Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
     """
 

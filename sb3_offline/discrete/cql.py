@@ -18,6 +18,7 @@ class DiscreteCQL(DiscreteQLearning):
     """Discrete-action CQL on SB3's DQN network.
 
     :param cql_alpha: weight of the conservative penalty (0: offline Double DQN).
+
     Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s.
     """
 

@@ -70,6 +70,7 @@ class DiscreteQRCQL(DiscreteQLearning):
     """CQL on sb3-contrib's QR-DQN network (see the module's docstring).
 
     :param cql_alpha: weight of the conservative penalty (0: offline QR-DQN).
+
     Other parameters: :class:`~sb3_offline.discrete.base.DiscreteQLearning`'s; ``policy_kwargs`` takes
     ``n_quantiles`` (200) as sb3-contrib's does.
     """
