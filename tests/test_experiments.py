@@ -264,6 +264,23 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
                                "sac < calql is reversed;")  # fmt: skip
 
 
+def test_the_page_puts_the_headline_first_then_the_offline_tables(tmp_path):
+    """Sections go by kind (the study's LunarLander offline-to-online, offline, uniform, other offline-to-online,
+    selection), then by folder name."""
+    from sb3_offline.experiments.report import _in_page_order
+
+    kinds = {"a-select": ("select", "d/x-v0"), "b-o2o": ("offline-to-online", "sb3-offline/pendulum/medium-v0"),
+             "c-headline": ("offline-to-online", "experiments/lunarlandercontinuous/sac-afu-v0"),
+             "d-offline": ("offline", "sb3-offline/cartpole/medium-v0"), "e-uniform": ("uniform", None),
+             "a-offline": ("offline", "sb3-offline/acrobot/medium-v0")}  # fmt: skip
+    for name, (protocol, dataset) in kinds.items():
+        os.makedirs(tmp_path / name)
+        with open(tmp_path / name / "experiment.json", "w") as f:
+            json.dump({"cells": [{"protocol": protocol, "dataset": dataset, "env": "Pendulum-v1"}]}, f)
+    order = [os.path.basename(p) for p in _in_page_order([str(tmp_path / n) for n in kinds])]
+    assert order == ["c-headline", "a-offline", "d-offline", "e-uniform", "b-o2o", "a-select"]
+
+
 def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_path):
     """Offline-to-online, where the command gave no ``--reference-return``: the page's regret is also taken against
     200 for LunarLander (Gymnasium's docstring calls an episode of at least 200 a solution), each entry by its own

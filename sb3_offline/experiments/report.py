@@ -171,7 +171,8 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     cells = experiment["cells"]
     protocol = cells[0]["protocol"]
     targets = sorted({c.get("dataset") or c.get("env") for c in cells})
-    lines = [f"## {protocol}: {', '.join(targets) if len(targets) <= 2 else f'{len(targets)} datasets'}", ""]
+    name = os.path.basename(os.path.normpath(folder))
+    lines = [f"## {protocol}: {', '.join(targets) if len(targets) <= 2 else f'{len(targets)} datasets'} ({name})", ""]
     progress = "" if finished_cells == len(cells) else (
         f" **In progress: {finished_cells} of its {len(cells)} cells have finished; the numbers below are theirs.**")
     lines += [f"Scale: {_scale(cells)}. {_times(folder, cells)}{progress}", ""]
@@ -374,9 +375,34 @@ def run_folders(paths: list[str]) -> list[str]:
     return out
 
 
+# The page's order of sections: the seed study's headline, the offline tables, the uniform protocol, the other
+# offline-to-online studies, policy selection (then anything else); by folder name within each.
+_PAGE_ORDER = ("headline", "offline", "uniform", "offline-to-online", "select")
+
+
+def page_rank(experiment: dict[str, Any]) -> int:
+    """Where a run folder's section goes on the page (:data:`_PAGE_ORDER`), from its ``experiment.json``."""
+    cells = experiment.get("cells") or [{}]
+    protocol = cells[0].get("protocol", "")
+    headline = protocol == "offline-to-online" and any(
+        "lunarlandercontinuous" in str(c.get("dataset") or c.get("env") or "").lower() for c in cells)  # fmt: skip
+    kind = "headline" if headline else protocol
+    return _PAGE_ORDER.index(kind) if kind in _PAGE_ORDER else len(_PAGE_ORDER)
+
+
+def _in_page_order(folders: list[str]) -> list[str]:
+    def rank(folder: str) -> tuple[int, str]:
+        with open(os.path.join(folder, "experiment.json")) as f:
+            return page_rank(json.load(f)), os.path.basename(os.path.normpath(folder))
+
+    return sorted(folders, key=rank)
+
+
 def write_page(paths: list[str], output: str = "docs/results.md", figures: bool = True) -> str:
-    """Write the results page of the run folders in ``paths`` (see :func:`run_folders`) to ``output``."""
-    folders = run_folders(paths)
+    """Write the results page of the run folders in ``paths`` (see :func:`run_folders`) to ``output``: the seed
+    study's headline first, then the offline tables, the uniform protocol, the other offline-to-online studies and
+    policy selection (:func:`page_rank`)."""
+    folders = _in_page_order(run_folders(paths))
     page_dir = os.path.dirname(os.path.abspath(output))
     figures_dir = os.path.join(page_dir, "figures", "results") if figures else None
     lines = [
@@ -392,6 +418,9 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
         "Final IQM: the interquartile mean over seeds of the last evaluation (each the mean return of its episodes),",
         "with rliable's stratified-bootstrap 95 % interval. The study's regret: the sum over the evaluation points of",
         "the algorithm's best Q3 minus its IQM (lower is better). Core-hours: the cells' own training time, summed.",
+        "",
+        "The seed study's headline (offline-to-online on LunarLander) comes first, then the offline tables, the uniform",
+        "protocol, the other offline-to-online studies and policy selection.",
         "",
     ]
     for folder in folders:
