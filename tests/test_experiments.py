@@ -399,6 +399,28 @@ def test_the_flattened_rule_of_the_page():
     assert not flattened({**entry, "iqm": [-150.0]})  # one point says nothing of a curve
 
 
+def test_the_offline_table_shows_the_data_s_own_return_beside_the_algorithms():
+    """A recipe dataset's row carries its episodes' mean return, from the pinned reference (no dataset needed); a
+    dataset that is not a recipe has the column empty, and a table without recipes has none."""
+    import json as json_
+
+    from sb3_offline.datasets.recipes import pinned_folder
+    from sb3_offline.experiments.report import _offline_pivot
+
+    def entry(algo, target):
+        return {"algo": algo, "target": target, "final_iqm": 200.0, "final_iqm_low": 190.0, "final_iqm_high": 210.0,
+                "iqm": [200.0, 200.0]}  # fmt: skip
+
+    with open(os.path.join(pinned_folder("cartpole"), "reference.json")) as f:
+        returns = json_.load(f)["fingerprints"]["medium"]["episode_returns"]
+    results = {"a": entry("discrete_cql", "sb3-offline/cartpole/medium-v0"), "b": entry("discrete_cql", "d/x-v0")}
+    text = "\n".join(_offline_pivot(results))
+    row = f"| sb3-offline/cartpole/medium-v0 | {np.mean(returns):.1f} ({len(returns)} episodes) | 200.0 [190.0, 210.0] |"
+    assert row in text and f"{np.mean(returns):.1f}" == "216.5"  # (the medium data's mean, as the docs say)
+    assert "| d/x-v0 |  | 200.0 [190.0, 210.0] |" in text and "the data (mean episode return)" in text
+    assert "the data (mean episode return)" not in "\n".join(_offline_pivot({"b": results["b"]}))
+
+
 def test_a_run_in_progress_is_reported_from_its_finished_cells(tmp_path):
     folder = str(tmp_path / "run")
     cells = _cells(steps=100)

@@ -213,6 +213,19 @@ def _reference(folder: str) -> dict[str, Any]:
         return json.load(f)
 
 
+def reference_returns(dataset_id: str) -> list[float] | None:
+    """The episode returns of a recipe dataset as its pinned reference records them (the bytes every machine builds:
+    a fresh clone has them without building the dataset); ``None`` for other ids, or a recipe not pinned."""
+    if not is_recipe_id(dataset_id):
+        return None
+    env_key, kind = parse_recipe_id(dataset_id)
+    folder = pinned_folder(env_key)
+    if folder is None:
+        return None
+    returns = _reference(folder).get("fingerprints", {}).get(kind, {}).get("episode_returns")
+    return None if returns is None else [float(r) for r in returns]
+
+
 def check_pinned_files(folder: str) -> list[str]:
     """Warn, naming both hashes, for each shipped file that is not the one the reference was made from."""
     expected = _reference(folder)["files"]

@@ -102,22 +102,34 @@ def _times(folder: str, cells: list[dict]) -> str:
 def _offline_pivot(results: dict) -> list[str]:
     """The D4RL-style table: a row per dataset, a column per algorithm, the final normalized IQM [95 % CI]; then the
     same for the returns."""
+    from sb3_offline.datasets.recipes import reference_returns
+
     algos = list(dict.fromkeys(e["algo"] for e in results.values()))
     targets = list(dict.fromkeys(e["target"] for e in results.values()))
     by = {(e["target"], e["algo"]): e for e in results.values()}
+    data = {t: reference_returns(t) for t in targets}
     lines = []
-    for title, value in (
+    for title, value, with_data in (
         ("Normalized score (100: the dataset's expert reference, 0: its random one), final IQM [95 % CI]",
-         lambda e: "{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if e.get("final_normalized_iqm") else ""),
-        ("Return, final IQM [95 % CI]", _interval),
+         lambda e: "{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if e.get("final_normalized_iqm") else "",
+         False),
+        ("Return, final IQM [95 % CI]", _interval, any(r for r in data.values())),
     ):  # fmt: skip
         shown = value
         value = lambda e, shown=shown: shown(e) if flattened(e) else "not flattened"  # noqa: E731
-        lines += [f"{title}:", "", "| dataset | " + " | ".join(algos) + " |", "|" + "---|" * (len(algos) + 1)]
+        head = "| dataset | " + ("the data (mean episode return) | " if with_data else "") + " | ".join(algos) + " |"
+        lines += [f"{title}:", "", head, "|" + "---|" * (len(algos) + 1 + with_data)]
         for target in targets:
             row = [value(by[(target, a)]) if (target, a) in by else "" for a in algos]
+            if with_data:
+                returns = data[target]
+                row.insert(0, f"{sum(returns) / len(returns):.1f} ({len(returns)} episodes)" if returns else "")
             lines.append(f"| {target} | " + " | ".join(row) + " |")
         lines.append("")
+    if any(r for r in data.values()):
+        lines += ["The data's column: the mean return of the dataset's own episodes, from the recipe's pinned reference "
+                  "(`sb3_offline/datasets/pinned/<env>/reference.json`, the bytes every machine builds; "
+                  "`python scripts/data_returns.py <dataset>` prints the same from the dataset).", ""]  # fmt: skip
     return lines
 
 
