@@ -307,6 +307,17 @@ def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_p
     lunar, pendulum = results["afu/experiments/afu-v0"], results["sac/experiments/sac-v0"]
     assert lunar["env_id"] == "LunarLanderContinuous-v3" and lunar["reference_regret"] == pytest.approx(150.0)
     assert "reference_regret" not in pendulum and pendulum["env_id"] == "Pendulum-v1"
+    # the regret bars: the regret against 200 beside the study's where there is one, in the figure's CSV too
+    from sb3_offline.experiments.plots import plot_run
+
+    with open(tmp_path / "experiment.json", "w") as f:
+        json.dump({"cells": [{"protocol": "offline-to-online", "hyperparams": {}}]}, f)
+    plot_run(str(tmp_path), results)
+    with open(tmp_path / "plots" / "regret-experiments-afu-v0.csv") as f:
+        assert f.readline().strip() == "algo,study_regret,study_regret_low,study_regret_high,reference_regret," \
+                                       "reference_regret_low,reference_regret_high"  # fmt: skip
+    with open(tmp_path / "plots" / "regret-experiments-sac-v0.csv") as f:
+        assert f.readline().strip() == "algo,study_regret,study_regret_low,study_regret_high"
 
 
 def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_path, pendulum_small):

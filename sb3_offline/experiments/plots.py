@@ -3,7 +3,8 @@
 - ``curves-<target>.png``: per algorithm, the IQM across seeds of every evaluation with the Q1-Q3 band; the switch
   from offline to online steps is marked when the cells have one;
 - ``histogram-<target>.png``: the evaluations of the last 1 % of the points, every seed (the study's histograms);
-- ``regret-<target>.png``: the study's regret per algorithm (sum over the points of its best Q3 minus its IQM).
+- ``regret-<target>.png``: the study's regret per algorithm (sum over the points of its best Q3 minus its IQM), and
+  beside it the regret against a fixed return where the results have one.
 
 - ``grid-<target>-<algo>.png`` (Pendulum only): the learned value (left) and the deterministic policy's action
   (right) over the (theta, theta_dot) grid, from the first seed's ``model.zip``, as in the seed study's figures
@@ -31,6 +32,23 @@ def _pyplot():
     except ImportError as e:  # pragma: no cover - exercised only without the extra
         raise ImportError("plots need matplotlib: pip install 'sb3-offline[experiments]'") from e
     return plt
+
+
+def _regret_bars(ax, entries: list[dict], key: str, rows: list[list]) -> list[str]:
+    """Bars of the regret ``key`` per algorithm (with its 95 % interval where every entry has one) on ``ax``; appends
+    each algorithm's values to its row of ``rows`` and returns their column names."""
+    algos, regrets = [e["algo"] for e in entries], [e[key] for e in entries]
+    if not all(f"{key}_low" in e for e in entries):  # (results of older versions have no interval)
+        ax.bar(algos, regrets)
+        for row, r in zip(rows, regrets):
+            row.append(r)
+        return [key]
+    lows, highs = [e[f"{key}_low"] for e in entries], [e[f"{key}_high"] for e in entries]
+    errors = [[max(0.0, r - lo) for r, lo in zip(regrets, lows)], [max(0.0, hi - r) for r, hi in zip(regrets, highs)]]
+    ax.bar(algos, regrets, yerr=errors, capsize=4)
+    for row, values in zip(rows, zip(regrets, lows, highs)):
+        row.extend(values)
+    return [key, f"{key}_low", f"{key}_high"]
 
 
 def _title(target: str, width: int = 48) -> str:
@@ -115,21 +133,18 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
         written += _save(fig, plt, out_dir, f"histogram-{name}")
         _write_csv(os.path.join(out_dir, f"histogram-{name}.csv"), ["algo", "return"], rows)
         written.append(os.path.join(out_dir, f"histogram-{name}.csv"))
-        # Regret bars.
-        fig, ax = plt.subplots(figsize=(6, 4))
+        # Regret bars: the study's, and beside them the regret against a fixed return where the results have one.
         algos = [e["algo"] for e in entries]
-        regrets = [e["study_regret"] for e in entries]
-        if all("study_regret_low" in e for e in entries):  # (results of older versions have no interval)
-            lows, highs = [e["study_regret_low"] for e in entries], [e["study_regret_high"] for e in entries]
-            errors = [[max(0.0, r - lo) for r, lo in zip(regrets, lows)], [max(0.0, hi - r) for r, hi in zip(regrets, highs)]]
-            ax.bar(algos, regrets, yerr=errors, capsize=4)
-            regret_rows = [list(r) for r in zip(algos, regrets, lows, highs)]
-            columns, label = ["algo", "study_regret", "low", "high"], "regret (sum of best Q3 - IQM), 95 % CI"
-        else:
-            ax.bar(algos, regrets)
-            regret_rows, columns = [list(r) for r in zip(algos, regrets)], ["algo", "study_regret"]
-            label = "regret (sum of best Q3 - IQM)"
-        ax.set(ylabel=label, title=_title(target))
+        keys = ["study_regret"] + (["reference_regret"] if all("reference_regret" in e for e in entries) else [])
+        fig, axes = plt.subplots(1, len(keys), figsize=(6 * len(keys), 4), squeeze=False)
+        columns, regret_rows = ["algo"], [[a] for a in algos]
+        for ax, key in zip(axes[0], keys):
+            fixed = entries[0].get("reference", 0.0)
+            label = f"regret against {fixed:g} (sum of {fixed:g} - IQM)"
+            if key == "study_regret":
+                label = "regret (sum of best Q3 - IQM)"
+            columns += _regret_bars(ax, entries, key, regret_rows)
+            ax.set(ylabel=label + (", 95 % CI" if all(f"{key}_low" in e for e in entries) else ""), title=_title(target))
         written += _save(fig, plt, out_dir, f"regret-{name}")
         _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), columns, regret_rows)
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))
