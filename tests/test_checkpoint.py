@@ -395,7 +395,7 @@ def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, 
     for cell in three:
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             results.append(json.load(f))
-    assert [r["resumed_from"] for r in results] == [100, 100, None]
+    assert [r["resumed_from"] for r in results] == [100, 100, None] and all(r["cpu_seconds"] > 0 for r in results)
     assert [r.get("batched_with") for r in results] == [[0, 1], [0, 1], None]
     for cell, expected in zip(pair, whole):
         resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))

@@ -56,6 +56,30 @@ def test_the_regret_against_a_reference_return(tmp_path):
     assert entry["reference_regret"] == pytest.approx(-100.0 - entry["iqm"][0])  # one evaluation point, at 100
 
 
+def test_a_cell_records_its_cpu_time_and_the_page_counts_core_hours_by_it(tmp_path):
+    """``cpu_seconds`` (the process's CPU time) beside ``seconds`` (wall time): on a shared machine the wall time
+    counts what else ran, so the page's core-hours come from the CPU time; cells that predate it count their wall
+    time, and the page says how many."""
+    from sb3_offline.experiments.report import _times
+
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=100)
+    run_experiment(cells, folder, jobs=0, progress=False)
+    results = []
+    for cell in cells:
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            results.append(json.load(f))
+    assert all(0 < r["cpu_seconds"] for r in results)
+    cpu = sum(r["cpu_seconds"] for r in results)
+    stored = [dataclasses.asdict(c) for c in cells]
+    assert _times(folder, stored).startswith(f"Time: {cpu / 3600:.2f} core-hours of training (CPU time) over its "
+                                             "finished cells, ")  # fmt: skip
+    path = os.path.join(folder, "cells", cells[0].name, "result.json")
+    with open(path, "w") as f:  # a cell of an older version: wall time only
+        json.dump({k: v for k, v in results[0].items() if k != "cpu_seconds"}, f)
+    assert "(1 of the 4 cells predate CPU time: their wall time counts)" in _times(folder, stored)
+
+
 def test_a_process_pool_gives_the_results_of_one_process(tmp_path):
     pooled = run_experiment(_cells(), str(tmp_path / "pool"), jobs=2, progress=False)
     alone = run_experiment(_cells(), str(tmp_path / "alone"), jobs=0, progress=False)

@@ -79,15 +79,28 @@ def _settings(cells: list[dict]) -> str:
 
 
 def _times(folder: str, cells: list[dict]) -> str:
-    """The cells' summed training time, and the wall time when timing.json covers every cell."""
-    seconds = 0.0
+    """The cells' summed training time, and the wall time when timing.json covers every cell. Core-hours are the
+    cells' CPU time (``cpu_seconds``) where they recorded it, and their wall time where they did not (older cells:
+    on a shared machine that counts the time other work took)."""
+    seconds = cpu = 0.0
+    without_cpu = finished = 0
     cells_dir = os.path.join(folder, "cells")
     for entry in os.listdir(cells_dir) if os.path.isdir(cells_dir) else []:
         path = os.path.join(folder, "cells", entry, "result.json")
         if os.path.isfile(path):
             with open(path) as f:
-                seconds += json.load(f)["seconds"]
-    text = f"Time: {seconds / 60:.1f} min of training ({seconds / 3600:.2f} core-hours) over its finished cells"
+                result = json.load(f)
+            finished += 1
+            seconds += result["seconds"]
+            cpu += result.get("cpu_seconds", result["seconds"])
+            without_cpu += "cpu_seconds" not in result
+    if without_cpu == finished:
+        text = f"Time: {seconds / 60:.1f} min of training ({seconds / 3600:.2f} core-hours) over its finished cells"
+    else:
+        text = (f"Time: {cpu / 3600:.2f} core-hours of training (CPU time) over its finished cells, "
+                f"{seconds / 60:.1f} min of their wall time")  # fmt: skip
+        if without_cpu:
+            text += f" ({without_cpu} of the {finished} cells predate CPU time: their wall time counts)"
     timing = os.path.join(folder, "timing.json")
     if os.path.isfile(timing):
         with open(timing) as f:
@@ -429,7 +442,9 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
         "",
         "Final IQM: the interquartile mean over seeds of the last evaluation (each the mean return of its episodes),",
         "with rliable's stratified-bootstrap 95 % interval. The study's regret: the sum over the evaluation points of",
-        "the algorithm's best Q3 minus its IQM (lower is better). Core-hours: the cells' own training time, summed.",
+        "the algorithm's best Q3 minus its IQM (lower is better). Core-hours: the cells' own CPU time, summed (one",
+        "torch thread per cell); cells that predate its record count their wall time, which on this shared machine",
+        "also counts the other work that ran beside them.",
         "",
         "The seed study's headline (offline-to-online on LunarLander) comes first, then the offline tables, the uniform",
         "protocol, the other offline-to-online studies and policy selection.",

@@ -208,7 +208,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     from sb3_offline.experiments import checkpoint as ckpt
 
     th.set_num_threads(1)
-    start = time.time()
+    start, cpu_start = time.time(), time.process_time()
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
         train_env, eval_env = _envs(cell)
         eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
@@ -229,7 +229,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             buffer, share = ckpt.load_group_buffers(group_step)[k], len(group_seeds)
             # trained side by side with these seeds up to batched_until, then alone
             batched = {"batched_with": list(group_seeds), "batched_until": resumed_step}
-        spent = 0.0
+        spent = cpu_spent = 0.0
         arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
             state = ckpt.load_checkpoint_state(checkpoint)
@@ -237,6 +237,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             model = _resume(cell, checkpoint, train_env, buffer)
             ckpt.restore_checkpoint(model, state, evaluation, eval_env)
             spent = float(state["extra"].get("seconds", 0.0)) / share  # (a group's time: the cell's share)
+            # (a checkpoint from before CPU time was kept: its wall time stands in)
+            cpu_spent = float(state["extra"].get("cpu_seconds", state["extra"].get("seconds", 0.0))) / share
             batched = batched or dict(state["extra"].get("batched", {}))  # (its own checkpoint, after a group's)
             if recorder is not None:
                 recorder.candidates = list(state["extra"].get("candidates", []))
@@ -247,7 +249,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             returns.gamma = float(model.gamma)  # before the first evaluation, whatever the cell's gamma
 
         def extra() -> dict[str, Any]:
-            return {"seconds": spent + time.time() - start, "model_arguments": arguments, "batched": batched,
+            return {"seconds": spent + time.time() - start, "cpu_seconds": cpu_spent + time.process_time() - cpu_start,
+                    "model_arguments": arguments, "batched": batched,
                     **({"candidates": recorder.candidates} if recorder else {})}  # fmt: skip
 
         callbacks: list[Any] = []
@@ -261,6 +264,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             "model_arguments": arguments,
             **run.summarize(model, evaluation, cell.dataset),
             "seconds": round(spent + time.time() - start, 2),
+            # the process's CPU time (one torch thread): the cell's core-seconds, whatever else ran on the machine
+            "cpu_seconds": round(cpu_spent + time.process_time() - cpu_start, 2),
             "resumed_from": resumed_step,
             **batched,
             **({"candidates": recorder.candidates} if recorder is not None else {}),
@@ -313,12 +318,12 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
     if len({same_but_seed(c) for c in cells}) != 1 or not all(batchable(c) for c in cells):
         raise ValueError("cells trained together differ only by their seed, on the offline protocol")
     th.set_num_threads(1)
-    start = time.time()
+    start, cpu_start = time.time(), time.process_time()
     checkpoint = ckpt.latest_checkpoint(checkpoint_dir, ckpt.GROUP_MARKER) if checkpoint_dir else None
     buffers = ckpt.load_group_buffers(checkpoint) if checkpoint is not None else None
     if buffers is not None and len(buffers) != len(cells):
         checkpoint = buffers = None  # (another group's: start again)
-    spent = 0.0
+    spent = cpu_spent = 0.0
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cells-") as tmp:
         models, evaluations, eval_envs, env_ids, arguments = [], [], [], [], []
         for k, cell in enumerate(cells):
@@ -336,6 +341,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
                 models.append(_resume(cell, replica, train_env, buffers[k]))
                 ckpt.restore_checkpoint(models[-1], state, evaluations[-1], eval_env)
                 spent = float(state["extra"].get("seconds", 0.0))
+                cpu_spent = float(state["extra"].get("cpu_seconds", spent))
             else:
                 models.append(_build(cell, train_env, env_ids[-1]))
                 run.seed_eval_env(eval_env, cell.seed)
@@ -352,7 +358,8 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
 
         def save() -> None:
             ckpt.save_group_checkpoint(checkpoint_dir, batch.models(), evaluations, eval_envs,
-                                       {"seconds": spent + time.time() - start, "model_arguments": arguments[0]})  # fmt: skip
+                                       {"seconds": spent + time.time() - start, "model_arguments": arguments[0],
+                                        "cpu_seconds": cpu_spent + time.process_time() - cpu_start})  # fmt: skip
 
         callbacks: list[Any] = [OnTimesteps(cells[0].eval_freq, EvaluateReplicas())] if cells[0].eval_freq > 0 else []
         if checkpoint_dir and checkpoint_freq > 0:
@@ -360,13 +367,14 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
         batch.learn(max(0, cells[0].steps - batch.driver.num_timesteps), callback=callbacks,
                     reset_num_timesteps=checkpoint is None)  # fmt: skip
         seconds = round((spent + time.time() - start) / len(cells), 2)
+        cpu_seconds = round((cpu_spent + time.process_time() - cpu_start) / len(cells), 2)
         outputs = []
         for k, (cell, evaluation) in enumerate(zip(cells, evaluations)):
             model = batch.model(k)
             run.final_evaluation(model, evaluation)
             result = {"cell": asdict(cell), "env_id": env_ids[k], "model_arguments": arguments[k],
                       **run.summarize(model, evaluation, cell.dataset),
-                      "seconds": seconds, "resumed_from": model_step(checkpoint),
+                      "seconds": seconds, "cpu_seconds": cpu_seconds, "resumed_from": model_step(checkpoint),
                       "batched_with": [c.seed for c in cells]}  # fmt: skip
             npz, zip_path = os.path.join(tmp, f"{k}.npz"), os.path.join(tmp, f"{k}.zip")
             run.write_evaluations(evaluation, npz)
