@@ -147,7 +147,7 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
     cells_text = ["{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if flattened(e) else "not flattened"
                   for e in entries]  # fmt: skip
     assert "| dataset | iql | sacn |" in text and f"| {pendulum_small.id} | {' | '.join(cells_text)} |" in text
-    assert "core-hours) over its finished cells" in text and "(in one process)" in text
+    assert "core-hours of training (CPU time) over its finished cells" in text and "(in one process)" in text
 
 
 def test_experiment_errors_are_one_line(tmp_path, capsys):
