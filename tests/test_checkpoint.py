@@ -272,24 +272,6 @@ def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     assert replica_checkpoint(folder, afu[1])[0].endswith(os.path.join("afu__d-x-v0__seeds1-2", "step-4000"))
 
 
-def _stop_the_group_after(monkeypatch, step: int):
-    """Make :func:`save_group_checkpoint` raise once it has written the checkpoint of ``step``."""
-    from sb3_offline.experiments import checkpoint
-
-    class Stopped(Exception):
-        pass
-
-    real = checkpoint.save_group_checkpoint
-
-    def save_then_stop(folder, models, *args):
-        real(folder, models, *args)
-        if models[0].num_timesteps >= step:
-            raise Stopped
-
-    monkeypatch.setattr(checkpoint, "save_group_checkpoint", save_then_stop)
-    return Stopped
-
-
 def _short_group(seeds=(0, 1)) -> list[Cell]:
     return [Cell("offline", "iql", seed, 200, dataset="tests/pendulum/random-v0", eval_freq=50, eval_episodes=1,
                  hyperparams=TINY) for seed in seeds]  # fmt: skip
@@ -300,28 +282,21 @@ def test_a_group_checkpoint_goes_on_cell_by_cell_without_batch_seeds(tmp_path, p
     replica (nothing trained is lost), with the group's evaluations up to there, and says so in its result, also
     after a second stop past a checkpoint of its own."""
     import torch as th
+    from stops import stop_after_checkpoint  # (tests/; imported here: a driver subprocess imports this module)
 
-    from sb3_offline.experiments import checkpoint
     from sb3_offline.experiments.runner import group_checkpoint_folder, run_experiment, train_cells_together
 
     th.set_num_threads(1)
     cells = _short_group()
     whole = [np.load(io.BytesIO(o["evaluations"])) for o in train_cells_together(cells)]
     folder = str(tmp_path / "run")
-    Stopped = _stop_the_group_after(monkeypatch, 100)
+    Stopped = stop_after_checkpoint(monkeypatch, group=True, step=100)
     with pytest.raises(Stopped):
         run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=50, batch_seeds=True)
     monkeypatch.undo()
     assert os.path.isdir(group_checkpoint_folder(folder, cells))
 
-    real = checkpoint.save_checkpoint
-
-    def save_then_stop(where, model, *args):  # the first cell, alone, stops after its own checkpoint at 150
-        real(where, model, *args)
-        if model.num_timesteps >= 150:
-            raise Stopped
-
-    monkeypatch.setattr(checkpoint, "save_checkpoint", save_then_stop)
+    Stopped = stop_after_checkpoint(monkeypatch, step=150)  # the first cell, alone, after its own checkpoint at 150
     with pytest.raises(Stopped):
         run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=50)
     monkeypatch.undo()
@@ -341,24 +316,15 @@ def test_a_cell_s_own_checkpoint_trains_it_alone_under_batch_seeds(tmp_path, pen
     """A cell stopped after a checkpoint of its own, then run with ``--batch-seeds`` beside another seed: it goes on
     alone from its checkpoint (to the evaluations of a run that never stopped), and the other trains anew."""
     import torch as th
+    from stops import stop_after_checkpoint  # (tests/; imported here: a driver subprocess imports this module)
 
-    from sb3_offline.experiments import checkpoint
     from sb3_offline.experiments.runner import run_experiment
 
     th.set_num_threads(1)
     cells = _short_group()
     uninterrupted = np.load(io.BytesIO(train_cell(cells[0])["evaluations"]))
 
-    class Stopped(Exception):
-        pass
-
-    real = checkpoint.save_checkpoint
-
-    def save_then_stop(where, model, *args):
-        real(where, model, *args)
-        raise Stopped
-
-    monkeypatch.setattr(checkpoint, "save_checkpoint", save_then_stop)
+    Stopped = stop_after_checkpoint(monkeypatch)
     folder = str(tmp_path / "run")
     with pytest.raises(Stopped):
         run_experiment(cells[:1], folder, jobs=0, progress=False, checkpoint_freq=100)
@@ -378,6 +344,7 @@ def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, 
     """A group of seeds 0 and 1 stopped after its checkpoint, then run with ``--seeds 3``: seeds 0 and 1 go on as the
     group they were (to the evaluations of a group that never stopped, bit for bit), and seed 2 trains anew."""
     import torch as th
+    from stops import stop_after_checkpoint  # (tests/; imported here: a driver subprocess imports this module)
 
     from sb3_offline.experiments.runner import run_experiment, train_cells_together
 
@@ -385,7 +352,7 @@ def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, 
     pair = _short_group()
     whole = [np.load(io.BytesIO(o["evaluations"])) for o in train_cells_together(pair)]
     folder = str(tmp_path / "run")
-    Stopped = _stop_the_group_after(monkeypatch, 100)
+    Stopped = stop_after_checkpoint(monkeypatch, group=True, step=100)
     with pytest.raises(Stopped):
         run_experiment(pair, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
     monkeypatch.undo()

@@ -15,6 +15,8 @@ import pytest
 
 pytest.importorskip("rliable")
 
+from stops import stop_after_checkpoint
+
 from sb3_offline.cli import main  # noqa: E402
 from sb3_offline.experiments import runner  # noqa: E402
 from sb3_offline.experiments.runner import Cell, run_experiment  # noqa: E402
@@ -635,19 +637,10 @@ def test_a_checkpoint_keeps_the_model_arguments_it_was_built_with(tmp_path, pend
     cell = Cell("offline", "iql", 0, 200, dataset=pendulum_small.id, eval_freq=100, eval_episodes=1, hyperparams=TINY)
     folder = str(tmp_path / "ck")
 
-    class Stopped(Exception):
-        pass
-
-    real = checkpoint.save_checkpoint
-
-    def save_then_stop(where, model, *args):
-        real(where, model, *args)
-        raise Stopped
-
-    monkeypatch.setattr(checkpoint, "save_checkpoint", save_then_stop)
+    Stopped = stop_after_checkpoint(monkeypatch)
     with pytest.raises(Stopped):
         runner.train_cell(cell, folder, 100)
-    monkeypatch.setattr(checkpoint, "save_checkpoint", real)
+    monkeypatch.undo()
     state = checkpoint.load_checkpoint_state(checkpoint.latest_checkpoint(folder))
     assert state["extra"]["model_arguments"]["expectile"] == 0.7
     real_load = hyperparams.load_hyperparams

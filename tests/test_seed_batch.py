@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stops import stop_after_checkpoint
 
 from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.replica_layers import ReplicaEnsembleLinear, ReplicaGenerators, ReplicaLinear
@@ -264,7 +265,6 @@ def test_a_group_stopped_after_a_checkpoint_resumes_to_the_same_evaluations(algo
     import io
     import os
 
-    from sb3_offline.experiments import checkpoint
     from sb3_offline.experiments.runner import Cell, model_class, train_cells_together
 
     th.set_num_threads(1)
@@ -273,19 +273,8 @@ def test_a_group_stopped_after_a_checkpoint_resumes_to_the_same_evaluations(algo
                   hyperparams={"batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]}}) for seed in (0, 1, 2)]  # fmt: skip
     whole = train_cells_together(cells)
 
-    class Stopped(Exception):
-        pass
-
-    real = checkpoint.save_group_checkpoint
-    saved = []
-
-    def save_then_stop(folder, models, *args):
-        saved.append(models[0].num_timesteps)
-        real(folder, models, *args)
-        if models[0].num_timesteps == 30:
-            raise Stopped
-
-    monkeypatch.setattr(checkpoint, "save_group_checkpoint", save_then_stop)
+    saved: list[int] = []
+    Stopped = stop_after_checkpoint(monkeypatch, group=True, step=30, saved=saved)
     folder = str(tmp_path / "group")
     with pytest.raises(Stopped):
         train_cells_together(cells, folder, 15)
