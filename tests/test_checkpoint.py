@@ -228,6 +228,29 @@ def _fake_checkpoint(folder: str, name: str, step: int, marker: str = "state.pkl
         json.dump({"step": f"step-{step}"}, f)
 
 
+def test_parallel_runs_start_the_cells_with_the_most_work_left(tmp_path):
+    """On several workers, the tasks go longest first: the steps left after a cell's newest checkpoint, at the
+    seconds a step that the folder's finished cells of its algorithm took (CPU time where recorded)."""
+    from sb3_offline.experiments.runner import longest_first, seconds_per_step, work_left
+
+    folder = str(tmp_path)
+    cell = lambda algo, seed: Cell("offline", algo, seed, 100, dataset="d/x-v0")  # noqa: E731
+    for done, seconds in ((cell("calql", 0), {"cpu_seconds": 100.0, "seconds": 900.0}), (cell("iql", 0), {"seconds": 10.0})):
+        os.makedirs(os.path.join(folder, "cells", done.name))
+        with open(os.path.join(folder, "cells", done.name, "result.json"), "w") as f:
+            json.dump({"timesteps": 100, **seconds}, f)
+    cells = [cell("calql", 0), cell("iql", 0), cell("iql", 1), cell("calql", 1), cell("afu", 1), cell("iql", 2)]
+    rates = seconds_per_step(folder, cells)
+    assert rates == {("offline", "calql"): 1.0, ("offline", "iql"): 0.1}  # CPU time before wall time
+    _fake_checkpoint(folder, "calql__d-x-v0__seed1", 50)  # half of Cal-QL seed 1 is done
+    assert work_left(folder, cells[3], rates) == 50.0
+    assert work_left(folder, cells[4], rates) == pytest.approx(55.0)  # no AFU cell finished: the mean rate
+    tasks = [(None, (), [c]) for c in cells[2:]]
+    assert [g[0].name for _, _, g in longest_first(tasks, folder, cells)] == [
+        cells[4].name, cells[3].name, cells[2].name, cells[5].name]  # ties keep their order
+    assert [g[0].seed for _, _, g in longest_first(tasks, str(tmp_path / "empty"), cells[2:])] == [1, 1, 1, 2]
+
+
 def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     """With ``--batch-seeds``, the checkpoints decide the groups first: a group checkpoint makes its group again when
     all its seeds are asked for; a cell with a checkpoint of its own, or whose group cannot be made again, trains

@@ -615,6 +615,44 @@ def finished(folder: str, cell: Cell) -> bool:
     return os.path.isfile(os.path.join(folder, "cells", cell.name, "result.json"))
 
 
+def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, str], float]:
+    """Each (protocol, algorithm)'s seconds per timestep, measured by the finished cells of ``cells`` in the run
+    folder ``folder`` (their CPU time where recorded, else their wall time)."""
+    spent: dict[tuple[str, str], list[float]] = {}
+    for cell in cells:
+        try:
+            with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+                result = json.load(f)
+            seconds = result.get("cpu_seconds", result["seconds"]) / max(int(result.get("timesteps") or cell.steps), 1)
+        except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+            continue
+        spent.setdefault((cell.protocol, cell.algo), []).append(float(seconds))
+    return {key: sum(values) / len(values) for key, values in spent.items()}
+
+
+def work_left(folder: str, cell: Cell, rates: dict[tuple[str, str], float]) -> float:
+    """The seconds ``cell`` still needs, estimated: its timesteps after its newest checkpoint (:func:`resume_point`)
+    at its algorithm's rate in ``rates`` (:func:`seconds_per_step`); where the folder has no finished cell of the
+    algorithm, the mean of the rates it has (1 s a step when it has none, so that steps alone decide)."""
+    point = resume_point(folder, cell)
+    left = cell.steps - ((model_step(point[1]) or 0) if point is not None else 0)
+    rate = rates.get((cell.protocol, cell.algo))
+    if rate is None:
+        rate = sum(rates.values()) / len(rates) if rates else 1.0
+    return max(left, 0) * rate
+
+
+def longest_first(tasks: list[tuple[Any, tuple, list[Cell]]], folder: str,
+                  cells: list[Cell]) -> list[tuple[Any, tuple, list[Cell]]]:  # fmt: skip
+    """``tasks`` (each training a group of cells) ordered by the work they have left, the most first (ties keep
+    their order): on several workers the run then ends about when its longest task does, instead of starting a long
+    cell last beside idle workers."""
+    rates = seconds_per_step(folder, cells)
+    left = [sum(work_left(folder, c, rates) for c in group) for _, _, group in tasks]
+    order = sorted(range(len(tasks)), key=lambda i: -left[i])
+    return [tasks[i] for i in order]
+
+
 def clean_killed_cells(folder: str) -> list[str]:
     """Remove the temporary folders of cells whose process died (a killed run); returns their names."""
     cells = os.path.join(folder, "cells")
@@ -869,6 +907,8 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
     else:
         tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq, _replica_to_resume(folder, c)), [c])
                  for c in todo]  # fmt: skip
+    if jobs != 0 and len(tasks) > 1:  # parallel: the longest first (sequential runs keep the command's order)
+        tasks = longest_first(tasks, folder, cells)
     if ray_address is not None:
         if tasks:
             def store_and_report(group: list[Cell], outputs: list[dict[str, Any]]) -> None:
