@@ -251,6 +251,28 @@ def test_parallel_runs_start_the_cells_with_the_most_work_left(tmp_path):
     assert [g[0].seed for _, _, g in longest_first(tasks, str(tmp_path / "empty"), cells[2:])] == [1, 1, 1, 2]
 
 
+@pytest.mark.parametrize("jobs, reordered", [(2, True), (1, False)])
+def test_only_several_workers_reorder_the_cells(tmp_path, monkeypatch, jobs, reordered):
+    """The run asks :func:`longest_first` for its order on several workers, and keeps the command's on one."""
+    from sb3_offline.experiments import runner
+
+    class Reached(Exception):
+        pass
+
+    def stop(what):
+        def raise_it(*args, **kwargs):
+            raise Reached(what)
+
+        return raise_it
+
+    monkeypatch.setattr(runner, "longest_first", stop("reordered"))
+    monkeypatch.setattr(runner, "worker_pool", stop("pool"))
+    cells = [Cell("uniform", "sac", s, 100, env="Pendulum-v1") for s in range(2)]
+    with pytest.raises(Reached) as reached:
+        runner.run_experiment(cells, str(tmp_path), jobs=jobs, progress=False)
+    assert str(reached.value) == ("reordered" if reordered else "pool")
+
+
 def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     """With ``--batch-seeds``, the checkpoints decide the groups first: a group checkpoint makes its group again when
     all its seeds are asked for; a cell with a checkpoint of its own, or whose group cannot be made again, trains

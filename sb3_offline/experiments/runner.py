@@ -907,7 +907,7 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
     else:
         tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq, _replica_to_resume(folder, c)), [c])
                  for c in todo]  # fmt: skip
-    if jobs != 0 and len(tasks) > 1:  # parallel: the longest first (sequential runs keep the command's order)
+    if (jobs > 1 or ray_address is not None) and len(tasks) > 1:  # the longest first (one worker: the command's order)
         tasks = longest_first(tasks, folder, cells)
     if ray_address is not None:
         if tasks:
