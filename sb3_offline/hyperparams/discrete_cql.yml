@@ -16,7 +16,7 @@ default: &dcql_defaults
 # This project's pinned CartPole recipes: a small task, so a faster learning rate and target copies than Atari's.
 sb3-offline/cartpole/medium-v0: &dcql_cartpole
   <<: *dcql_defaults
-  offline_steps: 5000
+  offline_steps: 20000  # results/offline-cartpole-20k: at 5000 steps the medium-replay curves had not settled
   learning_rate: 1.0e-3
   batch_size: 64
   target_update_interval: 500

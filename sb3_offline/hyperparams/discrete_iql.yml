@@ -16,7 +16,7 @@ default: &diql_defaults
 # This project's pinned CartPole recipes: the defaults at a budget for 2 CPU cores.
 sb3-offline/cartpole/medium-v0: &diql_cartpole
   <<: *diql_defaults
-  offline_steps: 5000
+  offline_steps: 20000  # results/offline-cartpole-20k: at 5000 steps the medium-replay curves had not settled
 sb3-offline/cartpole/medium-replay-v0: *diql_cartpole
 sb3-offline/cartpole/medium-expert-v0: *diql_cartpole
 sb3-offline/cartpole/expert-v0: *diql_cartpole

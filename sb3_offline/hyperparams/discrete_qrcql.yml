@@ -17,7 +17,7 @@ default: &qrcql_defaults
 
 sb3-offline/cartpole/medium-v0: &qrcql_cartpole
   <<: *qrcql_defaults
-  offline_steps: 5000
+  offline_steps: 20000  # results/offline-cartpole-20k: at 5000 steps the medium-replay curves had not settled
   learning_rate: 1.0e-3
   batch_size: 64
   target_update_interval: 500
