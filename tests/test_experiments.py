@@ -231,7 +231,13 @@ def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
     assert main(argv) == 0
     dataset = "experiments/mountaincarcontinuous/sac-100-eval1x50-seed0-v0"
     assert f"iql/{dataset}: final IQM" in capsys.readouterr().out
-    assert json.load(open(folder / "results.json"))[f"iql/{dataset}"]["timesteps"] == [50, 100]
+    entry = json.load(open(folder / "results.json"))[f"iql/{dataset}"]
+    assert entry["timesteps"] == [50, 100] and entry["regret_from_timestep"] == 50
+    # the page puts the IQM at the switch (the last offline evaluation) beside the final one
+    from sb3_offline.experiments.report import section
+
+    at = lambda k: f"{entry['iqm'][k]:.1f} [{entry['iqm_low'][k]:.1f}, {entry['iqm_high'][k]:.1f}]"  # noqa: E731
+    assert f"| {dataset} | iql | {at(0)} | {at(1)} |" in "\n".join(section(str(folder)))
 
 
 def test_the_results_page_is_generated_from_run_folders(tmp_path):

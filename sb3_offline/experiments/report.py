@@ -46,6 +46,15 @@ def _interval(entry: dict) -> str:
     return f"{entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}]"
 
 
+def _at_switch(entry: dict) -> str:
+    """The IQM [interval] of an offline-to-online entry's evaluation at its switch (its last offline one)."""
+    switch = entry.get("regret_from_timestep")
+    if switch not in entry["timesteps"]:
+        return ""
+    k = entry["timesteps"].index(switch)
+    return f"{entry['iqm'][k]:.1f} [{entry['iqm_low'][k]:.1f}, {entry['iqm_high'][k]:.1f}]"
+
+
 def _scale(cells: list[dict]) -> str:
     first = cells[0]
     seeds = len({c["seed"] for c in cells})
@@ -231,7 +240,8 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         lunar = {a: f"{iqm}, {regret / 1000:.1f}k" for a, (iqm, regret) in STUDY_O2O_LUNAR.items()}
         study = {t: lunar for t in targets if "lunarlander" in t.lower()}
     normalized = any(e.get("final_normalized_iqm") for e in results.values())
-    header = "| target | algo | final IQM [95 % CI] |"
+    switch = protocol == "offline-to-online"  # the offline phase's last evaluation, beside the final one
+    header = "| target | algo |" + (" IQM at the switch [95 % CI] |" if switch else "") + " final IQM [95 % CI] |"
     if normalized:
         header += " normalized final IQM [95 % CI] |"
     header += " regret (the study's definition) [95 % CI] |"
@@ -243,7 +253,8 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         header += f" {label} |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
     for entry in results.values():
-        row = f"| {entry['target']} | {entry['algo']} | {_interval(entry)} |"
+        row = f"| {entry['target']} | {entry['algo']} |" + (f" {_at_switch(entry)} |" if switch else "")
+        row += f" {_interval(entry)} |"
         if normalized:
             score = entry.get("final_normalized_iqm")
             row += " {:.1f} [{:.1f}, {:.1f}] |".format(*score) if score else " |"
