@@ -237,7 +237,13 @@ def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
     from sb3_offline.experiments.report import section
 
     at = lambda k: f"{entry['iqm'][k]:.1f} [{entry['iqm_low'][k]:.1f}, {entry['iqm_high'][k]:.1f}]"  # noqa: E731
-    assert f"| {dataset} | iql | {at(0)} | {at(1)} |" in "\n".join(section(str(folder)))
+    page = "\n".join(section(str(folder)))
+    assert f"| {dataset} | iql | {at(0)} | {at(1)} |" in page
+    # and the data's own level, from the fingerprint the cell recorded
+    fingerprint = json.load(open(folder / "cells" / f"iql__{dataset.replace('/', '-')}__seed0" / "result.json"))[
+        "dataset_fingerprint"]  # fmt: skip
+    assert f"The data, `{dataset}`: {int(fingerprint['n_episodes'])} episodes" in page
+    assert f"mean episode return {float(fingerprint['mean_return']):.1f}" in page
 
 
 def test_the_results_page_is_generated_from_run_folders(tmp_path):

@@ -121,6 +121,23 @@ def _times(folder: str, cells: list[dict]) -> str:
     return text + "."
 
 
+def _data_levels(folder: str) -> list[str]:
+    """Each dataset's own level, as the folder's finished cells recorded it (``dataset_fingerprint``: its episodes and
+    their mean return), one sentence per dataset."""
+    levels: dict[str, dict[str, Any]] = {}
+    cells_dir = os.path.join(folder, "cells")
+    for entry in sorted(os.listdir(cells_dir)) if os.path.isdir(cells_dir) else []:
+        path = os.path.join(cells_dir, entry, "result.json")
+        if os.path.isfile(path):
+            with open(path) as f:
+                fingerprint = json.load(f).get("dataset_fingerprint") or {}
+            if fingerprint.get("mean_return") not in (None, "None") and fingerprint.get("dataset"):
+                levels.setdefault(fingerprint["dataset"], fingerprint)
+    return [f"The data, `{d}`: {int(p['n_episodes']):,} episodes, {int(p['total_steps']):,} steps, mean episode return "
+            f"{float(p['mean_return']):.1f} (each cell's `dataset_fingerprint`; `python scripts/data_returns.py {d}` "
+            "prints it from the dataset)." for d, p in sorted(levels.items())]  # fmt: skip
+
+
 def _offline_pivot(results: dict) -> list[str]:
     """The D4RL-style table: a row per dataset, a column per algorithm, the final normalized IQM [95 % CI]; then the
     same for the returns."""
@@ -269,6 +286,9 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
             row += f" {theirs} |" if theirs is not None else " |"
         lines.append(row)
     lines.append("")
+    if protocol == "offline-to-online":
+        levels = _data_levels(folder)
+        lines += [" ".join(levels), ""] if levels else []
     if references:
         fixed = f"{references[0]:g}" if len(references) == 1 else "the env's fixed return"
         source = ("the experiment's `--reference-return`" if experiment.get("reference") is not None
