@@ -229,48 +229,72 @@ def _fake_checkpoint(folder: str, name: str, step: int, marker: str = "state.pkl
 
 
 def test_parallel_runs_start_the_cells_with_the_most_work_left(tmp_path):
-    """On several workers, the tasks go longest first: the steps left after a cell's newest checkpoint, at the
-    seconds a step that the folder's finished cells of its algorithm took (CPU time where recorded)."""
+    """On several workers, the tasks go seed by seed as the command gave them, and within a seed longest first: the
+    steps left after a cell's newest checkpoint (its own, or its replica's in a group), at the seconds a step that the
+    folder's finished cells of its label or algorithm took (CPU time where any recorded it)."""
+    from sb3_offline.experiments.checkpoint import GROUP_MARKER
     from sb3_offline.experiments.runner import longest_first, seconds_per_step, work_left
 
     folder = str(tmp_path)
-    cell = lambda algo, seed: Cell("offline", algo, seed, 100, dataset="d/x-v0")  # noqa: E731
-    for done, seconds in ((cell("calql", 0), {"cpu_seconds": 100.0, "seconds": 900.0}), (cell("iql", 0), {"seconds": 10.0})):
-        os.makedirs(os.path.join(folder, "cells", done.name))
-        with open(os.path.join(folder, "cells", done.name, "result.json"), "w") as f:
+    cell = lambda algo, seed, **kw: Cell("offline", algo, seed, 100, dataset="d/x-v0", **kw)  # noqa: E731
+    done = [(cell("calql", 0), {"cpu_seconds": 100.0, "seconds": 900.0}), (cell("calql", 1), {"seconds": 500.0}),
+            (cell("iql", 0), {"seconds": 10.0}), (cell("iql", 0, variant="slow"), {"cpu_seconds": 30.0})]  # fmt: skip
+    for finished_cell, seconds in done:
+        os.makedirs(os.path.join(folder, "cells", finished_cell.name))
+        with open(os.path.join(folder, "cells", finished_cell.name, "result.json"), "w") as f:
             json.dump({"timesteps": 100, **seconds}, f)
-    cells = [cell("calql", 0), cell("iql", 0), cell("iql", 1), cell("calql", 1), cell("afu", 1), cell("iql", 2)]
+    todo = [cell("iql", 2), cell("calql", 2), cell("afu", 2), cell("iql", 3), cell("iql", 2, variant="slow"),
+            cell("calql", 3), cell("iql", 4), cell("calql", 4)]  # fmt: skip
+    cells = [c for c, _ in done] + todo
     rates = seconds_per_step(folder, cells)
-    assert rates == {("offline", "calql"): 1.0, ("offline", "iql"): 0.1}  # CPU time before wall time
-    _fake_checkpoint(folder, "calql__d-x-v0__seed1", 50)  # half of Cal-QL seed 1 is done
-    assert work_left(folder, cells[3], rates) == 50.0
-    assert work_left(folder, cells[4], rates) == pytest.approx(55.0)  # no AFU cell finished: the mean rate
-    tasks = [(None, (), [c]) for c in cells[2:]]
-    assert [g[0].name for _, _, g in longest_first(tasks, folder, cells)] == [
-        cells[4].name, cells[3].name, cells[2].name, cells[5].name]  # ties keep their order
-    assert [g[0].seed for _, _, g in longest_first(tasks, str(tmp_path / "empty"), cells[2:])] == [1, 1, 1, 2]
+    # Cal-QL: seed 0's CPU time, not seed 1's wall time; IQL's label "slow" has its own rate (and IQL's whole rate is
+    # its CPU time, from that label's cell)
+    assert rates[("offline", "calql")] == 1.0 and rates[("offline", "iql", "slow")] == 0.3
+    assert rates[("offline", "iql", "")] == 0.1 and rates[("offline", "iql")] == 0.3
+    _fake_checkpoint(folder, "calql__d-x-v0__seed3", 50)  # half of Cal-QL seed 3 is done
+    _fake_checkpoint(folder, "calql__d-x-v0__seeds4-2", 90, GROUP_MARKER)  # seeds 4 and 2 in a group, at step 90
+    assert work_left(folder, cell("calql", 3), rates) == 50.0
+    assert work_left(folder, cell("calql", 4), rates) == pytest.approx(10.0)  # from the group's replica
+    assert work_left(folder, cell("afu", 2), rates) == pytest.approx(65.0)  # no AFU cell finished: the mean rate
+    assert work_left(folder, cell("iql", 2, variant="slow"), rates) == pytest.approx(30.0)
+    names = lambda tasks: [[c.name for c in g] for _, _, g in tasks]  # noqa: E731
+    tasks = [(None, (), [c]) for c in todo]
+    assert names(longest_first(tasks, folder, cells)) == names([tasks[i] for i in (2, 4, 0, 1, 5, 3, 6, 7)])
+    # no measured rate, equal steps: seed by seed, each seed's tasks in their order
+    assert names(longest_first(tasks, str(tmp_path / "empty"), todo)) == names([tasks[i] for i in (0, 1, 2, 4, 3, 5, 6, 7)])
+    # a group task counts its cells' work together, and goes by its first seed
+    group = [(None, (), [cell("iql", 3), cell("iql", 4)]), (None, (), [cell("calql", 3), cell("calql", 4)])]
+    assert names(longest_first(group, folder, cells)) == names(group[::-1])  # 60 s of Cal-QL against 20 s of IQL
 
 
-@pytest.mark.parametrize("jobs, reordered", [(2, True), (1, False)])
-def test_only_several_workers_reorder_the_cells(tmp_path, monkeypatch, jobs, reordered):
-    """The run asks :func:`longest_first` for its order on several workers, and keeps the command's on one."""
+@pytest.mark.parametrize("jobs, ray, reordered", [(2, False, True), (1, False, False), (1, True, True)])
+def test_several_workers_submit_in_longest_first_s_order(tmp_path, monkeypatch, jobs, ray, reordered):
+    """What :func:`longest_first` returns is what the run submits, on several local workers and on Ray; one local
+    worker keeps the command's order."""
+    from contextlib import contextmanager
+
     from sb3_offline.experiments import runner
 
-    class Reached(Exception):
+    class Submitted(Exception):
         pass
 
-    def stop(what):
-        def raise_it(*args, **kwargs):
-            raise Reached(what)
+    monkeypatch.setattr(runner, "longest_first", lambda tasks, folder, cells: tasks[::-1])
 
-        return raise_it
+    class Pool:
+        def submit(self, function, *arguments):
+            raise Submitted([arguments[0].seed])
 
-    monkeypatch.setattr(runner, "longest_first", stop("reordered"))
-    monkeypatch.setattr(runner, "worker_pool", stop("pool"))
-    cells = [Cell("uniform", "sac", s, 100, env="Pendulum-v1") for s in range(2)]
-    with pytest.raises(Reached) as reached:
-        runner.run_experiment(cells, str(tmp_path), jobs=jobs, progress=False)
-    assert str(reached.value) == ("reordered" if reordered else "pool")
+    monkeypatch.setattr(runner, "worker_pool", contextmanager(lambda jobs: (yield Pool())))
+
+    def on_ray(tasks, *rest):
+        raise Submitted([arguments[0].seed for _, arguments, _ in tasks])
+
+    monkeypatch.setattr(runner, "_run_on_ray", on_ray)
+    cells = [Cell("uniform", "sac", s, 100, env="Pendulum-v1") for s in range(3)]
+    with pytest.raises(Submitted) as submitted:
+        runner.run_experiment(cells, str(tmp_path), jobs=jobs, progress=False, ray_address="auto" if ray else None)
+    first = submitted.value.args[0]
+    assert first[0] == (2 if reordered else 0) and (not ray or first == [2, 1, 0])
 
 
 def test_seed_groups_pass_over_no_checkpoint(tmp_path):

@@ -220,6 +220,10 @@ def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, m
     entry = results[f"iql/{dataset}"]
     # The study's regret is over the online points only: here the one at 100 (the one at 50 is offline).
     assert entry["regret_from_timestep"] == 60 and entry["study_regret"] == 0.0
+    # the page's IQM at the switch: the last offline evaluation, at 50, named since it is not at the switch
+    from sb3_offline.experiments.report import _at_switch
+
+    assert _at_switch(entry) == f"{entry['iqm'][0]:.1f} [{entry['iqm_low'][0]:.1f}, {entry['iqm_high'][0]:.1f}] (step 50)"
 
 
 def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):

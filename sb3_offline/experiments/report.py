@@ -47,12 +47,15 @@ def _interval(entry: dict) -> str:
 
 
 def _at_switch(entry: dict) -> str:
-    """The IQM [interval] of an offline-to-online entry's evaluation at its switch (its last offline one)."""
+    """The IQM [interval] of an offline-to-online entry's last evaluation of its offline phase (at the switch, or the
+    last before it, whose step is then named)."""
     switch = entry.get("regret_from_timestep")
-    if switch not in entry["timesteps"]:
+    before = [k for k, t in enumerate(entry["timesteps"]) if switch is not None and t <= switch]
+    if not before:
         return ""
-    k = entry["timesteps"].index(switch)
-    return f"{entry['iqm'][k]:.1f} [{entry['iqm_low'][k]:.1f}, {entry['iqm_high'][k]:.1f}]"
+    k = before[-1]
+    at = "" if entry["timesteps"][k] == switch else f" (step {entry['timesteps'][k]:,})"
+    return f"{entry['iqm'][k]:.1f} [{entry['iqm_low'][k]:.1f}, {entry['iqm_high'][k]:.1f}]{at}"
 
 
 def _scale(cells: list[dict]) -> str:
@@ -121,21 +124,26 @@ def _times(folder: str, cells: list[dict]) -> str:
     return text + "."
 
 
-def _data_levels(folder: str) -> list[str]:
-    """Each dataset's own level, as the folder's finished cells recorded it (``dataset_fingerprint``: its episodes and
-    their mean return), one sentence per dataset."""
+def _data_levels(folder: str, cells: list[dict]) -> list[str]:
+    """Each dataset's own level, as the experiment's finished ``cells`` recorded it (``dataset_fingerprint``: its
+    episodes and their mean return), one sentence per dataset."""
+    from sb3_offline.experiments.runner import Cell
+
     levels: dict[str, dict[str, Any]] = {}
-    cells_dir = os.path.join(folder, "cells")
-    for entry in sorted(os.listdir(cells_dir)) if os.path.isdir(cells_dir) else []:
-        path = os.path.join(cells_dir, entry, "result.json")
+    for cell in cells:
+        path = os.path.join(folder, "cells", Cell(**cell).name, "result.json")
         if os.path.isfile(path):
             with open(path) as f:
                 fingerprint = json.load(f).get("dataset_fingerprint") or {}
-            if fingerprint.get("mean_return") not in (None, "None") and fingerprint.get("dataset"):
-                levels.setdefault(fingerprint["dataset"], fingerprint)
-    return [f"The data, `{d}`: {int(p['n_episodes']):,} episodes, {int(p['total_steps']):,} steps, mean episode return "
-            f"{float(p['mean_return']):.1f} (each cell's `dataset_fingerprint`; `python scripts/data_returns.py {d}` "
-            "prints it from the dataset)." for d, p in sorted(levels.items())]  # fmt: skip
+            try:
+                levels.setdefault(fingerprint["dataset"], {"episodes": int(fingerprint["n_episodes"]),
+                                                           "steps": int(fingerprint["total_steps"]),
+                                                           "mean": float(fingerprint["mean_return"])})  # fmt: skip
+            except (KeyError, TypeError, ValueError):  # an older record, or none
+                continue
+    return [f"The data, `{d}`: {p['episodes']:,} episodes, {p['steps']:,} steps, mean episode return {p['mean']:.1f} "
+            f"(each cell's `dataset_fingerprint`; where the dataset is on disk, `python scripts/data_returns.py {d}` "
+            "prints it too)." for d, p in sorted(levels.items()) if p["mean"] == p["mean"]]  # fmt: skip
 
 
 def _offline_pivot(results: dict) -> list[str]:
@@ -287,7 +295,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         lines.append(row)
     lines.append("")
     if protocol == "offline-to-online":
-        levels = _data_levels(folder)
+        levels = _data_levels(folder, cells)
         lines += [" ".join(levels), ""] if levels else []
     if references:
         fixed = f"{references[0]:g}" if len(references) == 1 else "the env's fixed return"

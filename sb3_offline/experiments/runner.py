@@ -615,42 +615,51 @@ def finished(folder: str, cell: Cell) -> bool:
     return os.path.isfile(os.path.join(folder, "cells", cell.name, "result.json"))
 
 
-def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, str], float]:
-    """Each (protocol, algorithm)'s seconds per timestep, measured by the finished cells of ``cells`` in the run
-    folder ``folder`` (their CPU time where recorded, else their wall time)."""
-    spent: dict[tuple[str, str], list[float]] = {}
+def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, ...], float]:
+    """The seconds a timestep took in the finished cells of ``cells`` in the run folder ``folder``, keyed by (protocol,
+    algorithm, label) and by (protocol, algorithm): under each key the mean of its cells' CPU time a step where any
+    recorded it, else of their wall time (older cells; on a shared machine it counts other work too)."""
+    spent: dict[tuple[str, ...], tuple[list[float], list[float]]] = {}
     for cell in cells:
         try:
             with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
                 result = json.load(f)
-            seconds = result.get("cpu_seconds", result["seconds"]) / max(int(result.get("timesteps") or cell.steps), 1)
-        except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+            steps = max(int(result.get("timesteps") or cell.steps), 1)
+            kind = 0 if "cpu_seconds" in result else 1
+            value = float(result["cpu_seconds"] if kind == 0 else result["seconds"]) / steps
+        except (OSError, ValueError, KeyError, TypeError):
             continue
-        spent.setdefault((cell.protocol, cell.algo), []).append(float(seconds))
-    return {key: sum(values) / len(values) for key, values in spent.items()}
+        for key in ((cell.protocol, cell.algo, cell.variant), (cell.protocol, cell.algo)):
+            spent.setdefault(key, ([], []))[kind].append(value)
+    return {key: sum(cpu or wall) / len(cpu or wall) for key, (cpu, wall) in spent.items()}
 
 
-def work_left(folder: str, cell: Cell, rates: dict[tuple[str, str], float]) -> float:
-    """The seconds ``cell`` still needs, estimated: its timesteps after its newest checkpoint (:func:`resume_point`)
-    at its algorithm's rate in ``rates`` (:func:`seconds_per_step`); where the folder has no finished cell of the
-    algorithm, the mean of the rates it has (1 s a step when it has none, so that steps alone decide)."""
+def work_left(folder: str, cell: Cell, rates: dict[tuple[str, ...], float]) -> float:
+    """The seconds ``cell`` still needs, estimated: its timesteps after its newest checkpoint (:func:`resume_point`:
+    its own or its replica's in a group) at its rate in ``rates`` (:func:`seconds_per_step`): its label's, else its
+    algorithm's, else the mean of the folder's algorithms (1 s a step when the folder has none: steps alone decide)."""
     point = resume_point(folder, cell)
     left = cell.steps - ((model_step(point[1]) or 0) if point is not None else 0)
-    rate = rates.get((cell.protocol, cell.algo))
+    rate = rates.get((cell.protocol, cell.algo, cell.variant), rates.get((cell.protocol, cell.algo)))
     if rate is None:
-        rate = sum(rates.values()) / len(rates) if rates else 1.0
+        per_algo = [value for key, value in rates.items() if len(key) == 2]
+        rate = sum(per_algo) / len(per_algo) if per_algo else 1.0
     return max(left, 0) * rate
 
 
 def longest_first(tasks: list[tuple[Any, tuple, list[Cell]]], folder: str,
                   cells: list[Cell]) -> list[tuple[Any, tuple, list[Cell]]]:  # fmt: skip
-    """``tasks`` (each training a group of cells) ordered by the work they have left, the most first (ties keep
-    their order): on several workers the run then ends about when its longest task does, instead of starting a long
-    cell last beside idle workers."""
+    """``tasks`` (each training a group of cells) seed by seed as the command gave them, and within each seed (the
+    tasks whose cells share a target and a first seed) by the work they have left (:func:`work_left`), the most first,
+    ties in their order. A run cut short still has every algorithm's first seeds, and on several workers the last
+    seed's long cells no longer start last beside idle workers."""
     rates = seconds_per_step(folder, cells)
-    left = [sum(work_left(folder, c, rates) for c in group) for _, _, group in tasks]
-    order = sorted(range(len(tasks)), key=lambda i: -left[i])
-    return [tasks[i] for i in order]
+    blocks: dict[tuple[Any, int], int] = {}
+    keys = []
+    for i, (_, _, group) in enumerate(tasks):
+        block = blocks.setdefault((group[0].dataset or group[0].env, min(c.seed for c in group)), len(blocks))
+        keys.append((block, -sum(work_left(folder, c, rates) for c in group), i))
+    return [tasks[i] for _, _, i in sorted(keys)]
 
 
 def clean_killed_cells(folder: str) -> list[str]:
