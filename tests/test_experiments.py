@@ -488,6 +488,17 @@ def test_a_run_in_progress_is_reported_from_its_finished_cells(tmp_path):
     text = page.read_text()
     assert "In progress: 2 of its 4 cells have finished" in text
     assert "| Pendulum-v1 | sac |" in text and "| Pendulum-v1 | afu |" not in text
+    # a hand-written reading of the numbers (NOTES.md) goes into the section, saying when cells finished since
+    with open(os.path.join(folder, "NOTES.md"), "w") as f:
+        f.write("<!-- written at 1 cells -->\nSAC learns here.\n")
+    assert main(["report", folder, "-o", str(page), "--no-figures"]) == 0
+    text = page.read_text()
+    assert "written at 1 finished cells, 2 now: its figures may have moved" in text and "\nSAC learns here.\n" in text
+    assert "<!--" not in text
+    with open(os.path.join(folder, "NOTES.md"), "w") as f:
+        f.write("<!-- written at 2 cells -->\nSAC learns here.\n")
+    assert main(["report", folder, "-o", str(page), "--no-figures"]) == 0
+    assert "may have moved" not in page.read_text() and "run/NOTES.md`):**" in page.read_text()
 
 
 def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():

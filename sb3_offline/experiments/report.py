@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shlex
 import shutil
 import sys
@@ -256,7 +257,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
                       "(`experiment offline` without `--steps` runs them).", ""]  # fmt: skip
         lines += ["A cell of the table shows a number only where the curve has flattened: the IQM over the last fifth of "
                   "the evaluation points lies within the 95 % interval of the final IQM.", ""]  # fmt: skip
-        lines += _offline_pivot(results)
+        lines += _offline_pivot(results) + reading(folder, finished_cells)
         return lines + (_figures(folder, figures_dir, page_dir, results) if figures_dir is not None else [])
     study: dict[str, dict[str, Any]] = STUDY_UNIFORM if protocol == "uniform" else {}
     label = "the study (200k steps, 5 seeds)"
@@ -306,9 +307,31 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
                   f"{fixed} minus the IQM over the same points: one level for every algorithm.", ""]  # fmt: skip
     if protocol == "offline-to-online" and study:
         lines += study_ordering(results, finished_cells < len(cells))
+    lines += reading(folder, finished_cells)
     if figures_dir is not None:
         lines += _figures(folder, figures_dir, page_dir, results, regret=protocol == "offline-to-online")
     return lines
+
+
+NOTES_FILE = "NOTES.md"
+_WRITTEN_AT = re.compile(r"^<!--\s*written at (\d+) cells\s*-->\s*$")
+
+
+def reading(folder: str, finished_cells: int) -> list[str]:
+    """The run folder's hand-written reading of its numbers (``NOTES.md``: what the generated figures above show, and
+    why), under its own heading. Its first line ``<!-- written at N cells -->`` records how many cells had finished
+    when it was written; when more have since, the page says that its figures may have moved."""
+    path = os.path.join(folder, NOTES_FILE)
+    if not os.path.isfile(path):
+        return []
+    with open(path) as f:
+        text = f.read().strip().splitlines()
+    written = _WRITTEN_AT.match(text[0]) if text else None
+    body = "\n".join(text[1:] if written else text).strip()
+    head = f"What the numbers say (written by hand, `{os.path.basename(os.path.normpath(folder))}/{NOTES_FILE}`"
+    if written and int(written.group(1)) != finished_cells:
+        head += f"; written at {written.group(1)} finished cells, {finished_cells} now: its figures may have moved"
+    return [f"**{head}):**", "", body, ""]
 
 
 def _regret(entry: dict[str, Any], key: str = "study_regret") -> str:
