@@ -293,6 +293,8 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
     one = {k: {**e, "seeds": [0]} for k, e in results.items() if k in "as"}
     assert "Here (1 seed): afu < sac. Pair by pair, with the 95 % intervals of the regret: afu < sac is not judged yet" in (
         study_ordering(one)[0])  # fmt: skip
+    mixed = {"a": results["a"], "c": {**results["c"], "seeds": [0]}}  # a run in progress: seeds differ
+    assert "Here (1 to 3 seeds an algorithm): calql < afu" in study_ordering(mixed)[0]
     assert study_ordering({"a": results["a"], "x": entry("td3", 1.0, 0.0, 2.0)}) == []  # not one of the study's
     other = {"a": results["a"], "s": {**results["s"], "target": "Pendulum-v1"}}
     assert study_ordering(other) == []  # only LunarLander's entries are held against the study's LunarLander order

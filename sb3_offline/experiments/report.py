@@ -372,7 +372,8 @@ def study_ordering(results: dict[str, Any], in_progress: bool = False) -> list[s
     study_order = sorted(STUDY_O2O_LUNAR, key=lambda a: STUDY_O2O_LUNAR[a][1])
     here = sorted(entries, key=lambda a: entries[a]["study_regret"])
     seeds = sorted({len(e.get("seeds", [])) for e in entries.values()} - {0})
-    scale = f" ({'/'.join(map(str, seeds))} seed{'s' if seeds != [1] else ''})" if seeds else ""
+    scale = ("" if not seeds else f" ({seeds[0]} seed{'s' if seeds != [1] else ''})" if len(seeds) == 1
+             else f" ({seeds[0]} to {seeds[-1]} seeds an algorithm)")  # fmt: skip
     so_far = " so far" if in_progress else ""
     lines = [
         f"The study's ordering by regret, lowest first: {' < '.join(study_order)}. Here{scale}: "
