@@ -224,6 +224,18 @@ def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, m
     from sb3_offline.experiments.report import _at_switch
 
     assert _at_switch(entry) == f"{entry['iqm'][0]:.1f} [{entry['iqm_low'][0]:.1f}, {entry['iqm_high'][0]:.1f}] (step 50)"
+    # scripts/curve_summary.py: each cell's curve seed by seed, its switch the last offline evaluation
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("curve_summary", os.path.join(os.path.dirname(__file__), "..",
+                                                                                "scripts", "curve_summary.py"))  # fmt: skip
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = module.curve_summary(str(folder))
+    returns = np.load(folder / "cells" / f"iql__{dataset.replace('/', '-')}__seed0" / "evaluations.npz")["results"].mean(1)
+    assert [r["algo"] for r in rows] == ["iql", "sac"] and rows[0]["seed"] == 0
+    assert rows[0]["at_switch"] == round(float(returns[0]), 1)  # at 50, the last offline point
+    assert rows[0]["mean"] == rows[0]["min"] == rows[0]["max"] == rows[0]["final"] == round(float(returns[1]), 1)
 
 
 def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
