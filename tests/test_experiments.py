@@ -150,6 +150,12 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
                   for e in entries]  # fmt: skip
     assert "| dataset | iql | sacn |" in text and f"| {pendulum_small.id} | {' | '.join(cells_text)} |" in text
     assert "core-hours of training (CPU time) over its finished cells" in text and "(in one process)" in text
+    # the cells ran 60 steps, not the yml's budget for their data, and the page says what that budget is
+    from sb3_offline.experiments.report import _budget_sentence
+
+    assert _budget_sentence(sorted({runner.yml_offline_steps(a, pendulum_small.id) for a in ("iql", "sacn")})) in text
+    assert _budget_sentence([20000]).startswith("The packaged yml's own budget for these cells is 20000 offline steps")
+    assert _budget_sentence([5000, 20000]).startswith("The packaged yml's own budgets for these cells are 5000-20000")
 
 
 def test_experiment_errors_are_one_line(tmp_path, capsys):
@@ -513,6 +519,14 @@ def test_a_run_in_progress_is_reported_from_its_finished_cells(tmp_path):
         f.write("<!-- written at 2 cells -->\nSAC learns here.\n")
     assert main(["report", folder, "-o", str(page), "--no-figures"]) == 0
     assert "may have moved" not in page.read_text() and "run/NOTES.md`):**" in page.read_text()
+    # a folder whose command has started but no cell finished: named in a line, no section of its own
+    os.makedirs(tmp_path / "store")
+    shutil.copytree(folder, tmp_path / "store" / "run")
+    shutil.copytree(folder, tmp_path / "store" / "fresh")
+    shutil.rmtree(tmp_path / "store" / "fresh" / "cells")
+    assert main(["report", str(tmp_path / "store"), "-o", str(page), "--no-figures"]) == 0
+    text = page.read_text()
+    assert "Started, with no cell finished yet: fresh." in text and "(fresh)" not in text and "(run)" in text
 
 
 def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():

@@ -47,6 +47,15 @@ def _interval(entry: dict) -> str:
     return f"{entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}]"
 
 
+def _budget_sentence(budgets: list[int]) -> str:
+    """What the packaged yml would have run, for an offline table that ran other budgets (sorted, distinct)."""
+    if len(budgets) == 1:
+        return (f"The packaged yml's own budget for these cells is {budgets[0]} offline steps (`experiment offline` "
+                "without `--steps` runs it).")  # fmt: skip
+    return (f"The packaged yml's own budgets for these cells are {budgets[0]}-{budgets[-1]} offline steps "
+            "(`experiment offline` without `--steps` runs them).")  # fmt: skip
+
+
 def _at_switch(entry: dict) -> str:
     """The IQM [interval] of an offline-to-online entry's last evaluation of its offline phase (at the switch, or the
     last before it, whose step is then named)."""
@@ -253,8 +262,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
                 pass
         budgets = sorted(set(budgets))
         if budgets and budgets != sorted({c["steps"] for c in cells}):
-            lines += [f"The packaged yml's own budgets for these cells are {budgets[0]}-{budgets[-1]} offline steps "
-                      "(`experiment offline` without `--steps` runs them).", ""]  # fmt: skip
+            lines += [_budget_sentence(budgets), ""]
         lines += ["A cell of the table shows a number only where the curve has flattened: the IQM over the last fifth of "
                   "the evaluation points lies within the 95 % interval of the final IQM.", ""]  # fmt: skip
         lines += _offline_pivot(results) + reading(folder, finished_cells)
@@ -513,8 +521,14 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
         "protocol, the other offline-to-online studies and policy selection.",
         "",
     ]
+    started = []  # run folders without a finished cell yet: named, with no section of their own
     for folder in folders:
+        if folder_results(folder)[2] == 0:
+            started.append(os.path.basename(os.path.normpath(folder)))
+            continue
         lines += section(folder, figures_dir, page_dir)
+    if started:
+        lines += [f"Started, with no cell finished yet: {', '.join(started)}.", ""]
     lines += [
         "## The seed study's offline-to-online numbers (LunarLander, 200k offline + 200k online, 5 seeds)",
         "",
