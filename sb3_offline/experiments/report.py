@@ -210,13 +210,19 @@ def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, An
 def folder_results(folder: str) -> tuple[dict[str, Any], dict[str, Any], int]:
     """A run folder's ``experiment.json``, the statistics of its finished cells (:func:`collect_results`, with the
     experiment's reference return) and how many cells those are."""
-    from sb3_offline.experiments.runner import Cell, collect_results, finished
+    from sb3_offline.experiments.runner import collect_results
+
+    experiment, done = _finished_cells(folder)
+    return experiment, collect_results(done, folder, page_reference(experiment)), len(done)
+
+
+def _finished_cells(folder: str) -> tuple[dict[str, Any], list[Any]]:
+    """A run folder's ``experiment.json`` and its finished cells, without their statistics."""
+    from sb3_offline.experiments.runner import Cell, finished
 
     with open(os.path.join(folder, "experiment.json")) as f:
         experiment = json.load(f)
-    cells = [Cell(**c) for c in experiment["cells"]]
-    done = [c for c in cells if finished(folder, c)]
-    return experiment, collect_results(done, folder, page_reference(experiment)), len(done)
+    return experiment, [c for c in (Cell(**c) for c in experiment["cells"]) if finished(folder, c)]
 
 
 def page_reference(experiment: dict[str, Any]) -> float | dict[str, float] | None:
@@ -523,7 +529,7 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
     ]
     started = []  # run folders without a finished cell yet: named, with no section of their own
     for folder in folders:
-        if folder_results(folder)[2] == 0:
+        if not _finished_cells(folder)[1]:  # (cheap: the statistics are computed once, in section)
             started.append(os.path.basename(os.path.normpath(folder)))
             continue
         lines += section(folder, figures_dir, page_dir)
