@@ -66,6 +66,26 @@ def test_plan_measures_and_runs_nothing(tmp_path, capsys):
     assert "no cell was trained" in out and not (tmp_path / "run" / "cells").exists()
 
 
+def test_a_plan_times_an_unmade_source_on_the_model_its_cells_will_train():
+    """Before the offline-to-online source is made, a cell is timed online in the env on the model it will train:
+    the yml's entry for its env and its own hyperparameters, not the algorithm's class defaults (Cal-QL's default
+    3 x 256 critics and 10 sampled actions cost 3x the Pendulum entry's 2 x 256 and 4); SAC is SAC-N."""
+    from sb3_offline.experiments.plan import online_probe
+    from sb3_offline.experiments.runner import Cell, _build, _envs
+
+    dataset = "experiments/pendulum/sac-afu-400-eval2x200-seed0-v0"
+    cell = Cell("offline-to-online", "calql", 0, 400, dataset=dataset, hyperparams={"offline_steps": 200, "cql_alpha": 5.0})
+    probe = online_probe(cell, "Pendulum-v1")
+    assert probe.protocol == "uniform" and probe.env == "Pendulum-v1" and probe.dataset is None
+    train_env, _ = _envs(probe)
+    model = _build(probe, train_env, "Pendulum-v1")
+    assert model.n_actions == 4 and model.cql_alpha == 5.0  # the Pendulum-v1 entry's 4, the cell's own 5.0
+    assert [m.out_features for m in model.policy.critic.q_net if hasattr(m, "out_features")] == [256, 256, 1]
+    sac = online_probe(Cell("offline-to-online", "sac", 0, 400, dataset=dataset, hyperparams={"offline_steps": 200}),
+                       "Pendulum-v1")  # fmt: skip
+    assert sac.algo == "sacn" and sac.hyperparams["n_critics"] == 2
+
+
 def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulum_small, capsys):
     """``--plan --batch-seeds``: each group of seeds is timed as it will train (SeedBatch), and its cells cost their
     share of the group's steps; without the flag, each seed is timed alone."""

@@ -15,7 +15,16 @@ import os
 import time
 from typing import Any
 
-from sb3_offline.experiments.runner import Cell, _build, _envs, batchable, check_same_cells, finished, seed_groups
+from sb3_offline.experiments.runner import (
+    Cell,
+    _build,
+    _envs,
+    batchable,
+    check_same_cells,
+    finished,
+    model_arguments,
+    seed_groups,
+)
 
 
 def _timed_learn(model: Any, steps: int) -> float:
@@ -90,14 +99,27 @@ def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int) -> flo
     )
 
 
+def online_probe(cell: Cell, env_id: str) -> Cell:
+    """The uniform protocol's cell that stands in for ``cell`` (offline-to-online) while its dataset is not made: the
+    model ``cell`` will train (SAC-N for ``sac``), with the hyperparameters it will get (the yml's entry for its data
+    or env, and its own on top), learning online in ``env_id``, with no observation statistics (they come from the
+    dataset). Its networks and its per-step work are the cell's; an env step stands in for each sampled offline
+    batch."""
+    _, params = model_arguments(cell, env_id)
+    for key in ("offline_steps", "online_steps", "normalize_observations"):  # no dataset: no statistics either
+        params.pop(key, None)
+    algo = "sacn" if cell.algo in ("sac", "sacn") else cell.algo
+    return Cell("uniform", algo, cell.seed, cell.steps, env=env_id, hyperparams=params)
+
+
 def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = None,
          batch_seeds: bool = False) -> dict[str, Any]:  # fmt: skip
     """The plan of an experiment: per cell its estimate (and whether it is finished in ``folder``), and the total
     core-hours of the cells still to run. Measures each (protocol, algorithm, target) once, and with ``batch_seeds``
     each group of seeds still to run once per group size.
 
-    A cell whose dataset is not made yet (an offline-to-online source) is measured as the uniform protocol's steps of
-    its algorithm on ``env_id``, for both phases: an upper bound, as an offline step makes no env step."""
+    A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
+    it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
     import torch as th
 
     from sb3_offline.datasets.loading import dataset_exists
@@ -123,7 +145,7 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         if key not in measured:
             probe = cell
             if cell.dataset is not None and not dataset_exists(cell.dataset) and env_id is not None:
-                probe = Cell("uniform", "sac" if cell.algo == "sacn" else cell.algo, cell.seed, cell.steps, env=env_id)
+                probe = online_probe(cell, env_id)
             _, eval_env = _envs(probe)
             limit = eval_env.spec.max_episode_steps if eval_env.spec is not None else None
             rates = measure_rates(probe, steps)
