@@ -355,6 +355,10 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
         out["core_hours"] = round(out["core_hours"] + out["source_runs"]["core_hours"], 2)
     for row in out["cells"]:
         state = "done" if row["done"] else f"{row['seconds'] / 3600:.2f} core-hours"
+        if "from_step" in row:
+            state += f" from its checkpoint at step {row['from_step']}"
+        if row.get("rate") == "finished cells":
+            state += ", at the rate its finished cells took"
         print(f"{row['cell']}: {row['steps']} steps, {state}")
     if "source_runs" in out:
         print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")

@@ -66,6 +66,52 @@ def test_plan_measures_and_runs_nothing(tmp_path, capsys):
     assert "no cell was trained" in out and not (tmp_path / "run" / "cells").exists()
 
 
+def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_checkpoint(tmp_path, monkeypatch):
+    """A cell still to run costs its steps after its newest checkpoint: at the CPU time a step of the folder's
+    finished cells of its label when there are any (nothing measured), else at the measured rates (its phases and
+    its evaluations after the checkpoint's step). A finished cell shows what it took."""
+    from sb3_offline.experiments import plan as planning
+    from sb3_offline.experiments.runner import Cell
+
+    folder = str(tmp_path)
+    cell = lambda algo, seed, **kw: Cell("offline", algo, seed, 1000, dataset="d/x-v0", eval_freq=100, **kw)  # noqa: E731
+    for finished_cell, seconds in [(cell("calql", 0), {"cpu_seconds": 200.0, "seconds": 900.0}),
+                                   (cell("iql", 0), {"seconds": 50.0})]:  # fmt: skip
+        os.makedirs(os.path.join(folder, "cells", finished_cell.name))
+        with open(os.path.join(folder, "cells", finished_cell.name, "result.json"), "w") as f:
+            json.dump({"timesteps": 1000, **seconds}, f)
+    for name, step in [("calql__d-x-v0__seed1", 400), ("afu__d-x-v0__seed0", 250)]:
+        os.makedirs(os.path.join(folder, "checkpoints", name, f"step-{step}"))
+        open(os.path.join(folder, "checkpoints", name, f"step-{step}", "state.pkl"), "w").close()
+        with open(os.path.join(folder, "checkpoints", name, "latest.json"), "w") as f:
+            json.dump({"step": f"step-{step}"}, f)
+    measured = []
+
+    def measure(probe, steps=100, warmup=20):
+        measured.append(probe.name)
+        return {"offline": 0.5, "evaluation": 0.001}
+
+    monkeypatch.setattr(planning, "measure_rates", measure)
+    monkeypatch.setattr(planning, "_envs", lambda probe: (None, type("E", (), {"spec": None})()))
+    cells = [cell("calql", 0), cell("calql", 1), cell("iql", 0), cell("iql", 1, variant="slow"), cell("afu", 0),
+             cell("afu", 1)]  # fmt: skip
+    out = planning.plan(cells, folder)
+    rows = {row["cell"]: row for row in out["cells"]}
+    assert rows["calql__d-x-v0__seed0"] == {"cell": "calql__d-x-v0__seed0", "steps": 1000, "done": True, "seconds": 200.0}
+    assert rows["iql__d-x-v0__seed0"]["seconds"] == 50.0  # wall time: it recorded no CPU time
+    # 600 steps after the checkpoint at the finished seed's 0.2 s a step (its CPU time, not its wall time)
+    assert rows["calql__d-x-v0__seed1"]["seconds"] == pytest.approx(120.0)
+    assert rows["calql__d-x-v0__seed1"]["from_step"] == 400 and rows["calql__d-x-v0__seed1"]["rate"] == "finished cells"
+    # AFU has no finished cell: measured once; seed 0 from its checkpoint at 250 (750 steps and the evaluations at 300
+    # to 1000, 8 of 10 episodes of up to 1000 steps), seed 1 whole (1000 steps, 11 evaluations from step 0)
+    # and IQL's variant "slow" too: the finished IQL cell is another label
+    assert measured == ["iql[slow]__d-x-v0__seed1", "afu__d-x-v0__seed0"]
+    assert rows["afu__d-x-v0__seed0"]["seconds"] == pytest.approx(750 * 0.5 + 8 * 10 * 1000 * 0.001)
+    assert rows["afu__d-x-v0__seed1"]["seconds"] == pytest.approx(1000 * 0.5 + 11 * 10 * 1000 * 0.001)
+    assert rows["iql[slow]__d-x-v0__seed1"]["seconds"] == pytest.approx(610.0)
+    assert out["cells_to_run"] == 4 and out["core_hours"] == round((120 + 610 + 455 + 610) / 3600, 2)
+
+
 def test_a_plan_times_an_unmade_source_on_the_model_its_cells_will_train():
     """Before the offline-to-online source is made, a cell is timed online in the env on the model it will train:
     the yml's entry for its env and its own hyperparameters, not the algorithm's class defaults (Cal-QL's default

@@ -1,11 +1,14 @@
 """``--plan``: an experiment's cells and what they will cost on this machine, measured, before anything runs.
 
-For each (protocol, algorithm, target) the plan times a short run of the cell's own model on one torch thread (a few
-warm-up steps, then ``n`` timed steps in each phase the cell has), and one evaluation step of its policy in the
-evaluation env. A cell's estimate is its steps at those rates plus its evaluations at the env's longest episode (an
-upper bound: early episodes often end sooner). The cells still to run and the finished ones are told apart. With
-``batch_seeds`` (``--batch-seeds``), each group of seeds still to run is timed as it will train, side by side
-(:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs its share of the group's steps.
+A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished cells
+of the same label (algorithm and variant), their CPU time a timestep is the rate: measured over whole cells, their
+evaluations in it. Else the plan times a short run of the cell's own model on one torch thread (a few warm-up steps,
+then ``n`` timed steps in each phase the cell has), and one evaluation step of its policy in the evaluation env, and
+the cell costs its steps at those rates plus its evaluations at the env's longest episode (an upper bound: early
+episodes often end sooner). The cells still to run and the finished ones are told apart, a finished one with what it
+took. With ``batch_seeds`` (``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is
+timed as it will train, side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells
+costs its share of the group's steps.
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ from sb3_offline.experiments.runner import (
     check_same_cells,
     finished,
     model_arguments,
+    model_step,
+    resume_point,
+    seconds_per_step,
     seed_groups,
 )
 
@@ -84,17 +90,21 @@ def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20) 
     return (time.perf_counter() - start) / steps / len(cells)
 
 
-def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int) -> float:
-    """The estimated seconds of one cell at ``rates`` (see :func:`measure_rates`)."""
+def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int, start: int = 0) -> float:
+    """The estimated seconds of one cell at ``rates`` (see :func:`measure_rates`), from timestep ``start`` on (a
+    mid-cell checkpoint's step: what is done before it, evaluations included, costs nothing)."""
     offline = min(cell.steps, int(cell.hyperparams.get("offline_steps", 0))) if cell.protocol == "offline-to-online" else 0
     if cell.protocol in ("offline", "select"):
         offline = cell.steps
-    evaluations = cell.steps // max(cell.eval_freq, 1) + 1
+    start = min(max(start, 0), cell.steps)
+    freq = max(cell.eval_freq, 1)
+    # the evaluation at step 0 and one every eval_freq steps; a checkpoint's step has had its own
+    evaluations = cell.steps // freq + 1 - (start // freq + 1 if start else 0)
     # select: FQE fitted at every candidate, taken at the cell's own offline rate (an upper bound: one critic)
-    fqe = cell.options.get("fqe_steps", 0) * (cell.steps // max(cell.eval_freq, 1)) if cell.protocol == "select" else 0
+    fqe = cell.options.get("fqe_steps", 0) * (cell.steps // freq - start // freq) if cell.protocol == "select" else 0
     return (
-        (offline + fqe) * rates.get("offline", 0.0)
-        + (cell.steps - offline) * rates.get("online", 0.0)
+        (max(offline - start, 0) + fqe) * rates.get("offline", 0.0)
+        + (cell.steps - max(offline, start)) * rates.get("online", 0.0)
         + evaluations * cell.eval_episodes * episode_steps * rates["evaluation"]
     )
 
@@ -115,8 +125,13 @@ def online_probe(cell: Cell, env_id: str) -> Cell:
 def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = None,
          batch_seeds: bool = False) -> dict[str, Any]:  # fmt: skip
     """The plan of an experiment: per cell its estimate (and whether it is finished in ``folder``), and the total
-    core-hours of the cells still to run. Measures each (protocol, algorithm, target) once, and with ``batch_seeds``
-    each group of seeds still to run once per group size.
+    core-hours of the cells still to run.
+
+    A cell still to run costs its timesteps after its newest mid-cell checkpoint (:func:`resume_point`). Their rate is
+    what the folder's finished cells of its label took a timestep (:func:`seconds_per_step`: their CPU time, their
+    evaluations in it) where it has any, else a measurement: each (protocol, algorithm, target) that needs one is
+    measured once, and with ``batch_seeds`` each group of seeds still to run once per group size. A finished cell
+    shows what it took.
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
     it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
@@ -126,11 +141,17 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
 
     check_same_cells(folder, cells)  # a plan that counts a cell of other settings as done would be wrong too
     th.set_num_threads(1)
+    took = seconds_per_step(folder, cells)
+    done = {cell.name: finished(folder, cell) for cell in cells}
+
+    def known(cell: Cell) -> float | None:  # the rate of the folder's finished cells of the cell's label
+        return took.get((cell.protocol, cell.algo, cell.variant))
+
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
     group_rates: dict[str, float | None] = {}  # per (algorithm, data, group size): each seed's offline rate
     batched: dict[str, float] = {}  # a cell still to run, in a group of seeds -> that rate
     if batch_seeds:
-        groups = seed_groups([c for c in cells if not finished(folder, c)])
+        groups = seed_groups([c for c in cells if not done[c.name] and known(c) is None])
         for group in (g for g in groups if len(g) > 1 and batchable(g[0])):
             key = f"{group[0].protocol}/{group[0].algo}/{group[0].dataset}/{len(group)} seeds side by side"
             if key not in group_rates:
@@ -140,6 +161,20 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
                 batched.update({c.name: rate for c in group})
     rows = []
     for cell in cells:
+        row: dict[str, Any] = {"cell": cell.name, "steps": cell.steps, "done": done[cell.name]}
+        if done[cell.name]:
+            row["seconds"] = round(took_by(folder, cell), 1)
+            rows.append(row)
+            continue
+        point = resume_point(folder, cell)
+        start = (model_step(point[1]) or 0) if point is not None else 0
+        if start:
+            row["from_step"] = start
+        if known(cell) is not None:
+            row["seconds"] = round(max(cell.steps - start, 0) * known(cell), 1)
+            row["rate"] = "finished cells"
+            rows.append(row)
+            continue
         # a variant (a selection grid's point, an --ablate change) may cost otherwise: each is measured on its own
         key = (cell.protocol, f"{cell.algo}[{cell.variant}]" if cell.variant else cell.algo, cell.dataset or cell.env or "")
         if key not in measured:
@@ -155,19 +190,28 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         rates, episode_steps = measured[key]
         if cell.name in batched:
             rates = {**rates, "offline": batched[cell.name]}
-        rows.append({
-            "cell": cell.name, "steps": cell.steps, "done": finished(folder, cell),
-            "seconds": round(cell_seconds(cell, rates, episode_steps), 1),
-        })  # fmt: skip
+        row["seconds"] = round(cell_seconds(cell, rates, episode_steps, start), 1)
+        row["rate"] = "measured"
+        rows.append(row)
     todo = sum(r["seconds"] for r in rows if not r["done"])
     return {
         "folder": os.path.abspath(folder),
         "cells": rows,
         "rates": {**{"/".join(k): v[0] for k, v in measured.items()},
-                  **{k: {"offline": r} for k, r in group_rates.items() if r is not None}},
+                  **{k: {"offline": r} for k, r in group_rates.items() if r is not None},
+                  **{"/".join(k) + " (finished cells)": {"step": r} for k, r in took.items() if len(k) == 3}},
         "cells_to_run": sum(not r["done"] for r in rows),
         "core_hours": round(todo / 3600, 2),
     }
+
+
+def took_by(folder: str, cell: Cell) -> float:
+    """The seconds a finished cell took: its CPU time where it recorded it, else its wall time."""
+    import json
+
+    with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+        result = json.load(f)
+    return float(result.get("cpu_seconds", result.get("seconds", 0.0)))
 
 
 def source_plan(env_id: str, sources: tuple[str, ...], steps: int, eval_freq: int, eval_episodes: int) -> dict[str, Any]:
