@@ -354,7 +354,11 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
         out["source_runs"] = source_plan(args.env, tuple(args.sources), source_steps, args.eval_freq, args.eval_episodes)
         out["core_hours"] = round(out["core_hours"] + out["source_runs"]["core_hours"], 2)
     for row in out["cells"]:
-        state = "done" if row["done"] else f"{row['seconds'] / 3600:.2f} core-hours"
+        if row["done"]:
+            took = row["seconds"]
+            state = "done" + (f", took {took / 3600:.2f} core-hours" if took is not None else "")
+        else:
+            state = f"{row['seconds'] / 3600:.2f} core-hours"
         if "from_step" in row:
             state += f" from its checkpoint at step {row['from_step']}"
         if row.get("rate") == "finished cells":
@@ -364,7 +368,8 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
         print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")
     jobs = args.jobs or os.cpu_count() or 1
     print(f"to run: {out['cells_to_run']} of {len(cells)} cells, about {out['core_hours']} core-hours "
-          f"({out['core_hours'] / jobs:.2f} hours on {jobs} jobs), measured on this machine; no cell was trained")  # fmt: skip
+          f"({out['core_hours'] / jobs:.2f} hours on {jobs} jobs), at this machine's rates (measured, or those its "
+          f"finished cells took); no cell was trained")  # fmt: skip
     print(json.dumps(out))
     return 0
 

@@ -66,35 +66,47 @@ def test_plan_measures_and_runs_nothing(tmp_path, capsys):
     assert "no cell was trained" in out and not (tmp_path / "run" / "cells").exists()
 
 
+def _stub_measurements(monkeypatch, measured: list, rates: dict[str, float] | None = None) -> None:
+    """``plan``'s measurements replaced by ``rates``, each probe's name (and the probe) recorded in ``measured``."""
+    from sb3_offline.experiments import plan as planning
+
+    def measure(probe, steps=100, warmup=20):
+        measured.append(probe)
+        return dict(rates or {"offline": 0.5, "evaluation": 0.001})
+
+    monkeypatch.setattr(planning, "measure_rates", measure)
+    monkeypatch.setattr(planning, "measure_batched_rate", lambda group, steps=100: measured.append(group) or 0.25)
+    monkeypatch.setattr(planning, "_envs", lambda probe: (None, type("E", (), {"spec": None})()))
+
+
+def _finished(folder: str, cell, **result) -> None:
+    os.makedirs(os.path.join(folder, "cells", cell.name))
+    with open(os.path.join(folder, "cells", cell.name, "result.json"), "w") as f:
+        json.dump(result, f)
+
+
 def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_checkpoint(tmp_path, monkeypatch):
     """A cell still to run costs its steps after its newest checkpoint: at the CPU time a step of the folder's
-    finished cells of its label when there are any (nothing measured), else at the measured rates (its phases and
-    its evaluations after the checkpoint's step). A finished cell shows what it took."""
+    finished cells of its label, on its target and trained the same way (alone or side by side), when there are any
+    (nothing measured), else at the measured rates (its phases and its evaluations after the checkpoint's step). A
+    finished cell shows what it took."""
     from sb3_offline.experiments import plan as planning
     from sb3_offline.experiments.runner import Cell
 
     folder = str(tmp_path)
-    cell = lambda algo, seed, **kw: Cell("offline", algo, seed, 1000, dataset="d/x-v0", eval_freq=100, **kw)  # noqa: E731
-    for finished_cell, seconds in [(cell("calql", 0), {"cpu_seconds": 200.0, "seconds": 900.0}),
-                                   (cell("iql", 0), {"seconds": 50.0})]:  # fmt: skip
-        os.makedirs(os.path.join(folder, "cells", finished_cell.name))
-        with open(os.path.join(folder, "cells", finished_cell.name, "result.json"), "w") as f:
-            json.dump({"timesteps": 1000, **seconds}, f)
+    cell = lambda algo, seed, data="x", **kw: Cell("offline", algo, seed, 1000, dataset=f"d/{data}-v0", eval_freq=100, **kw)  # noqa: E731
+    _finished(folder, cell("calql", 0), timesteps=1000, cpu_seconds=200.0, seconds=900.0)
+    _finished(folder, cell("iql", 0), timesteps=500, seconds=50.0)  # a cell cut at 500 steps by an older command
+    _finished(folder, cell("edac", 0), timesteps=1000, cpu_seconds=100.0, batched_with=[0, 1, 2])
     for name, step in [("calql__d-x-v0__seed1", 400), ("afu__d-x-v0__seed0", 250)]:
         os.makedirs(os.path.join(folder, "checkpoints", name, f"step-{step}"))
         open(os.path.join(folder, "checkpoints", name, f"step-{step}", "state.pkl"), "w").close()
         with open(os.path.join(folder, "checkpoints", name, "latest.json"), "w") as f:
             json.dump({"step": f"step-{step}"}, f)
-    measured = []
-
-    def measure(probe, steps=100, warmup=20):
-        measured.append(probe.name)
-        return {"offline": 0.5, "evaluation": 0.001}
-
-    monkeypatch.setattr(planning, "measure_rates", measure)
-    monkeypatch.setattr(planning, "_envs", lambda probe: (None, type("E", (), {"spec": None})()))
-    cells = [cell("calql", 0), cell("calql", 1), cell("iql", 0), cell("iql", 1, variant="slow"), cell("afu", 0),
-             cell("afu", 1)]  # fmt: skip
+    measured: list = []
+    _stub_measurements(monkeypatch, measured)
+    cells = [cell("calql", 0), cell("calql", 1), cell("calql", 0, "y"), cell("iql", 0), cell("iql", 1),
+             cell("iql", 1, variant="slow"), cell("afu", 0), cell("afu", 1), cell("edac", 0), cell("edac", 3)]  # fmt: skip
     out = planning.plan(cells, folder)
     rows = {row["cell"]: row for row in out["cells"]}
     assert rows["calql__d-x-v0__seed0"] == {"cell": "calql__d-x-v0__seed0", "steps": 1000, "done": True, "seconds": 200.0}
@@ -102,17 +114,41 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     # 600 steps after the checkpoint at the finished seed's 0.2 s a step (its CPU time, not its wall time)
     assert rows["calql__d-x-v0__seed1"]["seconds"] == pytest.approx(120.0)
     assert rows["calql__d-x-v0__seed1"]["from_step"] == 400 and rows["calql__d-x-v0__seed1"]["rate"] == "finished cells"
-    # AFU has no finished cell: measured once; seed 0 from its checkpoint at 250 (750 steps and the evaluations at 300
-    # to 1000, 8 of 10 episodes of up to 1000 steps), seed 1 whole (1000 steps, 11 evaluations from step 0)
-    # and IQL's variant "slow" too: the finished IQL cell is another label
-    assert measured == ["iql[slow]__d-x-v0__seed1", "afu__d-x-v0__seed0"]
+    assert rows["iql__d-x-v0__seed1"]["seconds"] == pytest.approx(100.0)  # 0.1 s a step: 50 s over its 500 steps
+    # measured: Cal-QL on another dataset, IQL's variant "slow" (another label), AFU (no finished cell: once, for
+    # both seeds), and EDAC seed 3, which trains alone where the finished seed trained in a group of 3
+    assert [p.name for p in measured] == ["calql__d-y-v0__seed0", "iql[slow]__d-x-v0__seed1", "afu__d-x-v0__seed0",
+                                          "edac__d-x-v0__seed3"]  # fmt: skip
+    # AFU seed 0 from its checkpoint at 250: 750 steps and the evaluations at 300 to 1000 (8, of 10 episodes of up to
+    # 1000 steps); seed 1 whole: 1000 steps and 10 evaluations (none at step 0)
     assert rows["afu__d-x-v0__seed0"]["seconds"] == pytest.approx(750 * 0.5 + 8 * 10 * 1000 * 0.001)
-    assert rows["afu__d-x-v0__seed1"]["seconds"] == pytest.approx(1000 * 0.5 + 11 * 10 * 1000 * 0.001)
-    assert rows["iql[slow]__d-x-v0__seed1"]["seconds"] == pytest.approx(610.0)
-    assert out["cells_to_run"] == 4 and out["core_hours"] == round((120 + 610 + 455 + 610) / 3600, 2)
+    assert rows["afu__d-x-v0__seed1"]["seconds"] == pytest.approx(1000 * 0.5 + 10 * 10 * 1000 * 0.001)
+    assert rows["afu__d-x-v0__seed1"]["rate"] == "measured"
+    assert out["cells_to_run"] == 7
+    assert out["core_hours"] == round((120 + 600 + 100 + 600 + 455 + 600 + 600) / 3600, 2)
+    # with --batch-seeds, EDAC seeds 1 to 3 would go side by side: a group of 3, the finished group's rate
+    out = planning.plan([cell("edac", s) for s in range(4)], folder, batch_seeds=True)
+    rows = {row["cell"]: row for row in out["cells"]}
+    assert rows["edac__d-x-v0__seed3"] == {"cell": "edac__d-x-v0__seed3", "steps": 1000, "done": False,
+                                           "seconds": 100.0, "rate": "finished cells"}  # fmt: skip
 
 
-def test_a_plan_times_an_unmade_source_on_the_model_its_cells_will_train():
+def test_a_plan_counts_the_evaluations_the_runner_makes():
+    """One every eval_freq steps and a last one at the end when it falls between them, none at step 0; after a
+    checkpoint, only those past its step (a checkpoint's step has had its own)."""
+    from sb3_offline.experiments.plan import cell_seconds
+    from sb3_offline.experiments.runner import Cell
+
+    cell = Cell("offline", "iql", 0, 1050, dataset="d/x-v0", eval_freq=100, eval_episodes=1)
+    evaluations = lambda start: cell_seconds(cell, {"offline": 0.0, "evaluation": 1.0}, 1, start)  # noqa: E731
+    assert [evaluations(start) for start in (0, 430, 1000, 1050)] == [11, 7, 1, 0]
+    whole = Cell("offline-to-online", "iql", 0, 1000, dataset="d/x-v0", eval_freq=100, eval_episodes=1,
+                 hyperparams={"offline_steps": 600})  # fmt: skip
+    rates = {"offline": 1.0, "online": 10.0, "evaluation": 0.0}
+    assert cell_seconds(whole, rates, 1) == 600 + 4000 and cell_seconds(whole, rates, 1, 800) == 2000
+
+
+def test_a_plan_times_an_unmade_source_on_the_model_its_cells_will_train(tmp_path, monkeypatch):
     """Before the offline-to-online source is made, a cell is timed online in the env on the model it will train:
     the yml's entry for its env and its own hyperparameters, not the algorithm's class defaults (Cal-QL's default
     3 x 256 critics and 10 sampled actions cost 3x the Pendulum entry's 2 x 256 and 4); SAC is SAC-N."""
@@ -130,6 +166,16 @@ def test_a_plan_times_an_unmade_source_on_the_model_its_cells_will_train():
     sac = online_probe(Cell("offline-to-online", "sac", 0, 400, dataset=dataset, hyperparams={"offline_steps": 200}),
                        "Pendulum-v1")  # fmt: skip
     assert sac.algo == "sacn" and sac.hyperparams["n_critics"] == 2
+    # and plan() measures that probe, not the cell's algorithm as the uniform protocol's defaults would build it
+    from sb3_offline.experiments import plan as planning
+
+    measured: list = []
+    monkeypatch.setattr(planning, "measure_rates", lambda probe, steps=100: measured.append(probe) or
+                        {"online": 0.1, "evaluation": 0.001})  # fmt: skip
+    out = planning.plan([cell], str(tmp_path), env_id="Pendulum-v1")
+    assert [p.protocol for p in measured] == ["uniform"] and measured[0].hyperparams["n_actions"] == 4
+    # both phases at the online rate, and one evaluation (at the end: eval_freq 1000) of 10 episodes of 200 steps
+    assert out["cells"][0]["seconds"] == pytest.approx(400 * 0.1 + 10 * 200 * 0.001)
 
 
 def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulum_small, capsys):
@@ -143,8 +189,8 @@ def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulu
     key = f"offline/iql/{pendulum_small.id}/3 seeds side by side"
     assert together["rates"][key]["offline"] > 0 and not (tmp_path / "run" / "cells").exists()
     evaluation = together["rates"][f"offline/iql/{pendulum_small.id}"]["evaluation"]
-    for cell in together["cells"]:  # 200 steps at the group's per-seed rate, and 3 evaluations of up to 200 steps
-        assert cell["seconds"] == pytest.approx(200 * together["rates"][key]["offline"] + 3 * 200 * evaluation, abs=0.1)
+    for cell in together["cells"]:  # 200 steps at the group's per-seed rate, and 2 evaluations of up to 200 steps
+        assert cell["seconds"] == pytest.approx(200 * together["rates"][key]["offline"] + 2 * 200 * evaluation, abs=0.1)
     assert main(argv) == 0
     alone = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert key not in alone["rates"] and alone["cells_to_run"] == 3

@@ -98,10 +98,11 @@ def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int, start:
         offline = cell.steps
     start = min(max(start, 0), cell.steps)
     freq = max(cell.eval_freq, 1)
-    # the evaluation at step 0 and one every eval_freq steps; a checkpoint's step has had its own
-    evaluations = cell.steps // freq + 1 - (start // freq + 1 if start else 0)
+    # one evaluation every eval_freq steps and a last one at the end when it falls between them (none at step 0);
+    # a checkpoint's step has had its own
+    evaluations = -(-cell.steps // freq) - start // freq if start < cell.steps else 0
     # select: FQE fitted at every candidate, taken at the cell's own offline rate (an upper bound: one critic)
-    fqe = cell.options.get("fqe_steps", 0) * (cell.steps // freq - start // freq) if cell.protocol == "select" else 0
+    fqe = cell.options.get("fqe_steps", 0) * evaluations if cell.protocol == "select" else 0
     return (
         (max(offline - start, 0) + fqe) * rates.get("offline", 0.0)
         + (cell.steps - max(offline, start)) * rates.get("online", 0.0)
@@ -143,27 +144,31 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     th.set_num_threads(1)
     took = seconds_per_step(folder, cells)
     done = {cell.name: finished(folder, cell) for cell in cells}
+    # how each cell still to run will train: in a group of seeds side by side (its size), or alone (1), as the runner
+    # makes the groups (checkpoints first)
+    size = {cell.name: 1 for cell in cells}
+    groups = seed_groups([c for c in cells if not done[c.name]], folder) if batch_seeds else []
+    for group in (g for g in groups if len(g) > 1 and batchable(g[0])):
+        size.update({c.name: len(group) for c in group})
 
-    def known(cell: Cell) -> float | None:  # the rate of the folder's finished cells of the cell's label
-        return took.get((cell.protocol, cell.algo, cell.variant))
+    def known(cell: Cell) -> float | None:  # the rate of the folder's finished cells of its label, target and way
+        return took.get(rate_key(cell, size[cell.name]))
 
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
     group_rates: dict[str, float | None] = {}  # per (algorithm, data, group size): each seed's offline rate
     batched: dict[str, float] = {}  # a cell still to run, in a group of seeds -> that rate
-    if batch_seeds:
-        groups = seed_groups([c for c in cells if not done[c.name] and known(c) is None])
-        for group in (g for g in groups if len(g) > 1 and batchable(g[0])):
-            key = f"{group[0].protocol}/{group[0].algo}/{group[0].dataset}/{len(group)} seeds side by side"
-            if key not in group_rates:
-                group_rates[key] = measure_batched_rate(group, steps)
-            rate = group_rates[key]
-            if rate is not None:
-                batched.update({c.name: rate for c in group})
+    for group in (g for g in groups if size[g[0].name] > 1 and any(known(c) is None for c in g)):
+        key = f"{group[0].protocol}/{group[0].algo}/{group[0].dataset}/{len(group)} seeds side by side"
+        if key not in group_rates:
+            group_rates[key] = measure_batched_rate(group, steps)
+        rate = group_rates[key]
+        if rate is not None:
+            batched.update({c.name: rate for c in group})
     rows = []
     for cell in cells:
         row: dict[str, Any] = {"cell": cell.name, "steps": cell.steps, "done": done[cell.name]}
         if done[cell.name]:
-            row["seconds"] = round(took_by(folder, cell), 1)
+            row["seconds"] = took_by(folder, cell)
             rows.append(row)
             continue
         point = resume_point(folder, cell)
@@ -199,19 +204,36 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         "cells": rows,
         "rates": {**{"/".join(k): v[0] for k, v in measured.items()},
                   **{k: {"offline": r} for k, r in group_rates.items() if r is not None},
-                  **{"/".join(k) + " (finished cells)": {"step": r} for k, r in took.items() if len(k) == 3}},
+                  **{_label(k): {"step": r} for k, r in took.items() if len(k) == 5}},
         "cells_to_run": sum(not r["done"] for r in rows),
         "core_hours": round(todo / 3600, 2),
     }
 
 
-def took_by(folder: str, cell: Cell) -> float:
-    """The seconds a finished cell took: its CPU time where it recorded it, else its wall time."""
+def rate_key(cell: Cell, group_size: int = 1) -> tuple[Any, ...]:
+    """The key of :func:`~sb3_offline.experiments.runner.seconds_per_step` that a plan takes a cell's rate from: its
+    label and target, and how it trains (``group_size`` seeds side by side, 1 alone)."""
+    return (cell.protocol, cell.algo, cell.variant, cell.dataset or cell.env or "", group_size)
+
+
+def _label(key: tuple[Any, ...]) -> str:
+    protocol, algo, variant, target, group_size = key
+    name = f"{algo}[{variant}]" if variant else algo
+    way = f", {group_size} seeds side by side" if group_size > 1 else ""
+    return f"{protocol}/{name}/{target} (finished cells{way})"
+
+
+def took_by(folder: str, cell: Cell) -> float | None:
+    """The seconds a finished cell took: its CPU time where it recorded it, else its wall time (``None`` when its
+    result gives neither)."""
     import json
 
-    with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
-        result = json.load(f)
-    return float(result.get("cpu_seconds", result.get("seconds", 0.0)))
+    try:
+        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
+            result = json.load(f)
+        return round(float(result["cpu_seconds"] if result.get("cpu_seconds") is not None else result["seconds"]), 1)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def source_plan(env_id: str, sources: tuple[str, ...], steps: int, eval_freq: int, eval_episodes: int) -> dict[str, Any]:

@@ -617,8 +617,10 @@ def finished(folder: str, cell: Cell) -> bool:
 
 def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, ...], float]:
     """The seconds a timestep took in the finished cells of ``cells`` in the run folder ``folder``, keyed by (protocol,
-    algorithm, label) and by (protocol, algorithm): under each key the mean of its cells' CPU time a step where any
-    recorded it, else of their wall time (older cells; on a shared machine it counts other work too)."""
+    algorithm, label), by (protocol, algorithm), and by (protocol, algorithm, label, target, seeds side by side: 1 for a
+    cell trained alone): under each key the mean of its cells' CPU time a step where any recorded it, else of their
+    wall time (older cells; on a shared machine it counts other work too). A cell trained in a group of seeds records
+    its share of the group's time."""
     spent: dict[tuple[str, ...], tuple[list[float], list[float]]] = {}
     for cell in cells:
         try:
@@ -627,9 +629,11 @@ def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, ...], fl
             steps = max(int(result.get("timesteps") or cell.steps), 1)
             kind = 0 if "cpu_seconds" in result else 1
             value = float(result["cpu_seconds"] if kind == 0 else result["seconds"]) / steps
-        except (OSError, ValueError, KeyError, TypeError):
+            way = (cell.protocol, cell.algo, cell.variant, cell.dataset or cell.env or "",
+                   len(result.get("batched_with") or ()) or 1)  # fmt: skip
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             continue
-        for key in ((cell.protocol, cell.algo, cell.variant), (cell.protocol, cell.algo)):
+        for key in ((cell.protocol, cell.algo, cell.variant), (cell.protocol, cell.algo), way):
             spent.setdefault(key, ([], []))[kind].append(value)
     return {key: sum(cpu or wall) / len(cpu or wall) for key, (cpu, wall) in spent.items()}
 
