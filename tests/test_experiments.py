@@ -595,6 +595,12 @@ def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_pa
     assert [layer.out_features for layer in plain.actor.latent_pi if hasattr(layer, "out_features")] == [16]
     results = json.load(open(folder / "results.json"))
     assert {"sac/Pendulum-v1", "sac[gamma=0.9]/Pendulum-v1", "sac[wide]/Pendulum-v1", "ddpg/Pendulum-v1"} == set(results)
+    # each variant has its Pendulum grid, named without the label's brackets (a Markdown link would escape them)
+    from sb3_offline.experiments.plots import plot_run
+
+    grids = sorted(os.path.basename(p) for p in plot_run(str(folder)) if os.path.basename(p).startswith("grid-"))
+    assert [g for g in grids if g.endswith(".png")] == ["grid-Pendulum-v1-ddpg.png", "grid-Pendulum-v1-sac-gamma=0.9.png",
+                                                        "grid-Pendulum-v1-sac-wide.png", "grid-Pendulum-v1-sac.png"]
     # Refused, each with its reason: an algorithm not in --algos, the schedule, a label twice, a value with no name.
     base = argv[: argv.index("--ablate")]
     for ablate, reason in ((["td3.gamma:0.9"], "td3 is not among --algos"),

@@ -218,7 +218,9 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
         return []
     cell = Cell(**result["cell"])
     model = model_class(cell).load(os.path.join(cell_dir, "model.zip"), device="cpu")
-    name = f"grid-{entry['target'].replace('/', '-')}-{entry['algo']}"
+    # a variant's label in the file's name without its brackets, which a Markdown image link would have to escape
+    label = entry["algo"].replace("[", "-").replace("]", "")
+    name = f"grid-{entry['target'].replace('/', '-')}-{label}"
     return plot_pendulum_grid(model, out_dir, name, f"{entry['algo']} (seed {cell.seed})")
 
 
