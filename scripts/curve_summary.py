@@ -28,7 +28,7 @@ def curve_summary(folder: str) -> list[dict]:
             continue
         evaluations = np.load(path)
         timesteps, returns = evaluations["timesteps"], evaluations["results"].mean(axis=1)
-        row: dict = {"algo": cell.algo + (f"[{cell.variant}]" if cell.variant else ""), "seed": cell.seed,
+        row: dict = {"algo": cell.label, "seed": cell.seed,
                      "target": cell.dataset or cell.env}  # fmt: skip
         after = returns
         switch = cell.hyperparams.get("offline_steps", 0) if cell.protocol == "offline-to-online" else 0

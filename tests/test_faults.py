@@ -127,7 +127,9 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     assert out["cells_to_run"] == 7
     assert out["core_hours"] == round((120 + 600 + 100 + 600 + 455 + 600 + 600) / 3600, 2)
     # with --batch-seeds, EDAC seeds 1 to 3 would go side by side: a group of 3, the finished group's rate
+    before = len(measured)
     out = planning.plan([cell("edac", s) for s in range(4)], folder, batch_seeds=True)
+    assert len(measured) == before  # nothing measured: the group's rate is the finished group's
     rows = {row["cell"]: row for row in out["cells"]}
     assert rows["edac__d-x-v0__seed3"] == {"cell": "edac__d-x-v0__seed3", "steps": 1000, "done": False,
                                            "seconds": 100.0, "rate": "finished cells"}  # fmt: skip

@@ -1,14 +1,15 @@
 """``--plan``: an experiment's cells and what they will cost on this machine, measured, before anything runs.
 
-A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished cells
-of the same label (algorithm and variant), their CPU time a timestep is the rate: measured over whole cells, their
-evaluations in it. Else the plan times a short run of the cell's own model on one torch thread (a few warm-up steps,
-then ``n`` timed steps in each phase the cell has), and one evaluation step of its policy in the evaluation env, and
-the cell costs its steps at those rates plus its evaluations at the env's longest episode (an upper bound: early
-episodes often end sooner). The cells still to run and the finished ones are told apart, a finished one with what it
-took. With ``batch_seeds`` (``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is
-timed as it will train, side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells
-costs its share of the group's steps.
+A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished
+cells of the same label (algorithm and variant) on the same target, trained the same way (alone, or in a group of as
+many seeds), their CPU time a timestep is the rate: measured over whole cells, their evaluations in it. Else the
+plan times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in
+each phase the cell has), and one evaluation step of its policy in the evaluation env, and the cell costs its steps
+at those rates plus its evaluations at the env's longest episode (an upper bound: early episodes often end sooner).
+The cells still to run and the finished ones are told apart, a finished one with what it took. With ``batch_seeds``
+(``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is timed as it will train,
+side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs its share of the
+group's steps.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from sb3_offline.experiments.runner import (
     finished,
     model_arguments,
     model_step,
+    rate_key,
     resume_point,
     seconds_per_step,
     seed_groups,
@@ -128,11 +130,11 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     """The plan of an experiment: per cell its estimate (and whether it is finished in ``folder``), and the total
     core-hours of the cells still to run.
 
-    A cell still to run costs its timesteps after its newest mid-cell checkpoint (:func:`resume_point`). Their rate is
-    what the folder's finished cells of its label took a timestep (:func:`seconds_per_step`: their CPU time, their
-    evaluations in it) where it has any, else a measurement: each (protocol, algorithm, target) that needs one is
-    measured once, and with ``batch_seeds`` each group of seeds still to run once per group size. A finished cell
-    shows what it took.
+    A cell still to run costs its timesteps after its newest mid-cell checkpoint (:func:`resume_point`). Their rate
+    is what the folder's finished cells of its label, on its target and trained the same way, took a timestep
+    (:func:`seconds_per_step` under :func:`rate_key`: their CPU time, their evaluations in it) where it has any,
+    else a measurement: each (protocol, algorithm, target) that needs one is measured once, and with ``batch_seeds``
+    each group of seeds still to run once per group size. A finished cell shows what it took.
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
     it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
@@ -181,7 +183,7 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
             rows.append(row)
             continue
         # a variant (a selection grid's point, an --ablate change) may cost otherwise: each is measured on its own
-        key = (cell.protocol, f"{cell.algo}[{cell.variant}]" if cell.variant else cell.algo, cell.dataset or cell.env or "")
+        key = (cell.protocol, cell.label, cell.dataset or cell.env or "")
         if key not in measured:
             probe = cell
             if cell.dataset is not None and not dataset_exists(cell.dataset) and env_id is not None:
@@ -208,12 +210,6 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         "cells_to_run": sum(not r["done"] for r in rows),
         "core_hours": round(todo / 3600, 2),
     }
-
-
-def rate_key(cell: Cell, group_size: int = 1) -> tuple[Any, ...]:
-    """The key of :func:`~sb3_offline.experiments.runner.seconds_per_step` that a plan takes a cell's rate from: its
-    label and target, and how it trains (``group_size`` seeds side by side, 1 alone)."""
-    return (cell.protocol, cell.algo, cell.variant, cell.dataset or cell.env or "", group_size)
 
 
 def _label(key: tuple[Any, ...]) -> str:

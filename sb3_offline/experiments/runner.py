@@ -53,10 +53,14 @@ class Cell:
     options: dict[str, Any] = field(default_factory=dict)
 
     @property
+    def label(self) -> str:
+        """The algorithm, and its variant in brackets when it has one: ``calql[no-max-backup]``."""
+        return f"{self.algo}[{self.variant}]" if self.variant else self.algo
+
+    @property
     def name(self) -> str:
         target = (self.dataset or self.env or "").replace("/", "-")
-        algo = f"{self.algo}[{self.variant}]" if self.variant else self.algo
-        return f"{algo}__{target}__seed{self.seed}"
+        return f"{self.label}__{target}__seed{self.seed}"
 
 
 def model_class(cell: Cell):
@@ -629,13 +633,18 @@ def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, ...], fl
             steps = max(int(result.get("timesteps") or cell.steps), 1)
             kind = 0 if "cpu_seconds" in result else 1
             value = float(result["cpu_seconds"] if kind == 0 else result["seconds"]) / steps
-            way = (cell.protocol, cell.algo, cell.variant, cell.dataset or cell.env or "",
-                   len(result.get("batched_with") or ()) or 1)  # fmt: skip
+            way = rate_key(cell, len(result.get("batched_with") or ()) or 1)
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             continue
         for key in ((cell.protocol, cell.algo, cell.variant), (cell.protocol, cell.algo), way):
             spent.setdefault(key, ([], []))[kind].append(value)
     return {key: sum(cpu or wall) / len(cpu or wall) for key, (cpu, wall) in spent.items()}
+
+
+def rate_key(cell: Cell, group_size: int = 1) -> tuple[Any, ...]:
+    """The most specific key of :func:`seconds_per_step`: a cell's label and target, and how it trains
+    (``group_size`` seeds side by side, 1 alone)."""
+    return (cell.protocol, cell.algo, cell.variant, cell.dataset or cell.env or "", group_size)
 
 
 def work_left(folder: str, cell: Cell, rates: dict[tuple[str, ...], float]) -> float:
@@ -985,7 +994,7 @@ def collect_results(cells: list[Cell], folder: str, reference: float | dict[str,
 
     groups: dict[tuple[str, str], list[Cell]] = {}
     for cell in cells:  # one group per algorithm and setting (a selection grid's variants apart)
-        algo = f"{cell.algo}[{cell.variant}]" if cell.variant else cell.algo
+        algo = cell.label
         groups.setdefault((algo, cell.dataset or cell.env or ""), []).append(cell)
     out: dict[str, Any] = {}
     for (algo, target), members in sorted(groups.items()):
