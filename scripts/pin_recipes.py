@@ -2,12 +2,14 @@
 
     python scripts/pin_recipes.py pendulum mountaincar-continuous
 
-writes sb3_offline/datasets/pinned/<env>/ (medium.zip, expert.zip, replay.npz, scores.json, reference.json) and
-prints the size of each file and the time taken, as JSON. ``--references-only`` keeps the shipped behaviour and
-writes only reference.json again (after a change of how the recipes are collected). ``--trained`` pins the seed-0
-behaviour trained already under the datasets root (``build_behaviour(env, 0)``) instead of training one. Users never
-run this: building
-a pinned recipe is only a seeded collection from these files.
+writes sb3_offline/datasets/pinned/<env>/ (medium.zip, expert.zip, replay.npz, scores.json, rollouts.npz,
+reference.json) and prints the size of each file and the time taken, as JSON. ``--references-only`` keeps the shipped
+behaviour and writes only reference.json again (after a change of how the recipes are collected).
+``--record-rollouts`` keeps the checkpoints, rolls them out here to record rollouts.npz (the medium and expert
+collections' actions) again, writes reference.json, and prints for each kind whether its bytes are the previous
+reference's (``same_bytes``): on a machine that rounds the checkpoints' arithmetic otherwise they may not be.
+``--trained`` pins the seed-0 behaviour trained already under the datasets root (``build_behaviour(env, 0)``) instead
+of training one. Users never run this: building a pinned recipe is only a seeded collection from these files.
 """
 
 from __future__ import annotations
@@ -19,7 +21,16 @@ import time
 
 import torch as th
 
-from sb3_offline.datasets.recipes import PINNED_DIR, pin_behaviour, write_reference
+from sb3_offline.datasets.recipes import PINNED_DIR, pin_behaviour, record_rollouts, write_reference
+
+
+def _fingerprints(folder: str) -> dict[str, str]:
+    """Each kind's sha256 in the reference.json of ``folder`` (none where there is none yet)."""
+    path = os.path.join(folder, "reference.json")
+    if not os.path.isfile(path):
+        return {}
+    with open(path) as f:
+        return {kind: f["sha256"] for kind, f in json.load(f).get("fingerprints", {}).items()}
 
 
 def main() -> None:
@@ -27,13 +38,22 @@ def main() -> None:
     parser.add_argument("envs", nargs="+", help="recipe env keys, e.g. pendulum mountaincar-continuous")
     parser.add_argument("--out", default=PINNED_DIR)
     parser.add_argument("--references-only", action="store_true", help="keep the behaviour; rewrite reference.json")
+    parser.add_argument(
+        "--record-rollouts",
+        action="store_true",
+        help="keep the checkpoints; record rollouts.npz again here, then rewrite reference.json",
+    )
     parser.add_argument("--trained", action="store_true", help="pin the behaviour trained already under the datasets root")
     args = parser.parse_args()
     th.set_num_threads(1)
     report = {}
     for env_key in args.envs:
         start = time.time()
+        before = _fingerprints(os.path.join(args.out, env_key))
         if args.references_only:
+            folder = write_reference(env_key, args.out)
+        elif args.record_rollouts:
+            record_rollouts(os.path.join(args.out, env_key), env_key)
             folder = write_reference(env_key, args.out)
         else:
             folder = pin_behaviour(env_key, args.out, trained=args.trained)
@@ -41,6 +61,9 @@ def main() -> None:
             "seconds": round(time.time() - start, 1),
             "bytes": {name: os.path.getsize(os.path.join(folder, name)) for name in sorted(os.listdir(folder))},
         }
+        after = _fingerprints(folder)
+        if before:
+            report[env_key]["same_bytes"] = {kind: before.get(kind) == sha for kind, sha in after.items()}
         print(json.dumps({env_key: report[env_key]}), flush=True)
     print(json.dumps(report, indent=1))
 

@@ -540,12 +540,14 @@ def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():
     # what the repository holds (a checkout may also have the ignored model zips and checkpoints beside)
     assert sum(os.path.getsize(os.path.join(root, t)) for t in tracked if os.path.isfile(os.path.join(root, t))) < 20 * 2**20
     assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t or "/plots/" in t]
-    from sb3_offline.experiments.report import folder_results, run_folders
+    from sb3_offline.experiments.report import folder_results, off_reference, run_folders
 
     finished = 0
     for folder in run_folders([store]):
         experiment, results, done = folder_results(folder)  # every folder reads, a run in progress included
         assert experiment["cells"] and experiment["command"].startswith("sb3-offline experiment")
+        # every cell on a pinned recipe was trained on the bytes a build of it writes today
+        assert off_reference(folder, experiment["cells"]) == {}, folder
         finished += done
     assert finished >= 1, "no finished cell in the results store"
 
@@ -572,6 +574,29 @@ def test_a_run_folder_refuses_cells_on_other_bytes_of_its_dataset(tmp_path, pend
     json.dump(result, open(path, "w"))
     with pytest.raises(ValueError, match="other bytes under one name"):
         run_experiment([*cells, dataclasses.replace(cells[0], seed=2)], folder, jobs=0, progress=False)
+
+
+def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_reference(tmp_path):
+    """A cell whose data's fingerprint is not the pinned reference of its recipe id (another machine's build, or an
+    older pinning) is named on its section; one on the reference's bytes is not."""
+    from sb3_offline.datasets.recipes import reference_sha256
+    from sb3_offline.experiments.report import off_reference, section
+
+    folder = str(tmp_path / "run")
+    cells = _cells(steps=100)[:2]
+    run_experiment(cells, folder, jobs=0, progress=False)
+    recipe = "sb3-offline/pendulum/medium-v0"
+    assert len(reference_sha256(recipe)) == 64 and reference_sha256("Pendulum-v1") is None
+    for cell, sha in zip(cells, (reference_sha256(recipe), "ab" * 32)):
+        path = os.path.join(folder, "cells", cell.name, "result.json")
+        result = json.load(open(path))
+        result["dataset_fingerprint"] = {"dataset": recipe, "sha256": sha, "total_steps": 50000, "n_episodes": 250}
+        json.dump(result, open(path, "w"))
+    stored = [runner.asdict(c) for c in cells]
+    assert off_reference(folder, stored) == {recipe: {"ab" * 32: 1}}
+    text = "\n".join(section(folder))
+    assert "**Not the published data:** 1 of its cells were trained on bytes of `sb3-offline/pendulum/medium-v0` " \
+           "(sha256 abababababababab...) other than its pinned reference's" in text  # fmt: skip
 
 
 def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_path, capsys):

@@ -31,7 +31,9 @@ def test_every_recipe_is_pinned():
         assert recipes.check_pinned_files(folder) == []
         reference = json.load(open(os.path.join(folder, "reference.json")))
         assert sorted(reference["fingerprints"]) == sorted(recipes.KINDS)
-        assert sum(os.path.getsize(os.path.join(folder, f)) for f in os.listdir(folder)) < 4_000_000
+        # HalfCheetah's collections are 2 x 200k actions of 6 floats (8.4 MB compressed); the others' are small
+        limit = 13_000_000 if env_key == "halfcheetah" else 4_000_000
+        assert sum(os.path.getsize(os.path.join(folder, f)) for f in os.listdir(folder)) < limit
 
 
 @pytest.mark.parametrize("env_key", PINNED)
@@ -52,12 +54,37 @@ def test_pinned_recipes_build_to_the_shipped_fingerprint(tmp_path, monkeypatch, 
     assert hashes[0] == hashes[1]
     # the whole medium-replay is the shipped transitions: the same bytes
     assert hashes[0]["medium-replay"] == reference["medium-replay"]["sha256"]
+    if recipes.RECIPE_ENVS[env_key].env_id in ("Pendulum-v1", "MountainCarContinuous-v0"):  # seconds to build whole
+        medium = _build(env_key, "medium", overwrite=True).storage.metadata[fp.FINGERPRINT_KEY]
+        assert medium["sha256"] == reference["medium"]["sha256"]  # the recorded actions played again: the same bytes
 
 
-def test_a_tampered_checkpoint_is_detected(tmp_path, monkeypatch):
+@pytest.mark.parametrize("env_key", PINNED)
+def test_the_recorded_collections_are_what_the_shipped_checkpoints_do(env_key):
+    """``rollouts.npz`` holds the actions the medium and expert checkpoints chose in their seed-0 collections: the
+    checkpoints rolled out again give them (the first episode's start; further on, another processor's rounding may
+    move a continuous env's episode, which is why the actions are shipped)."""
+    import gymnasium as gym
+
+    from sb3_offline.datasets.collect import rollout_episodes
+
+    recipe = recipes.RECIPE_ENVS[env_key]
+    folder = recipes.pinned_folder(env_key)
+    recorded = np.load(os.path.join(folder, recipes.ROLLOUTS))
+    assert sorted(recorded.files) == sorted(recipes.POLICY_KINDS)
+    env = gym.make(recipe.env_id)
+    for kind, offset in recipes.POLICY_KINDS.items():
+        assert len(recorded[kind]) == recipe.dataset_steps
+        policy = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+        again = rollout_episodes(env, policy, n_steps=100, seed=offset)
+        np.testing.assert_allclose(np.concatenate([ep.actions for ep in again]), recorded[kind][:100], atol=1e-5)
+
+
+def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
     from stable_baselines3 import SAC
 
-    shutil.copytree(recipes.PINNED_DIR, tmp_path / "pinned")
+    shipped = recipes.PINNED_DIR
+    shutil.copytree(shipped, tmp_path / "pinned")
     folder = tmp_path / "pinned" / "pendulum"
     model = SAC.load(folder / "medium.zip", device="cpu")
     with __import__("torch").no_grad():
@@ -65,11 +92,19 @@ def test_a_tampered_checkpoint_is_detected(tmp_path, monkeypatch):
     model.save(folder / "medium.zip")
     monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
-    with pytest.warns(UserWarning) as caught:
+    with pytest.warns(UserWarning, match="medium.zip is not the pinned file: sha256"):
         recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=600)
+    shutil.copy(os.path.join(shipped, "pendulum", "medium.zip"), folder / "medium.zip")
+    recorded = dict(np.load(folder / recipes.ROLLOUTS))
+    recorded["medium"] = recorded["medium"] * 0.5  # a changed collection
+    np.savez_compressed(folder / recipes.ROLLOUTS, **recorded)
+    with pytest.warns(UserWarning) as caught:
+        recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=600, overwrite=True)
     messages = " ".join(str(w.message) for w in caught)
-    assert "medium.zip is not the pinned file: sha256" in messages
+    assert "rollouts.npz is not the pinned file: sha256" in messages and "medium.zip" not in messages
     assert "differs from the pinned reference" in messages and "episode returns differ" in messages
+    with pytest.raises(ValueError, match="the recorded collection has only 50000 actions"):
+        recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=50_001, overwrite=True)
 
 
 def test_a_changed_collection_is_detected(tmp_path, monkeypatch):

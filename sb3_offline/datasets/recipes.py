@@ -14,9 +14,13 @@ Reference scores (for :func:`normalized_score`) are the random policy's and the 
 **Pinned recipes.** For every env here (``pendulum``, ``mountaincar-continuous``, ``cartpole``, ``acrobot``,
 ``lunarlander``, ``halfcheetah``) the package ships what makes the data (under ``sb3_offline/datasets/pinned/<env>/``):
 the medium and expert SAC (DQN) checkpoints (SB3 zips), the transitions of the behaviour run that ``medium-replay``
-holds (for ``halfcheetah`` its actions only, played again in the env: :func:`replay_transitions`), the reference scores
+holds (for ``halfcheetah`` its actions only, played again in the env: :func:`replay_transitions`), the actions of the
+medium and expert collections as the pinning machine's checkpoints chose them (``rollouts.npz``), the reference scores
 and the reference fingerprint of every kind (see :mod:`sb3_offline.datasets.fingerprint`). Building one of these
-recipes with the default seed 0 is then only a seeded collection, the same on every machine up to float rounding. The
+recipes with the default seed 0 plays those actions again in the seeded env, so every machine whose env computes the
+same writes the same bytes: the checkpoints' own float32 arithmetic rounds differently on another processor, and a
+rounding in an action can change an episode (MountainCar's medium collection, rolled out from the checkpoint on
+another machine, gave other bytes: over the same 108 episodes a mean return of 1.10 against the reference's 0.13). The
 build is checked against the reference, and a warning names both when they differ.
 ``make_dataset(..., train_behaviour=True)`` (or another seed) trains the behaviour locally instead. A dataset's
 metadata says which (``sb3_offline_behaviour``: ``"pinned"`` or ``"trained locally"``). A trained behaviour is
@@ -46,7 +50,11 @@ from sb3_offline.datasets.loading import NAMESPACE, check_not_broken, dataset_ex
 
 KINDS = ("random", "medium", "expert", "medium-replay", "medium-expert")
 PINNED_DIR = os.path.join(os.path.dirname(__file__), "pinned")
-PINNED_FILES = ("medium.zip", "expert.zip", "replay.npz", "scores.json")
+BEHAVIOUR_FILES = ("medium.zip", "expert.zip", "replay.npz", "scores.json")  # what a behaviour run leaves
+ROLLOUTS = "rollouts.npz"  # the actions of the medium and expert collections, recorded when the recipe was pinned
+PINNED_FILES = (*BEHAVIOUR_FILES, ROLLOUTS)
+# The kinds collected by running a behaviour checkpoint, and the offset of each one's collection seed.
+POLICY_KINDS = {"medium": 0, "expert": 1_000_000}
 
 
 @dataclass(frozen=True)
@@ -226,6 +234,16 @@ def reference_returns(dataset_id: str) -> list[float] | None:
     return None if returns is None else [float(r) for r in returns]
 
 
+def reference_sha256(dataset_id: str) -> str | None:
+    """The sha256 of a recipe dataset's pinned reference (the bytes a build here writes); ``None`` for other ids, or
+    a recipe not pinned."""
+    if not is_recipe_id(dataset_id):
+        return None
+    env_key, kind = parse_recipe_id(dataset_id)
+    folder = pinned_folder(env_key)
+    return None if folder is None else _reference(folder).get("fingerprints", {}).get(kind, {}).get("sha256")
+
+
 def check_pinned_files(folder: str) -> list[str]:
     """Warn, naming both hashes, for each shipped file that is not the one the reference was made from."""
     expected = _reference(folder)["files"]
@@ -273,7 +291,7 @@ def _copy_behaviour(env_key: str, folder: str, target: str) -> None:
     earlier version, for a ``replay_actions_only`` recipe, as its actions: :func:`compact_replay`; the checkpoints of
     a ``replay_actions_only`` recipe as :func:`acting_only` leaves them)."""
     os.makedirs(target, exist_ok=True)
-    for name in PINNED_FILES:
+    for name in BEHAVIOUR_FILES:
         shutil.copy(os.path.join(folder, name), os.path.join(target, name))
     recipe = RECIPE_ENVS[env_key]
     if recipe.replay_actions_only:
@@ -285,6 +303,47 @@ def _copy_behaviour(env_key: str, folder: str, target: str) -> None:
         with open(os.path.join(folder, "scores.json")) as f:
             seed = int(json.load(f)["seed"])
         np.savez_compressed(os.path.join(target, "replay.npz"), **compact_replay(replay, recipe.env_id, seed))
+    record_rollouts(target, env_key)
+
+
+def record_rollouts(folder: str, env_key: str) -> str:
+    """Roll out the medium and expert checkpoints in ``folder`` as their seed-0 collections do, here, and keep the
+    actions they chose (``rollouts.npz``: one array per kind, in collection order), which the pinned builds play
+    again. Returns the file's path."""
+    recipe = RECIPE_ENVS[env_key]
+    env = gym.make(recipe.env_id)
+    actions = {}
+    for kind, offset in POLICY_KINDS.items():
+        policy = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+        episodes = rollout_episodes(env, policy, n_steps=recipe.dataset_steps, seed=offset)
+        actions[kind] = np.concatenate([ep.actions for ep in episodes])
+    env.close()
+    path = os.path.join(folder, ROLLOUTS)
+    np.savez_compressed(path, **actions)
+    return path
+
+
+def played_back(actions: np.ndarray):
+    """An actor that gives ``actions`` one after the other, whatever it observes (a collection played again)."""
+    rows = iter(actions)
+
+    def act(obs):
+        try:
+            return next(rows)
+        except StopIteration:
+            raise ValueError(f"the recorded collection has only {len(actions)} actions") from None
+
+    return act
+
+
+def _collection_policy(folder: str, recipe: EnvRecipe, kind: str, pinned: bool):
+    """What collects the ``kind`` (medium or expert) data: the pinned collection's actions played again, or the
+    behaviour checkpoint itself (a behaviour trained here)."""
+    path = os.path.join(folder, ROLLOUTS)
+    if pinned and os.path.isfile(path):
+        with np.load(path) as saved:
+            return played_back(saved[kind])
+    return recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
 
 
 def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> str:
@@ -518,8 +577,6 @@ def replay_episodes(replay: dict[str, np.ndarray]) -> list[EpisodeBuffer]:
     return episodes
 
 
-
-
 def behaviour_folder(env_key: str, seed: int = 0, train_behaviour: bool = False, verbose: int = 1) -> tuple[str, bool]:
     """Where the behaviour of ``env_key`` comes from: the pinned files (seed 0, unless ``train_behaviour``) or a
     local SAC run (trained once, cached). Returns the folder and whether it is pinned."""
@@ -564,9 +621,9 @@ def make_dataset(
     steps = recipe.dataset_steps if n_steps is None else n_steps
     if kind == "random":
         episodes = rollout_episodes(env, "random", n_steps=steps, seed=seed)
-    elif kind in ("medium", "expert"):
-        policy = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
-        episodes = rollout_episodes(env, policy, n_steps=steps, seed=seed + (0 if kind == "medium" else 1_000_000))
+    elif kind in POLICY_KINDS:
+        policy = _collection_policy(folder, recipe, kind, pinned)
+        episodes = rollout_episodes(env, policy, n_steps=steps, seed=seed + POLICY_KINDS[kind])
     elif kind == "medium-replay":
         episodes = replay_episodes(load_replay(folder, recipe))
     else:

@@ -134,6 +134,38 @@ def _times(folder: str, cells: list[dict]) -> str:
     return text + "."
 
 
+def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, int]]:
+    """For each pinned recipe dataset that finished ``cells`` of ``folder`` were trained on other bytes of than its
+    pinned reference (each ``result.json``'s ``dataset_fingerprint``): their sha256 and how many cells have it."""
+    from sb3_offline.datasets.recipes import reference_sha256
+    from sb3_offline.experiments.runner import Cell
+
+    off: dict[str, dict[str, int]] = {}
+    for cell in cells:
+        path = os.path.join(folder, "cells", Cell(**cell).name, "result.json")
+        if not os.path.isfile(path):
+            continue
+        with open(path) as f:
+            fingerprint = json.load(f).get("dataset_fingerprint") or {}
+        dataset, sha = fingerprint.get("dataset"), fingerprint.get("sha256")
+        reference = reference_sha256(dataset) if dataset and sha else None
+        if reference is not None and sha != reference:
+            off.setdefault(dataset, {}).setdefault(sha, 0)
+            off[dataset][sha] += 1
+    return off
+
+
+def _off_reference_lines(folder: str, cells: list[dict]) -> list[str]:
+    from sb3_offline.datasets.recipes import reference_sha256
+
+    lines = [f"**Not the published data:** {sum(shas.values())} of its cells were trained on bytes of `{d}` (sha256 "
+            f"{', '.join(s[:16] + '...' for s in sorted(shas))}) other than its pinned reference's "
+            f"({str(reference_sha256(d))[:16]}...), which a build of `{d}` writes today: their numbers are of other "
+            "data under that name. Remove them and run the command again." for d, shas in
+            sorted(off_reference(folder, cells).items())]  # fmt: skip
+    return [*lines, ""] if lines else []
+
+
 def _data_levels(folder: str, cells: list[dict]) -> list[str]:
     """Each dataset's own level, as the experiment's finished ``cells`` recorded it (``dataset_fingerprint``: its
     episodes and their mean return), one sentence per dataset."""
@@ -251,6 +283,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     progress = "" if finished_cells == len(cells) else (
         f" **In progress: {finished_cells} of its {len(cells)} cells have finished; the numbers below are theirs.**")
     lines += [f"Scale: {_scale(cells)}. {_times(folder, cells)}{progress}", ""]
+    lines += _off_reference_lines(folder, cells)
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
     if not results:
