@@ -595,8 +595,13 @@ def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_refe
     stored = [runner.asdict(c) for c in cells]
     assert off_reference(folder, stored) == {recipe: {"ab" * 32: 1}}
     text = "\n".join(section(folder))
-    assert "**Not the published data:** 1 of its cells were trained on bytes of `sb3-offline/pendulum/medium-v0` " \
+    assert "**Not the published data:** 1 of its cells was trained on bytes of `sb3-offline/pendulum/medium-v0` " \
            "(sha256 abababababababab...) other than its pinned reference's" in text  # fmt: skip
+    assert "sb3-offline collect --recipe --dataset-id sb3-offline/pendulum/medium-v0 --overwrite" in text
+    # data from a behaviour trained locally is other data by choice: not flagged
+    result["dataset_fingerprint"]["behaviour"] = "trained locally"
+    json.dump(result, open(path, "w"))
+    assert off_reference(folder, stored) == {} and "Not the published data" not in "\n".join(section(folder))
 
 
 def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_path, capsys):

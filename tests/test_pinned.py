@@ -37,33 +37,30 @@ def test_every_recipe_is_pinned():
 
 
 @pytest.mark.parametrize("env_key", PINNED)
-def test_pinned_recipes_build_to_the_shipped_fingerprint(tmp_path, monkeypatch, env_key):
-    """Every kind, reduced where it is collected, twice: both builds match the reference, and each other."""
-    hashes = []
+def test_pinned_recipes_build_to_the_shipped_bytes(tmp_path, monkeypatch, env_key):
+    """The kinds played again from the shipped files (medium and expert from ``rollouts.npz``, medium-replay from
+    ``replay.npz``) build whole to the reference's sha256; random, reduced and built twice, matches the reference's
+    fingerprint, and itself."""
+    reference = json.load(open(os.path.join(recipes.pinned_folder(env_key), "reference.json")))["fingerprints"]
+    randoms = []
     for name in ("a", "b"):
         monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / name))
-        built = {}
-        for kind in ("random", "medium", "expert", "medium-replay"):
-            ds = _build(env_key, kind, n_steps=None if kind == "medium-replay" else 1_000)
-            built[kind] = ds.storage.metadata[fp.FINGERPRINT_KEY]
-            assert ds.storage.metadata["sb3_offline_behaviour"] == "pinned"
-        hashes.append({kind: f["sha256"] for kind, f in built.items()})
-        reference = json.load(open(os.path.join(recipes.pinned_folder(env_key), "reference.json")))["fingerprints"]
-        for kind, f in built.items():
-            assert fp.compare(f, reference[kind]) == [], kind
-    assert hashes[0] == hashes[1]
-    # the whole medium-replay is the shipped transitions: the same bytes
-    assert hashes[0]["medium-replay"] == reference["medium-replay"]["sha256"]
-    if recipes.RECIPE_ENVS[env_key].env_id in ("Pendulum-v1", "MountainCarContinuous-v0"):  # seconds to build whole
-        medium = _build(env_key, "medium", overwrite=True).storage.metadata[fp.FINGERPRINT_KEY]
-        assert medium["sha256"] == reference["medium"]["sha256"]  # the recorded actions played again: the same bytes
+        ds = _build(env_key, "random", n_steps=1_000)
+        assert fp.compare(ds.storage.metadata[fp.FINGERPRINT_KEY], reference["random"]) == []
+        randoms.append(ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"])
+    assert randoms[0] == randoms[1]
+    for kind in ("medium", "expert", "medium-replay"):
+        ds = _build(env_key, kind)
+        assert ds.storage.metadata["sb3_offline_behaviour"] == "pinned"
+        assert ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"] == reference[kind]["sha256"], kind
 
 
 @pytest.mark.parametrize("env_key", PINNED)
-def test_the_recorded_collections_are_what_the_shipped_checkpoints_do(env_key):
-    """``rollouts.npz`` holds the actions the medium and expert checkpoints chose in their seed-0 collections: the
-    checkpoints rolled out again give them (the first episode's start; further on, another processor's rounding may
-    move a continuous env's episode, which is why the actions are shipped)."""
+def test_the_recorded_collections_start_as_the_shipped_checkpoints_act(env_key):
+    """``rollouts.npz`` holds the actions the medium and expert checkpoints chose in their seed-0 collections, in
+    the env's dtype and shape: the checkpoints rolled out again choose them (a Discrete env's whole first episode,
+    exactly; a continuous env's first 100 steps, to 1e-5: further on, another processor's rounding may move its
+    episode, which is why the actions are shipped)."""
     import gymnasium as gym
 
     from sb3_offline.datasets.collect import rollout_episodes
@@ -71,13 +68,75 @@ def test_the_recorded_collections_are_what_the_shipped_checkpoints_do(env_key):
     recipe = recipes.RECIPE_ENVS[env_key]
     folder = recipes.pinned_folder(env_key)
     recorded = np.load(os.path.join(folder, recipes.ROLLOUTS))
+    reference = json.load(open(os.path.join(folder, "reference.json")))["fingerprints"]
     assert sorted(recorded.files) == sorted(recipes.POLICY_KINDS)
     env = gym.make(recipe.env_id)
+    discrete = isinstance(env.action_space, gym.spaces.Discrete)
     for kind, offset in recipes.POLICY_KINDS.items():
-        assert len(recorded[kind]) == recipe.dataset_steps
+        actions = recorded[kind]
+        assert actions.shape == (recipe.dataset_steps, *env.action_space.shape)
+        assert actions.dtype == env.action_space.dtype
         policy = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
-        again = rollout_episodes(env, policy, n_steps=100, seed=offset)
-        np.testing.assert_allclose(np.concatenate([ep.actions for ep in again]), recorded[kind][:100], atol=1e-5)
+        n = reference[kind]["episode_lengths"][0] if discrete else 100
+        again = np.concatenate([ep.actions for ep in rollout_episodes(env, policy, n_steps=n, seed=offset)])
+        if discrete:
+            np.testing.assert_array_equal(again, actions[:n])
+        else:
+            np.testing.assert_allclose(again, actions[:n], atol=1e-5)
+
+
+def test_a_played_back_collection_is_the_checkpoint_s_own_rollout(tmp_path, monkeypatch):
+    """On the machine that records it, playing ``rollouts.npz`` again writes what the checkpoint's rollout writes,
+    field for field (a tiny behaviour pinned here)."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+
+    from sb3_offline.datasets.collect import rollout_episodes
+
+    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=450, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+                             sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}})  # fmt: skip
+    monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny", tiny)
+    folder = recipes.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
+    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
+    for kind, offset in recipes.POLICY_KINDS.items():
+        played = list(_build("tiny", kind).iterate_episodes())
+        policy = SAC.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+        rolled = rollout_episodes(gym.make("Pendulum-v1"), policy, n_steps=450, seed=offset)
+        assert [len(ep.actions) for ep in played] == [len(ep.actions) for ep in rolled] == [200, 200, 50]
+        for a, b in zip(played, rolled):
+            for field in ("observations", "actions", "rewards", "terminations", "truncations"):
+                np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+                assert getattr(a, field).dtype == getattr(b, field).dtype, field
+
+
+def test_a_stored_build_that_is_not_the_reference_is_named_with_how_to_rebuild_it(tmp_path, monkeypatch):
+    """A pinned recipe on disk whose bytes are not the reference's (an older build, or another machine's) warns once,
+    with the command that rebuilds it; a build here whose episodes agree within the tolerance but whose bytes do not
+    warns too."""
+    from sb3_offline.datasets import open_dataset
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset_id = "sb3-offline/pendulum/medium-v0"
+    _build("pendulum", "medium")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        open_dataset(dataset_id)  # the reference's bytes: quiet
+    real = recipes._reference
+
+    def moved(folder):  # as if the reference had other bytes of the same episodes
+        reference = json.loads(json.dumps(real(folder)))
+        reference["fingerprints"]["medium"]["sha256"] = "0" * 64
+        return reference
+
+    monkeypatch.setattr(recipes, "_reference", moved)
+    with pytest.warns(UserWarning, match=f"Rebuild it: sb3-offline collect --recipe --dataset-id {dataset_id} --overwrite"):
+        open_dataset(dataset_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        open_dataset(dataset_id)  # once a process
+    with pytest.warns(UserWarning, match="every episode agrees within the fingerprint's tolerance, the bytes do not"):
+        recipes.make_dataset(dataset_id, verbose=0, overwrite=True)
 
 
 def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
@@ -92,8 +151,12 @@ def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
     model.save(folder / "medium.zip")
     monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
-    with pytest.warns(UserWarning, match="medium.zip is not the pinned file: sha256"):
+    with warnings.catch_warnings(record=True) as caught:  # the checkpoint only records rollouts.npz: same data
+        warnings.simplefilter("always")
         recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=600)
+    messages = " ".join(str(w.message) for w in caught)
+    assert "medium.zip is not the pinned file: sha256" in messages and "It only records rollouts.npz" in messages
+    assert "differs from the pinned reference" not in messages
     shutil.copy(os.path.join(shipped, "pendulum", "medium.zip"), folder / "medium.zip")
     recorded = dict(np.load(folder / recipes.ROLLOUTS))
     recorded["medium"] = recorded["medium"] * 0.5  # a changed collection
@@ -103,7 +166,7 @@ def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
     messages = " ".join(str(w.message) for w in caught)
     assert "rollouts.npz is not the pinned file: sha256" in messages and "medium.zip" not in messages
     assert "differs from the pinned reference" in messages and "episode returns differ" in messages
-    with pytest.raises(ValueError, match="the recorded collection has only 50000 actions"):
+    with pytest.raises(ValueError, match="has 50000 steps, fewer than the 50001 asked for"):
         recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=50_001, overwrite=True)
 
 

@@ -16,7 +16,7 @@ import gymnasium as gym
 from minari import MinariDataset
 
 from sb3_offline.datasets.loading import OfflineData, dataset_state, open_stored, read_offline_data
-from sb3_offline.datasets.recipes import is_recipe_id, make_dataset, recipe_ids
+from sb3_offline.datasets.recipes import check_stored, is_recipe_id, make_dataset, recipe_ids
 
 
 def open_dataset(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> MinariDataset:
@@ -30,8 +30,11 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True, download: boo
     """
     if isinstance(dataset, str) and build and is_recipe_id(dataset) and dataset_state(dataset) == "absent":
         return make_dataset(dataset)
-    return open_stored(dataset, download=download,
-                       missing_hint=f"Datasets this project builds on first use: {', '.join(recipe_ids())}.")  # fmt: skip
+    ds = open_stored(dataset, download=download,
+                     missing_hint=f"Datasets this project builds on first use: {', '.join(recipe_ids())}.")  # fmt: skip
+    if isinstance(dataset, str) and is_recipe_id(dataset):
+        check_stored(dataset, ds)  # a pinned recipe on disk from an older build: a warning says how to rebuild it
+    return ds
 
 
 def load_offline_data(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> OfflineData:

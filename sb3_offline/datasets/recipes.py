@@ -203,7 +203,8 @@ def _log(verbose: int, message: str) -> None:
 
 
 def pinned_folder(env_key: str) -> str | None:
-    """The shipped behaviour of ``env_key`` (checkpoints, replay, scores, reference fingerprints), if any."""
+    """The shipped behaviour of ``env_key`` (checkpoints, replay, recorded collections, scores, reference
+    fingerprints), if any."""
     folder = os.path.join(PINNED_DIR, env_key)
     return folder if os.path.isfile(os.path.join(folder, "reference.json")) else None
 
@@ -244,6 +245,33 @@ def reference_sha256(dataset_id: str) -> str | None:
     return None if folder is None else _reference(folder).get("fingerprints", {}).get(kind, {}).get("sha256")
 
 
+_CHECKED: set[tuple[str, str]] = set()
+
+
+def check_stored(dataset_id: str, ds: MinariDataset) -> bool:
+    """Warn (once a process) when a pinned recipe's dataset on disk, built whole from the pinned files, is not the
+    bytes a build writes today: an older version of this package built it from the checkpoints, on a processor that
+    rounds otherwise, or the reference moved. Returns whether it is the reference's (or not checked: another id, a
+    dataset built at reduced size, or from a behaviour trained here)."""
+    reference = reference_sha256(dataset_id)
+    metadata = ds.storage.metadata
+    built = metadata.get(fingerprints.FINGERPRINT_KEY) or {}
+    if reference is None or metadata.get("sb3_offline_behaviour") != "pinned" or built.get("sha256") in (None, reference):
+        return True
+    env_key, kind = parse_recipe_id(dataset_id)
+    if built.get("total_steps") != _reference(pinned_folder(env_key))["fingerprints"][kind].get("total_steps"):
+        return True  # a reduced build (tests)
+    if (dataset_id, built["sha256"]) not in _CHECKED:
+        _CHECKED.add((dataset_id, built["sha256"]))
+        warnings.warn(
+            f"{dataset_id} on disk (sha256 {built['sha256'][:16]}...) is not the bytes a build of it writes today "
+            f"(the pinned reference's {reference[:16]}...): an older version of sb3-offline built it, or another "
+            f"machine. Rebuild it: sb3-offline collect --recipe --dataset-id {dataset_id} --overwrite",
+            stacklevel=3,
+        )
+    return False
+
+
 def check_pinned_files(folder: str) -> list[str]:
     """Warn, naming both hashes, for each shipped file that is not the one the reference was made from."""
     expected = _reference(folder)["files"]
@@ -254,7 +282,9 @@ def check_pinned_files(folder: str) -> list[str]:
             changed.append(name)
             warnings.warn(
                 f"{os.path.join(folder, name)} is not the pinned file: sha256 {actual[:16]}... vs the reference "
-                f"{expected[name][:16]}... The recipe built from it will not be the published one.",
+                f"{expected[name][:16]}... "
+                + (f"It only records {ROLLOUTS} (python scripts/pin_recipes.py --record-rollouts); the builds play that."
+                   if name in ("medium.zip", "expert.zip") else "The recipe built from it will not be the published one."),
                 stacklevel=3,
             )
     return changed
@@ -336,20 +366,27 @@ def played_back(actions: np.ndarray):
     return act
 
 
-def _collection_policy(folder: str, recipe: EnvRecipe, kind: str, pinned: bool):
-    """What collects the ``kind`` (medium or expert) data: the pinned collection's actions played again, or the
-    behaviour checkpoint itself (a behaviour trained here)."""
-    path = os.path.join(folder, ROLLOUTS)
-    if pinned and os.path.isfile(path):
-        with np.load(path) as saved:
-            return played_back(saved[kind])
-    return recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+def _collection_policy(folder: str, recipe: EnvRecipe, kind: str, pinned: bool, steps: int):
+    """What collects ``steps`` of the ``kind`` (medium or expert) data: the pinned collection's actions played
+    again, or the behaviour checkpoint itself (a behaviour trained here)."""
+    if not pinned:
+        return recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+    with np.load(os.path.join(folder, ROLLOUTS)) as saved:
+        actions = saved[kind]
+    if steps > len(actions):
+        raise ValueError(
+            f"the pinned {kind} collection of {recipe.env_id} has {len(actions)} steps, fewer than the {steps} asked "
+            "for: a pinned build is at most the recipe's size (train_behaviour=True collects more)"
+        )
+    return played_back(actions)
 
 
 def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -> str:
     """Build every kind of ``env_key``'s recipes from the files in ``out_dir/<env_key>/`` (in a temporary datasets
     root) and write their reference fingerprints there (``reference.json``). After a change of how a recipe is
-    collected, this alone renews the reference (``python scripts/pin_recipes.py --references-only``)."""
+    built from those files, this alone renews the reference (``python scripts/pin_recipes.py --references-only``);
+    the medium and expert kinds play ``rollouts.npz`` again, so a change of how a checkpoint collects needs
+    :func:`record_rollouts` first (``--record-rollouts``)."""
     import tempfile
 
     global PINNED_DIR
@@ -603,14 +640,16 @@ def make_dataset(
     :param overwrite: rebuild an existing dataset.
     :param train_behaviour: train the behaviour SAC here even where the package ships it.
     :param n_steps: collect fewer transitions than the recipe's (``random``, ``medium``, ``expert``; tests): the
-        first episodes are those of the full build.
+        first episodes are those of the full build. A pinned medium or expert build takes at most the recipe's.
     """
     import minari
 
     env_key, kind = parse_recipe_id(dataset_id)
     check_not_broken(dataset_id, overwrite)
     if dataset_exists(dataset_id) and not overwrite:
-        return minari.load_dataset(dataset_id, download=False)
+        ds = minari.load_dataset(dataset_id, download=False)
+        check_stored(dataset_id, ds)
+        return ds
     recipe = RECIPE_ENVS[env_key]
     folder, pinned = behaviour_folder(env_key, seed, train_behaviour, verbose)
     with open(os.path.join(folder, "scores.json")) as f:
@@ -622,7 +661,7 @@ def make_dataset(
     if kind == "random":
         episodes = rollout_episodes(env, "random", n_steps=steps, seed=seed)
     elif kind in POLICY_KINDS:
-        policy = _collection_policy(folder, recipe, kind, pinned)
+        policy = _collection_policy(folder, recipe, kind, pinned, steps)
         episodes = rollout_episodes(env, policy, n_steps=steps, seed=seed + POLICY_KINDS[kind])
     elif kind == "medium-replay":
         episodes = replay_episodes(load_replay(folder, recipe))
@@ -648,6 +687,9 @@ def make_dataset(
     reference = _reference(folder).get("fingerprints", {}).get(kind) if pinned else None  # none while pinning
     if reference is not None:
         problems = fingerprints.compare(built, reference)
+        if not problems and n_steps is None and built["sha256"] != reference["sha256"]:
+            problems = ["every episode agrees within the fingerprint's tolerance, the bytes do not (this machine's env "
+                        "computes otherwise: another MuJoCo, gymnasium or NumPy?)"]  # fmt: skip
         if problems:
             warnings.warn(
                 f"{dataset_id} as built here (sha256 {built['sha256'][:16]}...) differs from the pinned reference "

@@ -136,7 +136,9 @@ def _times(folder: str, cells: list[dict]) -> str:
 
 def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, int]]:
     """For each pinned recipe dataset that finished ``cells`` of ``folder`` were trained on other bytes of than its
-    pinned reference (each ``result.json``'s ``dataset_fingerprint``): their sha256 and how many cells have it."""
+    pinned reference (each ``result.json``'s ``dataset_fingerprint``): their sha256 and how many cells have it. A
+    cell on data from a behaviour trained locally (``make_dataset(..., train_behaviour=True)``) is not counted: that
+    is other data by choice, and its fingerprint says so."""
     from sb3_offline.datasets.recipes import reference_sha256
     from sb3_offline.experiments.runner import Cell
 
@@ -148,7 +150,8 @@ def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, int]]:
         with open(path) as f:
             fingerprint = json.load(f).get("dataset_fingerprint") or {}
         dataset, sha = fingerprint.get("dataset"), fingerprint.get("sha256")
-        reference = reference_sha256(dataset) if dataset and sha else None
+        local = fingerprint.get("behaviour") == "trained locally"
+        reference = reference_sha256(dataset) if dataset and sha and not local else None
         if reference is not None and sha != reference:
             off.setdefault(dataset, {}).setdefault(sha, 0)
             off[dataset][sha] += 1
@@ -158,12 +161,17 @@ def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, int]]:
 def _off_reference_lines(folder: str, cells: list[dict]) -> list[str]:
     from sb3_offline.datasets.recipes import reference_sha256
 
-    lines = [f"**Not the published data:** {sum(shas.values())} of its cells were trained on bytes of `{d}` (sha256 "
-            f"{', '.join(s[:16] + '...' for s in sorted(shas))}) other than its pinned reference's "
-            f"({str(reference_sha256(d))[:16]}...), which a build of `{d}` writes today: their numbers are of other "
-            "data under that name. Remove them and run the command again." for d, shas in
-            sorted(off_reference(folder, cells).items())]  # fmt: skip
+    lines = [f"**Not the published data:** {_count(sum(shas.values()), 'of its cells was', 'of its cells were')} "
+             f"trained on bytes of `{d}` (sha256 {', '.join(s[:16] + '...' for s in sorted(shas))}) other than its "
+             f"pinned reference's ({str(reference_sha256(d))[:16]}...), which a build of `{d}` writes today: their "
+             f"numbers are of other data under that name. Rebuild the dataset (`sb3-offline collect --recipe "
+             f"--dataset-id {d} --overwrite`), remove those cells and run the command again."
+             for d, shas in sorted(off_reference(folder, cells).items())]  # fmt: skip
     return [*lines, ""] if lines else []
+
+
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
 
 
 def _data_levels(folder: str, cells: list[dict]) -> list[str]:
