@@ -4,7 +4,8 @@ A cell still to run costs its timesteps after its newest mid-cell checkpoint. Wh
 cells of the same label (algorithm and variant) on the same target, trained the same way (alone, or in a group of as
 many seeds), their CPU time a timestep is the rate: measured over whole cells, their evaluations in it. Else the
 plan times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in
-each phase the cell has), and one evaluation step of its policy in the evaluation env, and the cell costs its steps
+each phase the cell has), and one evaluation step of its policy in the evaluation env, by the process's CPU time (what
+a cell records, whatever else runs on the machine: a plan beside a running campaign is not inflated by it), and the cell costs its steps
 at those rates plus its evaluations at the env's longest episode (an upper bound: early episodes often end sooner).
 The cells still to run and the finished ones are told apart, a finished one with what it took. With ``batch_seeds``
 (``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is timed as it will train,
@@ -36,13 +37,13 @@ from sb3_offline.experiments.runner import (
 
 
 def _timed_learn(model: Any, steps: int) -> float:
-    start = time.perf_counter()
+    start = time.process_time()
     model.learn(steps, reset_num_timesteps=False)
-    return (time.perf_counter() - start) / steps
+    return (time.process_time() - start) / steps
 
 
 def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, float]:
-    """Seconds per timestep of ``cell``'s model in each of its phases (``offline``, ``online``) and per step of a
+    """CPU seconds per timestep of ``cell``'s model in each of its phases (``offline``, ``online``) and per step of a
     deterministic evaluation (``evaluation``), on this process's torch threads."""
     import numpy as np
 
@@ -61,14 +62,14 @@ def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, f
         model.learn(warmup, reset_num_timesteps=False)
         rates["online"] = _timed_learn(model, steps)
     obs, _ = eval_env.reset(seed=0)
-    start, n = time.perf_counter(), 0
+    start, n = time.process_time(), 0
     while n < steps:
         action, _ = model.predict(obs, deterministic=True)
         obs, _, terminated, truncated, _ = eval_env.step(np.asarray(action))
         n += 1
         if terminated or truncated:
             obs, _ = eval_env.reset()
-    rates["evaluation"] = (time.perf_counter() - start) / n
+    rates["evaluation"] = (time.process_time() - start) / n
     return rates
 
 
@@ -87,9 +88,9 @@ def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20) 
     except NotBatchable:
         return None
     batch.learn(warmup)
-    start = time.perf_counter()
+    start = time.process_time()
     batch.learn(steps, reset_num_timesteps=False)
-    return (time.perf_counter() - start) / steps / len(cells)
+    return (time.process_time() - start) / steps / len(cells)
 
 
 def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int, start: int = 0) -> float:
