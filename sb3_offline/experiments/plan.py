@@ -1,16 +1,16 @@
 """``--plan``: an experiment's cells and what they will cost on this machine, measured, before anything runs.
 
-A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished
-cells of the same label (algorithm and variant) on the same target, trained the same way (alone, or in a group of as
-many seeds), their CPU time a timestep is the rate: measured over whole cells, their evaluations in it. Else the
-plan times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in
-each phase the cell has), and one evaluation step of its policy in the evaluation env, by the process's CPU time (what
-a cell records, whatever else runs on the machine: a plan beside a running campaign is not inflated by it), and the cell costs its steps
-at those rates plus its evaluations at the env's longest episode (an upper bound: early episodes often end sooner).
-The cells still to run and the finished ones are told apart, a finished one with what it took. With ``batch_seeds``
-(``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is timed as it will train,
-side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs its share of the
-group's steps.
+A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished cells
+of the same label (algorithm and variant) on the same target, trained the same way (alone, or in a group of as many
+seeds), their CPU time a timestep is the rate: measured over whole cells, their evaluations in it. Else the plan
+times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in each
+phase the cell has), and one evaluation step of its policy in the evaluation env, by the process's CPU time (what a
+cell records, whatever else runs on the machine: a plan beside a running campaign is not inflated by it), and the
+cell costs its steps at those rates plus its evaluations at the env's longest episode (an upper bound: early episodes
+often end sooner). The cells still to run and the finished ones are told apart, a finished one with what it took.
+With ``batch_seeds`` (``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is
+timed as it will train, side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs
+its share of the group's steps.
 """
 
 from __future__ import annotations

@@ -544,7 +544,8 @@ def _in_page_order(folders: list[str]) -> list[str]:
 def write_page(paths: list[str], output: str = "docs/results.md", figures: bool = True) -> str:
     """Write the results page of the run folders in ``paths`` (see :func:`run_folders`) to ``output``: the seed
     study's headline first, then the offline tables, the uniform protocol, the other offline-to-online studies and
-    policy selection (:func:`page_rank`)."""
+    policy selection (:func:`page_rank`). Its figures go to ``figures/results/`` beside it, and the images there that
+    the page no longer shows are removed."""
     folders = _in_page_order(run_folders(paths))
     page_dir = os.path.dirname(os.path.abspath(output))
     figures_dir = os.path.join(page_dir, "figures", "results") if figures else None
@@ -589,5 +590,23 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
     os.makedirs(page_dir, exist_ok=True)
     with open(output, "w") as f:
         f.write("\n".join(lines))
+    if figures_dir is not None:
+        _remove_unshown(figures_dir, page_dir, lines)
     print(f"wrote {output} from {len(folders)} run folder(s)", file=sys.stderr)
     return output
+
+
+def _remove_unshown(figures_dir: str, page_dir: str, lines: list[str]) -> list[str]:
+    """Remove the images in the page's own figures folder that the page no longer shows (a run folder that went,
+    or a plot it no longer draws), so that the folder holds the page's figures and nothing else. Returns their
+    names."""
+    import re
+
+    shown = {os.path.normpath(os.path.join(page_dir, m)) for line in lines for m in re.findall(r"\]\(([^)]+\.png)\)", line)}
+    removed = []
+    for name in sorted(os.listdir(figures_dir)) if os.path.isdir(figures_dir) else []:
+        path = os.path.normpath(os.path.join(figures_dir, name))
+        if name.endswith(".png") and path not in shown:
+            os.remove(path)
+            removed.append(name)
+    return removed
