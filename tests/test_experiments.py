@@ -289,10 +289,14 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     figures = sorted(os.listdir(tmp_path / "figures" / "results"))
     assert figures == ["run-curves-Pendulum-v1.png", "run-grid-Pendulum-v1-sac.png"]
     assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in text
-    # a figure the page no longer shows (its run folder went) is removed; the page's own stay
+    # a figure the page no longer shows (its run folder went) is removed; the page's own stay, a Pendulum grid
+    # included where its model is not on this machine (the results store leaves the model zips out)
     (tmp_path / "figures" / "results" / "gone-curves-Pendulum-v1.png").write_bytes(b"")
+    for model in folder.glob("cells/*/model.zip"):
+        model.unlink()
     assert main(["report", str(folder), "-o", str(page)]) == 0
     assert sorted(os.listdir(tmp_path / "figures" / "results")) == figures
+    assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in page.read_text()
 
 
 def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():

@@ -218,10 +218,14 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
         return []
     cell = Cell(**result["cell"])
     model = model_class(cell).load(os.path.join(cell_dir, "model.zip"), device="cpu")
-    # a variant's label in the file's name without its brackets, which a Markdown image link would have to escape
+    return plot_pendulum_grid(model, out_dir, grid_name(entry), f"{entry['algo']} (seed {cell.seed})")
+
+
+def grid_name(entry: dict[str, Any]) -> str:
+    """The name of a results entry's Pendulum grid: its target and label, the label without its brackets (which a
+    Markdown image link would have to escape)."""
     label = entry["algo"].replace("[", "-").replace("]", "")
-    name = f"grid-{entry['target'].replace('/', '-')}-{label}"
-    return plot_pendulum_grid(model, out_dir, name, f"{entry['algo']} (seed {cell.seed})")
+    return f"grid-{entry['target'].replace('/', '-')}-{label}"
 
 
 def _cell_dir(folder: str, entry: dict[str, Any], seed: int) -> str:

@@ -232,17 +232,21 @@ def _offline_pivot(results: dict) -> list[str]:
 
 def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any], regret: bool = False) -> list[str]:
     """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids (and with ``regret``
-    its regret bars) beside the page."""
-    from sb3_offline.experiments.plots import plot_run
+    its regret bars) beside the page. A Pendulum grid needs its cell's model, which the results store leaves out: one
+    that cannot be drawn here and was drawn before stays (the page's figures folder keeps it)."""
+    from sb3_offline.experiments.plots import grid_name, plot_run
 
     os.makedirs(figures_dir, exist_ok=True)
     lines = []
     prefix = os.path.basename(os.path.normpath(folder))
-    for path in plot_run(folder, results):
-        name = os.path.basename(path)
+    drawn = {os.path.basename(p): p for p in plot_run(folder, results)}
+    kept = [f"{grid_name(entry)}.png" for entry in results.values()]
+    kept = [n for n in kept if n not in drawn and os.path.isfile(os.path.join(figures_dir, f"{prefix}-{n}"))]
+    for name in [*drawn, *kept]:
         if name.endswith(".png") and name.startswith(("curves-", "grid-", *(("regret-",) if regret else ()))):
             target = os.path.join(figures_dir, f"{prefix}-{name}")
-            shutil.copyfile(path, target)
+            if name in drawn:
+                shutil.copyfile(drawn[name], target)
             lines += [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir)})", ""]
     return lines
 
