@@ -289,14 +289,29 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     figures = sorted(os.listdir(tmp_path / "figures" / "results"))
     assert figures == ["run-curves-Pendulum-v1.png", "run-grid-Pendulum-v1-sac.png"]
     assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in text
-    # a figure the page no longer shows (its run folder went) is removed; the page's own stay, a Pendulum grid
-    # included where its model is not on this machine (the results store leaves the model zips out)
-    (tmp_path / "figures" / "results" / "gone-curves-Pendulum-v1.png").write_bytes(b"")
+    # A figure the page no longer shows is removed: of the run folders reported, or of any folder when the page is
+    # of a whole store (a run folder that went). The page's own stay, a Pendulum grid included where its model is
+    # not on this machine (the results store leaves the model zips out) and it was drawn from the same cell.
+    shown = tmp_path / "figures" / "results"
+    (shown / "gone-curves-Pendulum-v1.png").write_bytes(b"")
+    (shown / "notes.txt").write_text("not an image")
     for model in folder.glob("cells/*/model.zip"):
         model.unlink()
-    assert main(["report", str(folder), "-o", str(page)]) == 0
-    assert sorted(os.listdir(tmp_path / "figures" / "results")) == figures
+    assert main(["report", str(folder), "-o", str(page), "--no-figures"]) == 0  # touches nothing
+    assert main(["report", str(folder), "-o", str(page)]) == 0  # this run folder's page: another folder's image stays
+    assert sorted(os.listdir(shown)) == ["gone-curves-Pendulum-v1.png", "notes.txt", *figures]
     assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in page.read_text()
+    assert main(["report", str(tmp_path), "-o", str(page)]) == 0  # the store's page: it goes
+    assert sorted(os.listdir(shown)) == ["notes.txt", *figures]
+    from sb3_offline.experiments.plots import png_source
+
+    assert png_source(str(shown / "run-grid-Pendulum-v1-sac.png")).startswith("sac__Pendulum-v1__seed0 ")
+    import matplotlib.pyplot as plt
+
+    plt.figure().savefig(shown / "run-grid-Pendulum-v1-sac.png", metadata={"Source": "sac__Pendulum-v1__seed0 0000"})
+    plt.close("all")
+    assert main(["report", str(tmp_path), "-o", str(page)]) == 0  # a grid of another training of the cell: dropped
+    assert "run-grid-Pendulum-v1-sac.png" not in os.listdir(shown) and "grid-Pendulum" not in page.read_text()
 
 
 def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
@@ -548,14 +563,19 @@ def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():
     # what the repository holds (a checkout may also have the ignored model zips and checkpoints beside)
     assert sum(os.path.getsize(os.path.join(root, t)) for t in tracked if os.path.isfile(os.path.join(root, t))) < 20 * 2**20
     assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t or "/plots/" in t]
+    from sb3_offline.datasets.recipes import is_recipe_id
     from sb3_offline.experiments.report import folder_results, off_reference, run_folders
 
     finished = 0
     for folder in run_folders([store]):
         experiment, results, done = folder_results(folder)  # every folder reads, a run in progress included
         assert experiment["cells"] and experiment["command"].startswith("sb3-offline experiment")
-        # every cell on a pinned recipe was trained on the bytes a build of it writes today
+        # every cell on a pinned recipe recorded its data's sha256, the bytes a build of it writes today
         assert off_reference(folder, experiment["cells"]) == {}, folder
+        for cell in experiment["cells"]:
+            path = os.path.join(folder, "cells", Cell(**cell).name, "result.json")
+            if cell.get("dataset") and is_recipe_id(cell["dataset"]) and os.path.isfile(path):
+                assert len(json.load(open(path))["dataset_fingerprint"]["sha256"]) == 64, path
         finished += done
     assert finished >= 1, "no finished cell in the results store"
 
@@ -601,11 +621,12 @@ def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_refe
         result["dataset_fingerprint"] = {"dataset": recipe, "sha256": sha, "total_steps": 50000, "n_episodes": 250}
         json.dump(result, open(path, "w"))
     stored = [runner.asdict(c) for c in cells]
-    assert off_reference(folder, stored) == {recipe: {"ab" * 32: 1}}
+    assert off_reference(folder, stored) == {recipe: {"ab" * 32: [cells[1].name]}}
     text = "\n".join(section(folder))
     assert "**Not the published data:** 1 of its cells was trained on bytes of `sb3-offline/pendulum/medium-v0` " \
            "(sha256 abababababababab...) other than its pinned reference's" in text  # fmt: skip
     assert "sb3-offline collect --recipe --dataset-id sb3-offline/pendulum/medium-v0 --overwrite" in text
+    assert f"remove those cells ({cells[1].name})" in text
     # data from a behaviour trained locally is other data by choice: not flagged
     result["dataset_fingerprint"]["behaviour"] = "trained locally"
     json.dump(result, open(path, "w"))

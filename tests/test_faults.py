@@ -330,3 +330,16 @@ def test_an_error_raised_while_a_ctrl_c_is_handled_counts_as_the_ctrl_c():
     chained.__context__ = KeyboardInterrupt()
     assert _from_interrupt(chained) and _from_interrupt(KeyboardInterrupt())
     assert not _from_interrupt(RuntimeError("a real error")) and not _from_interrupt(ValueError())
+
+
+def test_the_plan_times_a_probe_by_cpu_time_not_the_wall_clock():
+    """A probe that waits (as one beside a busy core is descheduled) costs the plan no more than its CPU time."""
+    import time
+
+    from sb3_offline.experiments.plan import _timed_learn
+
+    class Waiting:
+        def learn(self, steps, reset_num_timesteps=False):
+            time.sleep(0.2)
+
+    assert _timed_learn(Waiting(), 10) < 0.005  # the wall clock would say 0.02 a step

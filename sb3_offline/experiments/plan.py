@@ -5,12 +5,12 @@ of the same label (algorithm and variant) on the same target, trained the same w
 seeds), their CPU time a timestep is the rate: measured over whole cells, their evaluations in it. Else the plan
 times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in each
 phase the cell has), and one evaluation step of its policy in the evaluation env, by the process's CPU time (what a
-cell records, whatever else runs on the machine: a plan beside a running campaign is not inflated by it), and the
-cell costs its steps at those rates plus its evaluations at the env's longest episode (an upper bound: early episodes
-often end sooner). The cells still to run and the finished ones are told apart, a finished one with what it took.
-With ``batch_seeds`` (``--batch-seeds``), each group of seeds still to run and not yet measured by the folder is
-timed as it will train, side by side (:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs
-its share of the group's steps.
+cell records: a plan beside a running campaign does not count the time it waits for a core, only what sharing the
+caches and memory costs), and the cell costs its steps at those rates plus its evaluations at the env's longest
+episode (an upper bound: early episodes often end sooner). The cells still to run and the finished ones are told
+apart, a finished one with what it took. With ``batch_seeds`` (``--batch-seeds``), each group of seeds still to run
+and not yet measured by the folder is timed as it will train, side by side
+(:class:`~sb3_offline.common.seed_batch.SeedBatch`), and each of its cells costs its share of the group's steps.
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, f
 
 
 def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20) -> float | None:
-    """Seconds per timestep of each of ``cells`` (a group of seeds) trained side by side: the group's time per
+    """CPU seconds per timestep of each of ``cells`` (a group of seeds) trained side by side: the group's time per
     offline step over its size. ``None`` when ``SeedBatch`` cannot stack the models (they train one by one)."""
     from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
 

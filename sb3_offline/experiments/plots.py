@@ -190,8 +190,11 @@ def pendulum_grid(model, resolution: int = 101) -> dict[str, np.ndarray]:
     return {"theta": theta, "theta_dot": theta_dot, "value": values.reshape(shape), "action": actions[:, 0].reshape(shape)}
 
 
-def plot_pendulum_grid(model, out_dir: str, name: str, title: str, resolution: int = 101) -> list[str]:
-    """Write ``<name>.png`` (value left, action right) and ``<name>.csv`` (theta, theta_dot, value, action)."""
+def plot_pendulum_grid(
+    model, out_dir: str, name: str, title: str, resolution: int = 101, source: str | None = None
+) -> list[str]:
+    """Write ``<name>.png`` (value left, action right) and ``<name>.csv`` (theta, theta_dot, value, action).
+    ``source``: what the grid was drawn from, kept in the PNG's ``Source`` text (:func:`png_source`)."""
     plt = _pyplot()
     grid = pendulum_grid(model, resolution)
     extent = (-np.pi, np.pi, -PENDULUM_MAX_SPEED, PENDULUM_MAX_SPEED)
@@ -200,7 +203,7 @@ def plot_pendulum_grid(model, out_dir: str, name: str, title: str, resolution: i
         image = ax.imshow(grid[key], origin="lower", extent=extent, aspect="auto", cmap="viridis")
         fig.colorbar(image, ax=ax, label=label)
         ax.set(xlabel="theta (0: upright)", ylabel="theta_dot", title=f"{title}: {label}")
-    written = _save(fig, plt, out_dir, name)
+    written = _save(fig, plt, out_dir, name, {"Source": source} if source else None)
     rows = [[float(grid[k].flat[i]) for k in ("theta", "theta_dot", "value", "action")] for i in range(grid["theta"].size)]
     _write_csv(os.path.join(out_dir, f"{name}.csv"), ["theta", "theta_dot", "value", "action"], rows)
     return written + [os.path.join(out_dir, f"{name}.csv")]
@@ -218,7 +221,29 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
         return []
     cell = Cell(**result["cell"])
     model = model_class(cell).load(os.path.join(cell_dir, "model.zip"), device="cpu")
-    return plot_pendulum_grid(model, out_dir, grid_name(entry), f"{entry['algo']} (seed {cell.seed})")
+    title = f"{entry['algo']} (seed {cell.seed})"
+    return plot_pendulum_grid(model, out_dir, grid_name(entry), title, source=grid_source(folder, entry))
+
+
+def grid_source(folder: str, entry: dict[str, Any]) -> str:
+    """What an entry's Pendulum grid is drawn from: its first seed's cell, by name and the sha256 of its
+    ``result.json`` (a cell trained again is another source)."""
+    import hashlib
+
+    cell_dir = _cell_dir(folder, entry, entry["seeds"][0])
+    with open(os.path.join(cell_dir, "result.json"), "rb") as f:
+        return f"{os.path.basename(cell_dir)} {hashlib.sha256(f.read()).hexdigest()[:16]}"
+
+
+def png_source(path: str) -> str | None:
+    """The ``Source`` text a plot of this module wrote into a PNG (:func:`plot_pendulum_grid`), if any."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as image:
+            return getattr(image, "text", {}).get("Source")
+    except (OSError, ValueError):
+        return None
 
 
 def grid_name(entry: dict[str, Any]) -> str:
@@ -245,9 +270,9 @@ def _seed_curves(folder: str, entry: dict[str, Any]) -> np.ndarray:
     return np.array(curves)
 
 
-def _save(fig, plt, out_dir: str, name: str) -> list[str]:
+def _save(fig, plt, out_dir: str, name: str, metadata: dict[str, str] | None = None) -> list[str]:
     path = os.path.join(out_dir, f"{name}.png")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata=metadata)
     plt.close(fig)
     return [path]

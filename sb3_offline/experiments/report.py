@@ -134,15 +134,15 @@ def _times(folder: str, cells: list[dict]) -> str:
     return text + "."
 
 
-def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, int]]:
+def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, list[str]]]:
     """For each pinned recipe dataset that finished ``cells`` of ``folder`` were trained on other bytes of than its
-    pinned reference (each ``result.json``'s ``dataset_fingerprint``): their sha256 and how many cells have it. A
+    pinned reference (each ``result.json``'s ``dataset_fingerprint``): their sha256 and the cells that have it. A
     cell on data from a behaviour trained locally (``make_dataset(..., train_behaviour=True)``) is not counted: that
     is other data by choice, and its fingerprint says so."""
     from sb3_offline.datasets.recipes import reference_sha256
     from sb3_offline.experiments.runner import Cell
 
-    off: dict[str, dict[str, int]] = {}
+    off: dict[str, dict[str, list[str]]] = {}
     for cell in cells:
         path = os.path.join(folder, "cells", Cell(**cell).name, "result.json")
         if not os.path.isfile(path):
@@ -153,19 +153,21 @@ def off_reference(folder: str, cells: list[dict]) -> dict[str, dict[str, int]]:
         local = fingerprint.get("behaviour") == "trained locally"
         reference = reference_sha256(dataset) if dataset and sha and not local else None
         if reference is not None and sha != reference:
-            off.setdefault(dataset, {}).setdefault(sha, 0)
-            off[dataset][sha] += 1
+            off.setdefault(dataset, {}).setdefault(sha, []).append(Cell(**cell).name)
     return off
 
 
 def _off_reference_lines(folder: str, cells: list[dict]) -> list[str]:
+    """The section's warning, one paragraph per dataset, for cells on other bytes than its pinned reference
+    (:func:`off_reference`); none when there are none."""
     from sb3_offline.datasets.recipes import reference_sha256
 
-    lines = [f"**Not the published data:** {_count(sum(shas.values()), 'of its cells was', 'of its cells were')} "
+    lines = [f"**Not the published data:** {_count(sum(map(len, shas.values())), 'of its cells was', 'of its cells were')} "
              f"trained on bytes of `{d}` (sha256 {', '.join(s[:16] + '...' for s in sorted(shas))}) other than its "
              f"pinned reference's ({str(reference_sha256(d))[:16]}...), which a build of `{d}` writes today: their "
              f"numbers are of other data under that name. Rebuild the dataset (`sb3-offline collect --recipe "
-             f"--dataset-id {d} --overwrite`), remove those cells and run the command again."
+             f"--dataset-id {d} --overwrite`), remove those cells ({', '.join(sorted(sum(shas.values(), [])))}) and "
+             "run the command again."
              for d, shas in sorted(off_reference(folder, cells).items())]  # fmt: skip
     return [*lines, ""] if lines else []
 
@@ -230,24 +232,37 @@ def _offline_pivot(results: dict) -> list[str]:
     return lines
 
 
-def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any], regret: bool = False) -> list[str]:
+def _link(prefix: str, name: str, target: str, page_dir: str, shown: set[str] | None) -> list[str]:
+    """The page's line for the image ``target`` (a path with ``/`` on every system), noted in ``shown``."""
+    if shown is not None:
+        shown.add(os.path.normcase(os.path.abspath(target)))
+    return [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir).replace(os.sep, '/')})", ""]
+
+
+def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any], regret: bool = False,
+             shown: set[str] | None = None) -> list[str]:  # fmt: skip
     """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids (and with ``regret``
     its regret bars) beside the page. A Pendulum grid needs its cell's model, which the results store leaves out: one
-    that cannot be drawn here and was drawn before stays (the page's figures folder keeps it)."""
-    from sb3_offline.experiments.plots import grid_name, plot_run
+    that cannot be drawn here and was drawn before from the entry's current first cell stays (the PNG records its
+    source, :func:`~sb3_offline.experiments.plots.grid_source`; one drawn before sources were recorded stays too)."""
+    from sb3_offline.experiments.plots import grid_name, grid_source, plot_run, png_source
 
     os.makedirs(figures_dir, exist_ok=True)
     lines = []
     prefix = os.path.basename(os.path.normpath(folder))
     drawn = {os.path.basename(p): p for p in plot_run(folder, results)}
-    kept = [f"{grid_name(entry)}.png" for entry in results.values()]
-    kept = [n for n in kept if n not in drawn and os.path.isfile(os.path.join(figures_dir, f"{prefix}-{n}"))]
+    kept = []
+    for entry in results.values():
+        name = f"{grid_name(entry)}.png"
+        existing = os.path.join(figures_dir, f"{prefix}-{name}")
+        if name not in drawn and os.path.isfile(existing) and png_source(existing) in (None, grid_source(folder, entry)):
+            kept.append(name)
     for name in [*drawn, *kept]:
         if name.endswith(".png") and name.startswith(("curves-", "grid-", *(("regret-",) if regret else ()))):
             target = os.path.join(figures_dir, f"{prefix}-{name}")
             if name in drawn:
                 shutil.copyfile(drawn[name], target)
-            lines += [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir)})", ""]
+            lines += _link(prefix, name, target, page_dir, shown)
     return lines
 
 
@@ -285,7 +300,7 @@ def flattened(entry: dict[str, Any]) -> bool:
     return len(iqm) >= 2 and entry["final_iqm_low"] <= sum(tail) / len(tail) <= entry["final_iqm_high"]
 
 
-def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") -> list[str]:
+def section(folder: str, figures_dir: str | None = None, page_dir: str = ".", shown: set[str] | None = None) -> list[str]:
     experiment, results, finished_cells = folder_results(folder)
     cells = experiment["cells"]
     protocol = cells[0]["protocol"]
@@ -301,7 +316,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
     if not results:
         return lines + ["No cell has finished yet.", ""]
     if protocol == "select":
-        return lines + _selection(folder, figures_dir, page_dir)
+        return lines + _selection(folder, figures_dir, page_dir, shown)
     if protocol == "offline":
         from sb3_offline.experiments.runner import yml_offline_steps
 
@@ -317,7 +332,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         lines += ["A cell of the table shows a number only where the curve has flattened: the IQM over the last fifth of "
                   "the evaluation points lies within the 95 % interval of the final IQM.", ""]  # fmt: skip
         lines += _offline_pivot(results) + reading(folder, finished_cells)
-        return lines + (_figures(folder, figures_dir, page_dir, results) if figures_dir is not None else [])
+        return lines + (_figures(folder, figures_dir, page_dir, results, shown=shown) if figures_dir is not None else [])
     study: dict[str, dict[str, Any]] = STUDY_UNIFORM if protocol == "uniform" else {}
     label = "the study (200k steps, 5 seeds)"
     if protocol == "offline-to-online":  # the study's LunarLander headline: its final IQM and regret
@@ -368,7 +383,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".") ->
         lines += study_ordering(results, finished_cells < len(cells))
     lines += reading(folder, finished_cells)
     if figures_dir is not None:
-        lines += _figures(folder, figures_dir, page_dir, results, regret=protocol == "offline-to-online")
+        lines += _figures(folder, figures_dir, page_dir, results, regret=protocol == "offline-to-online", shown=shown)
     return lines
 
 
@@ -452,7 +467,7 @@ def study_ordering(results: dict[str, Any], in_progress: bool = False) -> list[s
     return lines
 
 
-def _selection(folder: str, figures_dir: str | None, page_dir: str) -> list[str]:
+def _selection(folder: str, figures_dir: str | None, page_dir: str, shown: set[str] | None = None) -> list[str]:
     """A select experiment: per dataset, each estimator's rank correlation, regrets and error against the truth, the
     pick of each with no online episode beside the bandit's after k, and the two figures."""
     from sb3_offline.experiments.select import plot_selection, selection_results
@@ -501,7 +516,7 @@ def _selection(folder: str, figures_dir: str | None, page_dir: str) -> list[str]
             if name.endswith(".png"):
                 target = os.path.join(figures_dir, f"{prefix}-{name}")
                 shutil.copyfile(path, target)
-                lines += [f"![{prefix}: {name[:-4]}]({os.path.relpath(target, page_dir)})", ""]
+                lines += _link(prefix, name, target, page_dir, shown)
     return lines
 
 
@@ -548,8 +563,9 @@ def _in_page_order(folders: list[str]) -> list[str]:
 def write_page(paths: list[str], output: str = "docs/results.md", figures: bool = True) -> str:
     """Write the results page of the run folders in ``paths`` (see :func:`run_folders`) to ``output``: the seed
     study's headline first, then the offline tables, the uniform protocol, the other offline-to-online studies and
-    policy selection (:func:`page_rank`). Its figures go to ``figures/results/`` beside it, and the images there that
-    the page no longer shows are removed."""
+    policy selection (:func:`page_rank`). With ``figures``, its figures go to ``figures/results/`` beside it, and the
+    images there that the page no longer shows are removed (of the run folders given; of every folder where ``paths``
+    are whole stores, such as ``results``); with ``figures=False`` nothing there is touched."""
     folders = _in_page_order(run_folders(paths))
     page_dir = os.path.dirname(os.path.abspath(output))
     figures_dir = os.path.join(page_dir, "figures", "results") if figures else None
@@ -574,11 +590,12 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
         "",
     ]
     started = []  # run folders without a finished cell yet: named, with no section of their own
+    shown: set[str] = set()  # the images the page links to
     for folder in folders:
         if not _finished_cells(folder)[1]:  # (cheap: the statistics are computed once, in section)
             started.append(os.path.basename(os.path.normpath(folder)))
             continue
-        lines += section(folder, figures_dir, page_dir)
+        lines += section(folder, figures_dir, page_dir, shown)
     if started:
         lines += [f"Started, with no cell finished yet: {', '.join(started)}.", ""]
     lines += [
@@ -595,22 +612,25 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
     with open(output, "w") as f:
         f.write("\n".join(lines))
     if figures_dir is not None:
-        _remove_unshown(figures_dir, page_dir, lines)
+        # a page of whole stores owns its figures folder; a page of some run folders only those folders' images
+        whole = not any(os.path.isfile(os.path.join(p, "experiment.json")) for p in paths)
+        prefixes = [os.path.basename(os.path.normpath(f)) for f in folders]
+        removed = _remove_unshown(figures_dir, shown, prefixes, whole)
+        if removed:
+            print(f"removed {len(removed)} image(s) the page no longer shows: {', '.join(removed)}", file=sys.stderr)
     print(f"wrote {output} from {len(folders)} run folder(s)", file=sys.stderr)
     return output
 
 
-def _remove_unshown(figures_dir: str, page_dir: str, lines: list[str]) -> list[str]:
-    """Remove the images in the page's own figures folder that the page no longer shows (a run folder that went,
-    or a plot it no longer draws), so that the folder holds the page's figures and nothing else. Returns their
-    names."""
-    import re
-
-    shown = {os.path.normpath(os.path.join(page_dir, m)) for line in lines for m in re.findall(r"\]\(([^)]+\.png)\)", line)}
+def _remove_unshown(figures_dir: str, shown: set[str], prefixes: list[str], whole: bool) -> list[str]:
+    """Remove the PNG images in the page's figures folder that the page does not show (``shown``: their absolute
+    paths): those of the run folders named by ``prefixes`` (a run folder's images are named after it), and with
+    ``whole`` (the page is of whole stores) every other one too (a run folder that went). Returns their names."""
     removed = []
     for name in sorted(os.listdir(figures_dir)) if os.path.isdir(figures_dir) else []:
-        path = os.path.normpath(os.path.join(figures_dir, name))
-        if name.endswith(".png") and path not in shown:
+        path = os.path.join(figures_dir, name)
+        owned = any(name.startswith(f"{prefix}-") for prefix in prefixes)
+        if name.endswith(".png") and (owned or whole) and os.path.normcase(os.path.abspath(path)) not in shown:
             os.remove(path)
             removed.append(name)
     return removed
