@@ -3,14 +3,15 @@
     python scripts/pin_recipes.py pendulum mountaincar-continuous
 
 writes sb3_offline/datasets/pinned/<env>/ (medium.zip, expert.zip, replay.npz, scores.json, rollouts.npz,
-reference.json) and prints the size of each file and the time taken, as JSON. ``--references-only`` keeps the shipped
+reference.json; no rollouts.npz for an env whose collections act on the float64 grid, ``action_grid_bits``:
+HalfCheetah) and prints the size of each file and the time taken, as JSON. ``--references-only`` keeps the shipped
 behaviour and writes only reference.json again (after a change of how the recipes are built from these files; medium
-and expert play rollouts.npz, so a change of how a checkpoint collects needs ``--record-rollouts``).
-``--record-rollouts`` keeps the checkpoints, rolls them out here to record rollouts.npz (the medium and expert
-collections' actions) again, writes reference.json, and prints for each kind whether its bytes are the previous
-reference's (``same_bytes``): on a machine that rounds the checkpoints' arithmetic otherwise they may not be, and then
-it puts the files back and fails unless ``--accept-new-bytes`` is given (every stored result on the old bytes would
-then name other data).
+and expert play rollouts.npz, so a change of how a checkpoint collects needs ``--record-rollouts``, except on the
+grid, where the build computes them). ``--record-rollouts`` keeps the checkpoints, rolls them out here to record
+rollouts.npz (the medium and expert collections' actions) again, writes reference.json, and prints for each kind
+whether its bytes are the previous reference's (``same_bytes``): on a machine that rounds the checkpoints' arithmetic
+otherwise they may not be, and then it puts the files back and fails unless ``--accept-new-bytes`` is given (every
+stored result on the old bytes would then name other data).
 ``--trained`` pins the seed-0 behaviour trained already under the datasets root (``build_behaviour(env, 0)``) instead
 of training one. Users never run this: building a pinned recipe is only a seeded replay of these files.
 """
@@ -61,7 +62,10 @@ def main() -> None:
             folder = os.path.join(args.out, env_key)
             kept = {name: open(os.path.join(folder, name), "rb").read() for name in (ROLLOUTS, "reference.json")
                     if os.path.isfile(os.path.join(folder, name))}  # fmt: skip
-            record_rollouts(folder, env_key)
+            try:
+                record_rollouts(folder, env_key)
+            except ValueError as e:  # an env whose collections act on the float64 grid records nothing
+                sys.exit(f"{env_key}: {e}")
             write_reference(env_key, args.out)
             moved = sorted(kind for kind, sha in _fingerprints(folder).items() if before.get(kind) != sha)
             if before and moved and not args.accept_new_bytes:

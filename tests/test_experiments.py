@@ -294,12 +294,14 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     # not on this machine (the results store leaves the model zips out) and it was drawn from the same cell.
     shown = tmp_path / "figures" / "results"
     (shown / "gone-curves-Pendulum-v1.png").write_bytes(b"")
+    (shown / "run-longer-curves-Pendulum-v1.png").write_bytes(b"")  # a folder whose name extends this one's
     (shown / "notes.txt").write_text("not an image")
     for model in folder.glob("cells/*/model.zip"):
         model.unlink()
     assert main(["report", str(folder), "-o", str(page), "--no-figures"]) == 0  # touches nothing
     assert main(["report", str(folder), "-o", str(page)]) == 0  # this run folder's page: another folder's image stays
-    assert sorted(os.listdir(shown)) == ["gone-curves-Pendulum-v1.png", "notes.txt", *figures]
+    assert sorted(os.listdir(shown)) == sorted(
+        ["gone-curves-Pendulum-v1.png", "notes.txt", "run-longer-curves-Pendulum-v1.png", *figures])
     assert "![run: grid-Pendulum-v1-sac](figures/results/run-grid-Pendulum-v1-sac.png)" in page.read_text()
     assert main(["report", str(tmp_path), "-o", str(page)]) == 0  # the store's page: it goes
     assert sorted(os.listdir(shown)) == ["notes.txt", *figures]

@@ -14,6 +14,7 @@ from sb3_offline.datasets import fingerprint as fp
 from sb3_offline.datasets import load_offline_data, recipes
 
 PINNED = [env for env in recipes.RECIPE_ENVS if recipes.pinned_folder(env)]
+PLAYED = [env for env in PINNED if recipes.RECIPE_ENVS[env].action_grid_bits is None]  # those with rollouts.npz
 
 
 def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
@@ -31,16 +32,16 @@ def test_every_recipe_is_pinned():
         assert recipes.check_pinned_files(folder) == []
         reference = json.load(open(os.path.join(folder, "reference.json")))
         assert sorted(reference["fingerprints"]) == sorted(recipes.KINDS)
-        # HalfCheetah's collections are 2 x 200k actions of 6 floats (8.4 MB compressed); the others' are small
-        limit = 13_000_000 if env_key == "halfcheetah" else 4_000_000
-        assert sum(os.path.getsize(os.path.join(folder, f)) for f in os.listdir(folder)) < limit
+        assert sorted(os.listdir(folder)) == sorted([*recipes.RECIPE_ENVS[env_key].pinned_files, "reference.json"])
+        assert sum(os.path.getsize(os.path.join(folder, f)) for f in os.listdir(folder)) < 4_000_000
+    assert PLAYED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot", "lunarlander"]
 
 
 @pytest.mark.parametrize("env_key", PINNED)
 def test_pinned_recipes_build_to_the_shipped_bytes(tmp_path, monkeypatch, env_key):
-    """The kinds played again from the shipped files (medium and expert from ``rollouts.npz``, medium-replay from
-    ``replay.npz``) build whole to the reference's sha256; random, reduced and built twice, matches the reference's
-    fingerprint, and itself."""
+    """The kinds made from the shipped files (medium and expert played from ``rollouts.npz``, or HalfCheetah's
+    computed by its checkpoints on the float64 grid; medium-replay from ``replay.npz``) build whole to the
+    reference's sha256; random, reduced and built twice, matches the reference's fingerprint, and itself."""
     reference = json.load(open(os.path.join(recipes.pinned_folder(env_key), "reference.json")))["fingerprints"]
     randoms = []
     for name in ("a", "b"):
@@ -55,7 +56,7 @@ def test_pinned_recipes_build_to_the_shipped_bytes(tmp_path, monkeypatch, env_ke
         assert ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"] == reference[kind]["sha256"], kind
 
 
-@pytest.mark.parametrize("env_key", PINNED)
+@pytest.mark.parametrize("env_key", PLAYED)
 def test_the_recorded_collections_start_as_the_shipped_checkpoints_act(env_key):
     """``rollouts.npz`` holds the actions the medium and expert checkpoints chose in their seed-0 collections, in
     the env's dtype and shape: the checkpoints rolled out again choose them (a Discrete env's whole first episode,
@@ -137,6 +138,28 @@ def test_a_stored_build_that_is_not_the_reference_is_named_with_how_to_rebuild_i
         open_dataset(dataset_id)  # once a process
     with pytest.warns(UserWarning, match="every episode agrees within the fingerprint's tolerance, the bytes do not"):
         recipes.make_dataset(dataset_id, verbose=0, overwrite=True)
+    # medium-expert is built from the medium and expert on disk: a stale part is built again first
+    _build("pendulum", "expert")
+    real_make, calls = recipes.make_dataset, []
+
+    def spy(dataset_id, *args, overwrite=False, **kwargs):
+        calls.append((dataset_id, overwrite))
+        return real_make(dataset_id, *args, overwrite=overwrite, **kwargs)
+
+    monkeypatch.setattr(recipes, "make_dataset", spy)
+    with pytest.warns(UserWarning, match="the bytes do not"):  # medium, built again, still is not the moved reference
+        spy("sb3-offline/pendulum/medium-expert-v0", verbose=0)
+    assert calls == [("sb3-offline/pendulum/medium-expert-v0", False), (dataset_id, False), (dataset_id, True),
+                     ("sb3-offline/pendulum/expert-v0", False)]  # fmt: skip
+
+
+def test_a_missing_pinned_file_is_named(tmp_path, monkeypatch):
+    shutil.copytree(recipes.PINNED_DIR, tmp_path / "pinned")
+    os.remove(tmp_path / "pinned" / "pendulum" / recipes.ROLLOUTS)
+    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
+    with pytest.raises(FileNotFoundError, match="rollouts.npz is missing, or the reference .* was not made from it"):
+        recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=200)
 
 
 def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
@@ -208,18 +231,61 @@ def test_train_behaviour_locally_is_still_available(tmp_path, monkeypatch):
     assert len(load_offline_data(ds.id)) == 100
 
 
-def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monkeypatch):
+@pytest.mark.parametrize("grid", [None, 16])
+def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monkeypatch, grid):
+    """What a pinned recipe ships (``rollouts.npz`` only where the collections are played again, not where they act
+    on the float64 grid), and a build from it gives the reference's bytes."""
     tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=200, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
-                             sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}})  # fmt: skip
+                             sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}},
+                             action_grid_bits=grid)  # fmt: skip
     monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny", tiny)
     folder = recipes.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
-    assert sorted(os.listdir(folder)) == sorted([*recipes.PINNED_FILES, "reference.json"])
+    assert sorted(os.listdir(folder)) == sorted([*tiny.pinned_files, "reference.json"])
     assert recipes.PINNED_DIR != str(tmp_path / "pinned")  # restored
     monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
     ds = _build("tiny", "medium")
     assert ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"] == json.load(open(os.path.join(folder, "reference.json")))[
         "fingerprints"]["medium"]["sha256"]  # fmt: skip
+    actions = np.concatenate([ep.actions for ep in ds.iterate_episodes()])
+    assert np.any(actions * 2**16 != np.round(actions * 2**16)) == (grid is None)
+    if grid is not None:
+        with pytest.raises(ValueError, match="act on a float64 grid .* there are none to record"):
+            recipes.record_rollouts(folder, "tiny")
+
+
+def test_a_sac_behaviour_on_the_float64_grid_takes_predict_s_stochastic_action():
+    """``float64_gridded_sac``: SAC's stochastic action (the same distribution as ``predict``; from the same torch
+    seed, the float64 normal draws are float32's to about 1e-6), on multiples of 2**-16, in the action space's scale;
+    and other matrix kernels (a batched float64 forward) put none of 2,000 actions on another grid point."""
+    import torch as th
+    from stable_baselines3 import SAC
+
+    from sb3_offline.datasets.collect import float64_gridded_sac
+
+    th.set_num_threads(1)
+    model = SAC("MlpPolicy", "Pendulum-v1", seed=0, policy_kwargs={"net_arch": [32, 32]}, device="cpu")
+    observations = np.random.default_rng(0).normal(size=(2_000, 3)).astype(np.float32)
+    act = float64_gridded_sac(model, 16)
+    th.manual_seed(5)
+    mine = np.array([act(o) for o in observations])
+    th.manual_seed(5)
+    theirs = np.array([model.predict(o, deterministic=False)[0] for o in observations])
+    assert mine.dtype == np.float32 and mine.shape == (2_000, 1)
+    assert np.all(np.abs(mine) <= 2.0) and np.max(np.abs(mine)) > 1.0  # Pendulum's torque is in [-2, 2]
+    np.testing.assert_allclose(mine, theirs, atol=2 * 2.0**-16 + 1e-5)
+    scaled = mine / 2.0
+    np.testing.assert_array_equal(scaled * 2**16, np.round(scaled * 2**16))
+    actor = __import__("copy").deepcopy(model.actor).double()
+    th.manual_seed(5)
+    noise = th.cat([th.randn(1, 1, dtype=th.float64) for _ in observations])  # the actor's draws, one at a time
+    with th.no_grad():
+        latent = actor.latent_pi(actor.features_extractor(th.as_tensor(observations).double()))
+        log_std = th.clamp(actor.log_std(latent), -20, 2)
+        batched = th.tanh(actor.mu(latent) + log_std.exp() * noise).numpy()
+    np.testing.assert_array_equal(np.round(batched * 2**16) / 2**16, scaled)
+    with pytest.raises(TypeError, match="needs an SB3 SAC with an MlpPolicy and no gSDE"):
+        float64_gridded_sac(SAC("MlpPolicy", "Pendulum-v1", use_sde=True, device="cpu"), 16)
 
 
 def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():
@@ -313,3 +379,16 @@ def test_a_pinned_checkpoint_keeps_what_acting_needs(tmp_path):
     mine = loaded.predict(observations, deterministic=False)[0]
     th.manual_seed(1)
     np.testing.assert_array_equal(mine, model.predict(observations, deterministic=False)[0])
+
+
+def test_a_failed_reference_build_leaves_the_reference_as_it_was(tmp_path, monkeypatch):
+    shutil.copytree(os.path.join(recipes.PINNED_DIR, "pendulum"), tmp_path / "pendulum")
+    before = (tmp_path / "pendulum" / "reference.json").read_bytes()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the build failed")
+
+    monkeypatch.setattr(recipes, "make_dataset", broken)
+    with pytest.raises(RuntimeError, match="the build failed"):
+        recipes.write_reference("pendulum", str(tmp_path), verbose=0)
+    assert (tmp_path / "pendulum" / "reference.json").read_bytes() == before

@@ -64,6 +64,53 @@ def _float64_greedy(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
     return act
 
 
+def float64_gridded_sac(model: Any, bits: int) -> Callable[[np.ndarray], np.ndarray]:
+    """An SB3 SAC's stochastic action (``predict(obs, deterministic=False)``'s distribution) computed in float64
+    and rounded to a multiple of ``2**-bits`` in the policy's [-1, 1] scale, then mapped to the action space.
+
+    The float32 action ``predict`` gives depends on the processor: its matrix kernels round otherwise, and on
+    HalfCheetah's checkpoints a one-row and a batched forward give other float32 actions in 45 to 60 % of the
+    dimensions (up to 2.5e-6 apart). In float64 they are at most about 1e-14 apart, so rounding to the grid moves an
+    action only when it lies that close to a rounding boundary: an expected 4e-11 an action at ``bits=16`` (a grid
+    of 1.5e-5). ``scripts/action_rounding.py`` measures both. The noise is drawn from torch's RNG as a float64
+    normal, one per dimension, so a collection seeded per episode (:func:`rollout_episodes`) draws the same noise
+    everywhere (below 16 dimensions torch draws float32 and float64 normals one by one from the same uniforms, so
+    the noise is also ``predict``'s to about 1e-7; from 16 on it draws them otherwise). For a SAC on a Box
+    observation that SB3 only casts to float32 and flattens, with an ``MlpPolicy`` and no gSDE."""
+    from gymnasium import spaces
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.preprocessing import is_image_space
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
+
+    if not isinstance(model, SAC) or model.use_sde or not isinstance(model.actor.features_extractor, FlattenExtractor):
+        raise TypeError(f"a float64 gridded actor needs an SB3 SAC with an MlpPolicy and no gSDE, not {model!r}")
+    if not isinstance(model.action_space, spaces.Box):
+        raise TypeError(f"a float64 gridded actor needs a Box action space, not {model.action_space}")
+    obs_space = model.observation_space
+    if not isinstance(obs_space, spaces.Box) or is_image_space(obs_space):
+        raise TypeError(f"a float64 gridded actor needs a non-image Box observation space, not {obs_space}")
+    import copy
+
+    actor = copy.deepcopy(model.actor).to("cpu").double()
+    space = model.action_space
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    step = 2.0**-bits
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with th.no_grad():  # SB3 casts the observation to float32 first: so does this
+            x = th.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1)).double()
+            latent = actor.latent_pi(actor.features_extractor(x))
+            mean = actor.mu(latent)
+            log_std = th.clamp(actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
+            noise = th.randn(mean.shape, dtype=th.float64)
+            scaled = th.tanh(mean + log_std.exp() * noise)[0].numpy()
+        scaled = np.clip(np.round(scaled / step) * step, -1.0, 1.0).reshape(space.shape)
+        return (low + 0.5 * (scaled + 1.0) * (high - low)).astype(space.dtype)
+
+    return act
+
+
 def _epsilon_greedy(model: Any, greedy: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
     """``DQN.predict(obs, deterministic=False)``, the same draws in the same order, with ``greedy`` for its argmax."""
 

@@ -4,7 +4,8 @@ A fingerprint holds the episode lengths and returns, the array shapes and a sha2
 when the lengths and shapes are equal and every episode return agrees within :data:`RETURN_RTOL` /
 :data:`RETURN_ATOL`. A policy's inference on another processor rounds differently, and Pendulum and MountainCar amplify
 the difference over an episode, so the hash alone would be too strict for data rolled out there (the pinned recipes
-play recorded actions again, and a whole build of one is also compared by its hash). A build at reduced size is
+play recorded actions again, or compute HalfCheetah's on a float64 grid that processors agree on, and a whole build
+of one is also compared by its hash). A build at reduced size is
 compared with the first episodes of the reference (episode ``k`` is seeded with ``seed + k``, so the first episodes
 do not depend on the size); its last, cut episode is compared only in length.
 """

@@ -15,13 +15,16 @@ Reference scores (for :func:`normalized_score`) are the random policy's and the 
 ``lunarlander``, ``halfcheetah``) the package ships what makes the data (under ``sb3_offline/datasets/pinned/<env>/``):
 the medium and expert SAC (DQN) checkpoints (SB3 zips), the transitions of the behaviour run that ``medium-replay``
 holds (for ``halfcheetah`` its actions only, played again in the env: :func:`replay_transitions`), the actions of the
-medium and expert collections as the pinning machine's checkpoints chose them (``rollouts.npz``), the reference scores
-and the reference fingerprint of every kind (see :mod:`sb3_offline.datasets.fingerprint`). Building one of these
-recipes with the default seed 0 plays those actions again in the seeded env, so every machine whose env computes the
-same writes the same bytes: the checkpoints' own float32 arithmetic rounds differently on another processor, and a
-rounding in an action can change an episode (MountainCar's medium collection, rolled out from the checkpoint on
-another machine, gave other bytes: over the same 108 episodes a mean return of 1.10 against the reference's 0.13). The
-build is checked against the reference, and a warning names both when they differ.
+medium and expert collections as the pinning machine's checkpoints chose them (``rollouts.npz``; not for
+``halfcheetah``, below), the reference scores and the reference fingerprint of every kind (see
+:mod:`sb3_offline.datasets.fingerprint`). Building one of these recipes with the default seed 0 plays those actions
+again in the seeded env, so every machine whose env computes the same writes the same bytes: the checkpoints' own
+float32 arithmetic rounds differently on another processor, and a rounding in an action can change an episode
+(MountainCar's medium collection, rolled out from the checkpoint on another machine, gave other bytes: over the same
+108 episodes a mean return of 1.10 against the reference's 0.13). HalfCheetah's 2 x 200k actions would take 8.5 MB, so
+its collections act instead with the checkpoint's action computed in float64 and rounded to a grid of 2**-16
+(``EnvRecipe.action_grid_bits``, :func:`~sb3_offline.datasets.collect.float64_gridded_sac`), which processors agree
+on. The build is checked against the reference, and a warning names both when they differ.
 ``make_dataset(..., train_behaviour=True)`` (or another seed) trains the behaviour locally instead. A dataset's
 metadata says which (``sb3_offline_behaviour``: ``"pinned"`` or ``"trained locally"``). A trained behaviour is
 cached beside the datasets, so building a second recipe of the same env costs only its collection.
@@ -45,14 +48,19 @@ from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 
 from sb3_offline.datasets import fingerprint as fingerprints
-from sb3_offline.datasets.collect import _datasets_path, mean_return, rollout_episodes, write_dataset
+from sb3_offline.datasets.collect import (
+    _datasets_path,
+    float64_gridded_sac,
+    mean_return,
+    rollout_episodes,
+    write_dataset,
+)
 from sb3_offline.datasets.loading import NAMESPACE, check_not_broken, dataset_exists, datasets_root
 
 KINDS = ("random", "medium", "expert", "medium-replay", "medium-expert")
 PINNED_DIR = os.path.join(os.path.dirname(__file__), "pinned")
 BEHAVIOUR_FILES = ("medium.zip", "expert.zip", "replay.npz", "scores.json")  # what a behaviour run leaves
 ROLLOUTS = "rollouts.npz"  # the actions of the medium and expert collections, recorded when the recipe was pinned
-PINNED_FILES = (*BEHAVIOUR_FILES, ROLLOUTS)
 # The kinds collected by running a behaviour checkpoint, and the offset of each one's collection seed.
 POLICY_KINDS = {"medium": 0, "expert": 1_000_000}
 
@@ -75,6 +83,16 @@ class EnvRecipe:
     # plays them again in the env (:func:`replay_transitions`). For envs whose transitions would make the shipped
     # files too large (HalfCheetah: 17 floats of observation twice per step against 6 of action).
     replay_actions_only: bool = False
+    # The medium and expert collections act with the SAC checkpoint's action computed in float64 and rounded to a
+    # multiple of 2**-action_grid_bits (``collect.float64_gridded_sac``), so that every processor computes the same
+    # actions and no recorded actions need shipping (``rollouts.npz``; HalfCheetah's would be 8.5 MB). ``None``: the
+    # checkpoint acts through ``predict`` and the pinned builds play the recorded actions again.
+    action_grid_bits: int | None = None
+
+    @property
+    def pinned_files(self) -> tuple[str, ...]:
+        """The files a pinned recipe of this env ships beside ``reference.json``."""
+        return BEHAVIOUR_FILES if self.action_grid_bits is not None else (*BEHAVIOUR_FILES, ROLLOUTS)
 
     @property
     def behaviour_class(self):
@@ -167,6 +185,7 @@ RECIPE_ENVS: dict[str, EnvRecipe] = {
         checkpoint_every=10_000,
         sac_kwargs={"learning_starts": 10_000},
         replay_actions_only=True,
+        action_grid_bits=16,
     ),
 }
 
@@ -273,18 +292,28 @@ def check_stored(dataset_id: str, ds: MinariDataset) -> bool:
 
 
 def check_pinned_files(folder: str) -> list[str]:
-    """Warn, naming both hashes, for each shipped file that is not the one the reference was made from."""
+    """Warn, naming both hashes, for each shipped file that is not the one the reference was made from (``folder``:
+    a pinned env's folder, named after its env key)."""
     expected = _reference(folder)["files"]
+    recipe = RECIPE_ENVS[os.path.basename(os.path.normpath(folder))]
+    played = recipe.action_grid_bits is None  # the medium and expert builds play the recorded actions
     changed = []
-    for name in PINNED_FILES:
-        actual = _sha256(os.path.join(folder, name))
+    for name in recipe.pinned_files:
+        path = os.path.join(folder, name)
+        if not os.path.isfile(path) or name not in expected:
+            raise FileNotFoundError(
+                f"{path} is missing, or the reference in {folder} was not made from it: the pinned recipe cannot be "
+                "built (reinstall sb3-offline, or pin it again: python scripts/pin_recipes.py --references-only)"
+            )
+        actual = _sha256(path)
         if actual != expected[name]:
             changed.append(name)
             warnings.warn(
                 f"{os.path.join(folder, name)} is not the pinned file: sha256 {actual[:16]}... vs the reference "
                 f"{expected[name][:16]}... "
                 + (f"It only records {ROLLOUTS} (python scripts/pin_recipes.py --record-rollouts); the builds play that."
-                   if name in ("medium.zip", "expert.zip") else "The recipe built from it will not be the published one."),
+                   if played and name in ("medium.zip", "expert.zip")
+                   else "The recipe built from it will not be the published one."),
                 stacklevel=3,
             )
     return changed
@@ -333,14 +362,21 @@ def _copy_behaviour(env_key: str, folder: str, target: str) -> None:
         with open(os.path.join(folder, "scores.json")) as f:
             seed = int(json.load(f)["seed"])
         np.savez_compressed(os.path.join(target, "replay.npz"), **compact_replay(replay, recipe.env_id, seed))
-    record_rollouts(target, env_key)
+    if recipe.action_grid_bits is None:
+        record_rollouts(target, env_key)
 
 
 def record_rollouts(folder: str, env_key: str) -> str:
     """Roll out the medium and expert checkpoints in ``folder`` as their seed-0 collections do, here, and keep the
     actions they chose (``rollouts.npz``: one array per kind, in collection order), which the pinned builds play
-    again. Returns the file's path."""
+    again. Returns the file's path. Not for an env whose collections act on a float64 grid (``action_grid_bits``):
+    every processor computes those actions the same, so none are recorded."""
     recipe = RECIPE_ENVS[env_key]
+    if recipe.action_grid_bits is not None:
+        raise ValueError(
+            f"{env_key}'s medium and expert collections act on a float64 grid (action_grid_bits="
+            f"{recipe.action_grid_bits}): their builds compute the actions, so there are none to record"
+        )
     env = gym.make(recipe.env_id)
     actions = {}
     for kind, offset in POLICY_KINDS.items():
@@ -367,10 +403,12 @@ def played_back(actions: np.ndarray):
 
 
 def _collection_policy(folder: str, recipe: EnvRecipe, kind: str, pinned: bool, steps: int):
-    """What collects ``steps`` of the ``kind`` (medium or expert) data: the pinned collection's actions played
-    again, or the behaviour checkpoint itself (a behaviour trained here)."""
-    if not pinned:
-        return recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+    """What collects ``steps`` of the ``kind`` (medium or expert) data: the checkpoint's float64 gridded action
+    (an env with ``action_grid_bits``, pinned or not), the pinned collection's actions played again, or the behaviour
+    checkpoint itself (a behaviour trained here)."""
+    if recipe.action_grid_bits is not None or not pinned:
+        model = recipe.behaviour_class.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
+        return model if recipe.action_grid_bits is None else float64_gridded_sac(model, recipe.action_grid_bits)
     with np.load(os.path.join(folder, ROLLOUTS)) as saved:
         actions = saved[kind]
     if steps > len(actions):
@@ -385,8 +423,8 @@ def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -
     """Build every kind of ``env_key``'s recipes from the files in ``out_dir/<env_key>/`` (in a temporary datasets
     root) and write their reference fingerprints there (``reference.json``). After a change of how a recipe is
     built from those files, this alone renews the reference (``python scripts/pin_recipes.py --references-only``);
-    the medium and expert kinds play ``rollouts.npz`` again, so a change of how a checkpoint collects needs
-    :func:`record_rollouts` first (``--record-rollouts``)."""
+    where the medium and expert kinds play ``rollouts.npz`` again, a change of how a checkpoint collects needs
+    :func:`record_rollouts` first (``--record-rollouts``); an env with ``action_grid_bits`` computes them here."""
     import tempfile
 
     global PINNED_DIR
@@ -394,16 +432,26 @@ def write_reference(env_key: str, out_dir: str = PINNED_DIR, verbose: int = 1) -
     target = os.path.join(out_dir, env_key)
     with tempfile.TemporaryDirectory() as root, _datasets_path(root):
         PINNED_DIR = out_dir
+        path = os.path.join(target, "reference.json")
+        before = open(path, "rb").read() if os.path.isfile(path) else None
         try:
-            reference: dict[str, Any] = {"files": {name: _sha256(os.path.join(target, name)) for name in PINNED_FILES}}
-            with open(os.path.join(target, "reference.json"), "w") as f:
+            files = RECIPE_ENVS[env_key].pinned_files
+            reference: dict[str, Any] = {"files": {name: _sha256(os.path.join(target, name)) for name in files}}
+            with open(path, "w") as f:
                 json.dump(reference, f)  # the files' hashes first: the builds below check them
             reference["fingerprints"] = {}
             for kind in KINDS:
                 ds = make_dataset(f"{NAMESPACE}/{env_key}/{kind}-v0", verbose=verbose)
                 reference["fingerprints"][kind] = ds.storage.metadata[fingerprints.FINGERPRINT_KEY]
-            with open(os.path.join(target, "reference.json"), "w") as f:
+            with open(path, "w") as f:
                 json.dump(reference, f, indent=1)
+        except BaseException:  # a failed build leaves the reference as it was, not one without fingerprints
+            if before is None:
+                os.remove(path)
+            else:
+                with open(path, "wb") as f:
+                    f.write(before)
+            raise
         finally:
             PINNED_DIR = shipped
     return target
@@ -640,7 +688,8 @@ def make_dataset(
     :param overwrite: rebuild an existing dataset.
     :param train_behaviour: train the behaviour SAC here even where the package ships it.
     :param n_steps: collect fewer transitions than the recipe's (``random``, ``medium``, ``expert``; tests): the
-        first episodes are those of the full build. A pinned medium or expert build takes at most the recipe's.
+        first episodes are those of the full build. A pinned medium or expert build that plays recorded actions takes
+        at most the recipe's.
     """
     import minari
 
@@ -666,10 +715,14 @@ def make_dataset(
     elif kind == "medium-replay":
         episodes = replay_episodes(load_replay(folder, recipe))
     else:
-        parts = [
-            make_dataset(f"{NAMESPACE}/{env_key}/{part}-v0", seed, verbose=verbose, train_behaviour=train_behaviour)
-            for part in ("medium", "expert")
-        ]
+        parts = []
+        for part in ("medium", "expert"):
+            part_id = f"{NAMESPACE}/{env_key}/{part}-v0"
+            ds = make_dataset(part_id, seed, verbose=verbose, train_behaviour=train_behaviour)
+            if not check_stored(part_id, ds):  # a part on disk from an older build: build it again first
+                _log(verbose, f"building {part_id} again (the one on disk is not the pinned bytes) for {dataset_id}")
+                ds = make_dataset(part_id, seed, verbose=verbose, train_behaviour=train_behaviour, overwrite=True)
+            parts.append(ds)
         episodes = []
         for ds in parts:
             for ep in ds.iterate_episodes():
@@ -689,7 +742,9 @@ def make_dataset(
         problems = fingerprints.compare(built, reference)
         if not problems and n_steps is None and built["sha256"] != reference["sha256"]:
             problems = ["every episode agrees within the fingerprint's tolerance, the bytes do not (this machine's env "
-                        "computes otherwise: another MuJoCo, gymnasium or NumPy?)"]  # fmt: skip
+                        "computes otherwise: another MuJoCo, gymnasium or NumPy?"
+                        + (" Or an action of the float64 grid that lay on a rounding boundary."
+                           if recipe.action_grid_bits is not None and kind != "random" else "") + ")"]  # fmt: skip
         if problems:
             warnings.warn(
                 f"{dataset_id} as built here (sha256 {built['sha256'][:16]}...) differs from the pinned reference "

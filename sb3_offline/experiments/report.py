@@ -622,6 +622,9 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
     return output
 
 
+_FIGURE_KINDS = "(?:curves|grid|regret|budget|select)"  # a run folder's images: <folder>-<kind>-<entry>.png
+
+
 def _remove_unshown(figures_dir: str, shown: set[str], prefixes: list[str], whole: bool) -> list[str]:
     """Remove the PNG images in the page's figures folder that the page does not show (``shown``: their absolute
     paths): those of the run folders named by ``prefixes`` (a run folder's images are named after it), and with
@@ -629,7 +632,7 @@ def _remove_unshown(figures_dir: str, shown: set[str], prefixes: list[str], whol
     removed = []
     for name in sorted(os.listdir(figures_dir)) if os.path.isdir(figures_dir) else []:
         path = os.path.join(figures_dir, name)
-        owned = any(name.startswith(f"{prefix}-") for prefix in prefixes)
+        owned = any(re.match(rf"{re.escape(prefix)}-{_FIGURE_KINDS}-", name) for prefix in prefixes)
         if name.endswith(".png") and (owned or whole) and os.path.normcase(os.path.abspath(path)) not in shown:
             os.remove(path)
             removed.append(name)
