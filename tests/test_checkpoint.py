@@ -398,12 +398,17 @@ def test_a_cell_s_own_checkpoint_trains_it_alone_under_batch_seeds(tmp_path, pen
     with pytest.raises(Stopped):
         run_experiment(cells[:1], folder, jobs=0, progress=False, checkpoint_freq=100)
     monkeypatch.undo()
+    from sb3_offline.experiments import runner
+
+    # resumed on another processor: the resumed cell's CPU time was spent on two, the new one's on that one
+    monkeypatch.setattr(runner, "this_processor", lambda: "Another CPU (avx2)")
     run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
     results = []
     for cell in cells:
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             results.append(json.load(f))
     assert [r["resumed_from"] for r in results] == [100, None]
+    assert [r["processor"] for r in results] == [None, "Another CPU (avx2)"]
     assert "batched_with" not in results[0] and "batched_with" not in results[1]  # (a group of one: alone)
     resumed = np.load(os.path.join(folder, "cells", cells[0].name, "evaluations.npz"))
     np.testing.assert_array_equal(resumed["results"], uninterrupted["results"])
@@ -432,6 +437,9 @@ def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, 
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             results.append(json.load(f))
     assert [r["resumed_from"] for r in results] == [100, 100, None] and all(r["cpu_seconds"] > 0 for r in results)
+    from sb3_offline.experiments.runner import this_processor
+
+    assert {r["processor"] for r in results} == {this_processor()}
     assert [r.get("batched_with") for r in results] == [[0, 1], [0, 1], None]
     for cell, expected in zip(pair, whole):
         resumed = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))

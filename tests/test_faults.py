@@ -80,9 +80,11 @@ def _stub_measurements(monkeypatch, measured: list, rates: dict[str, float] | No
 
 
 def _finished(folder: str, cell, **result) -> None:
+    from sb3_offline.experiments.runner import this_processor
+
     os.makedirs(os.path.join(folder, "cells", cell.name))
     with open(os.path.join(folder, "cells", cell.name, "result.json"), "w") as f:
-        json.dump(result, f)
+        json.dump({"processor": this_processor(), **result}, f)
 
 
 def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_checkpoint(tmp_path, monkeypatch):
@@ -98,6 +100,9 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     _finished(folder, cell("calql", 0), timesteps=1000, cpu_seconds=200.0, seconds=900.0)
     _finished(folder, cell("iql", 0), timesteps=500, seconds=50.0)  # a cell cut at 500 steps by an older command
     _finished(folder, cell("edac", 0), timesteps=1000, cpu_seconds=100.0, batched_with=[0, 1, 2])
+    # finished on another processor, and before processors were recorded: their rates are not this machine's
+    _finished(folder, cell("afu", 2), timesteps=1000, cpu_seconds=10.0, processor="Another CPU (avx2)")
+    _finished(folder, cell("afu", 3), timesteps=1000, cpu_seconds=10.0, processor=None)
     for name, step in [("calql__d-x-v0__seed1", 400), ("afu__d-x-v0__seed0", 250)]:
         os.makedirs(os.path.join(folder, "checkpoints", name, f"step-{step}"))
         open(os.path.join(folder, "checkpoints", name, f"step-{step}", "state.pkl"), "w").close()
@@ -106,7 +111,8 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     measured: list = []
     _stub_measurements(monkeypatch, measured)
     cells = [cell("calql", 0), cell("calql", 1), cell("calql", 0, "y"), cell("iql", 0), cell("iql", 1),
-             cell("iql", 1, variant="slow"), cell("afu", 0), cell("afu", 1), cell("edac", 0), cell("edac", 3)]  # fmt: skip
+             cell("iql", 1, variant="slow"), cell("afu", 0), cell("afu", 1), cell("afu", 2), cell("afu", 3),
+             cell("edac", 0), cell("edac", 3)]  # fmt: skip
     out = planning.plan(cells, folder)
     rows = {row["cell"]: row for row in out["cells"]}
     assert rows["calql__d-x-v0__seed0"] == {"cell": "calql__d-x-v0__seed0", "steps": 1000, "done": True, "seconds": 200.0}
@@ -124,6 +130,9 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     assert rows["afu__d-x-v0__seed0"]["seconds"] == pytest.approx(750 * 0.5 + 8 * 10 * 1000 * 0.001)
     assert rows["afu__d-x-v0__seed1"]["seconds"] == pytest.approx(1000 * 0.5 + 10 * 10 * 1000 * 0.001)
     assert rows["afu__d-x-v0__seed1"]["rate"] == "measured"
+    from sb3_offline.experiments.runner import this_processor
+
+    assert out["processor"] == this_processor()
     assert out["cells_to_run"] == 7
     assert out["core_hours"] == round((120 + 600 + 100 + 600 + 455 + 600 + 600) / 3600, 2)
     # with --batch-seeds, EDAC seeds 1 to 3 would go side by side: a group of 3, the finished group's rate
@@ -343,3 +352,16 @@ def test_the_plan_times_a_probe_by_cpu_time_not_the_wall_clock():
             time.sleep(0.2)
 
     assert _timed_learn(Waiting(), 10) < 0.005  # the wall clock would say 0.02 a step
+
+
+def test_a_processor_is_its_model_name_and_widest_vector_extension(tmp_path):
+    from sb3_offline.experiments.runner import this_processor
+
+    intel = tmp_path / "intel"
+    core = "model name\t: Intel(R) Xeon(R) Gold 6230\nflags\t\t: fpu sse4_2 avx avx2 fma\n"
+    intel.write_text(f"processor\t: 0\n{core}processor\t: 1\n{core}")
+    assert this_processor(str(intel)) == "Intel(R) Xeon(R) Gold 6230 (avx2)"
+    arm = tmp_path / "arm"
+    arm.write_text("processor\t: 0\nFeatures\t: fp asimd evtstrm aes\nModel\t\t: Raspberry Pi 4 Model B Rev 1.4\n")
+    assert this_processor(str(arm)) == "Raspberry Pi 4 Model B Rev 1.4 (asimd)"
+    assert this_processor(str(tmp_path / "none")) != ""  # no /proc/cpuinfo (macOS, Windows): the platform's name

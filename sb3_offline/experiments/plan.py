@@ -2,7 +2,9 @@
 
 A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished cells
 of the same label (algorithm and variant) on the same target, trained the same way (alone, or in a group of as many
-seeds), their CPU time a timestep is the rate: measured over whole cells, their evaluations in it. Else the plan
+seeds), on this processor (:func:`~sb3_offline.experiments.runner.this_processor`: cells of another, or from before
+processors were recorded, are not counted), their CPU time a timestep is the rate: measured over whole cells, their
+evaluations in it. Else the plan
 times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in each
 phase the cell has), and one evaluation step of its policy in the evaluation env, by the process's CPU time (what a
 cell records: a plan beside a running campaign does not count the time it waits for a core, only what sharing the
@@ -33,6 +35,7 @@ from sb3_offline.experiments.runner import (
     resume_point,
     seconds_per_step,
     seed_groups,
+    this_processor,
 )
 
 
@@ -132,10 +135,10 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     core-hours of the cells still to run.
 
     A cell still to run costs its timesteps after its newest mid-cell checkpoint (:func:`resume_point`). Their rate
-    is what the folder's finished cells of its label, on its target and trained the same way, took a timestep
-    (:func:`seconds_per_step` under :func:`rate_key`: their CPU time, their evaluations in it) where it has any,
-    else a measurement: each (protocol, algorithm, target) that needs one is measured once, and with ``batch_seeds``
-    each group of seeds still to run once per group size. A finished cell shows what it took.
+    is what the folder's finished cells of its label, on its target, trained the same way and on this processor,
+    took a timestep (:func:`seconds_per_step` under :func:`rate_key`: their CPU time, their evaluations in it) where
+    it has any, else a measurement: each (protocol, algorithm, target) that needs one is measured once, and with
+    ``batch_seeds`` each group of seeds still to run once per group size. A finished cell shows what it took.
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
     it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
@@ -145,7 +148,8 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
 
     check_same_cells(folder, cells)  # a plan that counts a cell of other settings as done would be wrong too
     th.set_num_threads(1)
-    took = seconds_per_step(folder, cells)
+    processor = this_processor()
+    took = seconds_per_step(folder, cells, processor)
     done = {cell.name: finished(folder, cell) for cell in cells}
     # how each cell still to run will train: in a group of seeds side by side (its size), or alone (1), as the runner
     # makes the groups (checkpoints first)
@@ -204,6 +208,7 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     todo = sum(r["seconds"] for r in rows if not r["done"])
     return {
         "folder": os.path.abspath(folder),
+        "processor": processor,
         "cells": rows,
         "rates": {**{"/".join(k): v[0] for k, v in measured.items()},
                   **{k: {"offline": r} for k, r in group_rates.items() if r is not None},

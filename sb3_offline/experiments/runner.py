@@ -234,6 +234,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             # trained side by side with these seeds up to batched_until, then alone
             batched = {"batched_with": list(group_seeds), "batched_until": resumed_step}
         spent = cpu_spent = 0.0
+        processor = this_processor()  # what the cell's CPU time was spent on (None: on more than one, or unknown)
         arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
             state = ckpt.load_checkpoint_state(checkpoint)
@@ -244,6 +245,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             # (a checkpoint from before CPU time was kept: its wall time stands in)
             cpu_spent = float(state["extra"].get("cpu_seconds", state["extra"].get("seconds", 0.0))) / share
             batched = batched or dict(state["extra"].get("batched", {}))  # (its own checkpoint, after a group's)
+            processor = _same_processor(state["extra"], processor)
             if recorder is not None:
                 recorder.candidates = list(state["extra"].get("candidates", []))
         else:
@@ -254,7 +256,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
 
         def extra() -> dict[str, Any]:
             return {"seconds": spent + time.time() - start, "cpu_seconds": cpu_spent + time.process_time() - cpu_start,
-                    "model_arguments": arguments, "batched": batched,
+                    "processor": processor, "model_arguments": arguments, "batched": batched,
                     **({"candidates": recorder.candidates} if recorder else {})}  # fmt: skip
 
         callbacks: list[Any] = []
@@ -270,6 +272,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             "seconds": round(spent + time.time() - start, 2),
             # the process's CPU time (one torch thread): the cell's core-seconds, whatever else ran on the machine
             "cpu_seconds": round(cpu_spent + time.process_time() - cpu_start, 2),
+            "processor": processor,
             "resumed_from": resumed_step,
             **batched,
             **({"candidates": recorder.candidates} if recorder is not None else {}),
@@ -328,6 +331,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
     if buffers is not None and len(buffers) != len(cells):
         checkpoint = buffers = None  # (another group's: start again)
     spent = cpu_spent = 0.0
+    processor = this_processor()
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cells-") as tmp:
         models, evaluations, eval_envs, env_ids, arguments = [], [], [], [], []
         for k, cell in enumerate(cells):
@@ -346,6 +350,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
                 ckpt.restore_checkpoint(models[-1], state, evaluations[-1], eval_env)
                 spent = float(state["extra"].get("seconds", 0.0))
                 cpu_spent = float(state["extra"].get("cpu_seconds", spent))
+                processor = _same_processor(state["extra"], processor)
             else:
                 models.append(_build(cell, train_env, env_ids[-1]))
                 run.seed_eval_env(eval_env, cell.seed)
@@ -363,7 +368,8 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
         def save() -> None:
             ckpt.save_group_checkpoint(checkpoint_dir, batch.models(), evaluations, eval_envs,
                                        {"seconds": spent + time.time() - start, "model_arguments": arguments[0],
-                                        "cpu_seconds": cpu_spent + time.process_time() - cpu_start})  # fmt: skip
+                                        "cpu_seconds": cpu_spent + time.process_time() - cpu_start,
+                                        "processor": processor})  # fmt: skip
 
         callbacks: list[Any] = [OnTimesteps(cells[0].eval_freq, EvaluateReplicas())] if cells[0].eval_freq > 0 else []
         if checkpoint_dir and checkpoint_freq > 0:
@@ -378,7 +384,8 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
             run.final_evaluation(model, evaluation)
             result = {"cell": asdict(cell), "env_id": env_ids[k], "model_arguments": arguments[k],
                       **run.summarize(model, evaluation, cell.dataset),
-                      "seconds": seconds, "cpu_seconds": cpu_seconds, "resumed_from": model_step(checkpoint),
+                      "seconds": seconds, "cpu_seconds": cpu_seconds, "processor": processor,
+                      "resumed_from": model_step(checkpoint),
                       "batched_with": [c.seed for c in cells]}  # fmt: skip
             npz, zip_path = os.path.join(tmp, f"{k}.npz"), os.path.join(tmp, f"{k}.zip")
             run.write_evaluations(evaluation, npz)
@@ -619,17 +626,19 @@ def finished(folder: str, cell: Cell) -> bool:
     return os.path.isfile(os.path.join(folder, "cells", cell.name, "result.json"))
 
 
-def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, ...], float]:
+def seconds_per_step(folder: str, cells: list[Cell], processor: str | None = None) -> dict[tuple[str, ...], float]:
     """The seconds a timestep took in the finished cells of ``cells`` in the run folder ``folder``, keyed by (protocol,
     algorithm, label), by (protocol, algorithm), and by (protocol, algorithm, label, target, seeds side by side: 1 for a
     cell trained alone): under each key the mean of its cells' CPU time a step where any recorded it, else of their
     wall time (older cells; on a shared machine it counts other work too). A cell trained in a group of seeds records
-    its share of the group's time."""
+    its share of the group's time. With ``processor``, only the cells that recorded it (:func:`this_processor`)."""
     spent: dict[tuple[str, ...], tuple[list[float], list[float]]] = {}
     for cell in cells:
         try:
             with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
                 result = json.load(f)
+            if processor is not None and result.get("processor") != processor:
+                continue
             steps = max(int(result.get("timesteps") or cell.steps), 1)
             kind = 0 if "cpu_seconds" in result else 1
             value = float(result["cpu_seconds"] if kind == 0 else result["seconds"]) / steps
@@ -639,6 +648,31 @@ def seconds_per_step(folder: str, cells: list[Cell]) -> dict[tuple[str, ...], fl
         for key in ((cell.protocol, cell.algo, cell.variant), (cell.protocol, cell.algo), way):
             spent.setdefault(key, ([], []))[kind].append(value)
     return {key: sum(cpu or wall) / len(cpu or wall) for key, (cpu, wall) in spent.items()}
+
+
+def this_processor(cpuinfo: str = "/proc/cpuinfo") -> str:
+    """The processor a cell's CPU time is spent on, as rates are compared: its model name and its widest vector
+    extension, e.g. ``"AMD EPYC (avx512f)"`` (machines of one model name differ there, and so does the time of a step:
+    their matrix kernels are others). From ``/proc/cpuinfo`` where there is one, else :func:`platform.processor`."""
+    import platform
+
+    try:
+        with open(cpuinfo) as f:
+            text = f.read()
+    except OSError:
+        text = ""
+    model = re.search(r"^(?:model name|Model|Hardware)\s*:\s*(.+)$", text, re.M)
+    flags = re.search(r"^(?:flags|Features)\s*:\s*(.+)$", text, re.M)
+    name = model.group(1).strip() if model else (platform.processor() or platform.machine() or "unknown")
+    present = set(flags.group(1).split()) if flags else set()
+    widest = next((f for f in ("avx512f", "avx2", "avx", "sve", "asimd") if f in present), None)
+    return f"{name} ({widest})" if widest else name
+
+
+def _same_processor(extra: dict[str, Any], processor: str | None) -> str | None:
+    """The processor of a cell resumed from a checkpoint (its ``extra``): this one's when the checkpoint's time was
+    spent on the same, else ``None`` (more than one, or a checkpoint from before processors were recorded)."""
+    return processor if extra.get("processor") == processor else None
 
 
 def rate_key(cell: Cell, group_size: int = 1) -> tuple[Any, ...]:
