@@ -13,7 +13,8 @@ whether its bytes are the previous reference's (``same_bytes``): on a machine th
 otherwise they may not be, and then it puts the files back and fails unless ``--accept-new-bytes`` is given (every
 stored result on the old bytes would then name other data).
 ``--trained`` pins the seed-0 behaviour trained already under the datasets root (``build_behaviour(env, 0)``) instead
-of training one. Users never run this: building a pinned recipe is only a seeded replay of these files.
+of training one. Users never run this: building a pinned recipe is only a seeded replay of these files (HalfCheetah's
+medium and expert: a seeded float64 rollout of its checkpoints).
 """
 
 from __future__ import annotations

@@ -257,7 +257,8 @@ def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monk
 def test_a_sac_behaviour_on_the_float64_grid_takes_predict_s_stochastic_action():
     """``float64_gridded_sac``: SAC's stochastic action (the same distribution as ``predict``; from the same torch
     seed, the float64 normal draws are float32's to about 1e-6), on multiples of 2**-16, in the action space's scale;
-    and other matrix kernels (a batched float64 forward) put none of 2,000 actions on another grid point."""
+    and another implementation (a batched float64 forward in torch; the actor's is NumPy's) puts none of 2,000
+    actions on another grid point."""
     import torch as th
     from stable_baselines3 import SAC
 
@@ -286,6 +287,9 @@ def test_a_sac_behaviour_on_the_float64_grid_takes_predict_s_stochastic_action()
     np.testing.assert_array_equal(np.round(batched * 2**16) / 2**16, scaled)
     with pytest.raises(TypeError, match="needs an SB3 SAC with an MlpPolicy and no gSDE"):
         float64_gridded_sac(SAC("MlpPolicy", "Pendulum-v1", use_sde=True, device="cpu"), 16)
+    elu = SAC("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [8], "activation_fn": th.nn.ELU}, device="cpu")
+    with pytest.raises(TypeError, match="takes Linear, ReLU and Tanh layers, not ELU"):
+        float64_gridded_sac(elu, 16)
 
 
 def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():

@@ -72,10 +72,11 @@ def float64_gridded_sac(model: Any, bits: int) -> Callable[[np.ndarray], np.ndar
     HalfCheetah's checkpoints a one-row and a batched forward give other float32 actions in 45 to 60 % of the
     dimensions (up to 2.5e-6 apart). In float64 they are at most about 1e-14 apart, so rounding to the grid moves an
     action only when it lies that close to a rounding boundary: an expected 4e-11 an action at ``bits=16`` (a grid
-    of 1.5e-5). ``scripts/action_rounding.py`` measures both. The noise is drawn from torch's RNG as a float64
-    normal, one per dimension, so a collection seeded per episode (:func:`rollout_episodes`) draws the same noise
-    everywhere (below 16 dimensions torch draws float32 and float64 normals one by one from the same uniforms, so
-    the noise is also ``predict``'s to about 1e-7; from 16 on it draws them otherwise). For a SAC on a Box
+    of 1.5e-5). ``scripts/action_rounding.py`` measures both. The network runs in NumPy (its BLAS, not torch's:
+    another implementation, which the grid absorbs too), faster than torch on one row. The noise is drawn from
+    torch's RNG as a float64 normal, one per dimension, so a collection seeded per episode (:func:`rollout_episodes`)
+    draws the same noise everywhere (below 16 dimensions torch draws float32 and float64 normals one by one from the
+    same uniforms, so the noise is also ``predict``'s to about 1e-7; from 16 on it draws them otherwise). For a SAC on a Box
     observation that SB3 only casts to float32 and flattens, with an ``MlpPolicy`` and no gSDE."""
     from gymnasium import spaces
     from stable_baselines3 import SAC
@@ -90,25 +91,43 @@ def float64_gridded_sac(model: Any, bits: int) -> Callable[[np.ndarray], np.ndar
     obs_space = model.observation_space
     if not isinstance(obs_space, spaces.Box) or is_image_space(obs_space):
         raise TypeError(f"a float64 gridded actor needs a non-image Box observation space, not {obs_space}")
-    import copy
-
-    actor = copy.deepcopy(model.actor).to("cpu").double()
+    layers: list[Any] = []  # the actor's MLP in NumPy float64: (weight.T, bias), or an activation
+    for module in model.actor.latent_pi:
+        if isinstance(module, th.nn.Linear):
+            layers.append(_float64_linear(module))
+        elif isinstance(module, (th.nn.ReLU, th.nn.Tanh)):
+            layers.append(np.tanh if isinstance(module, th.nn.Tanh) else _relu)
+        else:
+            raise TypeError(f"a float64 gridded actor takes Linear, ReLU and Tanh layers, not {module}")
+    mu, log_std = _float64_linear(model.actor.mu), _float64_linear(model.actor.log_std)
+    head = (np.concatenate([mu[0], log_std[0]], axis=1), np.concatenate([mu[1], log_std[1]]))
     space = model.action_space
+    n = mu[1].shape[0]
     low, high = space.low.astype(np.float64), space.high.astype(np.float64)
     step = 2.0**-bits
 
     def act(obs: np.ndarray) -> np.ndarray:
-        with th.no_grad():  # SB3 casts the observation to float32 first: so does this
-            x = th.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1)).double()
-            latent = actor.latent_pi(actor.features_extractor(x))
-            mean = actor.mu(latent)
-            log_std = th.clamp(actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
-            noise = th.randn(mean.shape, dtype=th.float64)
-            scaled = th.tanh(mean + log_std.exp() * noise)[0].numpy()
+        h = np.asarray(obs, dtype=np.float32).reshape(-1).astype(np.float64)  # SB3 casts to float32 first: so does this
+        for layer in layers:
+            h = layer(h) if callable(layer) else h @ layer[0] + layer[1]
+        out = h @ head[0] + head[1]
+        noise = th.randn(1, n, dtype=th.float64).numpy()[0]
+        scaled = np.tanh(out[:n] + np.exp(np.clip(out[n:], LOG_STD_MIN, LOG_STD_MAX)) * noise)
         scaled = np.clip(np.round(scaled / step) * step, -1.0, 1.0).reshape(space.shape)
         return (low + 0.5 * (scaled + 1.0) * (high - low)).astype(space.dtype)
 
     return act
+
+
+def _float64_linear(layer: th.nn.Linear) -> tuple[np.ndarray, np.ndarray]:
+    """A torch ``Linear`` as NumPy float64 arrays: its weight transposed (``x @ w``) and its bias."""
+    weight = layer.weight.detach().cpu().double().numpy()
+    bias = layer.bias.detach().cpu().double().numpy() if layer.bias is not None else np.zeros(weight.shape[0])
+    return np.ascontiguousarray(weight.T), bias
+
+
+def _relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0.0)
 
 
 def _epsilon_greedy(model: Any, greedy: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
