@@ -27,17 +27,19 @@ import time
 
 import torch as th
 
-from sb3_offline.datasets.recipes import PINNED_DIR, ROLLOUTS, pin_behaviour, record_rollouts, write_reference
+from sb3_offline.datasets.recipes import (
+    PINNED_DIR,
+    ROLLOUTS,
+    pin_behaviour,
+    record_rollouts,
+    reference_fingerprints,
+    write_reference,
+)
 
 
 def _fingerprints(folder: str) -> dict[str, str]:
     """Each kind's sha256 in the reference.json of ``folder`` (none where there is none yet)."""
-    path = os.path.join(folder, "reference.json")
-    if not os.path.isfile(path):
-        return {}
-    with open(path) as f:
-        reference = json.load(f)
-    return {kind: fingerprint["sha256"] for kind, fingerprint in reference.get("fingerprints", {}).items()}
+    return {kind: fingerprint["sha256"] for kind, fingerprint in reference_fingerprints(folder).items()}
 
 
 def main() -> None:

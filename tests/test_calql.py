@@ -170,7 +170,10 @@ def test_cql_pushes_down_q_at_uniform_actions_on_a_narrow_dataset(minari_root):
     th.set_num_threads(1)
     q_uniform, q_data = {}, {}
     for alpha in (0.0, 5.0):
-        model = _model(CQL, ds.id, cql_alpha=alpha, n_actions=4, offline_steps=1500, policy_kwargs={"net_arch": [64, 64]})
+        # gamma 0.9 and a learning rate of 1e-3: Q settles within a few hundred updates (at gamma 0.99 it was still
+        # falling after 1,500, and the test took 70 s)
+        model = _model(CQL, ds.id, cql_alpha=alpha, n_actions=4, offline_steps=500, gamma=0.9, learning_rate=1e-3,
+                       policy_kwargs={"net_arch": [64, 64]})  # fmt: skip
         model.learn()
         batch = model.replay_buffer.sample(512)
         with th.no_grad():
@@ -178,7 +181,7 @@ def test_cql_pushes_down_q_at_uniform_actions_on_a_narrow_dataset(minari_root):
             q_uniform[alpha] = model.critic.q_values(batch.observations, uniform).mean().item()
             q_data[alpha] = model.critic.q_values(batch.observations, batch.actions).mean().item()
     gap = {a: q_data[a] - q_uniform[a] for a in q_uniform}
-    # Measured (seed 0): Q at uniform actions -69.4 vs -54.4, Q(data) - Q(uniform) 8.9 vs -0.9.
+    # Measured (seed 0): Q at uniform actions -37.3 (alpha 5) vs -18.6 (alpha 0), Q(data) - Q(uniform) 16.6 vs 0.0.
     assert q_uniform[5.0] < q_uniform[0.0] - 5.0, q_uniform
     assert gap[5.0] > gap[0.0] + 4.0, gap
 

@@ -308,6 +308,16 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     from sb3_offline.experiments.plots import png_source
 
     assert png_source(str(shown / "run-grid-Pendulum-v1-sac.png")).startswith("sac__Pendulum-v1__seed0 ")
+    # Each page owns a figures folder named after it: a second page of the store beside this one, of another run
+    # folder, removes none of this page's images, nor this one of its.
+    other = tmp_path / "store" / "other"
+    other.parent.mkdir()
+    shutil.copytree(folder, other)
+    second = tmp_path / "second.md"
+    assert main(["report", str(other.parent), "-o", str(second)]) == 0  # a page of a whole store
+    assert sorted(os.listdir(shown)) == ["notes.txt", *figures]
+    assert os.listdir(tmp_path / "figures" / "second") == ["other-curves-Pendulum-v1.png"]
+    assert "![other: curves-Pendulum-v1](figures/second/other-curves-Pendulum-v1.png)" in second.read_text()
     import matplotlib.pyplot as plt
 
     plt.figure().savefig(shown / "run-grid-Pendulum-v1-sac.png", metadata={"Source": "sac__Pendulum-v1__seed0 0000"})

@@ -396,3 +396,21 @@ def test_a_failed_reference_build_leaves_the_reference_as_it_was(tmp_path, monke
     with pytest.raises(RuntimeError, match="the build failed"):
         recipes.write_reference("pendulum", str(tmp_path), verbose=0)
     assert (tmp_path / "pendulum" / "reference.json").read_bytes() == before
+
+
+def test_pin_script_refuses_to_record_rollouts_for_a_grid_env_and_leaves_its_files(tmp_path):
+    """``scripts/pin_recipes.py --record-rollouts`` on an env whose collections act on the float64 grid exits
+    non-zero, naming the env and why, before it writes anything."""
+    import subprocess
+    import sys
+
+    grid_env = next(env for env in PINNED if recipes.RECIPE_ENVS[env].action_grid_bits is not None)
+    out = tmp_path / "pinned"
+    shutil.copytree(recipes.pinned_folder(grid_env), out / grid_env)
+    before = {name: (out / grid_env / name).read_bytes() for name in os.listdir(out / grid_env)}
+    script = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "pin_recipes.py")
+    done = subprocess.run([sys.executable, script, grid_env, "--record-rollouts", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})  # fmt: skip
+    assert done.returncode == 1
+    assert f"{grid_env}: {grid_env}'s medium and expert collections act on a float64 grid" in done.stderr
+    assert {name: (out / grid_env / name).read_bytes() for name in os.listdir(out / grid_env)} == before

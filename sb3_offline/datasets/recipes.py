@@ -241,27 +241,34 @@ def _reference(folder: str) -> dict[str, Any]:
         return json.load(f)
 
 
-def reference_returns(dataset_id: str) -> list[float] | None:
-    """The episode returns of a recipe dataset as its pinned reference records them (the bytes every machine builds:
-    a fresh clone has them without building the dataset); ``None`` for other ids, or a recipe not pinned."""
+def reference_fingerprints(folder: str) -> dict[str, dict[str, Any]]:
+    """Each kind's fingerprint (sha256, total steps, episode returns, ...) in the ``reference.json`` of a pinned
+    env's ``folder``; empty where there is no reference yet, or none with fingerprints."""
+    if not os.path.isfile(os.path.join(folder, "reference.json")):
+        return {}
+    return _reference(folder).get("fingerprints", {})
+
+
+def _reference_fingerprint(dataset_id: str) -> dict[str, Any] | None:
+    """The pinned reference's fingerprint of a recipe dataset; ``None`` for other ids, or a recipe not pinned."""
     if not is_recipe_id(dataset_id):
         return None
     env_key, kind = parse_recipe_id(dataset_id)
     folder = pinned_folder(env_key)
-    if folder is None:
-        return None
-    returns = _reference(folder).get("fingerprints", {}).get(kind, {}).get("episode_returns")
+    return None if folder is None else reference_fingerprints(folder).get(kind)
+
+
+def reference_returns(dataset_id: str) -> list[float] | None:
+    """The episode returns of a recipe dataset as its pinned reference records them (the bytes every machine builds:
+    a fresh clone has them without building the dataset); ``None`` for other ids, or a recipe not pinned."""
+    returns = (_reference_fingerprint(dataset_id) or {}).get("episode_returns")
     return None if returns is None else [float(r) for r in returns]
 
 
 def reference_sha256(dataset_id: str) -> str | None:
     """The sha256 of a recipe dataset's pinned reference (the bytes a build here writes); ``None`` for other ids, or
     a recipe not pinned."""
-    if not is_recipe_id(dataset_id):
-        return None
-    env_key, kind = parse_recipe_id(dataset_id)
-    folder = pinned_folder(env_key)
-    return None if folder is None else _reference(folder).get("fingerprints", {}).get(kind, {}).get("sha256")
+    return (_reference_fingerprint(dataset_id) or {}).get("sha256")
 
 
 _CHECKED: set[tuple[str, str]] = set()
@@ -272,13 +279,13 @@ def check_stored(dataset_id: str, ds: MinariDataset) -> bool:
     bytes a build writes today: an older version of this package built it from the checkpoints, on a processor that
     rounds otherwise, or the reference moved. Returns whether it is the reference's (or not checked: another id, a
     dataset built at reduced size, or from a behaviour trained here)."""
-    reference = reference_sha256(dataset_id)
+    pinned = _reference_fingerprint(dataset_id) or {}
+    reference = pinned.get("sha256")
     metadata = ds.storage.metadata
     built = metadata.get(fingerprints.FINGERPRINT_KEY) or {}
     if reference is None or metadata.get("sb3_offline_behaviour") != "pinned" or built.get("sha256") in (None, reference):
         return True
-    env_key, kind = parse_recipe_id(dataset_id)
-    if built.get("total_steps") != _reference(pinned_folder(env_key))["fingerprints"][kind].get("total_steps"):
+    if built.get("total_steps") != pinned.get("total_steps"):
         return True  # a reduced build (tests)
     if (dataset_id, built["sha256"]) not in _CHECKED:
         _CHECKED.add((dataset_id, built["sha256"]))
@@ -737,7 +744,7 @@ def make_dataset(
                     )
                 )
     built = fingerprints.fingerprint(episodes)
-    reference = _reference(folder).get("fingerprints", {}).get(kind) if pinned else None  # none while pinning
+    reference = reference_fingerprints(folder).get(kind) if pinned else None  # none while pinning
     if reference is not None:
         problems = fingerprints.compare(built, reference)
         if not problems and n_steps is None and built["sha256"] != reference["sha256"]:

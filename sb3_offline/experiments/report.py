@@ -7,7 +7,8 @@ Each run folder is one `sb3-offline experiment ...` (its command is in its exper
 A folder whose experiment is not finished is reported from its finished cells, and says how many of its cells those
 are; its statistics are computed here from the cells (as ``results.json`` would have them).
 The curves and Pendulum grids of the uniform and offline-to-online folders (``sb3-offline plot``) are copied into
-``figures/results/`` beside the page and shown under their tables (``--no-figures``: tables only).
+``figures/<page name>/`` beside the page (``figures/results/`` for ``results.md``) and shown under their tables
+(``--no-figures``: tables only).
 The seed study's own numbers (IQM, recomputed from its result files; ALGORITHMS.md, "The seed study's protocols") are
 put beside ours where the protocol and env match.
 """
@@ -563,12 +564,15 @@ def _in_page_order(folders: list[str]) -> list[str]:
 def write_page(paths: list[str], output: str = "docs/results.md", figures: bool = True) -> str:
     """Write the results page of the run folders in ``paths`` (see :func:`run_folders`) to ``output``: the seed
     study's headline first, then the offline tables, the uniform protocol, the other offline-to-online studies and
-    policy selection (:func:`page_rank`). With ``figures``, its figures go to ``figures/results/`` beside it, and the
-    images there that the page no longer shows are removed (of the run folders given; of every folder where ``paths``
-    are whole stores, such as ``results``); with ``figures=False`` nothing there is touched."""
+    policy selection (:func:`page_rank`). With ``figures``, its figures go to ``figures/<page name>/`` beside it
+    (``figures/results/`` for ``results.md``; each page owns its own), and the images there that the page no longer
+    shows are removed (of the run folders given; of every folder where ``paths`` are whole stores, such as
+    ``results``); with ``figures=False`` nothing there is touched."""
     folders = _in_page_order(run_folders(paths))
     page_dir = os.path.dirname(os.path.abspath(output))
-    figures_dir = os.path.join(page_dir, "figures", "results") if figures else None
+    # each page owns its figures folder, named after it: two pages beside each other keep each other's images
+    page_name = os.path.splitext(os.path.basename(output))[0]
+    figures_dir = os.path.join(page_dir, "figures", page_name) if figures else None
     lines = [
         "# Results",
         "",
