@@ -378,6 +378,18 @@ def test_the_page_puts_the_headline_first_then_the_offline_tables(tmp_path):
     assert order == ["c-headline", "a-offline", "d-offline", "e-uniform", "b-o2o", "a-select"]
 
 
+def test_a_section_shows_its_curves_and_regret_then_its_grids_in_the_table_s_order():
+    """Grids drawn here and grids kept from before (their cells' models are not on this machine) go in the table's
+    order, after the curves and the regret bars, whichever of them was drawn."""
+    from sb3_offline.experiments.report import _in_figure_order
+
+    results = {f"{algo}/d": {"algo": algo, "target": "d"} for algo in ("calql", "calql[a]", "calql[b]")}
+    drawn = ["curves-d.png", "grid-d-calql-b.png", "regret-d.png"]
+    kept = ["grid-d-calql.png", "grid-d-calql-a.png"]
+    assert _in_figure_order([*drawn, *kept], results) == [
+        "curves-d.png", "regret-d.png", "grid-d-calql.png", "grid-d-calql-a.png", "grid-d-calql-b.png"]
+
+
 def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_path):
     """Offline-to-online, where the command gave no ``--reference-return``: the page's regret is also taken against
     200 for LunarLander (Gymnasium's docstring calls an episode of at least 200 a solution), each entry by its own

@@ -258,13 +258,30 @@ def _figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, An
         existing = os.path.join(figures_dir, f"{prefix}-{name}")
         if name not in drawn and os.path.isfile(existing) and png_source(existing) in (None, grid_source(folder, entry)):
             kept.append(name)
-    for name in [*drawn, *kept]:
+    for name in _in_figure_order([*drawn, *kept], results):
         if name.endswith(".png") and name.startswith(("curves-", "grid-", *(("regret-",) if regret else ()))):
             target = os.path.join(figures_dir, f"{prefix}-{name}")
             if name in drawn:
                 shutil.copyfile(drawn[name], target)
             lines += _link(prefix, name, target, page_dir, shown)
     return lines
+
+
+_FIGURE_ORDER = ("curves-", "regret-", "grid-")
+
+
+def _in_figure_order(names: list[str], results: dict[str, Any]) -> list[str]:
+    """A section's images in the page's order: the curves, the regret bars, then the Pendulum grids in the table's
+    order (those drawn here and those kept from before alike); others last, each kind as it came."""
+    from sb3_offline.experiments.plots import grid_name
+
+    row = {f"{grid_name(entry)}.png": i for i, entry in enumerate(results.values())}
+
+    def rank(name: str) -> tuple[int, int]:
+        kind = next((i for i, k in enumerate(_FIGURE_ORDER) if name.startswith(k)), len(_FIGURE_ORDER))
+        return kind, row.get(name, -1)
+
+    return sorted(names, key=rank)
 
 
 def folder_results(folder: str) -> tuple[dict[str, Any], dict[str, Any], int]:
