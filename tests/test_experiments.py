@@ -308,8 +308,8 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     from sb3_offline.experiments.plots import png_source
 
     assert png_source(str(shown / "run-grid-Pendulum-v1-sac.png")).startswith("sac__Pendulum-v1__seed0 ")
-    # Each page owns a figures folder named after it: a second page of the store beside this one, of another run
-    # folder, removes none of this page's images, nor this one of its.
+    # Each page owns a figures folder named after it: a second page, of a whole store with another run folder,
+    # written beside this one, removes none of this page's images and puts its own in figures/second/.
     other = tmp_path / "store" / "other"
     other.parent.mkdir()
     shutil.copytree(folder, other)

@@ -249,26 +249,26 @@ def reference_fingerprints(folder: str) -> dict[str, dict[str, Any]]:
     return _reference(folder).get("fingerprints", {})
 
 
-def _reference_fingerprint(dataset_id: str) -> dict[str, Any] | None:
-    """The pinned reference's fingerprint of a recipe dataset; ``None`` for other ids, or a recipe not pinned."""
+def _reference_fingerprint(dataset_id: str) -> dict[str, Any]:
+    """The pinned reference's fingerprint of a recipe dataset; empty for other ids, or a recipe not pinned."""
     if not is_recipe_id(dataset_id):
-        return None
+        return {}
     env_key, kind = parse_recipe_id(dataset_id)
     folder = pinned_folder(env_key)
-    return None if folder is None else reference_fingerprints(folder).get(kind)
+    return {} if folder is None else reference_fingerprints(folder).get(kind, {})
 
 
 def reference_returns(dataset_id: str) -> list[float] | None:
     """The episode returns of a recipe dataset as its pinned reference records them (the bytes every machine builds:
     a fresh clone has them without building the dataset); ``None`` for other ids, or a recipe not pinned."""
-    returns = (_reference_fingerprint(dataset_id) or {}).get("episode_returns")
+    returns = _reference_fingerprint(dataset_id).get("episode_returns")
     return None if returns is None else [float(r) for r in returns]
 
 
 def reference_sha256(dataset_id: str) -> str | None:
     """The sha256 of a recipe dataset's pinned reference (the bytes a build here writes); ``None`` for other ids, or
     a recipe not pinned."""
-    return (_reference_fingerprint(dataset_id) or {}).get("sha256")
+    return _reference_fingerprint(dataset_id).get("sha256")
 
 
 _CHECKED: set[tuple[str, str]] = set()
@@ -279,7 +279,7 @@ def check_stored(dataset_id: str, ds: MinariDataset) -> bool:
     bytes a build writes today: an older version of this package built it from the checkpoints, on a processor that
     rounds otherwise, or the reference moved. Returns whether it is the reference's (or not checked: another id, a
     dataset built at reduced size, or from a behaviour trained here)."""
-    pinned = _reference_fingerprint(dataset_id) or {}
+    pinned = _reference_fingerprint(dataset_id)
     reference = pinned.get("sha256")
     metadata = ds.storage.metadata
     built = metadata.get(fingerprints.FINGERPRINT_KEY) or {}
