@@ -1,6 +1,7 @@
 """Each finished cell's curve in a run folder, in a few numbers: the mean evaluation return at the offline-to-online
-switch (offline-to-online cells), the mean, lowest and highest after it (or over the whole run), the mean of the last
-ten evaluations, and the final one. One JSON line per cell, in the folder's cell order.
+switch (offline-to-online cells) and the highest offline one with its step (where the offline phase peaked), the mean,
+lowest and highest after the switch (or over the whole run), the mean of the last ten evaluations, and the final one.
+One JSON line per cell, in the folder's cell order.
 
     python scripts/curve_summary.py results/offline-to-online-LunarLanderContinuous-v3
 
@@ -36,6 +37,8 @@ def curve_summary(folder: str) -> list[dict]:
             offline = int(np.sum(timesteps <= switch))
             if offline:
                 row["at_switch"] = round(float(returns[offline - 1]), 1)
+                best = int(np.argmax(returns[:offline]))  # the first of equal highs
+                row.update(offline_best=round(float(returns[best]), 1), offline_best_step=int(timesteps[best]))
             after = returns[offline:]
         if len(after):
             row.update(mean=round(float(after.mean()), 1), min=round(float(after.min()), 1),

@@ -231,17 +231,38 @@ def test_offline_to_online_on_the_evaluation_episodes_of_online_runs(tmp_path, m
 
     assert _at_switch(entry) == f"{entry['iqm'][0]:.1f} [{entry['iqm_low'][0]:.1f}, {entry['iqm_high'][0]:.1f}] (step 50)"
     # scripts/curve_summary.py: each cell's curve seed by seed, its switch the last offline evaluation
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("curve_summary", os.path.join(os.path.dirname(__file__), "..",
-                                                                                "scripts", "curve_summary.py"))  # fmt: skip
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    rows = module.curve_summary(str(folder))
+    rows = _load_script("curve_summary").curve_summary(str(folder))
     returns = np.load(folder / "cells" / f"iql__{dataset.replace('/', '-')}__seed0" / "evaluations.npz")["results"].mean(1)
     assert [r["algo"] for r in rows] == ["iql", "sac"] and rows[0]["seed"] == 0
     assert rows[0]["at_switch"] == round(float(returns[0]), 1)  # at 50, the last offline point
     assert rows[0]["mean"] == rows[0]["min"] == rows[0]["max"] == rows[0]["final"] == round(float(returns[1]), 1)
+
+
+def _load_script(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, os.path.join(os.path.dirname(__file__), "..", "scripts",
+                                                                      f"{name}.py"))  # fmt: skip
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_curve_summary_gives_where_the_offline_phase_peaked(tmp_path):
+    from dataclasses import asdict
+
+    from sb3_offline.experiments.runner import Cell
+
+    cell = Cell("offline-to-online", "calql", 0, 6000, dataset="sb3-offline/pendulum/medium-replay-v0",
+                hyperparams={"offline_steps": 4000})  # fmt: skip
+    (tmp_path / "experiment.json").write_text(json.dumps({"cells": [asdict(cell)]}))
+    (tmp_path / "cells" / cell.name).mkdir(parents=True)
+    # two episodes an evaluation: means -900, -700, -800, -1000 offline (the last one the switch), then -300, -200
+    results = np.array([[-1000, -800], [-600, -800], [-800, -800], [-1100, -900], [-400, -200], [-200, -200]])
+    np.savez(tmp_path / "cells" / cell.name / "evaluations.npz", timesteps=np.arange(1, 7) * 1000, results=results)
+    (row,) = _load_script("curve_summary").curve_summary(str(tmp_path))
+    assert row["at_switch"] == -1000.0 and row["offline_best"] == -700.0 and row["offline_best_step"] == 2000
+    assert (row["mean"], row["min"], row["max"], row["final"]) == (-250.0, -300.0, -200.0, -200.0)
 
 
 def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
