@@ -171,6 +171,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *DISCRETE_ALGOS, *SB3_ALGOS])}")
     if args.protocol == "offline" and any(name in SB3_ALGOS for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
+    batch_seeds = getattr(args, "batch_seeds", None)  # None: not given; []: every algorithm; else those named
+    if batch_seeds and any(name not in args.algos for name in batch_seeds):
+        raise CLIError(f"--batch-seeds {' '.join(n for n in batch_seeds if n not in args.algos)}: not among --algos "
+                       f"({' '.join(args.algos)})")  # fmt: skip
+    args.batch_seeds = False if batch_seeds is None else tuple(batch_seeds) or True
     ablations = args.ablate or []
     for label, algo, name, _ in ablations:  # checked before anything runs (the offline-to-online source runs included)
         if algo not in args.algos:
@@ -364,6 +369,10 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
         if row.get("rate") == "finished cells":
             state += ", at the rate its finished cells took"
         print(f"{row['cell']}: {row['steps']} steps, {state}")
+    for group, rates in out.get("side_by_side", {}).items():
+        faster = ("batching pays" if rates["speedup"] >= 1.05 else "one by one is faster here"
+                  if rates["speedup"] <= 0.95 else "about the same: within a short probe's noise")  # fmt: skip
+        print(f"{group}: {rates['speedup']:.2f}x the speed a seed of one by one ({faster})")
     if "source_runs" in out:
         print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")
     jobs = args.jobs or os.cpu_count() or 1
@@ -567,9 +576,10 @@ def build_parser() -> argparse.ArgumentParser:
     offline.add_argument(
         "--steps", type=_count(1), help="offline gradient steps of every cell (default: each algorithm's yml for the dataset)"
     )
-    offline.add_argument("--batch-seeds", action="store_true",
+    offline.add_argument("--batch-seeds", nargs="*", metavar="ALGO",
                          help="train the seeds of each (algorithm, dataset) side by side, one update for all "
-                         "(SeedBatch; MLP policies; one checkpoint per group)")  # fmt: skip
+                         "(SeedBatch; MLP policies; one checkpoint per group); with names, only those algorithms' "
+                         "(on a CPU, CQL and Cal-QL run slower batched: --plan prints each group's speedup)")  # fmt: skip
     for protocol in (uniform, o2o):
         protocol.add_argument(
             "--study-hyperparams", action=argparse.BooleanOptionalAction, default=True,

@@ -311,6 +311,9 @@ def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     afu = [Cell("offline", "afu", s, 100, dataset="d/x-v0") for s in range(3)]
     seeds = lambda groups: [[(c.algo, c.seed) for c in g] for g in groups]  # noqa: E731
     assert seeds(seed_groups(iql + afu, folder)) == [[("iql", s) for s in range(5)], [("afu", s) for s in range(3)]]
+    # --batch-seeds iql: AFU's seeds one by one
+    assert seeds(seed_groups(iql + afu, folder, {"iql"})) == [[("iql", s) for s in range(5)], *[[("afu", s)]
+                                                                                            for s in range(3)]]  # fmt: skip
 
     _fake_checkpoint(folder, "iql__d-x-v0__seeds2-0", 300, GROUP_MARKER)  # a group of seeds 2 and 0, in that order
     _fake_checkpoint(folder, "iql__d-x-v0__seed4", 200)  # seed 4 ran without --batch-seeds
@@ -338,6 +341,9 @@ def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     # two group checkpoints over the same seeds: the one further on makes its group, whatever the names' order
     _fake_checkpoint(folder, "afu__d-x-v0__seeds1-2", 4000, GROUP_MARKER)
     assert seeds(seed_groups(afu, folder)) == [[("afu", 1), ("afu", 2)], [("afu", 0)]]
+    # AFU no longer batched: its group checkpoint makes no group, and each of its seeds goes on alone from its replica
+    assert seeds(seed_groups(afu, folder, {"iql"})) == [[("afu", 0)], [("afu", 1)], [("afu", 2)]]  # (0: from seeds0-1)
+    assert resume_point(folder, afu[1])[0] == "replica"
     assert replica_checkpoint(folder, afu[1])[0].endswith(os.path.join("afu__d-x-v0__seeds1-2", "step-4000"))
 
 

@@ -196,15 +196,25 @@ def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulu
             "--eval-freq", "100", "--eval-episodes", "1", "-f", str(tmp_path / "run"), "--plan",
             "-params", "batch_size:16", "policy_kwargs:dict(net_arch=[16])"]  # fmt: skip
     assert main([*argv, "--batch-seeds"]) == 0
-    together = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    printed = capsys.readouterr().out.strip().splitlines()
+    together = json.loads(printed[-1])
     key = f"offline/iql/{pendulum_small.id}/3 seeds side by side"
+    assert f"{key}: {together['side_by_side'][key]['speedup']:.2f}x the speed a seed of one by one (" in printed[-3]
     assert together["rates"][key]["offline"] > 0 and not (tmp_path / "run" / "cells").exists()
     evaluation = together["rates"][f"offline/iql/{pendulum_small.id}"]["evaluation"]
     for cell in together["cells"]:  # 200 steps at the group's per-seed rate, and 2 evaluations of up to 200 steps
         assert cell["seconds"] == pytest.approx(200 * together["rates"][key]["offline"] + 2 * 200 * evaluation, abs=0.1)
+    # the group's rate a seed beside the one of a seed alone, and their ratio
+    side = together["side_by_side"][key]
+    assert side["side_by_side"] == together["rates"][key]["offline"]
+    assert side["alone"] == together["rates"][f"offline/iql/{pendulum_small.id}"]["offline"]
+    assert side["speedup"] == round(side["alone"] / side["side_by_side"], 2)
     assert main(argv) == 0
     alone = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert key not in alone["rates"] and alone["cells_to_run"] == 3
+    assert key not in alone["rates"] and "side_by_side" not in alone and alone["cells_to_run"] == 3
+    assert main([*argv, "--algos", "iql", "sacn", "--batch-seeds", "sacn"]) == 0  # IQL's seeds alone, SAC-N's grouped
+    named = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert list(named["side_by_side"]) == [f"offline/sacn/{pendulum_small.id}/3 seeds side by side"]
 
 
 @pytest.mark.parametrize("content,problem", [("default: {beta: [1, 2\n", "line 2"),

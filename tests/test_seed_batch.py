@@ -190,6 +190,28 @@ def test_what_seed_batch_refuses(pendulum_small, cartpole_random):
         SeedBatch(IQL, [0, 1], env="Pendulum-v1", online_steps=10, **kwargs)
 
 
+def test_batch_seeds_with_names_batches_only_those_algorithms(pendulum_small, tmp_path, capsys):
+    """``--batch-seeds iql``: IQL's seeds train side by side, SAC-N's one by one in the same run; a name not among
+    ``--algos`` is refused before anything runs."""
+    import json
+
+    from sb3_offline.cli import main
+
+    folder = tmp_path / "run"
+    argv = ["experiment", "offline", "--datasets", pendulum_small.id, "--algos", "iql", "sacn", "--seeds", "2",
+            "--steps", "20", "--eval-freq", "20", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "batch_size:16", "policy_kwargs:dict(net_arch=[16])"]  # fmt: skip
+    assert main([*argv, "--batch-seeds", "cql"]) == 2
+    assert "--batch-seeds cql: not among --algos (iql sacn)" in capsys.readouterr().err and not folder.exists()
+    assert main([*argv, "--batch-seeds", "iql"]) == 0
+    batched = {}
+    for algo in ("iql", "sacn"):
+        for seed in (0, 1):
+            name = f"{algo}__{pendulum_small.id.replace('/', '-')}__seed{seed}"
+            batched[algo, seed] = json.loads((folder / "cells" / name / "result.json").read_text()).get("batched_with")
+    assert batched == {("iql", 0): [0, 1], ("iql", 1): [0, 1], ("sacn", 0): None, ("sacn", 1): None}
+
+
 @pytest.mark.parametrize("algo, fixture", [("iql", "pendulum_small"), ("discrete_cql", "cartpole_random")])
 def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(algo, fixture, request, tmp_path):
     """``run_experiment(batch_seeds=True)`` (the CLI's ``--batch-seeds``): the same per-cell files as the cells trained

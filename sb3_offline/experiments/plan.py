@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Collection
 from typing import Any
 
 from sb3_offline.experiments.runner import (
@@ -27,6 +28,7 @@ from sb3_offline.experiments.runner import (
     _build,
     _envs,
     batchable,
+    batched_algos,
     check_same_cells,
     finished,
     model_arguments,
@@ -130,7 +132,7 @@ def online_probe(cell: Cell, env_id: str) -> Cell:
 
 
 def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = None,
-         batch_seeds: bool = False) -> dict[str, Any]:  # fmt: skip
+         batch_seeds: bool | Collection[str] = False) -> dict[str, Any]:  # fmt: skip
     """The plan of an experiment: per cell its estimate (and whether it is finished in ``folder``), and the total
     core-hours of the cells still to run.
 
@@ -138,7 +140,10 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     is what the folder's finished cells of its label, on its target, trained the same way and on this processor,
     took a timestep (:func:`seconds_per_step` under :func:`rate_key`: their CPU time, their evaluations in it) where
     it has any, else a measurement: each (protocol, algorithm, target) that needs one is measured once, and with
-    ``batch_seeds`` each group of seeds still to run once per group size. A finished cell shows what it took.
+    ``batch_seeds`` each group of seeds still to run once per group size (a collection of algorithm names: only
+    theirs are grouped, as the runner groups them). A finished cell shows what it took. Where a group was measured
+    side by side and its cells alone, ``side_by_side`` gives both rates a seed and their ratio (``speedup``: above 1,
+    batching pays on this machine).
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
     it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
@@ -154,20 +159,24 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     # how each cell still to run will train: in a group of seeds side by side (its size), or alone (1), as the runner
     # makes the groups (checkpoints first)
     size = {cell.name: 1 for cell in cells}
-    groups = seed_groups([c for c in cells if not done[c.name]], folder) if batch_seeds else []
-    for group in (g for g in groups if len(g) > 1 and batchable(g[0])):
+    algos = batched_algos(batch_seeds)
+    groups = seed_groups([c for c in cells if not done[c.name]], folder, algos) if batch_seeds else []
+    for group in (g for g in groups if len(g) > 1 and batchable(g[0], algos)):
         size.update({c.name: len(group) for c in group})
 
     def known(cell: Cell) -> float | None:  # the rate of the folder's finished cells of its label, target and way
         return took.get(rate_key(cell, size[cell.name]))
 
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
-    group_rates: dict[str, float | None] = {}  # per (algorithm, data, group size): each seed's offline rate
+    group_rates: dict[str, float | None] = {}  # per (label, data, group size): each seed's offline rate
+    alone_key: dict[str, tuple[str, str, str]] = {}  # -> its cells' key in ``measured``
     batched: dict[str, float] = {}  # a cell still to run, in a group of seeds -> that rate
     for group in (g for g in groups if size[g[0].name] > 1 and any(known(c) is None for c in g)):
-        key = f"{group[0].protocol}/{group[0].algo}/{group[0].dataset}/{len(group)} seeds side by side"
+        first = group[0]
+        key = f"{first.protocol}/{first.label}/{first.dataset}/{len(group)} seeds side by side"
         if key not in group_rates:
             group_rates[key] = measure_batched_rate(group, steps)
+            alone_key[key] = (first.protocol, first.label, first.dataset or first.env or "")
         rate = group_rates[key]
         if rate is not None:
             batched.update({c.name: rate for c in group})
@@ -206,6 +215,11 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         row["rate"] = "measured"
         rows.append(row)
     todo = sum(r["seconds"] for r in rows if not r["done"])
+    side_by_side = {}
+    for key, rate in group_rates.items():
+        alone = measured.get(alone_key[key], ({}, 0))[0].get("offline")
+        if rate and alone:
+            side_by_side[key] = {"alone": alone, "side_by_side": rate, "speedup": round(alone / rate, 2)}
     return {
         "folder": os.path.abspath(folder),
         "processor": processor,
@@ -213,6 +227,7 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         "rates": {**{"/".join(k): v[0] for k, v in measured.items()},
                   **{k: {"offline": r} for k, r in group_rates.items() if r is not None},
                   **{_label(k): {"step": r} for k, r in took.items() if len(k) == 5}},
+        **({"side_by_side": side_by_side} if side_by_side else {}),
         "cells_to_run": sum(not r["done"] for r in rows),
         "core_hours": round(todo / 3600, 2),
     }

@@ -21,6 +21,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Collection
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -295,10 +296,19 @@ def same_but_seed(cell: Cell) -> tuple:
             json.dumps(cell.options, sort_keys=True, default=str))  # fmt: skip
 
 
-def batchable(cell: Cell) -> bool:
+def batchable(cell: Cell, algos: Collection[str] | None = None) -> bool:
     """A cell the batched path may train: the offline protocol (any algorithm; a group whose models ``SeedBatch``
-    cannot stack, CNN policies, trains cell by cell)."""
-    return cell.protocol == "offline"
+    cannot stack, CNN policies, trains cell by cell), and with ``algos`` one of those algorithms
+    (``--batch-seeds iql afu``)."""
+    return cell.protocol == "offline" and (algos is None or cell.algo in algos)
+
+
+def batched_algos(batch_seeds: bool | Collection[str]) -> Collection[str] | None:
+    """The algorithms ``batch_seeds`` trains side by side: ``None`` for every one (``True``), else those named (none
+    for ``False``)."""
+    if batch_seeds is True:
+        return None
+    return frozenset(batch_seeds) if batch_seeds else frozenset()
 
 
 def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
@@ -395,9 +405,10 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
     return outputs
 
 
-def seed_groups(cells: list[Cell], folder: str | None = None) -> list[list[Cell]]:
+def seed_groups(cells: list[Cell], folder: str | None = None,
+                algos: Collection[str] | None = None) -> list[list[Cell]]:  # fmt: skip
     """The cells to train side by side: those that differ only by their seed, in their order (a cell that the
-    batched path does not take is a group of its own).
+    batched path does not take, or with ``algos`` of another algorithm, is a group of its own).
 
     ``folder``: the run folder, whose checkpoints decide first, so that none is passed over: each cell goes on from
     its newest state (:func:`resume_point`). A group checkpoint that holds the newest state of each of its seeds, all
@@ -412,7 +423,9 @@ def seed_groups(cells: list[Cell], folder: str | None = None) -> list[list[Cell]
         newest_first = sorted(group_checkpoints(folder), key=lambda g: -model_step(g[1]))
         for path, latest, seeds in newest_first:
             names = [f"{os.path.basename(path).rpartition('__seeds')[0]}__seed{s}" for s in seeds]
-            if all(n in by_name and n not in placed and (points[n] or ("", ""))[1] == latest for n in names):
+            if all(n in by_name and n not in placed and (points[n] or ("", ""))[1] == latest for n in names) and (
+                batchable(by_name[names[0]], algos)  # an algorithm no longer asked to batch: each seed goes on alone
+            ):
                 groups[("checkpoint", path)] = [by_name[n] for n in names]
                 placed.update(names)
         for cell in cells:
@@ -421,7 +434,7 @@ def seed_groups(cells: list[Cell], folder: str | None = None) -> list[list[Cell]
                 placed.add(cell.name)
     for cell in cells:
         if cell.name not in placed:
-            key = same_but_seed(cell) if batchable(cell) else ("alone", cell.name)
+            key = same_but_seed(cell) if batchable(cell, algos) else ("alone", cell.name)
             groups.setdefault(key, []).append(cell)
     return list(groups.values())
 
@@ -901,7 +914,7 @@ def run_experiment(
     command: str | None = None,
     reference: float | None = None,
     checkpoint_freq: int = 0,
-    batch_seeds: bool = False,
+    batch_seeds: bool | Collection[str] = False,
 ) -> dict[str, Any]:
     """Run the cells that are not finished yet in ``folder``, ``jobs`` at a time on local processes (0: in this
     process) or as Ray tasks (``ray_address``), then write ``results.json``. Returns the results; raises
@@ -909,7 +922,8 @@ def run_experiment(
 
     ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol) train
     side by side, one group per job (:func:`train_cells_together`), with one checkpoint for the whole group in
-    ``folder/checkpoints/<algo>__<data>__seeds<s1-s2-...>/``.
+    ``folder/checkpoints/<algo>__<data>__seeds<s1-s2-...>/``; a collection of algorithm names: only theirs, the
+    others' seeds one by one (on a CPU, batching costs CQL and Cal-QL time: ``docs/guide/seeds.md``).
 
     ``checkpoint_freq`` > 0: each running cell saves a checkpoint every that many timesteps in
     ``folder/checkpoints/<cell>/`` and a rerun goes on from there (on Ray, the nodes must see ``folder``).
@@ -959,7 +973,8 @@ def _run_experiment(cells, folder, jobs, progress, ray_address, command, referen
 
     if batch_seeds:  # one task per group of seeds, each task's cells stored as one
         # (the folder made absolute here: a Ray worker's working directory may be another)
-        tasks = [(_train_group, (g, os.path.abspath(folder), checkpoint_freq), g) for g in seed_groups(todo, folder)]
+        tasks = [(_train_group, (g, os.path.abspath(folder), checkpoint_freq), g)
+                 for g in seed_groups(todo, folder, batched_algos(batch_seeds))]  # fmt: skip
     else:
         tasks = [(train_cell, (c, checkpoint_folder(folder, c), checkpoint_freq, _replica_to_resume(folder, c)), [c])
                  for c in todo]  # fmt: skip
