@@ -370,8 +370,8 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
             state += ", at the rate its finished cells took"
         print(f"{row['cell']}: {row['steps']} steps, {state}")
     for group, rates in out.get("side_by_side", {}).items():
-        faster = ("batching pays" if rates["speedup"] >= 1.05 else "one by one is faster here"
-                  if rates["speedup"] <= 0.95 else "about the same: within a short probe's noise")  # fmt: skip
+        faster = ("batching pays" if rates["speedup"] >= 1.1 else "one by one is faster here"
+                  if rates["speedup"] <= 0.9 else "about the same: within a short probe's noise")  # fmt: skip
         print(f"{group}: {rates['speedup']:.2f}x the speed a seed of one by one ({faster})")
     if "source_runs" in out:
         print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")

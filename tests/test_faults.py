@@ -75,7 +75,8 @@ def _stub_measurements(monkeypatch, measured: list, rates: dict[str, float] | No
         return dict(rates or {"offline": 0.5, "evaluation": 0.001})
 
     monkeypatch.setattr(planning, "measure_rates", measure)
-    monkeypatch.setattr(planning, "measure_batched_rate", lambda group, steps=100: measured.append(group) or 0.25)
+    monkeypatch.setattr(planning, "measure_batched_rate",
+                        lambda group, steps=100: measured.append(group) or (0.25, 0.5))  # fmt: skip
     monkeypatch.setattr(planning, "_envs", lambda probe: (None, type("E", (), {"spec": None})()))
 
 
@@ -205,9 +206,8 @@ def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulu
     for cell in together["cells"]:  # 200 steps at the group's per-seed rate, and 2 evaluations of up to 200 steps
         assert cell["seconds"] == pytest.approx(200 * together["rates"][key]["offline"] + 2 * 200 * evaluation, abs=0.1)
     # the group's rate a seed beside the one of a seed alone, and their ratio
-    side = together["side_by_side"][key]
-    assert side["side_by_side"] == together["rates"][key]["offline"]
-    assert side["alone"] == together["rates"][f"offline/iql/{pendulum_small.id}"]["offline"]
+    side = together["side_by_side"][key]  # (a seed alone timed in the same rounds as the group)
+    assert side["side_by_side"] == together["rates"][key]["offline"] and side["alone"] > 0
     assert side["speedup"] == round(side["alone"] / side["side_by_side"], 2)
     assert main(argv) == 0
     alone = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -78,24 +78,35 @@ def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, f
     return rates
 
 
-def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20) -> float | None:
-    """CPU seconds per timestep of each of ``cells`` (a group of seeds) trained side by side: the group's time per
-    offline step over its size. ``None`` when ``SeedBatch`` cannot stack the models (they train one by one)."""
+def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20,
+                         rounds: int = 4) -> tuple[float, float] | None:  # fmt: skip
+    """CPU seconds per timestep of each of ``cells`` (a group of seeds) trained side by side (the group's time per
+    offline step over its size), and of the first of them trained alone: ``(side by side, alone)``, timed in
+    alternating rounds (alone, side by side, alone, ...; ``steps`` in all each way), so that a change of the machine's
+    load while it measures weighs on both alike. ``None`` when ``SeedBatch`` cannot stack the models (they train one
+    by one)."""
     from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
 
-    models = []
-    for cell in cells:
+    def build(cell: Cell) -> Any:
         probe = dataclasses.replace(cell, steps=warmup + steps)
         train_env, eval_env = _envs(probe)
-        models.append(_build(probe, train_env, eval_env.spec.id if eval_env.spec is not None else cell.env))
+        return _build(probe, train_env, eval_env.spec.id if eval_env.spec is not None else cell.env)
+
     try:
-        batch = SeedBatch.of_models(models)
+        batch = SeedBatch.of_models([build(cell) for cell in cells])
     except NotBatchable:
         return None
+    alone = build(cells[0])
     batch.learn(warmup)
-    start = time.process_time()
-    batch.learn(steps, reset_num_timesteps=False)
-    return (time.process_time() - start) / steps / len(cells)
+    alone.learn(warmup)
+    chunk = max(steps // rounds, 1)
+    spent_alone = spent_together = 0.0
+    for _ in range(rounds):
+        spent_alone += _timed_learn(alone, chunk) * chunk
+        start = time.process_time()
+        batch.learn(chunk, reset_num_timesteps=False)
+        spent_together += time.process_time() - start
+    return spent_together / (chunk * rounds) / len(cells), spent_alone / (chunk * rounds)
 
 
 def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int, start: int = 0) -> float:
@@ -141,9 +152,9 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
     took a timestep (:func:`seconds_per_step` under :func:`rate_key`: their CPU time, their evaluations in it) where
     it has any, else a measurement: each (protocol, algorithm, target) that needs one is measured once, and with
     ``batch_seeds`` each group of seeds still to run once per group size (a collection of algorithm names: only
-    theirs are grouped, as the runner groups them). A finished cell shows what it took. Where a group was measured
-    side by side and its cells alone, ``side_by_side`` gives both rates a seed and their ratio (``speedup``: above 1,
-    batching pays on this machine).
+    theirs are grouped, as the runner groups them). A finished cell shows what it took. For each group measured,
+    ``side_by_side`` gives its rate a seed and a seed's alone, timed in alternating rounds, and their ratio
+    (``speedup``: above 1, batching pays on this machine).
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
     it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
@@ -169,14 +180,16 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
 
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
     group_rates: dict[str, float | None] = {}  # per (label, data, group size): each seed's offline rate
-    alone_key: dict[str, tuple[str, str, str]] = {}  # -> its cells' key in ``measured``
+    alone_rates: dict[str, float] = {}  # and a seed's alone, timed in the same rounds
     batched: dict[str, float] = {}  # a cell still to run, in a group of seeds -> that rate
     for group in (g for g in groups if size[g[0].name] > 1 and any(known(c) is None for c in g)):
         first = group[0]
         key = f"{first.protocol}/{first.label}/{first.dataset}/{len(group)} seeds side by side"
         if key not in group_rates:
-            group_rates[key] = measure_batched_rate(group, steps)
-            alone_key[key] = (first.protocol, first.label, first.dataset or first.env or "")
+            rates = measure_batched_rate(group, steps)
+            group_rates[key] = rates[0] if rates is not None else None
+            if rates is not None:
+                alone_rates[key] = rates[1]
         rate = group_rates[key]
         if rate is not None:
             batched.update({c.name: rate for c in group})
@@ -215,11 +228,8 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         row["rate"] = "measured"
         rows.append(row)
     todo = sum(r["seconds"] for r in rows if not r["done"])
-    side_by_side = {}
-    for key, rate in group_rates.items():
-        alone = measured.get(alone_key[key], ({}, 0))[0].get("offline")
-        if rate and alone:
-            side_by_side[key] = {"alone": alone, "side_by_side": rate, "speedup": round(alone / rate, 2)}
+    side_by_side = {key: {"alone": alone, "side_by_side": group_rates[key], "speedup": round(alone / group_rates[key], 2)}
+                    for key, alone in alone_rates.items() if group_rates[key]}  # fmt: skip
     return {
         "folder": os.path.abspath(folder),
         "processor": processor,
