@@ -126,6 +126,38 @@ def test_a_checkpoint_due_mid_episode_waits_for_the_episode_s_end(pendulum_small
     assert saved == [100, 350, 550]
 
 
+def test_an_offline_to_online_cell_keeps_its_offline_cpu_time_across_a_resume(pendulum_small, tmp_path):
+    """An offline-to-online cell records the CPU time its offline phase took (``offline_cpu_seconds``, the switch's
+    evaluation in it); resumed from an online checkpoint, it keeps the value its checkpoint carried."""
+    from sb3_offline.experiments import checkpoint
+
+    cell = _cell("offline-to-online")  # 150 offline steps, then online; checkpoints at 100, 350 and 550 (above)
+    whole = train_cell(cell)["result"]
+    assert 0 < whole["offline_cpu_seconds"] < whole["cpu_seconds"]
+
+    class Stop(Exception):
+        pass
+
+    real = checkpoint.save_checkpoint
+
+    def stop_after_350(folder, model, *args):
+        real(folder, model, *args)
+        if model.num_timesteps >= 350:
+            raise Stop
+
+    folder = str(tmp_path / "ck")
+    checkpoint.save_checkpoint = stop_after_350
+    try:
+        with pytest.raises(Stop):
+            train_cell(cell, folder, 100)
+    finally:
+        checkpoint.save_checkpoint = real
+    carried = checkpoint.load_checkpoint_state(checkpoint.latest_checkpoint(folder))["extra"]["offline_cpu_seconds"]
+    resumed = train_cell(cell, folder, 100)["result"]
+    assert resumed["resumed_from"] == 350 and resumed["offline_cpu_seconds"] == round(carried, 2) > 0
+    assert resumed["cpu_seconds"] > resumed["offline_cpu_seconds"]
+
+
 def test_the_final_evaluation_comes_whatever_eval_freq(pendulum_small):
     cell = Cell("uniform", "sac", 0, 150, env="Pendulum-v1", eval_freq=1000, eval_episodes=1, hyperparams=TINY)
     evaluations = np.load(io.BytesIO(train_cell(cell)["evaluations"]))

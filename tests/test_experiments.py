@@ -80,6 +80,12 @@ def test_a_cell_records_its_cpu_time_and_the_page_counts_core_hours_by_it(tmp_pa
     with open(path, "w") as f:  # a cell of an older version: wall time only
         json.dump({k: v for k, v in results[0].items() if k != "cpu_seconds"}, f)
     assert "(1 of the 4 cells predate CPU time: their wall time counts)" in _times(folder, stored)
+    assert "offline" not in _times(folder, stored)  # uniform cells: one phase
+    for cell, result in zip(cells, results):  # offline-to-online cells keep their offline phase's share
+        with open(os.path.join(folder, "cells", cell.name, "result.json"), "w") as f:
+            json.dump({**result, "offline_cpu_seconds": result["cpu_seconds"] / 4}, f)
+    assert _times(folder, stored).split(" min of their wall time")[1].startswith(
+        f" ({cpu / 4 / 3600:.2f} of the core-hours offline, {(cpu - cpu / 4) / 3600:.2f} online)")  # fmt: skip
 
 
 def test_a_process_pool_gives_the_results_of_one_process(tmp_path):

@@ -104,9 +104,10 @@ def _settings(cells: list[dict]) -> str:
 def _times(folder: str, cells: list[dict]) -> str:
     """The cells' summed training time, and the wall time when timing.json covers every cell. Core-hours are the
     cells' CPU time (``cpu_seconds``) where they recorded it, and their wall time where they did not (older cells:
-    on a shared machine that counts the time other work took)."""
-    seconds = cpu = 0.0
-    without_cpu = finished = 0
+    on a shared machine that counts the time other work took); split into the offline and the online phase where
+    every cell kept the switch's CPU time (``offline_cpu_seconds``)."""
+    seconds = cpu = offline = 0.0
+    without_cpu = finished = split = 0
     cells_dir = os.path.join(folder, "cells")
     for entry in os.listdir(cells_dir) if os.path.isdir(cells_dir) else []:
         path = os.path.join(folder, "cells", entry, "result.json")
@@ -117,6 +118,9 @@ def _times(folder: str, cells: list[dict]) -> str:
             seconds += result["seconds"]
             cpu += result.get("cpu_seconds", result["seconds"])
             without_cpu += "cpu_seconds" not in result
+            if result.get("offline_cpu_seconds") is not None and "cpu_seconds" in result:
+                offline += float(result["offline_cpu_seconds"])
+                split += 1
     if without_cpu == finished:
         text = f"Time: {seconds / 60:.1f} min of training ({seconds / 3600:.2f} core-hours) over its finished cells"
     else:
@@ -124,6 +128,8 @@ def _times(folder: str, cells: list[dict]) -> str:
                 f"{seconds / 60:.1f} min of their wall time")  # fmt: skip
         if without_cpu:
             text += f" ({without_cpu} of the {finished} cells predate CPU time: their wall time counts)"
+        elif split == finished:  # offline-to-online cells that kept the switch's CPU time
+            text += f" ({offline / 3600:.2f} of the core-hours offline, {(cpu - offline) / 3600:.2f} online)"
     timing = os.path.join(folder, "timing.json")
     if os.path.isfile(timing):
         with open(timing) as f:

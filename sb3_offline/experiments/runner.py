@@ -207,6 +207,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     import tempfile
 
     import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_offline import run
@@ -235,6 +236,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             # trained side by side with these seeds up to batched_until, then alone
             batched = {"batched_with": list(group_seeds), "batched_until": resumed_step}
         spent = cpu_spent = 0.0
+        offline_cpu: list[float | None] = [None]  # offline-to-online: the CPU time at the switch, once there
         processor = this_processor()  # what the cell's CPU time was spent on (None: on more than one, or unknown)
         arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
@@ -247,6 +249,9 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             cpu_spent = float(state["extra"].get("cpu_seconds", state["extra"].get("seconds", 0.0))) / share
             batched = batched or dict(state["extra"].get("batched", {}))  # (its own checkpoint, after a group's)
             processor = _same_processor(state["extra"], processor)
+            offline_cpu[0] = state["extra"].get("offline_cpu_seconds")
+            if offline_cpu[0] is not None:
+                offline_cpu[0] = float(offline_cpu[0]) / share
             if recorder is not None:
                 recorder.candidates = list(state["extra"].get("candidates", []))
         else:
@@ -258,9 +263,20 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         def extra() -> dict[str, Any]:
             return {"seconds": spent + time.time() - start, "cpu_seconds": cpu_spent + time.process_time() - cpu_start,
                     "processor": processor, "model_arguments": arguments, "batched": batched,
+                    **({"offline_cpu_seconds": offline_cpu[0]} if offline_cpu[0] is not None else {}),
                     **({"candidates": recorder.candidates} if recorder else {})}  # fmt: skip
 
         callbacks: list[Any] = []
+        switch = int(getattr(model, "offline_steps", 0)) if cell.protocol == "offline-to-online" else 0
+        if 0 < switch < cell.steps and offline_cpu[0] is None:  # before the checkpoints: one at the switch has it
+
+            class PhaseClock(BaseCallback):  # after the evaluation callback: the switch's evaluation is offline time
+                def _on_step(self) -> bool:
+                    if offline_cpu[0] is None and self.num_timesteps >= switch:
+                        offline_cpu[0] = cpu_spent + time.process_time() - cpu_start
+                    return True
+
+            callbacks.append(PhaseClock())
         if checkpoint_dir and checkpoint_freq > 0:
             callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env, extra=extra))
         run.train_and_evaluate(model, max(0, cell.steps - model.num_timesteps), evaluation, cell.eval_freq, callbacks,
@@ -274,6 +290,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             # the process's CPU time (one torch thread): the cell's core-seconds, whatever else ran on the machine
             "cpu_seconds": round(cpu_spent + time.process_time() - cpu_start, 2),
             "processor": processor,
+            # offline-to-online: the offline phase's share of cpu_seconds (its evaluations in it)
+            **({"offline_cpu_seconds": round(offline_cpu[0], 2)} if offline_cpu[0] is not None else {}),
             "resumed_from": resumed_step,
             **batched,
             **({"candidates": recorder.candidates} if recorder is not None else {}),
