@@ -372,7 +372,7 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
     for group, rates in out.get("side_by_side", {}).items():
         faster = ("batching pays" if rates["speedup"] >= 1.1 else "one by one is faster here"
                   if rates["speedup"] <= 0.9 else "about the same: within a short probe's noise")  # fmt: skip
-        print(f"{group}: {rates['speedup']:.2f}x the speed a seed of one by one ({faster})")
+        print(f"{group}: {rates['speedup']:.2f}x the per-seed speed of a seed trained alone ({faster})")
     if "source_runs" in out:
         print(f"source runs ({', '.join(out['source_runs']['sources'])}): {out['source_runs']['core_hours']} core-hours")
     jobs = args.jobs or os.cpu_count() or 1
@@ -579,7 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
     offline.add_argument("--batch-seeds", nargs="*", metavar="ALGO",
                          help="train the seeds of each (algorithm, dataset) side by side, one update for all "
                          "(SeedBatch; MLP policies; one checkpoint per group); with names, only those algorithms' "
-                         "(on a CPU, CQL and Cal-QL run slower batched: --plan prints each group's speedup)")  # fmt: skip
+                         "seeds, the others' one by one (--plan prints each group's speedup on this machine)")  # fmt: skip
     for protocol in (uniform, o2o):
         protocol.add_argument(
             "--study-hyperparams", action=argparse.BooleanOptionalAction, default=True,

@@ -140,22 +140,39 @@ def test_an_offline_to_online_cell_keeps_its_offline_cpu_time_across_a_resume(pe
 
     real = checkpoint.save_checkpoint
 
-    def stop_after_350(folder, model, *args):
-        real(folder, model, *args)
-        if model.num_timesteps >= 350:
-            raise Stop
+    def stopped_at(step: int, freq: int, name: str) -> str:  # a cell stopped after its checkpoint at ``step``
+        def save_then_stop(folder, model, *args):
+            real(folder, model, *args)
+            if model.num_timesteps >= step:
+                raise Stop
 
-    folder = str(tmp_path / "ck")
-    checkpoint.save_checkpoint = stop_after_350
-    try:
-        with pytest.raises(Stop):
-            train_cell(cell, folder, 100)
-    finally:
-        checkpoint.save_checkpoint = real
-    carried = checkpoint.load_checkpoint_state(checkpoint.latest_checkpoint(folder))["extra"]["offline_cpu_seconds"]
-    resumed = train_cell(cell, folder, 100)["result"]
-    assert resumed["resumed_from"] == 350 and resumed["offline_cpu_seconds"] == round(carried, 2) > 0
-    assert resumed["cpu_seconds"] > resumed["offline_cpu_seconds"]
+        folder = str(tmp_path / name)
+        checkpoint.save_checkpoint = save_then_stop
+        try:
+            with pytest.raises(Stop):
+                train_cell(cell, folder, freq)
+        finally:
+            checkpoint.save_checkpoint = real
+        return folder
+
+    for step, freq in ((350, 100), (150, 150)):  # online, and at the switch itself (after the switch's evaluation)
+        folder = stopped_at(step, freq, f"at-{step}")
+        state = checkpoint.load_checkpoint_state(checkpoint.latest_checkpoint(folder))
+        carried = state["extra"]["offline_cpu_seconds"]
+        resumed = train_cell(cell, folder, freq)["result"]
+        assert resumed["resumed_from"] == step and resumed["offline_cpu_seconds"] == round(carried, 2) > 0
+        assert resumed["cpu_seconds"] > resumed["offline_cpu_seconds"]
+
+    # a checkpoint past the switch from before the field: no split rather than a wrong one
+    import pickle
+
+    folder = stopped_at(350, 100, "older")
+    latest = checkpoint.latest_checkpoint(folder)
+    state = checkpoint.load_checkpoint_state(latest)
+    del state["extra"]["offline_cpu_seconds"]
+    with open(os.path.join(latest, "state.pkl"), "wb") as f:
+        pickle.dump(state, f)
+    assert "offline_cpu_seconds" not in train_cell(cell, folder, 100)["result"]
 
 
 def test_the_final_evaluation_comes_whatever_eval_freq(pendulum_small):

@@ -200,7 +200,8 @@ def test_a_plan_with_batch_seeds_times_the_groups_side_by_side(tmp_path, pendulu
     printed = capsys.readouterr().out.strip().splitlines()
     together = json.loads(printed[-1])
     key = f"offline/iql/{pendulum_small.id}/3 seeds side by side"
-    assert f"{key}: {together['side_by_side'][key]['speedup']:.2f}x the speed a seed of one by one (" in printed[-3]
+    speedup = together["side_by_side"][key]["speedup"]
+    assert f"{key}: {speedup:.2f}x the per-seed speed of a seed trained alone (" in printed[-3]
     assert together["rates"][key]["offline"] > 0 and not (tmp_path / "run" / "cells").exists()
     evaluation = together["rates"][f"offline/iql/{pendulum_small.id}"]["evaluation"]
     for cell in together["cells"]:  # 200 steps at the group's per-seed rate, and 2 evaluations of up to 200 steps

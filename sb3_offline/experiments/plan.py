@@ -81,10 +81,10 @@ def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, f
 def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20,
                          rounds: int = 4) -> tuple[float, float] | None:  # fmt: skip
     """CPU seconds per timestep of each of ``cells`` (a group of seeds) trained side by side (the group's time per
-    offline step over its size), and of the first of them trained alone: ``(side by side, alone)``, timed in
-    alternating rounds (alone, side by side, alone, ...; ``steps`` in all each way), so that a change of the machine's
-    load while it measures weighs on both alike. ``None`` when ``SeedBatch`` cannot stack the models (they train one
-    by one)."""
+    offline step over its size), and of the first of them trained alone: ``(side by side, alone)``. The two are
+    timed in alternating rounds (alone, side by side, alone, ...; ``steps`` in all each way, rounded down to whole
+    rounds), so that a change of the machine's load while it measures weighs on both alike. ``None`` when
+    ``SeedBatch`` cannot stack the models (they train one by one)."""
     from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
 
     def build(cell: Cell) -> Any:
@@ -99,6 +99,7 @@ def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20,
     alone = build(cells[0])
     batch.learn(warmup)
     alone.learn(warmup)
+    rounds = max(min(rounds, steps), 1)
     chunk = max(steps // rounds, 1)
     spent_alone = spent_together = 0.0
     for _ in range(rounds):

@@ -268,7 +268,11 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
 
         callbacks: list[Any] = []
         switch = int(getattr(model, "offline_steps", 0)) if cell.protocol == "offline-to-online" else 0
-        if 0 < switch < cell.steps and offline_cpu[0] is None:  # before the checkpoints: one at the switch has it
+        if 0 < switch < cell.steps and offline_cpu[0] is None and model.num_timesteps == switch:
+            offline_cpu[0] = cpu_spent  # resumed from a checkpoint at the switch that predates the field
+        # before the checkpoints, so that one at the switch has it; a cell resumed past the switch from a checkpoint
+        # without it records none (its CPU time there is both phases')
+        if 0 < switch < cell.steps and offline_cpu[0] is None and model.num_timesteps < switch:
 
             class PhaseClock(BaseCallback):  # after the evaluation callback: the switch's evaluation is offline time
                 def _on_step(self) -> bool:
