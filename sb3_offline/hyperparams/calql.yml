@@ -40,6 +40,15 @@ Pendulum-v1: *calql_pendulum
 # This project's MountainCar recipes: the Pendulum entry's values at 10k offline + 10k online steps, a budget this
 # CPU affords for the defaults ablation (about 0.7 core-hours a cell here: `sb3-offline experiment offline-to-online
 # --datasets sb3-offline/mountaincar-continuous/medium-v0 --algos calql --no-study-hyperparams --plan`).
+# The references' defaults stay here: with one of them changed at a time, 3 seeds each, no setting's final IQM nor
+# regret interval separates from the unchanged Cal-QL's (final 20.7 [4.3, 48.6]; no max target backup 40.9 [10.2,
+# 64.6], PyTorch's init and log-std -6.0 [-22.2, 8.3], rows at once 15.5 [7.2, 26.9]), as the results page's
+# calql-defaults-mountaincar table gives them (`sb3-offline report results -o docs/results.md`) from the run of
+#   sb3-offline experiment offline-to-online --datasets sb3-offline/mountaincar-continuous/medium-v0 --algos calql \
+#     --seeds 3 --no-study-hyperparams --ablate no-max-backup=calql.max_target_backup:False \
+#     "torch-init=calql.policy_kwargs:dict(net_arch=[256, 256], orthogonal_init=False, log_std_offset=None)" \
+#     "rows-at-once=calql.replay_buffer_kwargs:dict(complete_episodes=False)" --jobs 1 \
+#     -f results/calql-defaults-mountaincar
 sb3-offline/mountaincar-continuous/medium-v0: &calql_mountaincar
   <<: *calql_pendulum
   offline_steps: 10000
