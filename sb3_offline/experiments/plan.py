@@ -101,13 +101,11 @@ def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20,
     alone.learn(warmup)
     rounds = max(min(rounds, steps), 1)
     chunk = max(steps // rounds, 1)
-    spent_alone = spent_together = 0.0
+    alone_rates, together_rates = [], []
     for _ in range(rounds):
-        spent_alone += _timed_learn(alone, chunk) * chunk
-        start = time.process_time()
-        batch.learn(chunk, reset_num_timesteps=False)
-        spent_together += time.process_time() - start
-    return spent_together / (chunk * rounds) / len(cells), spent_alone / (chunk * rounds)
+        alone_rates.append(_timed_learn(alone, chunk))
+        together_rates.append(_timed_learn(batch, chunk))
+    return sum(together_rates) / rounds / len(cells), sum(alone_rates) / rounds
 
 
 def cell_seconds(cell: Cell, rates: dict[str, float], episode_steps: int, start: int = 0) -> float:
@@ -180,20 +178,16 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         return took.get(rate_key(cell, size[cell.name]))
 
     measured: dict[tuple[str, str, str], tuple[dict[str, float], int]] = {}
-    group_rates: dict[str, float | None] = {}  # per (label, data, group size): each seed's offline rate
-    alone_rates: dict[str, float] = {}  # and a seed's alone, timed in the same rounds
+    # per (label, data, group size): each seed's offline rate side by side, and a seed's alone in the same rounds
+    group_rates: dict[str, tuple[float, float] | None] = {}
     batched: dict[str, float] = {}  # a cell still to run, in a group of seeds -> that rate
     for group in (g for g in groups if size[g[0].name] > 1 and any(known(c) is None for c in g)):
         first = group[0]
         key = f"{first.protocol}/{first.label}/{first.dataset}/{len(group)} seeds side by side"
         if key not in group_rates:
-            rates = measure_batched_rate(group, steps)
-            group_rates[key] = rates[0] if rates is not None else None
-            if rates is not None:
-                alone_rates[key] = rates[1]
-        rate = group_rates[key]
-        if rate is not None:
-            batched.update({c.name: rate for c in group})
+            group_rates[key] = measure_batched_rate(group, steps)
+        if group_rates[key] is not None:
+            batched.update({c.name: group_rates[key][0] for c in group})
     rows = []
     for cell in cells:
         row: dict[str, Any] = {"cell": cell.name, "steps": cell.steps, "done": done[cell.name]}
@@ -229,14 +223,17 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
         row["rate"] = "measured"
         rows.append(row)
     todo = sum(r["seconds"] for r in rows if not r["done"])
-    side_by_side = {key: {"alone": alone, "side_by_side": group_rates[key], "speedup": round(alone / group_rates[key], 2)}
-                    for key, alone in alone_rates.items() if group_rates[key]}  # fmt: skip
+    side_by_side = {}
+    for key, rates in group_rates.items():
+        if rates is not None and rates[0] > 0:
+            together, alone = rates
+            side_by_side[key] = {"alone": alone, "side_by_side": together, "speedup": round(alone / together, 2)}
     return {
         "folder": os.path.abspath(folder),
         "processor": processor,
         "cells": rows,
         "rates": {**{"/".join(k): v[0] for k, v in measured.items()},
-                  **{k: {"offline": r} for k, r in group_rates.items() if r is not None},
+                  **{k: {"offline": r[0]} for k, r in group_rates.items() if r is not None},
                   **{_label(k): {"step": r} for k, r in took.items() if len(k) == 5}},
         **({"side_by_side": side_by_side} if side_by_side else {}),
         "cells_to_run": sum(not r["done"] for r in rows),

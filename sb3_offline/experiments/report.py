@@ -118,7 +118,7 @@ def _times(folder: str, cells: list[dict]) -> str:
             seconds += result["seconds"]
             cpu += result.get("cpu_seconds", result["seconds"])
             without_cpu += "cpu_seconds" not in result
-            if result.get("offline_cpu_seconds") is not None and "cpu_seconds" in result:
+            if result.get("offline_cpu_seconds") is not None:  # (counted only where every cell has cpu_seconds)
                 offline += float(result["offline_cpu_seconds"])
                 split += 1
     if without_cpu == finished:

@@ -268,19 +268,19 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
 
         callbacks: list[Any] = []
         switch = int(getattr(model, "offline_steps", 0)) if cell.protocol == "offline-to-online" else 0
-        if 0 < switch < cell.steps and offline_cpu[0] is None and model.num_timesteps == switch:
-            offline_cpu[0] = cpu_spent  # resumed from a checkpoint at the switch that predates the field
-        # before the checkpoints, so that one at the switch has it; a cell resumed past the switch from a checkpoint
-        # without it records none (its CPU time there is both phases')
-        if 0 < switch < cell.steps and offline_cpu[0] is None and model.num_timesteps < switch:
+        # (a cell resumed past the switch from a checkpoint without it records none: its CPU time is both phases')
+        if 0 < switch < cell.steps and offline_cpu[0] is None:
+            if model.num_timesteps == switch:  # resumed from a checkpoint at the switch that predates the field
+                offline_cpu[0] = cpu_spent
+            elif model.num_timesteps < switch:  # before the checkpoints, so that one at the switch has it
 
-            class PhaseClock(BaseCallback):  # after the evaluation callback: the switch's evaluation is offline time
-                def _on_step(self) -> bool:
-                    if offline_cpu[0] is None and self.num_timesteps >= switch:
-                        offline_cpu[0] = cpu_spent + time.process_time() - cpu_start
-                    return True
+                class PhaseClock(BaseCallback):  # after the evaluation callback: the switch's evaluation is offline
+                    def _on_step(self) -> bool:
+                        if offline_cpu[0] is None and self.num_timesteps >= switch:
+                            offline_cpu[0] = cpu_spent + time.process_time() - cpu_start
+                        return True
 
-            callbacks.append(PhaseClock())
+                callbacks.append(PhaseClock())
         if checkpoint_dir and checkpoint_freq > 0:
             callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env, extra=extra))
         run.train_and_evaluate(model, max(0, cell.steps - model.num_timesteps), evaluation, cell.eval_freq, callbacks,
@@ -945,7 +945,7 @@ def run_experiment(
     ``batch_seeds``: the unfinished cells that differ only by their seed (offline protocol) train
     side by side, one group per job (:func:`train_cells_together`), with one checkpoint for the whole group in
     ``folder/checkpoints/<algo>__<data>__seeds<s1-s2-...>/``; a collection of algorithm names: only theirs, the
-    others' seeds one by one (on a CPU, batching costs CQL and Cal-QL time: ``docs/guide/seeds.md``).
+    others' seeds one by one (on a CPU, batching costs CQL time on HalfCheetah's shapes: ``docs/guide/seeds.md``).
 
     ``checkpoint_freq`` > 0: each running cell saves a checkpoint every that many timesteps in
     ``folder/checkpoints/<cell>/`` and a rerun goes on from there (on Ray, the nodes must see ``folder``).
