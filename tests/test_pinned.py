@@ -86,6 +86,23 @@ def test_the_recorded_collections_start_as_the_shipped_checkpoints_act(env_key):
             np.testing.assert_allclose(again, actions[:n], atol=1e-5)
 
 
+def test_a_pinned_recipe_not_built_here_scores_as_its_build_does(tmp_path, monkeypatch):
+    """The results page normalizes a fresh clone's stored returns without building their datasets."""
+    from sb3_offline.datasets import normalized_score
+    from sb3_offline.datasets.loading import DatasetError, dataset_exists
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset_id, returns = "sb3-offline/cartpole/medium-replay-v0", [20.0, 150.0, 500.0]
+    before = normalized_score(dataset_id, returns)
+    assert not dataset_exists(dataset_id)  # nothing was built to score them
+    ds = _build("cartpole", "medium-replay")
+    lo, hi = ds.storage.metadata["ref_min_score"], ds.storage.metadata["ref_max_score"]
+    np.testing.assert_allclose(before, 100 * (np.asarray(returns) - lo) / (hi - lo))
+    np.testing.assert_allclose(normalized_score(dataset_id, returns), before)
+    with pytest.raises(DatasetError):  # an id that is neither on disk nor a pinned recipe still has no scores
+        normalized_score("sb3-offline-tests/absent/medium-v0", returns)
+
+
 def test_a_played_back_collection_is_the_checkpoint_s_own_rollout(tmp_path, monkeypatch):
     """On the machine that records it, playing ``rollouts.npz`` again writes what the checkpoint's rollout writes,
     field for field (a tiny behaviour pinned here)."""

@@ -808,19 +808,25 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
 
     :param dataset: a dataset id or ``MinariDataset`` (never built nor downloaded here), or :class:`OfflineData`:
         its dataset is opened by id when it is on disk; otherwise (data built in code, or a dataset since removed)
-        Minari's function is applied to the reference scores the data was loaded with.
+        Minari's function is applied to the reference scores the data was loaded with. A pinned recipe's id that is
+        not built on this machine takes the reference scores its build writes (the shipped behaviour's), so that
+        a fresh clone scores its results as the machine that trained them did.
     :param returns: one undiscounted episode return or an array of them.
     :return: a float for a single return, an array otherwise.
     :raises DatasetError: the dataset has no reference scores, or equal ones.
     """
+    from sb3_offline.datasets.recipes import reference_scores  # (recipes builds on this module)
+
+    # what get_normalized_score reads of a MinariDataset: its storage's metadata (and its id, for errors)
+    def metadata_only(name: str | None, metadata: dict[str, Any]) -> Any:
+        return SimpleNamespace(storage=SimpleNamespace(metadata=metadata), spec=SimpleNamespace(dataset_id=name))
+
     if isinstance(dataset, OfflineData):
         name = dataset.dataset_id
-        if name is not None and dataset_exists(name):
-            ds = open_stored(name)
-        else:  # what get_normalized_score reads of a MinariDataset: its storage's metadata (and its id, for errors)
-            ds = SimpleNamespace(
-                storage=SimpleNamespace(metadata=dict(dataset.metadata)), spec=SimpleNamespace(dataset_id=name)
-            )
+        ds = open_stored(name) if name is not None and dataset_exists(name) else metadata_only(name, dict(dataset.metadata))
+    elif isinstance(dataset, str) and not dataset_exists(dataset) and reference_scores(dataset) is not None:
+        name = dataset
+        ds = metadata_only(name, dict(zip(("ref_min_score", "ref_max_score"), reference_scores(dataset))))
     else:
         ds = open_stored(dataset)
         name = ds.id

@@ -265,6 +265,18 @@ def reference_returns(dataset_id: str) -> list[float] | None:
     return None if returns is None else [float(r) for r in returns]
 
 
+def reference_scores(dataset_id: str) -> tuple[float, float] | None:
+    """The reference scores (random, expert) that a build of a pinned recipe writes into its dataset: its shipped
+    behaviour's ``scores.json``, which a fresh clone has without building the dataset; ``None`` for other ids, or a
+    recipe not pinned."""
+    folder = pinned_folder(parse_recipe_id(dataset_id)[0]) if is_recipe_id(dataset_id) else None
+    if folder is None or not os.path.isfile(os.path.join(folder, "scores.json")):
+        return None
+    with open(os.path.join(folder, "scores.json")) as f:
+        scores = json.load(f)
+    return float(scores["random_score"]), float(scores["expert_score"])
+
+
 def reference_sha256(dataset_id: str) -> str | None:
     """The sha256 of a recipe dataset's pinned reference (the bytes a build here writes); ``None`` for other ids, or
     a recipe not pinned."""
