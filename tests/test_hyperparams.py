@@ -117,6 +117,18 @@ def test_cql_and_calql_values_are_corls():
     assert _params("cql", "D4RL/antmaze/large-diverse-v1")["normalize_observations"] is False
 
 
+def test_calql_takes_pytorch_s_init_on_the_pendulum_recipes_only():
+    # The Cal-QL defaults study (results/calql-defaults-*): PyTorch's init and log-std on Pendulum, the references'
+    # on MountainCar and the seed study's other envs, which inherit the Pendulum entry's other values.
+    torch_init = {"net_arch": [256, 256], "orthogonal_init": False, "log_std_offset": None}
+    for key in ("sb3-offline/pendulum/medium-v0", "sb3-offline/pendulum/medium-replay-v0", "Pendulum-v1"):
+        assert _params("calql", key)["policy_kwargs"] == torch_init, key
+    for key in ("sb3-offline/mountaincar-continuous/medium-v0", "sb3-offline/mountaincar-continuous/medium-replay-v0",
+                "LunarLanderContinuous-v3", "MountainCarContinuous-v0"):  # fmt: skip
+        p = _params("calql", key)
+        assert p["policy_kwargs"] == {"net_arch": [256, 256]} and (p["cql_alpha"], p["n_actions"]) == (5.0, 4), key
+
+
 def test_edac_and_sacn_values_are_corls():
     # CORL configs/offline/edac/hopper/medium_v2.yaml: num_critics 50; CORL's EDAC does not normalize observations.
     p = _params("edac", "mujoco/hopper/medium-v0")

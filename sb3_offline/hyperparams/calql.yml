@@ -24,6 +24,20 @@ sb3-offline/halfcheetah/medium-replay-v0: *calql_sb3_halfcheetah
 sb3-offline/halfcheetah/medium-expert-v0: *calql_sb3_halfcheetah
 
 # The seed study's environments and values (alpha 5, n 4), at the scale of this project's Pendulum recipes.
+# PyTorch's layer init and log-std head here, not the references' (orthogonal init, log-std offset): with one
+# reference default changed at a time, 3 seeds each, only that change separates from the unchanged Cal-QL, in both
+# the final IQM (-257.6 [-287.9, -220.1] against -406.6 [-485.7, -305.9]) and the regret (3302 [2695, 4445] against
+# 4857 [4702, 6037]); no max target backup (-328.6 [-445.9, -195.5], 5525 [5041, 6886]) and rows at once (-393.2
+# [-478.6, -258.4], 4611 [4611, 6351]) do not. The results page's calql-defaults-pendulum table gives them
+# (`sb3-offline report results -o docs/results.md`) from the run of
+#   sb3-offline experiment offline-to-online --datasets sb3-offline/pendulum/medium-replay-v0 --algos calql \
+#     --seeds 3 --no-study-hyperparams --ablate no-max-backup=calql.max_target_backup:False \
+#     "torch-init=calql.policy_kwargs:dict(net_arch=[256, 256], orthogonal_init=False, log_std_offset=None)" \
+#     "rows-at-once=calql.replay_buffer_kwargs:dict(complete_episodes=False)" --jobs 1 \
+#     -f results/calql-defaults-pendulum
+# This entry gives what that run's torch-init setting trained; its other finished cells read the entry before this
+# one (`git show 281c707:sb3_offline/hyperparams/calql.yml`), so that command, run again, refuses them: their model
+# arguments are no longer the entry's. The two changes went together; the study does not tell them apart.
 sb3-offline/pendulum/medium-v0: &calql_pendulum
   <<: *calql_defaults
   cql_alpha: 5.0
@@ -31,7 +45,7 @@ sb3-offline/pendulum/medium-v0: &calql_pendulum
   offline_steps: 20000
   online_steps: 10000
   normalize_observations: true
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[256, 256], orthogonal_init=False, log_std_offset=None)"
 sb3-offline/pendulum/medium-replay-v0: *calql_pendulum
 sb3-offline/pendulum/medium-expert-v0: *calql_pendulum
 sb3-offline/pendulum/expert-v0: *calql_pendulum
@@ -53,6 +67,7 @@ sb3-offline/mountaincar-continuous/medium-v0: &calql_mountaincar
   <<: *calql_pendulum
   offline_steps: 10000
   online_steps: 10000
+  policy_kwargs: "dict(net_arch=[256, 256])"
 sb3-offline/mountaincar-continuous/medium-replay-v0: *calql_mountaincar
 # The seed study's other environments, by env id and budget (200k offline steps,
 # Cal-QL then 200k online); datasets of your own, e.g. from SAC or AFU evaluation episodes.
@@ -60,6 +75,7 @@ LunarLanderContinuous-v3: &calql_seed_study
   <<: *calql_pendulum
   offline_steps: 200000
   online_steps: 200000
+  policy_kwargs: "dict(net_arch=[256, 256])"
 MountainCarContinuous-v0: *calql_seed_study
 
 # ---------------------------------------------------------------------------------------------------------------------
