@@ -684,6 +684,29 @@ def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_refe
     assert off_reference(folder, stored) == {} and "Not the published data" not in "\n".join(section(folder))
 
 
+def test_the_page_names_cells_trained_under_an_earlier_yml_entry(tmp_path, pendulum_small):
+    """A finished cell whose recorded model arguments are not what its settings give now (its yml entry changed
+    since) is named on its section, with the keys that moved, and the command refuses it as the note says."""
+    from sb3_offline.experiments.report import moved_arguments, section
+
+    folder = str(tmp_path / "run")
+    cells = [Cell("offline", "iql", seed, 20, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1, hyperparams=TINY)
+             for seed in (0, 1)]  # fmt: skip
+    run_experiment(cells, folder, jobs=0, progress=False)
+    stored = [runner.asdict(c) for c in cells]
+    assert moved_arguments(folder, stored) == {} and "earlier yml entry" not in "\n".join(section(folder))
+    path = os.path.join(folder, "cells", cells[1].name, "result.json")
+    result = json.load(open(path))
+    result["model_arguments"]["tau"] = result["model_arguments"]["tau"] * 2  # as the entry gave it then
+    json.dump(result, open(path, "w"))
+    assert moved_arguments(folder, stored) == {cells[1].name: ["tau"]}
+    text = "\n".join(section(folder))
+    assert "**Trained under an earlier yml entry:** 1 of its cells was trained with other model arguments (`tau`) " \
+           f"than the packaged yml gives it now ({cells[1].name})" in text  # fmt: skip
+    with pytest.raises(ValueError, match="other model arguments"):
+        run_experiment(cells, folder, jobs=0, progress=False)
+
+
 def test_ablate_adds_one_run_per_changed_setting_beside_the_unchanged_one(tmp_path, capsys):
     folder = tmp_path / "run"
     argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "ddpg", "--seeds", "1", "--steps", "100",

@@ -179,6 +179,44 @@ def _off_reference_lines(folder: str, cells: list[dict]) -> list[str]:
     return [*lines, ""] if lines else []
 
 
+def moved_arguments(folder: str, cells: list[dict]) -> dict[str, list[str]]:
+    """The finished ``cells`` of ``folder`` whose model arguments as their ``result.json`` records them
+    (``model_arguments``) are not what their settings give now, each with the keys that differ: a packaged yml entry
+    they read has changed since they trained. Cells that recorded none, or whose entry is gone, are not counted."""
+    from sb3_offline.experiments.runner import Cell, described_arguments, differing_arguments
+
+    moved: dict[str, list[str]] = {}
+    for cell in map(lambda c: Cell(**c), cells):
+        path = os.path.join(folder, "cells", cell.name, "result.json")
+        if not os.path.isfile(path):
+            continue
+        with open(path) as f:
+            result = json.load(f)
+        if result.get("model_arguments") is None:
+            continue
+        try:
+            now = described_arguments(cell, result.get("env_id"))
+        except (ValueError, KeyError):
+            continue
+        if differ := differing_arguments(result["model_arguments"], now):
+            moved[cell.name] = differ
+    return moved
+
+
+def _moved_arguments_lines(folder: str, cells: list[dict]) -> list[str]:
+    """The section's note on cells trained under an earlier yml entry (:func:`moved_arguments`); none when there are
+    none."""
+    moved = moved_arguments(folder, cells)
+    if not moved:
+        return []
+    keys = sorted({k for differ in moved.values() for k in differ})
+    return [f"**Trained under an earlier yml entry:** {_count(len(moved), 'of its cells was', 'of its cells were')} "
+            f"trained with other model arguments ({', '.join(f'`{k}`' for k in keys)}) than the packaged yml gives "
+            f"{'it' if len(moved) == 1 else 'them'} now ({', '.join(sorted(moved))}). Their numbers are of the "
+            "arguments each `result.json` records (`model_arguments`); the command, run again, refuses them "
+            "(`git log -p sb3_offline/hyperparams` shows the change).", ""]  # fmt: skip
+
+
 def _count(n: int, one: str, many: str) -> str:
     return f"{n} {one if n == 1 else many}"
 
@@ -334,7 +372,7 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".", sh
     progress = "" if finished_cells == len(cells) else (
         f" **In progress: {finished_cells} of its {len(cells)} cells have finished; the numbers below are theirs.**")
     lines += [f"Scale: {_scale(cells)}. {_times(folder, cells)}{progress}", ""]
-    lines += _off_reference_lines(folder, cells)
+    lines += _off_reference_lines(folder, cells) + _moved_arguments_lines(folder, cells)
     if experiment.get("command"):
         lines += ["```bash", experiment["command"], "```", ""]
     if not results:

@@ -864,11 +864,17 @@ def _resumable_arguments(where: str, cell: Cell, state: dict[str, Any], now: dic
     return stored
 
 
+def differing_arguments(stored: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """The keys of two :func:`described_arguments` (a cell's as recorded, and as its settings give them now) whose
+    values differ, sorted."""
+    same = lambda k: json.dumps(stored.get(k), sort_keys=True) == json.dumps(now.get(k), sort_keys=True)  # noqa: E731
+    return sorted(k for k in {*stored, *now} if not same(k))
+
+
 def _check_same_arguments(folder: str, cell: Cell, stored: dict[str, Any], now: dict[str, Any],
                           finished: bool = True) -> None:  # fmt: skip
     """The same cell settings can build another model when a yml entry it reads changed since it was trained."""
-    same = lambda k: json.dumps(stored.get(k), sort_keys=True) == json.dumps(now.get(k), sort_keys=True)  # noqa: E731
-    differ = sorted(k for k in {*stored, *now} if not same(k))
+    differ = differing_arguments(stored, now)
     if differ:
         details = "; ".join(f"{k}: {stored.get(k, '(not set)')!r} there, {now.get(k, '(not set)')!r} now" for k in differ)
         what = "the finished cell" if finished else "the checkpoint of the cell"
