@@ -809,8 +809,8 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     :param dataset: a dataset id or ``MinariDataset`` (never built nor downloaded here), or :class:`OfflineData`:
         its dataset is opened by id when it is on disk; otherwise (data built in code, or a dataset since removed)
         Minari's function is applied to the reference scores the data was loaded with. A pinned recipe's id that is
-        not built on this machine takes the reference scores its build writes (the shipped behaviour's), so that
-        a fresh clone scores its results as the machine that trained them did.
+        not on this machine takes the reference scores a build of it from the shipped behaviour writes (the default
+        build; one from a behaviour trained here, ``seed != 0`` or ``train_behaviour=True``, writes its own).
     :param returns: one undiscounted episode return or an array of them.
     :return: a float for a single return, an array otherwise.
     :raises DatasetError: the dataset has no reference scores, or equal ones.
@@ -824,9 +824,9 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     if isinstance(dataset, OfflineData):
         name = dataset.dataset_id
         ds = open_stored(name) if name is not None and dataset_exists(name) else metadata_only(name, dict(dataset.metadata))
-    elif isinstance(dataset, str) and not dataset_exists(dataset) and reference_scores(dataset) is not None:
+    elif isinstance(dataset, str) and dataset_state(dataset) == "absent" and (pinned := reference_scores(dataset)):
         name = dataset
-        ds = metadata_only(name, dict(zip(("ref_min_score", "ref_max_score"), reference_scores(dataset))))
+        ds = metadata_only(name, dict(zip(("ref_min_score", "ref_max_score"), pinned)))
     else:
         ds = open_stored(dataset)
         name = ds.id

@@ -272,9 +272,15 @@ def reference_scores(dataset_id: str) -> tuple[float, float] | None:
     folder = pinned_folder(parse_recipe_id(dataset_id)[0]) if is_recipe_id(dataset_id) else None
     if folder is None or not os.path.isfile(os.path.join(folder, "scores.json")):
         return None
-    with open(os.path.join(folder, "scores.json")) as f:
-        scores = json.load(f)
+    scores = behaviour_scores(folder)
     return float(scores["random_score"]), float(scores["expert_score"])
+
+
+def behaviour_scores(folder: str) -> dict[str, Any]:
+    """A behaviour folder's ``scores.json`` (its seed, the random and expert reference scores a build writes, the
+    checkpoints' evaluations)."""
+    with open(os.path.join(folder, "scores.json")) as f:
+        return json.load(f)
 
 
 def reference_sha256(dataset_id: str) -> str | None:
@@ -378,8 +384,7 @@ def _copy_behaviour(env_key: str, folder: str, target: str) -> None:
     with np.load(os.path.join(target, "replay.npz")) as saved:
         replay = dict(saved)
     if recipe.replay_actions_only and "observations" in replay:
-        with open(os.path.join(folder, "scores.json")) as f:
-            seed = int(json.load(f)["seed"])
+        seed = int(behaviour_scores(folder)["seed"])
         np.savez_compressed(os.path.join(target, "replay.npz"), **compact_replay(replay, recipe.env_id, seed))
     if recipe.action_grid_bits is None:
         record_rollouts(target, env_key)
@@ -720,8 +725,7 @@ def make_dataset(
         return ds
     recipe = RECIPE_ENVS[env_key]
     folder, pinned = behaviour_folder(env_key, seed, train_behaviour, verbose)
-    with open(os.path.join(folder, "scores.json")) as f:
-        scores = json.load(f)
+    scores = behaviour_scores(folder)
     start = time.time()
     env = gym.make(recipe.env_id)
     _log(verbose, f"collecting {dataset_id}" + (" from the pinned behaviour" if pinned else ""))

@@ -182,8 +182,9 @@ def _off_reference_lines(folder: str, cells: list[dict]) -> list[str]:
 def moved_arguments(folder: str, cells: list[dict]) -> dict[str, list[str]]:
     """The finished ``cells`` of ``folder`` whose model arguments as their ``result.json`` records them
     (``model_arguments``) are not what their settings give now, each with the keys that differ: a packaged yml entry
-    they read has changed since they trained. Cells that recorded none, or whose entry is gone, are not counted."""
-    from sb3_offline.experiments.runner import Cell, described_arguments, differing_arguments
+    they read has changed since they trained, and the command refuses them (the same comparison,
+    :func:`~sb3_offline.experiments.runner.recorded_arguments`). Cells that recorded none are not counted."""
+    from sb3_offline.experiments.runner import Cell, differing_arguments, recorded_arguments
 
     moved: dict[str, list[str]] = {}
     for cell in map(lambda c: Cell(**c), cells):
@@ -191,14 +192,8 @@ def moved_arguments(folder: str, cells: list[dict]) -> dict[str, list[str]]:
         if not os.path.isfile(path):
             continue
         with open(path) as f:
-            result = json.load(f)
-        if result.get("model_arguments") is None:
-            continue
-        try:
-            now = described_arguments(cell, result.get("env_id"))
-        except (ValueError, KeyError):
-            continue
-        if differ := differing_arguments(result["model_arguments"], now):
+            recorded = recorded_arguments(cell, json.load(f))
+        if recorded is not None and (differ := differing_arguments(*recorded)):
             moved[cell.name] = differ
     return moved
 

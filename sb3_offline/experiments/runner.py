@@ -850,8 +850,8 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
                 f"({details}). Give the new setting its own label (--ablate label=algo.key:value), or run into a new "
                 "folder (-f)."
             )
-        if "model_arguments" in result:  # (older results did not record them)
-            _check_same_arguments(folder, cell, result["model_arguments"], described_arguments(cell, result.get("env_id")))
+        if (recorded := recorded_arguments(cell, result)) is not None:
+            _check_same_arguments(folder, cell, *recorded)
 
 
 def _resumable_arguments(where: str, cell: Cell, state: dict[str, Any], now: dict[str, Any]) -> dict[str, Any]:
@@ -862,6 +862,14 @@ def _resumable_arguments(where: str, cell: Cell, state: dict[str, Any], now: dic
         return now
     _check_same_arguments(where, cell, stored, now, finished=False)
     return stored
+
+
+def recorded_arguments(cell: Cell, result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """A finished cell's model arguments as its ``result.json`` (``result``) records them, and as its settings give
+    them now (:func:`described_arguments`); ``None`` for a result of an older version, which recorded none."""
+    if result.get("model_arguments") is None:
+        return None
+    return result["model_arguments"], described_arguments(cell, result.get("env_id"))
 
 
 def differing_arguments(stored: dict[str, Any], now: dict[str, Any]) -> list[str]:

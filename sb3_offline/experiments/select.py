@@ -185,14 +185,21 @@ def load_candidates(folder: str) -> list[dict[str, Any]]:
             continue
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             result = json.load(f)
+        behaviour = (result.get("dataset_fingerprint") or {}).get("behaviour")  # a recipe's: pinned or local
         for record in result.get("candidates", []):
             out.append({"algo": cell.algo, "variant": cell.variant, "seed": cell.seed, "dataset": cell.dataset,
-                        **record})  # fmt: skip
+                        "behaviour": behaviour, **record})  # fmt: skip
     return out
 
 
-def _score_scale(dataset: str, normalized_score):
-    """Returns -> the scale regret is measured in: normalized score where the dataset has reference scores."""
+def _score_scale(dataset: str, normalized_score, pinned: bool = True):
+    """Returns -> the scale regret is measured in: normalized score where the dataset has reference scores. Where
+    the dataset is not on this machine, a pinned recipe's are the shipped behaviour's, which are the cells' data's
+    only when they were trained on its build (``pinned``): else regret is in return units."""
+    from sb3_offline.datasets.loading import dataset_exists
+
+    if not pinned and not dataset_exists(dataset):
+        return (lambda r: np.asarray(r, float)), "return"
     try:
         normalized_score(dataset, np.zeros(1))
     except Exception:  # no reference scores: regret in return units
@@ -211,7 +218,7 @@ def selection_results(folder: str, bandit_pulls: int = 200, bandit_trials: int =
     candidates = load_candidates(folder)
     for dataset in sorted({c["dataset"] for c in candidates}):
         pool = [c for c in candidates if c["dataset"] == dataset]
-        scale, unit = _score_scale(dataset, normalized_score)
+        scale, unit = _score_scale(dataset, normalized_score, all(c["behaviour"] == "pinned" for c in pool))
         names = sorted({k for c in pool for k in c["estimates"]}, key=lambda n: (ESTIMATORS + ("fqe",)).index(n))
         seeds = sorted({c["seed"] for c in pool})
         per_seed: dict[str, dict[str, list[float]]] = {n: {"spearman": [], "regret@1": [], "regret@3": [],

@@ -37,7 +37,8 @@ sb3-offline/halfcheetah/medium-expert-v0: *calql_sb3_halfcheetah
 #     -f results/calql-defaults-pendulum
 # This entry gives what that run's torch-init setting trained; its other finished cells read the entry before this
 # one (`git show 281c707:sb3_offline/hyperparams/calql.yml`), so that command, run again, refuses them: their model
-# arguments are no longer the entry's. The two changes went together; the study does not tell them apart.
+# arguments are no longer the entry's. The two changes went together; the study does not tell them apart. With 3
+# seeds an interval spans the seeds' finals: each of its 3 ends above each of the unchanged Cal-QL's 3.
 sb3-offline/pendulum/medium-v0: &calql_pendulum
   <<: *calql_defaults
   cql_alpha: 5.0
