@@ -101,14 +101,14 @@ def test_a_pinned_recipe_not_built_here_scores_as_its_build_does(tmp_path, monke
     np.testing.assert_allclose(normalized_score(dataset_id, returns), before)
     with pytest.raises(DatasetError):  # an id that is neither on disk nor a pinned recipe still has no scores
         normalized_score("sb3-offline-tests/absent/medium-v0", returns)
-    # the selection tables: the shipped scores stand for the cells' data only when they trained on its build
-    from sb3_offline.experiments.select import _score_scale
-
     with open(os.path.join(str(tmp_path), *dataset_id.split("/"), "data", "metadata.json"), "w") as f:
         f.write("{not json")
     with pytest.raises(DatasetError):  # a broken build on disk is not taken for an absent one
         normalized_score(dataset_id, returns)
     shutil.rmtree(os.path.join(str(tmp_path), *dataset_id.split("/")))
+    # the selection tables: the shipped scores stand for the cells' data only when they trained on its build
+    from sb3_offline.experiments.select import _score_scale
+
     scale, unit = _score_scale(dataset_id, normalized_score, pinned=True)
     assert unit == "normalized score" and np.allclose(scale(returns), before)
     scale, unit = _score_scale(dataset_id, normalized_score, pinned=False)  # a behaviour trained where they ran
