@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_offline.registry import ALGOS, DISCRETE_ALGOS, SB3_ALGOS, algo_class
+from sb3_offline.registry import DECLARATIONS, SB3_ALGOS, algo_class, names
 from sb3_offline.run import make_env
 from sb3_offline.run.train import check_device, check_model_path, env_id_of
 
@@ -94,9 +94,9 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
             check_model_path(args.policy, "--policy")
             name = args.policy_algo
-            cls = algo_class(name) if name in {**ALGOS, **DISCRETE_ALGOS} else getattr(stable_baselines3, name.upper(), None)
+            cls = algo_class(name) if name in DECLARATIONS else getattr(stable_baselines3, name.upper(), None)
             if cls is None:
-                raise CLIError(f"--policy-algo {name!r}: not one of {', '.join(ALGOS)} nor an SB3 algorithm")
+                raise CLIError(f"--policy-algo {name!r}: not one of {', '.join(DECLARATIONS)} nor an SB3 algorithm")
             policy = cls.load(args.policy, device="cpu")
         ds = collect_dataset(
             args.dataset_id,
@@ -161,14 +161,33 @@ def _check_hyperparam_names(protocol: str, algos: list[str], hyperparams: dict[s
             check_names(cls, [name], label if label.startswith("--") else f"--ablate {label}")
 
 
+# What each protocol asks of an algorithm's declaration (sb3_offline.common.declaration.Algorithm), and in words.
+PROTOCOL_NEEDS = {
+    "offline": ({"offline": True}, "trains on a dataset"),
+    "select": ({"offline": True, "discrete": False}, "trains offline, with Box actions"),
+    "offline-to-online": ({"offline": True, "online": True}, "trains on a dataset, then online"),
+    "uniform": ({"online": True}, "trains online"),
+}
+
+
+def _check_protocol(protocol: str, name: str) -> None:
+    """Refuse one of this package's algorithms that ``protocol`` cannot train, naming those it can."""
+    if name not in DECLARATIONS or protocol not in PROTOCOL_NEEDS:
+        return
+    needs, words = PROTOCOL_NEEDS[protocol]
+    if any(getattr(DECLARATIONS[name], flag) != value for flag, value in needs.items()):
+        raise CLIError(f"the {protocol} protocol {words}: {name!r} does not; it takes {', '.join(names(**needs))}")
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
     from sb3_offline.experiments.runner import Cell, run_experiment
 
     _experiment_extras()
     for name in args.algos:
-        if name not in ALGOS and name not in SB3_ALGOS and name not in DISCRETE_ALGOS:
-            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*ALGOS, *DISCRETE_ALGOS, *SB3_ALGOS])}")
+        if name not in DECLARATIONS and name not in SB3_ALGOS:
+            raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*DECLARATIONS, *SB3_ALGOS])}")
+        _check_protocol(args.protocol, name)
     if args.protocol == "offline" and any(name in SB3_ALGOS for name in args.algos):  # o2o: sac is SAC-N 2
         raise CLIError("the offline protocol trains on a dataset: SB3's sac / td3 / ddpg cannot (use sacn for SAC-N)")
     batch_seeds = getattr(args, "batch_seeds", None)  # None: not given; []: every algorithm; else those named
@@ -295,8 +314,7 @@ def cmd_select(args: argparse.Namespace) -> int:
 
     _experiment_extras()
     for name in args.algos:
-        if name not in ALGOS:
-            raise CLIError(f"the select protocol trains offline: {name!r} is not one of {', '.join(ALGOS)}")
+        _check_protocol("select", name)
     grid = [(f"--grid {algo}.{key}", algo, key, None) for algo, keys in (args.grid or {}).items() for key in keys]
     _check_hyperparam_names("select", args.algos, dict(args.hyperparams or {}), grid)
     cells = [
@@ -502,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train an algorithm on a dataset (then online, if configured)")
-    train.add_argument("--algo", required=True, choices=[*ALGOS, *DISCRETE_ALGOS])
+    train.add_argument("--algo", required=True, choices=list(DECLARATIONS))
     train.add_argument("--dataset", help="Minari dataset id (recipe ids are built on first use); omit to train online")
     train.add_argument("--env", help="env id for online steps and evaluation (default: the dataset's eval env)")
     train.add_argument("-conf", "--conf-file", help="hyperparameter YAML (default: the packaged <algo>.yml)")
@@ -549,7 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     collect.set_defaults(func=cmd_collect)
 
     evaluate = sub.add_parser("evaluate", help="evaluate a saved model")
-    evaluate.add_argument("--algo", required=True, choices=[*ALGOS, *DISCRETE_ALGOS])
+    evaluate.add_argument("--algo", required=True, choices=list(DECLARATIONS))
     evaluate.add_argument("--model", required=True, help="path of the saved model zip")
     evaluate.add_argument("--env")
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")

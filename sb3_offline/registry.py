@@ -1,32 +1,45 @@
 """The algorithms by name, once for every front end: ``sb3-offline``'s verbs, the experiments runner, RL Zoo.
 
-Names are RL Zoo's style (lower case). This package's classes are imported on first use, so that naming one does not
-import them all; SB3's own off-policy algorithms (``sac``, ``td3``, ``ddpg``) are there for the seed study's
-protocols, which compare against them.
+Each algorithm is declared once, in its own folder (``ALGORITHMS`` in ``sb3_offline/<folder>/__init__.py``, an
+:class:`~sb3_offline.common.declaration.Algorithm` each); this module finds those declarations and derives the tables
+below from them, so adding an algorithm edits nothing here (``docs/guide/contributing.md``). SB3's own off-policy
+algorithms (``sac``, ``td3``, ``ddpg``) are here too, for the seed study's protocols, which compare against them.
 """
 
 from __future__ import annotations
 
 import importlib
+import pkgutil
 from typing import Any
 
-# This package's algorithms: name -> "module:class".
-ALGOS = {
-    "iql": "sb3_offline.iql:IQL",
-    "edac": "sb3_offline.edac:EDAC",
-    "sacn": "sb3_offline.edac:SACN",
-    "cql": "sb3_offline.calql:CQL",
-    "calql": "sb3_offline.calql:CalQL",
-    "afu": "sb3_offline.afu:AFU",
-}
-# This package's Discrete-action algorithms (SB3's DQN network), apart: the continuous ones' checks and RL Zoo
-# samplers iterate over ALGOS.
-DISCRETE_ALGOS = {
-    "discrete_cql": "sb3_offline.discrete:DiscreteCQL",
-    "discrete_bcq": "sb3_offline.discrete:DiscreteBCQ",
-    "discrete_iql": "sb3_offline.discrete:DiscreteIQL",
-    "discrete_qrcql": "sb3_offline.discrete.qrcql:DiscreteQRCQL",
-}
+import sb3_offline
+from sb3_offline.common.declaration import Algorithm
+
+# The package's folders that are not algorithms (its layers and tools). Every other folder declares ALGORITHMS.
+NOT_ALGORITHMS = frozenset({"common", "datasets", "envs", "experiments", "hyperparams", "ope", "run", "zoo"})
+
+
+def _declarations() -> dict[str, Algorithm]:
+    found: dict[str, Algorithm] = {}
+    for module in sorted(pkgutil.iter_modules(sb3_offline.__path__), key=lambda m: m.name):
+        if not module.ispkg or module.name in NOT_ALGORITHMS or module.name.startswith("_"):
+            continue
+        folder = importlib.import_module(f"sb3_offline.{module.name}")
+        declared = getattr(folder, "ALGORITHMS", None)
+        if not declared or not all(isinstance(a, Algorithm) for a in declared):
+            raise ImportError(f"sb3_offline/{module.name}/__init__.py declares no ALGORITHMS = (Algorithm(...), ...): "
+                              "every algorithm folder declares its algorithms (docs/guide/contributing.md)")  # fmt: skip
+        for algorithm in declared:
+            if algorithm.name in found:
+                raise ImportError(f"two algorithms are named {algorithm.name!r} (sb3_offline/{module.name})")
+            found[algorithm.name] = algorithm
+    return found
+
+
+# Every algorithm of this package, by name, in the folders' order; then the Box-action and the Discrete-action ones.
+DECLARATIONS: dict[str, Algorithm] = _declarations()
+ALGOS: dict[str, Algorithm] = {name: a for name, a in DECLARATIONS.items() if not a.discrete}
+DISCRETE_ALGOS: dict[str, Algorithm] = {name: a for name, a in DECLARATIONS.items() if a.discrete}
 # SB3's off-policy algorithms the experiments compare against (online only: they train on no dataset).
 SB3_ALGOS = {"sac": "stable_baselines3:SAC", "td3": "stable_baselines3:TD3", "ddpg": "stable_baselines3:DDPG"}
 
@@ -41,14 +54,27 @@ class UnknownAlgorithmError(ValueError):
     """An algorithm name that is in neither table."""
 
 
+def names(**flags: bool) -> list[str]:
+    """This package's algorithms whose declaration has every flag given (``names(offline=True, discrete=False)``)."""
+    return [name for name, a in DECLARATIONS.items() if all(getattr(a, flag) == value for flag, value in flags.items())]
+
+
+def declaration(name: str) -> Algorithm:
+    """The declaration of this package's algorithm ``name``."""
+    if name not in DECLARATIONS:
+        raise UnknownAlgorithmError(f"unknown algorithm {name!r}; available: {', '.join(DECLARATIONS)}")
+    return DECLARATIONS[name]
+
+
 def algo_class(name: str, sb3: bool = True) -> type:
-    """The class of the algorithm ``name`` (one of :data:`ALGOS` or :data:`DISCRETE_ALGOS`, or with ``sb3`` one of
-    :data:`SB3_ALGOS`)."""
-    table = {**ALGOS, **DISCRETE_ALGOS, **(SB3_ALGOS if sb3 else {})}
-    if name not in table:
-        raise UnknownAlgorithmError(f"unknown algorithm {name!r}; available: {', '.join(table)}")
-    module, _, attr = table[name].partition(":")
-    return getattr(importlib.import_module(module), attr)
+    """The class of the algorithm ``name`` (one of :data:`DECLARATIONS`, or with ``sb3`` one of :data:`SB3_ALGOS`)."""
+    if sb3 and name in SB3_ALGOS:
+        module, _, attr = SB3_ALGOS[name].partition(":")
+        return getattr(importlib.import_module(module), attr)
+    if name not in DECLARATIONS:
+        known = [*DECLARATIONS, *(SB3_ALGOS if sb3 else {})]
+        raise UnknownAlgorithmError(f"unknown algorithm {name!r}; available: {', '.join(known)}")
+    return DECLARATIONS[name].load()
 
 
 def int_steps(params: dict[str, Any]) -> dict[str, Any]:

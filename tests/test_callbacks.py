@@ -3,7 +3,7 @@ import os
 import gymnasium as gym
 import numpy as np
 import pytest
-from algorithms import MODEL_LIST
+from algorithms import IDS, MODEL_LIST
 from stable_baselines3.common.callbacks import (
     BaseCallback,
     CallbackList,
@@ -12,8 +12,6 @@ from stable_baselines3.common.callbacks import (
     StopTrainingOnRewardThreshold,
 )
 from stable_baselines3.common.monitor import Monitor
-
-IDS = [cls.__name__ for cls, _ in MODEL_LIST]
 
 
 class Recorder(BaseCallback):

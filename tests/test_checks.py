@@ -14,9 +14,10 @@ from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.checks import TrainingDivergedError
 from sb3_offline.datasets import collect_dataset, load_offline_data, normalized_score
 from sb3_offline.datasets.loading import DatasetError
+from sb3_offline.registry import DECLARATIONS
 
 TINY = dict(policy_kwargs=dict(net_arch=[16, 16]))
-ALGOS = [IQL, EDAC, SACN, CQL, CalQL, AFU]
+ALGOS = [a.load() for a in DECLARATIONS.values() if not a.discrete]  # every Box-action algorithm declared
 
 
 @pytest.mark.parametrize(

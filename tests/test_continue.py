@@ -5,13 +5,11 @@ import dataclasses
 
 import pytest
 import torch as th
-from algorithms import MODEL_LIST
+from algorithms import IDS, MODEL_LIST, settings_of
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_offline import IQL, CalQL
 from sb3_offline.datasets import DatasetError, OfflineData, load_offline_data
-
-IDS = [cls.__name__ for cls, _ in MODEL_LIST]
 
 
 class PhaseCounter(BaseCallback):
@@ -45,7 +43,7 @@ def test_a_loaded_model_does_not_run_its_offline_phase_again(cls, kwargs, pendul
 
 def test_a_model_stopped_inside_its_offline_phase_finishes_it_then_goes_online(pendulum_small, tmp_path):
     th.set_num_threads(1)
-    model = IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=30, online_steps=10, **MODEL_LIST[0][1])
+    model = IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=30, online_steps=10, **settings_of("iql"))
     model.learn(12)
     model.save(tmp_path / "m")
     loaded = IQL.load(tmp_path / "m", env="Pendulum-v1")
@@ -56,7 +54,7 @@ def test_a_model_stopped_inside_its_offline_phase_finishes_it_then_goes_online(p
 
 
 def test_learn_twice_goes_on_through_the_offline_phase(pendulum_small):
-    model = IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=50, **MODEL_LIST[0][1])
+    model = IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=50, **settings_of("iql"))
     model.learn(20)
     model.learn(20)
     assert model.num_timesteps == 40 and model.offline_steps_done == 40 and model._n_updates == 40
@@ -65,7 +63,7 @@ def test_learn_twice_goes_on_through_the_offline_phase(pendulum_small):
 
 
 def test_a_model_saved_before_the_count_takes_it_from_its_timesteps(pendulum_small, tmp_path):
-    model = IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=30, **MODEL_LIST[0][1])
+    model = IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=30, **settings_of("iql"))
     model.learn(30)
     del model.offline_steps_done  # as in a zip written before the attribute existed
     model.save(tmp_path / "old")
@@ -95,7 +93,7 @@ def test_a_model_trained_on_filtered_data_asks_for_it_again(make_subset, pendulu
     subset = _first_episodes(full, 5)
     if make_subset == "dataclasses.replace":  # keeps from_id=True: the row count tells
         subset = dataclasses.replace(full, packed=subset.packed, episode_ends=subset.episode_ends)
-    kwargs = {**MODEL_LIST[4][1]}
+    kwargs = settings_of("calql")
     model = CalQL("MlpPolicy", "Pendulum-v1", dataset=subset, offline_steps=20, online_steps=10, **kwargs)
     model.learn()
     model.save(tmp_path / "m")
@@ -116,7 +114,7 @@ def test_a_model_trained_on_filtered_data_asks_for_it_again(make_subset, pendulu
 
 
 def test_the_whole_dataset_is_read_again_from_its_id(pendulum_small, tmp_path):
-    model = IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=20, online_steps=10, **MODEL_LIST[0][1])
+    model = IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=20, online_steps=10, **settings_of("iql"))
     assert model.dataset_reloadable and model.dataset_transitions == pendulum_small.total_steps
     model.learn()
     model.save(tmp_path / "m")
@@ -126,7 +124,7 @@ def test_the_whole_dataset_is_read_again_from_its_id(pendulum_small, tmp_path):
 
 
 def test_an_online_model_given_a_dataset_later_runs_its_offline_steps(pendulum_small, tmp_path):
-    online = IQL("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=30, **MODEL_LIST[0][1])
+    online = IQL("MlpPolicy", "Pendulum-v1", offline_steps=0, online_steps=30, **settings_of("iql"))
     online.learn()
     online.save(tmp_path / "online")
     loaded = IQL.load(tmp_path / "online", env="Pendulum-v1", dataset=pendulum_small.id, offline_steps=20)

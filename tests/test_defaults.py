@@ -5,15 +5,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from algorithms import MODEL_LIST
+from algorithms import IDS, MODEL_LIST
 from stable_baselines3.common.logger import configure
 
 from sb3_offline import CQL, IQL, CalQL
 from sb3_offline.common.buffers import OfflineReplayBuffer, discounted_returns_to_go
 from sb3_offline.common.dataset_binding import reward_normalizer
 from sb3_offline.datasets import load_offline_data
-
-IDS = [f"{cls.__name__}-{kw.get('variant', '')}" for cls, kw in MODEL_LIST]
 
 
 def _buffer(data, seed):

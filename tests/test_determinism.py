@@ -1,8 +1,6 @@
 import pytest
 import torch as th
-from algorithms import MODEL_LIST
-
-IDS = [cls.__name__ for cls, _ in MODEL_LIST]
+from algorithms import IDS, MODEL_LIST
 
 
 @pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)

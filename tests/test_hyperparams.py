@@ -10,14 +10,11 @@ import re
 import pytest
 import yaml
 
-from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.checks import check_hyperparameters
-from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL, DiscreteQRCQL
 from sb3_offline.hyperparams import HYPERPARAMS_DIR, load_hyperparams
+from sb3_offline.registry import DECLARATIONS
 
-CLASSES = {"iql": IQL, "cql": CQL, "calql": CalQL, "edac": EDAC, "sacn": SACN, "afu": AFU,
-           "discrete_cql": DiscreteCQL, "discrete_bcq": DiscreteBCQ, "discrete_iql": DiscreteIQL,
-           "discrete_qrcql": DiscreteQRCQL}  # fmt: skip
+CLASSES = {name: a.load() for name, a in DECLARATIONS.items()}  # every algorithm declared
 YML_FILES = sorted(name for name in os.listdir(HYPERPARAMS_DIR) if name.endswith(".yml"))
 
 
@@ -31,6 +28,7 @@ ENTRIES = [(name[: -len(".yml")], key) for name in YML_FILES for key in _table(n
 
 def test_every_file_has_a_class():
     assert {name[: -len(".yml")] for name in YML_FILES} <= set(CLASSES)
+    assert {a.yml_name for a in DECLARATIONS.values()} <= set(YML_FILES)  # and every algorithm has its file
     assert {"iql.yml", "cql.yml", "calql.yml", "edac.yml", "sacn.yml"} <= set(YML_FILES)
 
 

@@ -2,13 +2,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from algorithms import MODEL_LIST
+from algorithms import IDS, MODEL_LIST
 
 from sb3_offline import CalQL
 from sb3_offline.datasets import DatasetError
 from sb3_offline.iql import IQL
-
-IDS = [cls.__name__ for cls, _ in MODEL_LIST]
 
 
 @pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)

@@ -1,9 +1,7 @@
 import numpy as np
 import pytest
 import torch as th
-from algorithms import MODEL_LIST
-
-IDS = [cls.__name__ for cls, _ in MODEL_LIST]
+from algorithms import IDS, MODEL_LIST
 
 
 def _params(model):

@@ -4,23 +4,17 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from algorithms import named_settings
 from stops import stop_after_checkpoint
 
-from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
+from sb3_offline import IQL
 from sb3_offline.common.replica_layers import ReplicaEnsembleLinear, ReplicaGenerators, ReplicaLinear
 from sb3_offline.common.seed_batch import SeedBatch
 from sb3_offline.common.torch_layers import EnsembleLinear
-from sb3_offline.discrete import DiscreteBCQ, DiscreteCQL, DiscreteIQL, DiscreteQRCQL
+from sb3_offline.discrete import DiscreteCQL, DiscreteIQL, DiscreteQRCQL
 
-ALGORITHMS = {
-    "iql": (IQL, {}),
-    "afu": (AFU, {}),
-    "sacn": (SACN, {"n_critics": 2}),
-    "edac": (EDAC, {"n_critics": 3}),
-    "cql": (CQL, {"n_actions": 4}),
-    "cql-lagrange": (CQL, {"n_actions": 4, "lagrange": True, "target_action_gap": 5.0}),
-    "calql": (CalQL, {"n_actions": 4}),
-}
+# Every algorithm declared seeds-side-by-side, and its variants (afu-variant, cql-lagrange, ...).
+ALGORITHMS = named_settings(seed_batch=True, discrete=False)
 
 
 def _kwargs(dataset, steps: int, **extra):
@@ -52,7 +46,7 @@ def test_batched_replicas_reproduce_separate_seeded_runs(name, pendulum_small):
         assert th.equal(model.replay_buffer.generator.get_state(), alone.replay_buffer.generator.get_state())
 
 
-DISCRETE = {"cql": DiscreteCQL, "bcq": DiscreteBCQ, "iql": DiscreteIQL, "qrcql": DiscreteQRCQL}
+DISCRETE = {name: cls for name, (cls, _) in named_settings(seed_batch=True, discrete=True).items()}
 
 
 @pytest.mark.parametrize("name", list(DISCRETE))

@@ -13,22 +13,15 @@ import yaml
 pytest.importorskip("rl_zoo3")
 optuna = pytest.importorskip("optuna")
 
-from sb3_offline.registry import algo_class  # noqa: E402
+from algorithms import cli_params  # noqa: E402
+
+from sb3_offline.registry import DECLARATIONS, algo_class, names  # noqa: E402
 from sb3_offline.zoo import register  # noqa: E402
 from sb3_offline.zoo.enjoy import main as enjoy  # noqa: E402
 from sb3_offline.zoo.train import main as train  # noqa: E402
 
-TINY = {
-    "iql": [],
-    "edac": ["n_critics:3"],
-    "sacn": ["n_critics:2"],
-    "cql": ["n_actions:2"],
-    "calql": ["n_actions:2"],
-    "afu": [],
-}
-DISCRETE = {"discrete_cql": ["target_update_interval:50"], "discrete_bcq": ["target_update_interval:50"],
-            "discrete_iql": [],
-            "discrete_qrcql": ["target_update_interval:50", "policy_kwargs:dict(net_arch=[32,32],n_quantiles=8)"]}  # fmt: skip
+TINY = names(discrete=False)  # every algorithm declared, from its declaration (sb3_offline.registry)
+DISCRETE = names(discrete=True)
 
 
 @pytest.fixture(autouse=True)
@@ -37,7 +30,9 @@ def one_thread():
 
 
 def _train(algo, dataset, folder, *extra, steps=("offline_steps:200", "online_steps:100")):
-    params = ["batch_size:32", "policy_kwargs:dict(net_arch=[32,32])", *steps, *{**TINY, **DISCRETE}[algo]]
+    if not DECLARATIONS[algo].online:
+        steps = tuple(s for s in steps if not s.startswith("online_steps"))
+    params = [*cli_params(algo), *steps]
     argv = ["--algo", algo, "--dataset", dataset, "-f", str(folder), "--seed", "3", "--eval-episodes", "1"]
     train([*argv, "--eval-freq", "150", *extra, "-params", *params])
 

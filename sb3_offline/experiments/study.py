@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from sb3_offline.registry import DECLARATIONS
+
 COMMON: dict[str, Any] = {
     "learning_rate": 3e-4,
     "gamma": 0.99,
@@ -23,11 +25,8 @@ COMMON: dict[str, Any] = {
     "tau": 0.01,
     "policy_kwargs": {"net_arch": [256, 256]},
 }
-PER_ALGO: dict[str, dict[str, Any]] = {
-    "afu": {"rho": 0.5},
-    "iql": {"expectile": 0.9, "beta": 3.0},
-    "calql": {"cql_alpha": 5.0, "n_actions": 4},
-}
+# Each algorithm's own settings from the study are in its declaration (``study=``).
+PER_ALGO: dict[str, dict[str, Any]] = {name: dict(a.study) for name, a in DECLARATIONS.items() if a.study}
 
 
 def study_hyperparams(algo: str) -> dict[str, Any]:

@@ -12,7 +12,7 @@ Both run RL Zoo's own ``train`` / ``enjoy`` (its ``ExperimentManager``, log layo
 
 from __future__ import annotations
 
-from sb3_offline.registry import ALGOS, DISCRETE_ALGOS, algo_class
+from sb3_offline.registry import DECLARATIONS, algo_class
 
 
 def _import_zoo():
@@ -32,7 +32,7 @@ def register() -> dict[str, type]:
     rl_zoo3 = _import_zoo()
     from sb3_offline.zoo.hyperparams_opt import CONVERTERS, SAMPLERS
 
-    added = {name: algo_class(name) for name in (*ALGOS, *DISCRETE_ALGOS)}
+    added = {name: algo_class(name) for name in DECLARATIONS}
     rl_zoo3.utils.ALGOS.update(added)
     rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER.update(SAMPLERS)
     rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update(CONVERTERS)
