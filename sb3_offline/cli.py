@@ -164,7 +164,7 @@ def _check_hyperparam_names(protocol: str, algos: list[str], hyperparams: dict[s
 # What each protocol asks of an algorithm's declaration (sb3_offline.common.declaration.Algorithm), and in words.
 PROTOCOL_NEEDS = {
     "offline": ({"offline": True}, "trains on a dataset"),
-    "select": ({"offline": True, "discrete": False}, "trains offline, with Box actions"),
+    "select": ({"offline": True, "box": True}, "trains offline, with Box actions"),
     "offline-to-online": ({"offline": True, "online": True}, "trains on a dataset, then online"),
     "uniform": ({"online": True}, "trains online"),
 }

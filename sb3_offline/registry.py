@@ -36,9 +36,10 @@ def _declarations() -> dict[str, Algorithm]:
     return found
 
 
-# Every algorithm of this package, by name, in the folders' order; then the Box-action and the Discrete-action ones.
+# Every algorithm of this package, by name, in the folders' order; then the Box-action and the Discrete-action ones
+# (an algorithm that takes both, BC, is in both).
 DECLARATIONS: dict[str, Algorithm] = _declarations()
-ALGOS: dict[str, Algorithm] = {name: a for name, a in DECLARATIONS.items() if not a.discrete}
+ALGOS: dict[str, Algorithm] = {name: a for name, a in DECLARATIONS.items() if a.box}
 DISCRETE_ALGOS: dict[str, Algorithm] = {name: a for name, a in DECLARATIONS.items() if a.discrete}
 # SB3's off-policy algorithms the experiments compare against (online only: they train on no dataset).
 SB3_ALGOS = {"sac": "stable_baselines3:SAC", "td3": "stable_baselines3:TD3", "ddpg": "stable_baselines3:DDPG"}
@@ -55,7 +56,7 @@ class UnknownAlgorithmError(ValueError):
 
 
 def names(**flags: bool) -> list[str]:
-    """This package's algorithms whose declaration has every flag given (``names(offline=True, discrete=False)``)."""
+    """This package's algorithms whose declaration has every flag given (``names(offline=True, box=True)``)."""
     return [name for name, a in DECLARATIONS.items() if all(getattr(a, flag) == value for flag, value in flags.items())]
 
 

@@ -45,9 +45,12 @@ def named_settings(**flags: bool) -> dict[str, tuple[type, dict[str, Any]]]:
     return out
 
 
-# (class, constructor kwargs small enough for a test): every Box-action algorithm and variant.
-MODEL_LIST = model_list(discrete=False)
+# (class, constructor kwargs small enough for a test): every Box-action algorithm and variant; ONLINE_LIST those that
+# go on online (BC does not), for the tests of both phases.
+MODEL_LIST = model_list(box=True)
 IDS = ids(MODEL_LIST)
+ONLINE_LIST = model_list(box=True, online=True)
+ONLINE_IDS = ids(ONLINE_LIST)
 
 
 def settings_of(name: str, **over: Any) -> dict[str, Any]:

@@ -3,7 +3,7 @@ import os
 import gymnasium as gym
 import numpy as np
 import pytest
-from algorithms import IDS, MODEL_LIST
+from algorithms import IDS, MODEL_LIST, ONLINE_IDS, ONLINE_LIST
 from stable_baselines3.common.callbacks import (
     BaseCallback,
     CallbackList,
@@ -24,7 +24,7 @@ class Recorder(BaseCallback):
         return True
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_callbacks_work_in_both_phases(cls, kwargs, pendulum_small, tmp_path):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=40, online_steps=40, **kwargs)
     recorder = Recorder()
@@ -40,7 +40,7 @@ def test_callbacks_work_in_both_phases(cls, kwargs, pendulum_small, tmp_path):
     assert sorted(os.listdir(tmp_path / "ckpt")) == ["m_30_steps.zip", "m_60_steps.zip"]
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_stop_on_reward_threshold_in_offline_phase(cls, kwargs, pendulum_small):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=100, online_steps=50, **kwargs)
     stop = StopTrainingOnRewardThreshold(reward_threshold=-1e9)
@@ -58,7 +58,7 @@ def test_progress_bar_without_env(cls, kwargs, pendulum_small):
     assert model.num_timesteps == 15
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_logger_records_phase_and_losses(cls, kwargs, pendulum_small, tmp_path):
     from stable_baselines3.common.logger import configure
 

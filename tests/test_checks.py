@@ -14,10 +14,11 @@ from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.checks import TrainingDivergedError
 from sb3_offline.datasets import collect_dataset, load_offline_data, normalized_score
 from sb3_offline.datasets.loading import DatasetError
+from sb3_offline.hyperparams import constructor_parameters
 from sb3_offline.registry import DECLARATIONS
 
 TINY = dict(policy_kwargs=dict(net_arch=[16, 16]))
-ALGOS = [a.load() for a in DECLARATIONS.values() if not a.discrete]  # every Box-action algorithm declared
+ALGOS = [a.load() for a in DECLARATIONS.values() if a.box]  # every Box-action algorithm declared
 
 
 @pytest.mark.parametrize(
@@ -42,6 +43,10 @@ ALGOS = [a.load() for a in DECLARATIONS.values() if not a.discrete]  # every Box
 )
 @pytest.mark.parametrize("cls", ALGOS)
 def test_hyperparameters_are_checked_at_construction(cls, key, value, allowed):
+    if key not in constructor_parameters(cls):  # BC has no gamma, tau or online schedule
+        with pytest.raises(TypeError, match=key):
+            cls("MlpPolicy", "Pendulum-v1", **{key: value}, **TINY)
+        return
     with pytest.raises(ValueError, match=rf"{key}={value!r} is not allowed: {key} must be .*{allowed}"):
         cls("MlpPolicy", "Pendulum-v1", **{key: value}, **TINY)
 
@@ -82,7 +87,7 @@ def test_a_diverging_run_stops_with_the_loss_and_the_step(cls, pendulum_small):
         model.learn()
     assert "learning rate" in str(info.value) and "batch_size=32" in str(info.value)
     assert model.num_timesteps == 10  # stopped at the first log dump, not run to the end
-    if cls is not IQL:
+    if hasattr(model, "ent_coef"):  # the SAC family: the temperature is one of the causes named
         assert "ent_coef" in str(info.value)
 
 

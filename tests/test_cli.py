@@ -263,7 +263,7 @@ def test_params_values_and_errors_name_their_key(capsys):
 def test_train_without_a_dataset_runs_online_for_every_algorithm(tmp_path, capsys):
     from sb3_offline.registry import names
 
-    for algo in names(online=True, discrete=False):  # each yml's Pendulum-v1 entry sets offline steps
+    for algo in names(online=True, box=True):  # each yml's Pendulum-v1 entry sets offline steps
         args = ["train", "--algo", algo, "--env", "Pendulum-v1", "--online-steps", "40", "--eval-freq", "40",
                 "--eval-episodes", "1", "-f", str(tmp_path), "--no-progress", "--threads", "1", "-params",
                 "batch_size:16", "learning_starts:20", "policy_kwargs:dict(net_arch=[8])"]  # fmt: skip

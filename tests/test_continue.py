@@ -5,7 +5,7 @@ import dataclasses
 
 import pytest
 import torch as th
-from algorithms import IDS, MODEL_LIST, settings_of
+from algorithms import ONLINE_IDS, ONLINE_LIST, settings_of
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_offline import IQL, CalQL
@@ -24,7 +24,7 @@ class PhaseCounter(BaseCallback):
         return True
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_a_loaded_model_does_not_run_its_offline_phase_again(cls, kwargs, pendulum_small, tmp_path):
     th.set_num_threads(1)
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=30, online_steps=10, seed=1, **kwargs)

@@ -42,8 +42,9 @@ def test_every_declaration_names_its_class_file_and_page():
 
 def test_flags_select_the_algorithms():
     assert set(names(discrete=True)) == {n for n, a in DECLARATIONS.items() if a.discrete}
-    assert "iql" in names(offline=True, online=True, discrete=False)
-    assert not set(names(discrete=True)) & set(names(discrete=False))
+    assert "iql" in names(offline=True, online=True, box=True)
+    assert set(names(discrete=True)) & set(names(box=True)) == {"bc"}  # BC takes both
+    assert "bc" not in names(online=True)
 
 
 def test_the_algorithm_folders_import_nothing_above_them_and_nothing_below_imports_them():

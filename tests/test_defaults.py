@@ -5,7 +5,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from algorithms import IDS, MODEL_LIST
+from algorithms import IDS, MODEL_LIST, ONLINE_IDS, ONLINE_LIST
 from stable_baselines3.common.logger import configure
 
 from sb3_offline import CQL, IQL, CalQL
@@ -61,7 +61,7 @@ def test_models_sharing_one_offline_data_keep_their_own_returns(toy_dataset):
 
 
 # --- observation normalization: on when there is a dataset ---
-@pytest.mark.parametrize(("cls", "kwargs"), MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize(("cls", "kwargs"), ONLINE_LIST, ids=ONLINE_IDS)
 def test_observations_are_normalized_by_default_with_a_dataset(cls, kwargs, toy_dataset):
     data = load_offline_data(toy_dataset.id)
     model = cls("MlpPolicy", None, dataset=data, offline_steps=1, **kwargs)
@@ -87,7 +87,7 @@ def test_normalize_observations_is_checked(toy_dataset):
 
 
 # --- reward scaling, in the buffer, offline and online alike ---
-@pytest.mark.parametrize(("cls", "kwargs"), MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize(("cls", "kwargs"), ONLINE_LIST, ids=ONLINE_IDS)
 def test_reward_scale_and_bias_apply_to_offline_and_online_rows(cls, kwargs, toy_dataset):
     data = load_offline_data(toy_dataset.id)
     model = cls("MlpPolicy", None, dataset=data, offline_steps=1, reward_scale=10.0, reward_bias=-5.0, **kwargs)

@@ -1,9 +1,9 @@
 import pytest
 import torch as th
-from algorithms import IDS, MODEL_LIST
+from algorithms import ONLINE_IDS, ONLINE_LIST
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_seeded_runs_are_identical(cls, kwargs, pendulum_small):
     def run(seed):
         model = cls(

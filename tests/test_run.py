@@ -2,7 +2,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from algorithms import IDS, MODEL_LIST
+from algorithms import IDS, MODEL_LIST, ONLINE_IDS, ONLINE_LIST
 
 from sb3_offline import CalQL
 from sb3_offline.datasets import DatasetError
@@ -19,7 +19,7 @@ def test_pure_offline_without_env(cls, kwargs, pendulum_small):
     assert action.shape == (1,) and -2 <= action[0] <= 2  # unscaled to the env's bounds
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_offline_then_online(cls, kwargs, pendulum_small):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=30, online_steps=40, **kwargs)
     model.learn()

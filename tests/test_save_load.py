@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import torch as th
-from algorithms import IDS, MODEL_LIST
+from algorithms import IDS, MODEL_LIST, ONLINE_IDS, ONLINE_LIST
 
 
 def _params(model):
@@ -30,7 +30,7 @@ def test_loaded_model_continues_as_if_never_stopped(cls, kwargs, pendulum_small,
             assert th.equal(a["exp_avg"], b["exp_avg"])
 
 
-@pytest.mark.parametrize("cls,kwargs", MODEL_LIST, ids=IDS)
+@pytest.mark.parametrize("cls,kwargs", ONLINE_LIST, ids=ONLINE_IDS)
 def test_load_with_env_and_predict(cls, kwargs, pendulum_small, tmp_path):
     model = cls("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=20, online_steps=10, **kwargs)
     model.learn()

@@ -14,7 +14,7 @@ from sb3_offline.common.torch_layers import EnsembleLinear
 from sb3_offline.discrete import DiscreteCQL, DiscreteIQL, DiscreteQRCQL
 
 # Every algorithm declared seeds-side-by-side, and its variants (afu-variant, cql-lagrange, ...).
-ALGORITHMS = named_settings(seed_batch=True, discrete=False)
+ALGORITHMS = named_settings(seed_batch=True, box=True)
 
 
 def _kwargs(dataset, steps: int, **extra):

@@ -20,7 +20,7 @@ from sb3_offline.zoo import register  # noqa: E402
 from sb3_offline.zoo.enjoy import main as enjoy  # noqa: E402
 from sb3_offline.zoo.train import main as train  # noqa: E402
 
-TINY = names(discrete=False)  # every algorithm declared, from its declaration (sb3_offline.registry)
+TINY = names(box=True)  # every algorithm declared, from its declaration (sb3_offline.registry)
 DISCRETE = names(discrete=True)
 
 

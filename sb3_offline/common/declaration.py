@@ -25,7 +25,8 @@ class Algorithm:
     :param study: the seed study's own settings for it, over :data:`sb3_offline.experiments.study.COMMON`
     :param offline: it trains on a dataset (the ``offline`` and ``select`` protocols take it)
     :param online: it goes on online after the offline phase (``offline-to-online`` and ``uniform`` take it)
-    :param discrete: it acts in Discrete action spaces (else Box)
+    :param box: it acts in Box (continuous) action spaces
+    :param discrete: it acts in Discrete action spaces (BC takes both)
     :param seed_batch: :class:`~sb3_offline.common.seed_batch.SeedBatch` trains its seeds side by side
     :param tiny: constructor arguments small enough for the shared tests (networks, batch, ensemble sizes)
     :param variants: further argument sets the shared tests also run (each over ``tiny``), e.g. a second loss
@@ -39,6 +40,7 @@ class Algorithm:
     study: dict[str, Any] = field(default_factory=dict)
     offline: bool = True
     online: bool = True
+    box: bool = True
     discrete: bool = False
     seed_batch: bool = False
     tiny: dict[str, Any] = field(default_factory=dict)
@@ -49,6 +51,8 @@ class Algorithm:
     def __post_init__(self):
         if not self.name or self.name != self.name.lower() or not self.name.replace("_", "").isalnum():
             raise ValueError(f"Algorithm name {self.name!r}: lower-case letters, digits and '_' (RL Zoo's style)")
+        if not (self.box or self.discrete):
+            raise ValueError(f"Algorithm {self.name!r} takes neither Box nor Discrete actions")
         if not (self.offline or self.online):
             raise ValueError(f"Algorithm {self.name!r} trains neither offline nor online")
 

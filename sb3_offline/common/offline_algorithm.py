@@ -305,15 +305,19 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
 
     def _update(self, data) -> None:
         if self._step_fn is None:
-            self._step_fn = self._gradient_step
-            if self.torch_compile:
-                for optimizer in self._optimizers():
-                    for group in optimizer.param_groups:
-                        if not isinstance(group["lr"], th.Tensor):
-                            group["lr"] = th.tensor(float(group["lr"]), device=self.device)
-                mode = self.torch_compile if isinstance(self.torch_compile, str) else None
-                self._step_fn = th.compile(_own_code(self._gradient_step), mode=mode)
+            self._step_fn = self._compiled(self._gradient_step)
         self._accumulate_logs(**self._step_fn(data))
+
+    def _compiled(self, step: Any) -> Any:
+        """``step`` (a bound method), compiled when ``torch_compile`` asks (its optimizers' rates made tensors first)."""
+        if not self.torch_compile:
+            return step
+        for optimizer in self._optimizers():
+            for group in optimizer.param_groups:
+                if not isinstance(group["lr"], th.Tensor):
+                    group["lr"] = th.tensor(float(group["lr"]), device=self.device)
+        mode = self.torch_compile if isinstance(self.torch_compile, str) else None
+        return th.compile(_own_code(step), mode=mode)
 
     def _step_on(self, terms: dict[str, th.Tensor], optimizer: th.optim.Optimizer, max_grad_norm: float | None = None):
         """One optimizer step on the sum of ``terms``' ``loss/<name>`` entries (gradients clipped to

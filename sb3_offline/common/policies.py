@@ -209,6 +209,40 @@ class TanhGaussianActor(BasePolicy):
         return self(observation, deterministic)
 
 
+class DeterministicActor(BasePolicy):
+    """``a = tanh(mlp(s))`` in the scaled action space: TD3's actor, and BC's, TD3+BC's and ReBRAC's (PyTorch's
+    default init; ``layer_norm`` puts a LayerNorm after each hidden layer's activation, as ReBRAC's option does)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+        layer_norm: bool = False,
+    ):
+        super().__init__(observation_space, action_space, features_extractor=features_extractor,
+                         normalize_images=normalize_images, squash_output=True)  # fmt: skip
+        layers: list[nn.Module] = []
+        width = features_dim
+        for hidden in net_arch:
+            layers += [nn.Linear(width, hidden), activation_fn(), *([nn.LayerNorm(hidden)] if layer_norm else [])]
+            width = hidden
+        self.mu = nn.Sequential(*layers, nn.Linear(width, int(action_space.shape[0])), nn.Tanh())
+
+    def action_from_features(self, features: th.Tensor) -> th.Tensor:
+        return self.mu(features)
+
+    def forward(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:
+        return self.mu(self.extract_features(obs, self.features_extractor))
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self(observation)
+
+
 @th.no_grad()
 def orthogonal_init_(module: nn.Module, outputs: list[nn.Module | None], output_gain: float = 1.0) -> None:
     """Orthogonal weights (gain sqrt(2); ``output_gain`` for the ``outputs`` layers; per member in an ensemble) and

@@ -37,13 +37,14 @@ def sample_discrete_iql_params(trial, n_actions: int, n_envs: int, additional_ar
 
 
 ALGORITHMS = (
-    Algorithm("discrete_cql", DiscreteCQL, sample_discrete_cql_params, discrete=True, seed_batch=True,
+    Algorithm("discrete_cql", DiscreteCQL, sample_discrete_cql_params, box=False, discrete=True, seed_batch=True,
               tiny={"target_update_interval": 50}),
-    Algorithm("discrete_bcq", DiscreteBCQ, sample_discrete_bcq_params, discrete=True, seed_batch=True,
+    Algorithm("discrete_bcq", DiscreteBCQ, sample_discrete_bcq_params, box=False, discrete=True, seed_batch=True,
               tiny={"target_update_interval": 50}),
-    Algorithm("discrete_iql", DiscreteIQL, sample_discrete_iql_params, discrete=True, seed_batch=True),
-    Algorithm("discrete_qrcql", "sb3_offline.discrete.qrcql:DiscreteQRCQL", sample_discrete_qrcql_params, discrete=True,
-              seed_batch=True, tiny={"target_update_interval": 50, "policy_kwargs": {"n_quantiles": 8}}, extra="contrib"),
+    Algorithm("discrete_iql", DiscreteIQL, sample_discrete_iql_params, box=False, discrete=True, seed_batch=True),
+    Algorithm("discrete_qrcql", "sb3_offline.discrete.qrcql:DiscreteQRCQL", sample_discrete_qrcql_params, box=False,
+              discrete=True, seed_batch=True, extra="contrib",
+              tiny={"target_update_interval": 50, "policy_kwargs": {"n_quantiles": 8}}),
 )
 
 

@@ -69,7 +69,7 @@ def lookup(table: dict[str, Any], keys: list[str | None], source: str) -> tuple[
     raise KeyError(f"{source} has no entry for {', '.join(k for k in keys if k)} and no `default` entry")
 
 
-def _constructor_parameters(algo_class: type) -> list[str]:
+def constructor_parameters(algo_class: type) -> list[str]:
     """The keyword arguments ``algo_class(...)`` accepts, following ``**kwargs`` up to the parent classes."""
     names: list[str] = []
     for cls in algo_class.__mro__:
@@ -84,7 +84,7 @@ def _constructor_parameters(algo_class: type) -> list[str]:
 
 def check_names(algo_class: type, names, source: str) -> None:
     """Refuse hyperparameter names that ``algo_class(...)`` does not take (the message lists the valid ones)."""
-    valid = [p for p in _constructor_parameters(algo_class) if p not in ("self", "env", "dataset")]
+    valid = [p for p in constructor_parameters(algo_class) if p not in ("self", "env", "dataset")]
     valid = [p for p in valid if not p.startswith("_")]
     unknown = sorted(set(names) - set(valid) - set(SPECIAL_KEYS))
     if unknown:
