@@ -5,6 +5,7 @@ from types import ModuleType as _ModuleType
 # The algorithms and the public helpers, one line each (a new algorithm's folder adds its own line: see
 # docs/guide/contributing.md)
 from sb3_offline.afu import AFU as AFU
+from sb3_offline.awac import AWAC as AWAC
 from sb3_offline.bc import BC as BC
 from sb3_offline.calql import CQL as CQL
 from sb3_offline.calql import CalQL as CalQL

@@ -98,3 +98,19 @@ def test_bad_declarations_are_refused():
 def test_the_not_algorithms_are_folders():
     for name in NOT_ALGORITHMS:
         assert importlib.util.find_spec(f"sb3_offline.{name}") is not None, name
+
+
+# The seed study's own modules name the algorithms it compared (its published numbers, its protocol's SAC as SAC-N):
+# data about the study, not lists of algorithms.
+STUDY_CODE = ("sb3_offline/experiments/", "sb3_offline/cli.py")
+
+
+@pytest.mark.parametrize("name", list(DECLARATIONS))
+def test_the_package_names_an_algorithm_only_in_its_folder_and_its_export_line(name):
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        from algorithm_files import mentions
+    finally:
+        sys.path.pop(0)
+    lines = [line for line in mentions(name)["package_lines_outside_folder"] if not line.startswith(STUDY_CODE)]
+    assert len(lines) <= 1 and all(line.startswith("sb3_offline/__init__.py:") for line in lines), lines

@@ -54,12 +54,13 @@ def test_rl_zoo_s_train_loop_trains_and_saves(algo, pendulum_small, tmp_path):
     run = tmp_path / algo / "Pendulum-v1_1"  # RL Zoo's layout: <algo>/<env>_<k>/<env>.zip, best_model.zip, ...
     for name in ("Pendulum-v1.zip", "best_model.zip", "evaluations.npz", "Pendulum-v1/config.yml", "Pendulum-v1/args.yml"):
         assert (run / name).is_file(), name
+    total = 300 if DECLARATIONS[algo].online else 200  # 200 offline steps, then 100 online where it goes on
     config = dict(yaml.unsafe_load((run / "Pendulum-v1" / "config.yml").read_text()))
-    assert config["dataset"] == pendulum_small.id and config["n_timesteps"] == 300 and config["offline_steps"] == 200
+    assert config["dataset"] == pendulum_small.id and config["n_timesteps"] == total and config["offline_steps"] == 200
     evaluations = np.load(run / "evaluations.npz")
-    assert evaluations["timesteps"].tolist() == [150, 300]  # one evaluation in each phase, on one x-axis
+    assert evaluations["timesteps"].tolist() == [150, 300][: total // 150]  # one in each phase, on one x-axis
     model = algo_class(algo).load(run / "Pendulum-v1.zip")
-    assert model.num_timesteps == 300 and model.offline_steps_done == 200 and model.dataset == pendulum_small.id
+    assert model.num_timesteps == total and model.offline_steps_done == 200 and model.dataset == pendulum_small.id
 
 
 @pytest.mark.parametrize("algo", list(DISCRETE))
@@ -67,10 +68,11 @@ def test_rl_zoo_trains_the_discrete_algorithms(algo, cartpole_random, tmp_path):
     """RL Zoo's train loop on a Discrete dataset: offline, then online with the algorithm's exploration."""
     _train(algo, cartpole_random.id, tmp_path)
     run = tmp_path / algo / "CartPole-v1_1"
+    total = 300 if DECLARATIONS[algo].online else 200
     evaluations = np.load(run / "evaluations.npz")
-    assert evaluations["timesteps"].tolist() == [150, 300]
+    assert evaluations["timesteps"].tolist() == [150, 300][: total // 150]
     model = algo_class(algo).load(run / "CartPole-v1.zip")
-    assert model.num_timesteps == 300 and model.offline_steps_done == 200 and model.dataset == cartpole_random.id
+    assert model.num_timesteps == total and model.offline_steps_done == 200 and model.dataset == cartpole_random.id
     action, _ = model.predict(np.zeros(4, dtype=np.float32), deterministic=True)
     assert action.shape == () and action in (0, 1)
 

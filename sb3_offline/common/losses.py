@@ -6,6 +6,8 @@ import math
 
 import torch as th
 
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
 
 def expectile_loss(diff: th.Tensor, expectile: float) -> th.Tensor:
     """IQL's asymmetric L2: ``mean |tau - 1(u < 0)| * u^2`` with ``u = diff`` (Kostrikov et al., 2021, eq. 5)."""
@@ -115,6 +117,12 @@ def q_normalized_actor_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.
     scale = q.detach().abs().mean(dim=1, keepdim=True)
     losses = -q_weight * (q / scale).mean(dim=1) + bc_weight * error.reshape(replicas, -1).mean(dim=1)
     return losses.mean()
+
+
+def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
+    """``log N(actions; mean, exp(log_std)^2)`` of a diagonal Gaussian, summed over the action dimensions: [B, 1]."""
+    z = (actions - mean) * th.exp(-log_std)
+    return (-0.5 * z.square() - log_std - _HALF_LOG_2PI).sum(dim=-1, keepdim=True)
 
 
 def afu_beta_projection(

@@ -334,6 +334,19 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
         optimizer.step()
         return {("train/" + k[5:] + "_loss" if k.startswith("loss/") else k): v.detach() for k, v in terms.items()}
 
+    def _step_with_frozen(self, loss_fn: Any, optimizer: th.optim.Optimizer, frozen: th.nn.Module) -> th.Tensor:
+        """One step of ``optimizer`` on ``loss_fn()``, computed with ``frozen``'s weights out of the graph (an actor's
+        loss through a critic: its backward then costs the input gradients only). Returns the loss, detached."""
+        frozen.requires_grad_(False)
+        try:
+            loss = loss_fn()
+            optimizer.zero_grad(set_to_none=True)
+            self._backward(loss)
+            optimizer.step()
+        finally:
+            frozen.requires_grad_(True)
+        return loss.detach()
+
     def _copy_target_every(self, updates_before: int, every: int, target: th.nn.Module, online: th.nn.Module) -> None:
         """A hard copy of ``online`` into ``target`` when the updates since ``updates_before`` crossed a multiple of
         ``every`` (target networks counted in gradient steps)."""

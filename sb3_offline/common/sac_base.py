@@ -121,15 +121,7 @@ class SACStyleAlgorithm(OfflineAlgorithm):
     def step_actor_on_frozen_critic(self, loss_fn: Callable[[], th.Tensor]) -> th.Tensor:
         """One actor optimizer step on ``loss_fn()``, computed with the critic's weights frozen (no gradients for
         them, so the actor's backward through Q costs input gradients only). Returns the loss, detached."""
-        self.critic.q_net.requires_grad_(False)
-        try:
-            actor_loss = loss_fn()
-            self.actor.optimizer.zero_grad(set_to_none=True)
-            self._backward(actor_loss)
-            self.actor.optimizer.step()
-        finally:
-            self.critic.q_net.requires_grad_(True)
-        return actor_loss.detach()
+        return self._step_with_frozen(loss_fn, self.actor.optimizer, self.critic.q_net)
 
     def polyak_update(self) -> None:
         with th.no_grad():

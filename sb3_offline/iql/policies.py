@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import torch as th
@@ -12,11 +11,10 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_offline.common.losses import gaussian_log_prob
 from sb3_offline.common.policies import OfflinePolicy
 from sb3_offline.common.replica_layers import per_row
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
-
-_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
 
 class IQLActor(BasePolicy):
@@ -60,8 +58,7 @@ class IQLActor(BasePolicy):
         """``log N(actions; mean(s), std)`` summed over action dimensions, [B, 1]."""
         assert self.log_std is not None, "a deterministic actor has no log-probability"
         log_std = per_row(self.log_std, len(actions), self.replicas).clamp(self.log_std_min, self.log_std_max)
-        z = (actions - self.mean_from_features(features)) * th.exp(-log_std)
-        return (-0.5 * z.square() - log_std - _HALF_LOG_2PI).sum(dim=-1, keepdim=True)
+        return gaussian_log_prob(actions, self.mean_from_features(features), log_std)
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         mean = self.mean_from_features(self.extract_features(obs, self.features_extractor))

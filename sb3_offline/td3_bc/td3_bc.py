@@ -151,7 +151,7 @@ class TD3BC(OfflineAlgorithm):
 
     def actor_loss(self, data: OfflineReplayBufferSamples, features: th.Tensor) -> th.Tensor:
         actions_pi = self.actor.action_from_features(features)
-        q_pi = self.critic.q_values_from_features(features, actions_pi)[0]  # Q_1 alone, as the paper's code
+        q_pi = self.critic.q_net.member_forward(0, th.cat([features, actions_pi], dim=-1))  # Q_1 alone, as the paper
         return q_normalized_actor_loss(q_pi, actions_pi, data.actions, self.alpha, 1.0, replicas=self.replicas)
 
     def _critic_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
@@ -162,13 +162,11 @@ class TD3BC(OfflineAlgorithm):
         return {k: v.detach() for k, v in losses.items()}
 
     def _actor_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
-        loss = self.actor_loss(data, self.policy.features_extractor(data.observations))
-        self.actor.optimizer.zero_grad(set_to_none=True)
-        self._backward(loss)
-        self.actor.optimizer.step()
+        features = self.policy.features_extractor(data.observations)
+        loss = self._step_with_frozen(lambda: self.actor_loss(data, features), self.actor.optimizer, self.critic.q_net)
         with th.no_grad():
             th._foreach_lerp_(self._target_params, self._online_params, self.tau)
-        return {"actor_loss": loss.detach()}
+        return {"actor_loss": loss}
 
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         critic_step, actor_step = self._step_fns or (self._critic_step, self._actor_step)

@@ -1,0 +1,137 @@
+"""Gradient updates per second of this project's TD3+BC, AWAC and BC against CORL's PyTorch versions, on the same
+machine in the same run: HalfCheetah's shapes (obs 17, act 6), batch 256, CORL's networks on both sides, one torch
+thread, each side's whole offline training loop (sampling, update, its own logging). The two sides alternate,
+``--pairs`` times, and the ratio is given pair by pair (the machine is shared: absolute rates drift).
+
+    python benchmarks/corl_updates.py --corl /path/to/CORL [--algos td3_bc awac bc] [--steps 1000] [--pairs 3]
+
+``--corl`` is a checkout of github.com/corl-team/CORL (read at eeeeef2): its scripts are imported from there as they
+are, with empty stand-ins for the modules they import but do not use in the update (d4rl, gym, pyrallis, wandb).
+Nothing of CORL's is in this repository. Prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import statistics
+import sys
+import time
+import types
+
+import numpy as np
+import torch as th
+from common import offline_model_updates, synthetic_data
+
+from sb3_offline import AWAC, BC, TD3BC
+
+CORL_FILES = {"td3_bc": "td3_bc.py", "awac": "awac.py", "bc": "any_percent_bc.py"}
+OURS = {
+    "td3_bc": lambda data: TD3BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu"),
+    "awac": lambda data: AWAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
+                              awac_lambda=1 / 3),  # fmt: skip
+    "bc": lambda data: BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu"),
+}
+
+
+class _StandIn(types.ModuleType):
+    """A module whose every attribute is a harmless callable (CORL's scripts decorate and annotate with them)."""
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return _anything
+
+
+def _anything(*args, **kwargs):
+    return args[0] if len(args) == 1 and callable(args[0]) and not kwargs else _anything
+
+
+def load_corl(path: str, algo: str):
+    for name in ("d4rl", "gym", "pyrallis", "wandb"):
+        sys.modules.setdefault(name, _StandIn(name))
+    file = os.path.join(path, "algorithms", "offline", CORL_FILES[algo])
+    spec = importlib.util.spec_from_file_location(f"corl_{algo}", file)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def corl_trainer(module, algo: str, data) -> tuple:
+    """CORL's buffer filled with ``data`` and its trainer, built as its ``train()`` builds them; returns
+    ``(buffer, step)`` where ``step(batch)`` is one update."""
+    obs_dim, act_dim = data.observations.shape[1], data.actions.shape[1]
+    buffer = module.ReplayBuffer(obs_dim, act_dim, len(data), "cpu")
+    buffer.load_d4rl_dataset({"observations": data.observations, "actions": data.actions, "rewards": data.rewards,
+                              "next_observations": data.next_observations, "terminals": data.terminations})  # fmt: skip
+    adam = th.optim.Adam
+    if algo == "td3_bc":
+        actor = module.Actor(obs_dim, act_dim, 1.0)
+        c1, c2 = module.Critic(obs_dim, act_dim), module.Critic(obs_dim, act_dim)
+        trainer = module.TD3_BC(max_action=1.0, actor=actor, actor_optimizer=adam(actor.parameters(), lr=3e-4),
+                                critic_1=c1, critic_1_optimizer=adam(c1.parameters(), lr=3e-4), critic_2=c2,
+                                critic_2_optimizer=adam(c2.parameters(), lr=3e-4), discount=0.99, tau=0.005,
+                                policy_noise=0.2, noise_clip=0.5, policy_freq=2, alpha=2.5, device="cpu")  # fmt: skip
+        return buffer, trainer.train
+    if algo == "awac":
+        kwargs = {"state_dim": obs_dim, "action_dim": act_dim, "hidden_dim": 256}
+        actor, c1, c2 = module.Actor(**kwargs), module.Critic(**kwargs), module.Critic(**kwargs)
+        trainer = module.AdvantageWeightedActorCritic(
+            actor=actor, actor_optimizer=adam(actor.parameters(), lr=3e-4), critic_1=c1,
+            critic_1_optimizer=adam(c1.parameters(), lr=3e-4), critic_2=c2,
+            critic_2_optimizer=adam(c2.parameters(), lr=3e-4), gamma=0.99, tau=0.005, awac_lambda=1 / 3,
+        )  # fmt: skip
+        return buffer, trainer.update
+    actor = module.Actor(obs_dim, act_dim, 1.0)
+    trainer = module.BC(max_action=1.0, actor=actor, actor_optimizer=adam(actor.parameters(), lr=3e-4), device="cpu")
+    return buffer, trainer.train
+
+
+def corl_updates_per_second(module, algo: str, data, steps: int, warmup: int = 5) -> float:
+    buffer, step = corl_trainer(module, algo, data)
+    for _ in range(warmup):
+        step(buffer.sample(256))
+    start = time.perf_counter()
+    for _ in range(steps):  # CORL's loop: sample, then the trainer's update (which logs with .item())
+        step(buffer.sample(256))
+    return steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--corl", required=True, help="a checkout of github.com/corl-team/CORL")
+    parser.add_argument("--algos", nargs="+", default=list(CORL_FILES), choices=list(CORL_FILES))
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--pairs", type=int, default=3)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    np.random.seed(0)
+    th.manual_seed(0)
+    data = synthetic_data()
+    results = []
+    for algo in args.algos:
+        module = load_corl(args.corl, algo)
+        pairs = []
+        for _ in range(args.pairs):
+            ours = offline_model_updates(OURS[algo](data), args.steps)["updates_per_s"]
+            corl = corl_updates_per_second(module, algo, data, args.steps)
+            pairs.append({"sb3_offline": ours, "corl": corl, "ratio": ours / corl})
+        row = {"algo": algo, "threads": 1, "steps": args.steps, "pairs": pairs,
+               "median_ratio": statistics.median(p["ratio"] for p in pairs)}  # fmt: skip
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    print(json.dumps({"benchmark": "corl_updates", "processor": _processor(), "results": results}, indent=2))
+
+
+def _processor() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return "unknown"
+
+
+if __name__ == "__main__":
+    main()
