@@ -20,6 +20,7 @@ from sb3_offline.discrete import DiscreteIQL as DiscreteIQL
 from sb3_offline.edac import EDAC as EDAC
 from sb3_offline.edac import SACN as SACN
 from sb3_offline.iql import IQL as IQL
+from sb3_offline.rebrac import ReBRAC as ReBRAC
 from sb3_offline.td3_bc import TD3BC as TD3BC
 
 __version__ = "0.1.0"

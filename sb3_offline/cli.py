@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_offline.registry import DECLARATIONS, SB3_ALGOS, algo_class, names
+from sb3_offline.registry import DECLARATIONS, EVAL_SEED, SB3_ALGOS, algo_class, names
 from sb3_offline.run import make_env
 from sb3_offline.run.train import check_device, check_model_path, env_id_of
 
@@ -126,7 +126,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from sb3_offline.run import normalized, seed_eval_env
+    from sb3_offline.run import FixedStarts, normalized
 
     cls = algo_class(args.algo, sb3=False)
     check_device(args.device)
@@ -135,7 +135,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.env is None and not model.dataset:
         raise CLIError("give --env (the model does not name a dataset to recover it from)")
     eval_env = make_env(args.env, model.dataset, eval_env=True)
-    seed_eval_env(eval_env, args.seed)
+    eval_env = FixedStarts(eval_env, args.n_episodes, args.seed)  # episode k resets with seed args.seed + k
     returns, lengths = evaluate_policy(
         model, eval_env, n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
     )
@@ -572,7 +572,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--env")
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")
     evaluate.add_argument("--n-episodes", type=_count(1), default=10)
-    evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
+    evaluate.add_argument("--seed", type=int, default=EVAL_SEED,
+                          help="episode k resets with seed SEED + k (default: %(default)s, the seeds of every evaluation "
+                               "during training: the figure is the training's final one)")  # fmt: skip
     evaluate.add_argument("--device", default="auto")
     evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     evaluate.set_defaults(func=cmd_evaluate)

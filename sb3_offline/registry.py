@@ -47,7 +47,12 @@ SB3_ALGOS = {"sac": "stable_baselines3:SAC", "td3": "stable_baselines3:TD3", "dd
 # Step counts that a YAML file may write as integer-valued floats (RL Zoo's `n_timesteps: !!float 1e6`).
 INT_KEYS = ("offline_steps", "online_steps", "learning_starts", "buffer_size", "batch_size", "gradient_steps", "n_timesteps")
 
-# Evaluation envs are reset first with EVAL_SEED_OFFSET + the run's seed (apart from the training env's seed).
+# How evaluation episodes start (sb3_offline.run.evaluation_callback). "fixed-starts": every evaluation's episode k
+# (k = 0 .. n - 1) resets with seed EVAL_SEED + k, the same list at every evaluation point, for every algorithm and
+# seed, so a model's figure is a function of the model alone. "continued", the rule of experiments started before it:
+# the evaluation env is reset once with EVAL_SEED_OFFSET + the run's seed and each evaluation continues its stream.
+EVAL_RULES = ("fixed-starts", "continued")
+EVAL_SEED = 10_000
 EVAL_SEED_OFFSET = 10_000
 
 

@@ -20,6 +20,8 @@ class OfflineReplayBufferSamples(NamedTuple):
     ``dones`` is 1 only for a termination (a time-limit truncation bootstraps), as in SB3.
     ``mc_returns`` is the Monte-Carlo discounted return-to-go of the episode from this transition
     (``-inf`` for online rows whose episode has not ended yet, so ``max(Q, mc)`` leaves Q alone).
+    ``next_actions`` (with a buffer's ``next_actions=True``): the dataset's action at the next row of the episode,
+    and ``has_next_action`` 1 where there is one (0 at an episode's last row and for online rows).
     """
 
     observations: th.Tensor
@@ -29,6 +31,17 @@ class OfflineReplayBufferSamples(NamedTuple):
     rewards: th.Tensor
     discounts: th.Tensor | None = None
     mc_returns: th.Tensor | None = None
+    next_actions: th.Tensor | None = None
+    has_next_action: th.Tensor | None = None
+
+
+def next_actions_of(actions: np.ndarray, episode_ends: np.ndarray) -> np.ndarray:
+    """``[a_{t+1}, 1]`` for every row whose episode goes on, ``[0, 0]`` at each episode's last row: ``[n, |A| + 1]``."""
+    out = np.zeros((len(actions), actions.shape[1] + 1), dtype=np.float32)
+    out[:-1, :-1], out[:-1, -1] = actions[1:], 1.0
+    last = np.asarray(episode_ends, dtype=np.int64) - 1
+    out[last] = 0.0
+    return out
 
 
 def discounted_returns_to_go(
@@ -122,6 +135,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         reward_scale: float = 1.0,
         reward_bias: float = 0.0,
         complete_episodes: bool = False,
+        next_actions: bool = False,
     ):
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage breaks episode boundaries of offline data; it is not supported.")
@@ -139,6 +153,10 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.complete_episodes = complete_episodes
         self.layout = PackedLayout.of(observation_space, action_space)
         self.width = self.layout.width
+        # next_actions: each row also holds the dataset's next action in its episode and a flag that there is one
+        # (0 at an episode's last row, and for online rows): ReBRAC's critic penalty needs them.
+        self.next_actions = next_actions
+        self.row_width = self.width + (self.layout.act_dim + 1 if next_actions else 0)
         self.image_shape: tuple[int, ...] | None = (
             tuple(observation_space.shape) if is_image_observation(observation_space) else None
         )
@@ -147,7 +165,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.generator = th.Generator(device=self.device)
         self.count_generator = th.Generator()
         self.seed(seed)
-        self.offline = th.empty((0, self.width), dtype=th.float32, device=self.device)
+        self.offline = th.empty((0, self.row_width), dtype=th.float32, device=self.device)
         self.online: th.Tensor | None = None
         self.n_added = 0
         self._episode_rows: list[list[int]] = [[] for _ in range(n_envs)]
@@ -197,13 +215,16 @@ class OfflineReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         gen_state, count_state = state.pop("generator"), state.pop("count_generator")
         device = state.pop("generator_device")
-        state = {"reward_scale": 1.0, "reward_bias": 0.0, "complete_episodes": False, **state}  # older buffers
+        state = {"reward_scale": 1.0, "reward_bias": 0.0, "complete_episodes": False, "next_actions": False,
+                 **state}  # older buffers  # fmt: skip
         state.setdefault("_pending", [[] for _ in range(state.get("n_envs", 1))])
         state.setdefault("_pending_frames", [[] for _ in range(state.get("n_envs", 1))])
         state = {"image_shape": None, "offline_frames": None, "online_frames": None, **state}
         self.__dict__.update(state)
         if "layout" not in state:  # a buffer pickled before the layout object
             self.layout = PackedLayout.of(self.observation_space, self.action_space)
+        if "row_width" not in state:
+            self.row_width = self.layout.width
         self.generator = th.Generator(device=device)
         self.generator.set_state(gen_state)
         self.count_generator = th.Generator()
@@ -226,6 +247,8 @@ class OfflineReplayBuffer(ReplayBuffer):
         columns = self.fields(packed)
         columns["rewards"][:] = transform_rewards(columns["rewards"], self.reward_scale, self.reward_bias)
         columns["mc_returns"][:] = self._returns_to_go(columns["rewards"], data.episode_ends)
+        if self.next_actions:
+            packed = np.concatenate([packed, next_actions_of(columns["actions"], data.episode_ends)], axis=1)
         self.offline = th.from_numpy(packed).to(self.device)
 
     def _returns_to_go(self, rewards: np.ndarray, episode_ends: np.ndarray) -> np.ndarray:
@@ -259,12 +282,12 @@ class OfflineReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         if self.online is None:
-            self.online = th.zeros((self.buffer_size, self.width), dtype=th.float32, device=self.device)
+            self.online = th.zeros((self.buffer_size, self.row_width), dtype=th.float32, device=self.device)
         n = len(reward)
         timeouts = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos])
         done = np.asarray(done, dtype=bool)
         terminated = done & ~timeouts if self.handle_timeout_termination else done
-        rows = np.zeros((n, self.width), dtype=np.float32)
+        rows = np.zeros((n, self.row_width), dtype=np.float32)
         cols = self.fields(rows)
         frames = None
         if self.image_shape is not None:  # the images go to the frame store; the columns get their slots in _write_rows
@@ -419,6 +442,9 @@ class OfflineReplayBuffer(ReplayBuffer):
         c = self.layout.columns(rows)
         if observations is None:
             observations, next_observations = c["observations"], c["next_observations"]
+        next_actions = has_next_action = None
+        if self.next_actions:
+            next_actions, has_next_action = rows[:, self.width : self.row_width - 1], rows[:, self.row_width - 1 :]
         return OfflineReplayBufferSamples(
             observations=observations,
             actions=c["actions"],
@@ -426,6 +452,8 @@ class OfflineReplayBuffer(ReplayBuffer):
             dones=c["terminations"],
             rewards=c["rewards"],
             mc_returns=c["mc_returns"],
+            next_actions=next_actions,
+            has_next_action=has_next_action,
         )
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> OfflineReplayBufferSamples:

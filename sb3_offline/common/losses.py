@@ -101,7 +101,8 @@ def normalized_bc_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.Tenso
 
 
 def q_normalized_actor_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.Tensor, q_weight: float,
-                            bc_weight: float, bc_sum_dims: bool = False, replicas: int = 1) -> th.Tensor:  # fmt: skip
+                            bc_weight: float, bc_sum_dims: bool = False, replicas: int = 1,
+                            normalize: bool = True) -> th.Tensor:  # fmt: skip
     """An actor that maximises Q, with Q's scale divided out, held near the data by a squared error:
     ``-q_weight * mean_B Q(s, a~) / sg(mean_B |Q(s, a~)|) + bc_weight * mean_B err`` with
     ``err = mean_{|A|} (a~ - a)^2`` (or its sum over the action dimensions with ``bc_sum_dims``).
@@ -110,11 +111,12 @@ def q_normalized_actor_loss(q_pi: th.Tensor, actions_pi: th.Tensor, actions: th.
     ``mse_loss``). ReBRAC (Tarasov et al., 2023): ``q_weight = 1``, ``bc_weight = beta_actor``, the sum over dimensions.
 
     ``replicas``: the batch holds that many replicas' rows (seeds side by side), each with its own Q scale; the
-    result is the mean of their losses."""
+    result is the mean of their losses. ``normalize=False``: Q's scale is not divided out (ReBRAC's
+    ``normalize_q: false``)."""
     error = (actions_pi - actions).square()
     error = error.sum(dim=-1) if bc_sum_dims else error.mean(dim=-1)
     q = q_pi.reshape(replicas, -1)
-    scale = q.detach().abs().mean(dim=1, keepdim=True)
+    scale = q.detach().abs().mean(dim=1, keepdim=True) if normalize else th.ones_like(q[:, :1])
     losses = -q_weight * (q / scale).mean(dim=1) + bc_weight * error.reshape(replicas, -1).mean(dim=1)
     return losses.mean()
 

@@ -38,6 +38,8 @@ class EnsembleCritic(BaseModel):
         normalize_images: bool = True,
         n_critics: int = 2,
         share_features_extractor: bool = True,
+        layer_norm: bool = False,
+        layer_norm_eps: float = 1e-5,
     ):
         super().__init__(
             observation_space,
@@ -48,7 +50,8 @@ class EnsembleCritic(BaseModel):
         action_dim = int(action_space.shape[0])
         self.share_features_extractor = share_features_extractor
         self.n_critics = n_critics
-        self.q_net = EnsembleMLP(n_critics, features_dim + action_dim, 1, net_arch, activation_fn)
+        self.q_net = EnsembleMLP(n_critics, features_dim + action_dim, 1, net_arch, activation_fn, layer_norm,
+                                 layer_norm_eps)  # fmt: skip
 
     def q_values_from_features(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
         return self.q_net(th.cat([features, actions], dim=-1))
@@ -269,6 +272,8 @@ class OfflinePolicy(BasePolicy):
     actor: BasePolicy
     critic: EnsembleCritic
     critic_target: EnsembleCritic
+    # A LayerNorm after each hidden activation of the critics (ReBRAC's), with this epsilon (None: none)
+    critic_layer_norm_eps: float | None = None
 
     def __init__(
         self,
@@ -303,9 +308,10 @@ class OfflinePolicy(BasePolicy):
 
     def _make_critic(self, net_arch: list[int]) -> EnsembleCritic:
         dim = self.features_extractor.features_dim
+        eps = self.critic_layer_norm_eps
         return EnsembleCritic(
             self.observation_space, self.action_space, net_arch, self.features_extractor, dim, self.activation_fn,
-            self.normalize_images, self.n_critics,
+            self.normalize_images, self.n_critics, layer_norm=eps is not None, layer_norm_eps=eps or 1e-5,
         )  # fmt: skip
 
     def _make_target(self, critic: EnsembleCritic, net_arch: list[int]) -> EnsembleCritic:

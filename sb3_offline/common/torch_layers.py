@@ -51,14 +51,40 @@ def _activation(activation_fn: type[nn.Module]) -> nn.Module:
     return activation_fn(inplace=True) if activation_fn in (nn.ReLU, nn.ELU) else activation_fn()
 
 
-class EnsembleMLP(nn.Sequential):
-    """``n`` MLPs ``in -> net_arch -> out`` as a stack of :class:`EnsembleLinear`; output [n, B, out]."""
+class EnsembleLayerNorm(nn.Module):
+    """``n`` independent LayerNorms over the last dimension, each with its own scale (1) and shift (0): input
+    [n, B, dim] (member ``k`` on ``x[k]``); :meth:`member_forward` runs one member on [rows, dim]."""
 
-    def __init__(self, n: int, in_features: int, out_features: int, net_arch: list[int], activation_fn: type[nn.Module]):
+    def __init__(self, n: int, dim: int, eps: float = 1e-5):
+        super().__init__()
+        self.n, self.dim, self.eps = n, dim, eps
+        self.weight = nn.Parameter(th.ones(n, dim))
+        self.bias = nn.Parameter(th.zeros(n, dim))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return th.nn.functional.layer_norm(x, (self.dim,), eps=self.eps) * self.weight[:, None] + self.bias[:, None]
+
+    def member_forward(self, j: int, x: th.Tensor) -> th.Tensor:
+        return th.nn.functional.layer_norm(x, (self.dim,), self.weight[j], self.bias[j], self.eps)
+
+    def extra_repr(self) -> str:
+        return f"n={self.n}, dim={self.dim}, eps={self.eps}"
+
+
+class EnsembleMLP(nn.Sequential):
+    """``n`` MLPs ``in -> net_arch -> out`` as a stack of :class:`EnsembleLinear`; output [n, B, out].
+
+    ``layer_norm``: a LayerNorm (each member its own, epsilon ``layer_norm_eps``) after each hidden activation, as
+    ReBRAC's critic has."""
+
+    def __init__(self, n: int, in_features: int, out_features: int, net_arch: list[int], activation_fn: type[nn.Module],
+                 layer_norm: bool = False, layer_norm_eps: float = 1e-5):  # fmt: skip
         layers: list[nn.Module] = []
         sizes = [in_features, *net_arch]
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
             layers += [EnsembleLinear(n, fan_in, fan_out), _activation(activation_fn)]
+            if layer_norm:
+                layers.append(EnsembleLayerNorm(n, fan_out, layer_norm_eps))
         layers.append(EnsembleLinear(n, sizes[-1], out_features))
         super().__init__(*layers)
         self.n = n
@@ -88,7 +114,10 @@ class EnsembleMLP(nn.Sequential):
         index ``member * K + replica``)."""
         for layer in self:
             weight = getattr(layer, "weight", None)
-            x = th.addmm(layer.bias[j], x, weight[j]) if weight is not None and weight.dim() == 3 else layer(x)
+            if isinstance(layer, EnsembleLayerNorm):
+                x = layer.member_forward(j, x)
+            else:
+                x = th.addmm(layer.bias[j], x, weight[j]) if weight is not None and weight.dim() == 3 else layer(x)
         return x
 
     def member_forward(self, j: int, x: th.Tensor) -> th.Tensor:

@@ -23,7 +23,7 @@ import threading
 import time
 from collections.abc import Collection
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -52,6 +52,9 @@ class Cell:
     variant: str = ""
     # The protocol's own settings (select: fqe_steps, soft_opc_threshold)
     options: dict[str, Any] = field(default_factory=dict)
+    # How its evaluation episodes start (sb3_offline.registry.EVAL_RULES). The experiment's folder decides it
+    # (evaluation_rule): "fixed-starts" for one started now; the default is that of the records made before the rule.
+    evaluation: str = "continued"
 
     @property
     def label(self) -> str:
@@ -225,7 +228,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             eval_env = returns = DiscountedReturns(eval_env)
             recorder = SelectionRecorder(eval_env, **cell.options)
         eval_env = Monitor(eval_env)
-        evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder)
+        evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder,
+                                             rule=cell.evaluation)  # fmt: skip
         checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
         resumed_step = model_step(checkpoint)
         buffer, share, batched = None, 1, {}
@@ -372,7 +376,8 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
             arguments.append(described_arguments(cell, env_ids[-1]))
             eval_env = Monitor(eval_env)
             # (SB3's EvalCallback keeps its evaluations only with a log_path)
-            evaluations.append(run.evaluation_callback(eval_env, cell.eval_episodes, log_path=os.path.join(tmp, str(k))))
+            evaluations.append(run.evaluation_callback(eval_env, cell.eval_episodes, log_path=os.path.join(tmp, str(k)),
+                                                       rule=cell.evaluation))  # fmt: skip
             eval_envs.append(eval_env)
             if checkpoint is not None:
                 replica = os.path.join(checkpoint, f"replica-{k}")
@@ -831,7 +836,8 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
     (its folder is named by algorithm, label, data and seed only, so another ``--steps``, ``-params`` value or
     ``--ablate`` value under a label that is there already would be skipped as finished)."""
     defaults = asdict(Cell("", "", 0, 0))  # for the fields a result of an older version does not have
-    for cell in cells:
+    rule = evaluation_rule(folder)  # the cells are asked for under the folder's rule (run_experiment sets it)
+    for cell in (replace(c, evaluation=rule) for c in cells):
         path = os.path.join(folder, "cells", cell.name, "result.json")
         if not os.path.isfile(path):
             continue
@@ -976,14 +982,28 @@ def run_experiment(
                                batch_seeds)  # fmt: skip
 
 
+def evaluation_rule(folder: str) -> str:
+    """The evaluation rule of the experiment in ``folder``: the one its ``experiment.json`` records, ``"continued"``
+    for one started before the rules were recorded, and ``"fixed-starts"`` for a new one. New seeds of a stored
+    experiment are thus evaluated as its old ones were, and no table mixes the two rules."""
+    path = os.path.join(folder, "experiment.json")
+    if not os.path.isfile(path):
+        return "fixed-starts"
+    with open(path) as f:
+        return json.load(f).get("evaluation", "continued")
+
+
 def _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds):
     started = time.time()
+    rule = evaluation_rule(folder)
+    cells = [replace(c, evaluation=rule) for c in cells]
     clean_killed_cells(folder)
     clean_finished_checkpoints(folder, cells)
     check_same_data(folder, cells)
     check_same_cells(folder, cells)
     with atomic_open(os.path.join(folder, "experiment.json")) as f:  # a refused command leaves the record as it was
-        json.dump({"command": command, "reference": reference, "cells": [asdict(c) for c in cells]}, f, indent=2)
+        json.dump({"command": command, "reference": reference, "evaluation": rule, "cells": [asdict(c) for c in cells]},
+                  f, indent=2)  # fmt: skip
     todo = [c for c in cells if not finished(folder, c)]
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     done = len(cells) - len(todo)

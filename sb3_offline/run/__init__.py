@@ -15,11 +15,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 from sb3_offline.common.callbacks import OnTimesteps
-from sb3_offline.registry import EVAL_SEED_OFFSET, algo_class, int_steps
+from sb3_offline.registry import EVAL_RULES, EVAL_SEED, EVAL_SEED_OFFSET, algo_class, int_steps
 
 
 def hyperparams_for(
@@ -91,12 +92,53 @@ def dataset_env(dataset: str, eval_env: bool = False) -> tuple[str, dict[str, An
 
 def seed_eval_env(eval_env: Any, seed: int) -> None:
     """Seed an evaluation env (a gym env or a VecEnv) with ``EVAL_SEED_OFFSET + seed``: evaluation episodes are
-    reproducible for a run's seed, and apart from its training env's."""
+    reproducible for a run's seed, and apart from its training env's (the ``"continued"`` rule's start; under
+    ``"fixed-starts"`` every evaluation episode is reset with its own seed anyway)."""
     if hasattr(eval_env, "num_envs"):
         eval_env.seed(EVAL_SEED_OFFSET + seed)
     else:
         eval_env.reset(seed=EVAL_SEED_OFFSET + seed)
         eval_env.action_space.seed(EVAL_SEED_OFFSET + seed)
+
+
+class FixedStarts(gym.Wrapper):
+    """Evaluation episodes from a fixed list of reset seeds: after :meth:`restart`, the ``k``-th reset uses seed
+    ``first_seed + k % episodes`` (a seed passed to ``reset`` is ignored). Restarted before every evaluation, each
+    evaluation's episodes start from the same states, whatever was evaluated before."""
+
+    def __init__(self, env: gym.Env, episodes: int, first_seed: int = EVAL_SEED):
+        super().__init__(env)
+        self.first_seed, self.episodes, self._next = first_seed, max(1, int(episodes)), 0
+
+    @property
+    def seeds(self) -> list[int]:
+        return [self.first_seed + k for k in range(self.episodes)]
+
+    def restart(self) -> None:
+        self._next = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        seed, self._next = self.first_seed + self._next % self.episodes, self._next + 1
+        return self.env.reset(seed=seed, options=options)
+
+
+class FixedStartsEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` whose every evaluation restarts its :class:`FixedStarts` env first."""
+
+    def __init__(self, eval_env: FixedStarts, **kwargs: Any):
+        super().__init__(eval_env, **kwargs)
+        self.starts = eval_env
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.starts.restart()
+        return super()._on_step()
+
+
+def check_rule(rule: str) -> str:
+    if rule not in EVAL_RULES:
+        raise ValueError(f"unknown evaluation rule {rule!r}: one of {', '.join(EVAL_RULES)}")
+    return rule
 
 
 def evaluation_callback(
@@ -105,13 +147,21 @@ def evaluation_callback(
     log_path: str | None,
     best_model_save_path: str | None = None,
     callback_after_eval: BaseCallback | None = None,
+    rule: str = "fixed-starts",
 ):
     """SB3's ``EvalCallback`` as every run uses it: deterministic, ``episodes`` episodes, called at each evaluation
     point by :func:`train_and_evaluate` (so its own ``eval_freq`` is 1), writing ``evaluations.npz`` to ``log_path``;
-    ``callback_after_eval`` runs after each evaluation (SB3's)."""
-    return EvalCallback(eval_env, n_eval_episodes=episodes, eval_freq=1, log_path=log_path,
-                        best_model_save_path=best_model_save_path, deterministic=True, verbose=0, warn=False,
-                        callback_after_eval=callback_after_eval)  # fmt: skip
+    ``callback_after_eval`` runs after each evaluation (SB3's).
+
+    ``rule`` (:data:`~sb3_offline.registry.EVAL_RULES`): ``"fixed-starts"`` resets the evaluation's episodes with the
+    seeds ``EVAL_SEED, EVAL_SEED + 1, ...`` at every evaluation (:class:`FixedStarts`); ``"continued"`` (the
+    experiments started before that rule) lets each evaluation continue the env's stream, seeded once by
+    :func:`seed_eval_env`."""
+    kwargs = dict(n_eval_episodes=episodes, eval_freq=1, log_path=log_path, best_model_save_path=best_model_save_path,
+                  deterministic=True, verbose=0, warn=False, callback_after_eval=callback_after_eval)  # fmt: skip
+    if check_rule(rule) == "fixed-starts":
+        return FixedStartsEvalCallback(FixedStarts(eval_env, episodes), **kwargs)
+    return EvalCallback(eval_env, **kwargs)
 
 
 def train_and_evaluate(
@@ -207,9 +257,12 @@ def normalized(data: Any, mean_return: float) -> float | None:
 
 def summarize(model: Any, evaluation: EvalCallback, data: Any = None) -> dict[str, Any]:
     """A run's result from its last evaluation: ``timesteps``, ``mean_return`` / ``std_return`` over the episodes,
-    ``episode_lengths``, ``normalized_score`` (``None`` without reference scores) and ``dataset_fingerprint``."""
+    ``episode_lengths``, ``normalized_score`` (``None`` without reference scores), ``dataset_fingerprint`` and the
+    ``evaluation`` rule (with its seeds under ``"fixed-starts"``)."""
     returns = np.asarray(evaluation.evaluations_results[-1], dtype=float)
     mean = float(np.mean(returns))
+    starts = getattr(evaluation, "starts", None)
+    rule = {"rule": "fixed-starts", "seeds": starts.seeds} if starts is not None else {"rule": "continued"}
     return {
         "timesteps": int(model.num_timesteps),
         "mean_return": mean,
@@ -217,4 +270,5 @@ def summarize(model: Any, evaluation: EvalCallback, data: Any = None) -> dict[st
         "episode_lengths": [int(n) for n in evaluation.evaluations_length[-1]],
         "normalized_score": normalized(data, mean),
         "dataset_fingerprint": dataset_summary(data),
+        "evaluation": rule,
     }

@@ -47,11 +47,15 @@ class TD3BCPolicy(OfflinePolicy):
         arch = net_arch if isinstance(net_arch, dict) else {"pi": net_arch, "qf": net_arch}
         self.actor = DeterministicActor(observation_space, action_space, arch["pi"], self.features_extractor,
                                         self.features_extractor.features_dim, activation_fn, normalize_images)  # fmt: skip
-        self.actor_target = copy.deepcopy(self.actor.mu).requires_grad_(False)
         self.critic = self._make_critic(arch["qf"])
+        self.init_weights()
+        self.actor_target = copy.deepcopy(self.actor.mu).requires_grad_(False)
         self.critic_target = self._make_target(self.critic, arch["qf"])
         self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
         self.critic.optimizer = self.optimizer_class(self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def init_weights(self) -> None:
+        """The networks' initialization before their targets are copied (PyTorch's default here)."""
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

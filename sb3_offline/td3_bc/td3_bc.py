@@ -143,11 +143,21 @@ class TD3BC(OfflineAlgorithm):
     def critic_loss(self, data: OfflineReplayBufferSamples, features: th.Tensor) -> dict[str, th.Tensor]:
         with th.no_grad():
             next_features = self.policy.features_extractor(data.next_observations)
-            next_q = self.critic_target.q_values_from_features(next_features, self.target_actions(next_features))
-            target = data.rewards + self.gamma * (1.0 - data.dones) * next_q.min(dim=0).values
+            next_actions = self.target_actions(next_features)
+            next_q = self.critic_target.q_values_from_features(next_features, next_actions).min(dim=0).values
+            target = data.rewards + self.gamma * (1.0 - data.dones) * self.next_value(data, next_actions, next_q)
         q_values = self.critic.q_values_from_features(features, data.actions)
         # The sum over the critics of each one's batch mean: TD3's MSE(Q_1, y) + MSE(Q_2, y)
         return {"critic_loss": (q_values - target).square().mean(dim=(1, 2)).sum(), "q_value": q_values.detach().mean()}
+
+    def next_value(self, data: OfflineReplayBufferSamples, next_actions: th.Tensor, next_q: th.Tensor) -> th.Tensor:
+        """The value bootstrapped from ``s'``: ``min_j Qbar_j(s', a')`` (ReBRAC subtracts its penalty)."""
+        return next_q
+
+    def actor_due(self) -> bool:
+        """Whether the update just counted in ``critic_updates`` is also the actor's: every ``policy_delay``-th, the
+        first at the ``policy_delay``-th (the authors' counter is incremented before its check)."""
+        return self.critic_updates % self.policy_delay == 0
 
     def actor_loss(self, data: OfflineReplayBufferSamples, features: th.Tensor) -> th.Tensor:
         actions_pi = self.actor.action_from_features(features)
@@ -172,7 +182,7 @@ class TD3BC(OfflineAlgorithm):
         critic_step, actor_step = self._step_fns or (self._critic_step, self._actor_step)
         logs = critic_step(data)
         self.critic_updates += 1
-        if self.critic_updates % self.policy_delay == 0:
+        if self.actor_due():
             self._actor_logs = actor_step(data)
         return {**logs, **(self._actor_logs or {"actor_loss": th.zeros((), device=self.device)})}
 
