@@ -3,7 +3,12 @@ machine in the same run: HalfCheetah's shapes (obs 17, act 6), batch 256, CORL's
 thread, each side's whole offline training loop (sampling, update, its own logging). The two sides alternate,
 ``--pairs`` times, and the ratio is given pair by pair (the machine is shared: absolute rates drift).
 
-    python benchmarks/corl_updates.py --corl /path/to/CORL [--algos td3_bc awac bc] [--steps 1000] [--pairs 3]
+    python benchmarks/corl_updates.py --corl /path/to/CORL [--algos td3_bc awac bc rebrac] [--steps 1000] [--pairs 3]
+        [--jax-python /path/to/jax-venv/bin/python]
+
+ReBRAC's reference is CORL's JAX code (the authors'): it runs in its own venv with jax, flax, optax and chex
+(``python -m venv jx && jx/bin/pip install jax flax optax chex``), given by ``--jax-python``, timed over jitted epochs
+of 1000 updates after one for compilation (``_corl_rebrac_updates.py``); without it ReBRAC's row has our rate only.
 
 ``--corl`` is a checkout of github.com/corl-team/CORL (read at eeeeef2): its scripts are imported from there as they
 are, with empty stand-ins for the modules they import but do not use in the update (d4rl, gym, pyrallis, wandb).
@@ -13,50 +18,28 @@ Nothing of CORL's is in this repository. Prints JSON.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import statistics
+import subprocess
 import sys
 import time
-import types
 
 import numpy as np
 import torch as th
+from _corl import CORL_FILES, load_corl
 from common import offline_model_updates, synthetic_data
 
-from sb3_offline import AWAC, BC, TD3BC
+from sb3_offline import AWAC, BC, TD3BC, ReBRAC
 
-CORL_FILES = {"td3_bc": "td3_bc.py", "awac": "awac.py", "bc": "any_percent_bc.py"}
 OURS = {
     "td3_bc": lambda data: TD3BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu"),
     "awac": lambda data: AWAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
                               awac_lambda=1 / 3),  # fmt: skip
     "bc": lambda data: BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu"),
+    "rebrac": lambda data: ReBRAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
+                                  actor_bc_coef=0.001, critic_bc_coef=0.01),  # fmt: skip
 }
-
-
-class _StandIn(types.ModuleType):
-    """A module whose every attribute is a harmless callable (CORL's scripts decorate and annotate with them)."""
-
-    def __getattr__(self, name):
-        if name.startswith("__"):
-            raise AttributeError(name)
-        return _anything
-
-
-def _anything(*args, **kwargs):
-    return args[0] if len(args) == 1 and callable(args[0]) and not kwargs else _anything
-
-
-def load_corl(path: str, algo: str):
-    for name in ("d4rl", "gym", "pyrallis", "wandb"):
-        sys.modules.setdefault(name, _StandIn(name))
-    file = os.path.join(path, "algorithms", "offline", CORL_FILES[algo])
-    spec = importlib.util.spec_from_file_location(f"corl_{algo}", file)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def corl_trainer(module, algo: str, data) -> tuple:
@@ -99,12 +82,25 @@ def corl_updates_per_second(module, algo: str, data, steps: int, warmup: int = 5
     return steps / (time.perf_counter() - start)
 
 
+def jax_rebrac_updates(python: str, corl: str, steps: int) -> float | None:
+    """CORL's JAX ReBRAC's updates per second, run by ``python`` (a venv with jax and flax) in a subprocess."""
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_corl_rebrac_updates.py")
+    out = subprocess.run([python, script, corl, str(steps)], capture_output=True, text=True, timeout=3600,
+                         env={**os.environ, "PYTHONPATH": os.path.dirname(script)})  # fmt: skip
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    if not lines:
+        print(out.stderr[-2000:], file=sys.stderr)
+        return None
+    return float(json.loads(lines[-1])["updates_per_s"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--corl", required=True, help="a checkout of github.com/corl-team/CORL")
     parser.add_argument("--algos", nargs="+", default=list(CORL_FILES), choices=list(CORL_FILES))
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--pairs", type=int, default=3)
+    parser.add_argument("--jax-python", default=os.environ.get("JAX_PYTHON"), help="a venv's python with jax and flax")
     args = parser.parse_args()
     th.set_num_threads(1)
     np.random.seed(0)
@@ -112,14 +108,18 @@ def main() -> None:
     data = synthetic_data()
     results = []
     for algo in args.algos:
-        module = load_corl(args.corl, algo)
+        module = load_corl(args.corl, algo) if algo != "rebrac" else None
         pairs = []
         for _ in range(args.pairs):
             ours = offline_model_updates(OURS[algo](data), args.steps)["updates_per_s"]
-            corl = corl_updates_per_second(module, algo, data, args.steps)
-            pairs.append({"sb3_offline": ours, "corl": corl, "ratio": ours / corl})
+            if algo == "rebrac":
+                corl = jax_rebrac_updates(args.jax_python, args.corl, max(args.steps, 1000)) if args.jax_python else None
+            else:
+                corl = corl_updates_per_second(module, algo, data, args.steps)
+            pairs.append({"sb3_offline": ours, "corl": corl, "ratio": ours / corl if corl else None})
+        ratios = [p["ratio"] for p in pairs if p["ratio"] is not None]
         row = {"algo": algo, "threads": 1, "steps": args.steps, "pairs": pairs,
-               "median_ratio": statistics.median(p["ratio"] for p in pairs)}  # fmt: skip
+               "median_ratio": statistics.median(ratios) if ratios else None}  # fmt: skip
         results.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "corl_updates", "processor": _processor(), "results": results}, indent=2))

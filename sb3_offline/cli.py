@@ -172,10 +172,10 @@ PROTOCOL_NEEDS = {
 
 def _check_protocol(protocol: str, name: str) -> None:
     """Refuse one of this package's algorithms that ``protocol`` cannot train, naming those it can."""
-    if name not in DECLARATIONS or protocol not in PROTOCOL_NEEDS:
-        return
+    if protocol not in PROTOCOL_NEEDS or (name not in DECLARATIONS and protocol != "select"):
+        return  # (SB3's sac / td3 / ddpg: the offline protocol refuses them with its own words; o2o's sac is SAC-N)
     needs, words = PROTOCOL_NEEDS[protocol]
-    if any(getattr(DECLARATIONS[name], flag) != value for flag, value in needs.items()):
+    if name not in DECLARATIONS or any(getattr(DECLARATIONS[name], flag) != value for flag, value in needs.items()):
         raise CLIError(f"the {protocol} protocol {words}: {name!r} does not; it takes {', '.join(names(**needs))}")
 
 

@@ -52,9 +52,9 @@ class Cell:
     variant: str = ""
     # The protocol's own settings (select: fqe_steps, soft_opc_threshold)
     options: dict[str, Any] = field(default_factory=dict)
-    # How its evaluation episodes start (sb3_offline.registry.EVAL_RULES). The experiment's folder decides it
-    # (evaluation_rule): "fixed-starts" for one started now; the default is that of the records made before the rule.
-    evaluation: str = "continued"
+    # How its evaluation episodes start (sb3_offline.registry.EVAL_RULES). In an experiment its folder decides
+    # (evaluation_rule): "fixed-starts" for one started now, "continued" for one started before the rule.
+    evaluation: str = "fixed-starts"
 
     @property
     def label(self) -> str:
@@ -835,7 +835,8 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
     """Refuse to count a finished cell as done when it was trained with other settings than the command asks for now
     (its folder is named by algorithm, label, data and seed only, so another ``--steps``, ``-params`` value or
     ``--ablate`` value under a label that is there already would be skipped as finished)."""
-    defaults = asdict(Cell("", "", 0, 0))  # for the fields a result of an older version does not have
+    # for the fields a result of an older version does not have (one without a rule was evaluated under "continued")
+    defaults = {**asdict(Cell("", "", 0, 0)), "evaluation": "continued"}
     rule = evaluation_rule(folder)  # the cells are asked for under the folder's rule (run_experiment sets it)
     for cell in (replace(c, evaluation=rule) for c in cells):
         path = os.path.join(folder, "cells", cell.name, "result.json")
