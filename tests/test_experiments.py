@@ -309,7 +309,11 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
     text = page.read_text()
     entry = json.load(open(folder / "results.json"))["sac/Pendulum-v1"]
     assert command in text and f"sb3-offline report {folder} -o {page}" in text
-    row = f"| Pendulum-v1 | sac | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}] |"
+    row = (f"| Pendulum-v1 | sac | 2 (mean [range]) | {entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, "
+           f"{entry['final_iqm_high']:.1f}] |")  # 2 seeds: their mean and range, not an IQM  # fmt: skip
+    finals = entry["final_returns"]
+    assert entry["statistic"] == "mean" and entry["final_iqm"] == pytest.approx(sum(finals) / 2)
+    assert (entry["final_iqm_low"], entry["final_iqm_high"]) == (min(finals), max(finals))
     assert row in text and "| -138.4 |" in text  # ours, and the study's SAC on Pendulum beside it
     assert "Scale: 100 steps, 2 seeds, 1 evaluation episodes every 50 steps; hyperparameters: see the command." in text
     # the curves and the Pendulum grids are drawn and shown beside the page

@@ -126,3 +126,22 @@ def test_the_bootstrap_s_iqm_is_rliable_s_aggregate_iqm():
         np.testing.assert_allclose(_column_iqms(x), [metrics.aggregate_iqm(x[:, :, t]) for t in range(5)], rtol=1e-12)
         flat = rng.normal(size=(runs, 3))
         assert _column_iqms(flat.reshape(-1, 1))[0] == pytest.approx(metrics.aggregate_iqm(flat), rel=1e-12)
+
+
+def test_below_four_runs_the_summary_is_the_mean_and_the_range_and_from_four_the_iqm():
+    from sb3_offline.experiments.metrics import summary
+
+    rng = np.random.default_rng(0)
+    three = rng.normal(size=(3, 6))
+    out = summary(three)
+    assert out["statistic"] == "mean" and out["runs"] == 3
+    assert (out["final_iqm"], out["final_iqm_low"], out["final_iqm_high"]) == pytest.approx(
+        (three[:, -1].mean(), three[:, -1].min(), three[:, -1].max()))
+    np.testing.assert_allclose(out["iqm"], three.mean(axis=0))
+    own = [float(np.sum(run.max() - run)) for run in three]  # each run's own regret: its best minus its curve
+    assert out["study_regret"] == pytest.approx(np.mean(own)) and out["study_regret_low"] == pytest.approx(min(own))
+    five = rng.normal(size=(5, 6))
+    out = summary(five)
+    assert out["statistic"] == "IQM"
+    assert out["final_iqm"] == pytest.approx(float(np.sort(five[:, -1])[1:4].mean()))  # the middle 3 of 5
+    assert out["final_iqm_low"] < out["final_iqm"] < out["final_iqm_high"]

@@ -11,6 +11,15 @@ from typing import Any
 
 import numpy as np
 
+# From this many runs on, a table shows the IQM and its bootstrap interval; below it, the mean of the runs and their
+# range (with 3 runs the 25 % trimmed mean trims nothing, and a percentile bootstrap's interval is the runs' range).
+MIN_RUNS_FOR_IQM = 4
+
+
+def statistic_name(runs: int) -> str:
+    """``"IQM"`` from :data:`MIN_RUNS_FOR_IQM` runs on, else ``"mean"``."""
+    return "IQM" if runs >= MIN_RUNS_FOR_IQM else "mean"
+
 
 def _rliable():
     try:
@@ -83,6 +92,15 @@ def curve_statistics(scores, confidence: float = 0.95, reps: int = 2000, seed: i
     }
 
 
+def center_interval(values, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """(point, low, high) of one value per run: the IQM and its 95 % bootstrap interval from :data:`MIN_RUNS_FOR_IQM`
+    runs on (:func:`iqm_interval`), else the mean of the runs and their lowest and highest value."""
+    values = np.asarray(values, dtype=np.float64).reshape(-1)
+    if len(values) >= MIN_RUNS_FOR_IQM:
+        return iqm_interval(values[:, None], confidence, reps, seed)
+    return float(values.mean()), float(values.min()), float(values.max())
+
+
 def study_regret(iqm_curve, q3_curve) -> float:
     """The seed study's regret: the sum over the (online) evaluation points of ``max(Q3) - IQM_t``, where
     ``max(Q3)`` is the algorithm's own best Q3 over those points."""
@@ -137,17 +155,34 @@ def last_evaluations(scores, fraction: float = 0.01) -> np.ndarray:
 
 
 def summary(scores, online_from: int = 0, reference: float | None = None, **kwargs: Any) -> dict[str, Any]:
-    """Curve statistics, the final IQM with its interval, and the regrets over the points from ``online_from`` on."""
-    stats = curve_statistics(scores, **kwargs)
-    final = iqm_interval(np.asarray(scores)[:, [-1]], **kwargs)
-    out: dict[str, Any] = {k: v.tolist() for k, v in stats.items()}
-    out["final_iqm"], out["final_iqm_low"], out["final_iqm_high"] = final
-    out["study_regret"] = study_regret(stats["iqm"][online_from:], stats["q3"][online_from:])
-    _, out["study_regret_low"], out["study_regret_high"] = study_regret_interval(np.asarray(scores)[:, online_from:],
-                                                                                 **kwargs)  # fmt: skip
+    """Curve statistics, the final value with its interval, and the regrets over the points from ``online_from`` on.
+
+    From :data:`MIN_RUNS_FOR_IQM` runs on: the IQM with rliable's bootstrap intervals (``statistic`` ``"IQM"``).
+    Below that (``statistic`` ``"mean"``): the same keys hold the mean of the runs and their range: the curve's
+    ``iqm`` / ``iqm_low`` / ``iqm_high`` are the mean, lowest and highest run at each point, and each regret is the mean
+    of the runs' own regrets (each run's curve standing for its IQM and Q3) with their lowest and highest."""
+    scores = np.asarray(scores, dtype=np.float64)
+    runs = len(scores)
+    out: dict[str, Any] = {"statistic": statistic_name(runs), "runs": runs}
+    if runs >= MIN_RUNS_FOR_IQM:
+        stats = curve_statistics(scores, **kwargs)
+        out.update({k: v.tolist() for k, v in stats.items()})
+        out["study_regret"] = study_regret(stats["iqm"][online_from:], stats["q3"][online_from:])
+        _, out["study_regret_low"], out["study_regret_high"] = study_regret_interval(scores[:, online_from:], **kwargs)
+    else:
+        out.update(iqm=scores.mean(axis=0).tolist(), iqm_low=scores.min(axis=0).tolist(),
+                   iqm_high=scores.max(axis=0).tolist(), q1=np.percentile(scores, 25, axis=0).tolist(),
+                   q3=np.percentile(scores, 75, axis=0).tolist())  # fmt: skip
+        own = [study_regret(run[online_from:], run[online_from:]) for run in scores]
+        out["study_regret"], out["study_regret_low"], out["study_regret_high"] = center_interval(own)
+    out["final_iqm"], out["final_iqm_low"], out["final_iqm_high"] = center_interval(scores[:, -1], **kwargs)
     if reference is not None:
         out["reference"] = float(reference)
-        out["reference_regret"] = reference_regret(stats["iqm"][online_from:], reference)
-        _, out["reference_regret_low"], out["reference_regret_high"] = reference_regret_interval(
-            np.asarray(scores)[:, online_from:], reference, **kwargs)  # fmt: skip
+        if runs >= MIN_RUNS_FOR_IQM:
+            out["reference_regret"] = reference_regret(out["iqm"][online_from:], reference)
+            _, out["reference_regret_low"], out["reference_regret_high"] = reference_regret_interval(
+                scores[:, online_from:], reference, **kwargs)  # fmt: skip
+        else:
+            own = [reference_regret(run[online_from:], reference) for run in scores]
+            out["reference_regret"], out["reference_regret_low"], out["reference_regret_high"] = center_interval(own)
     return out

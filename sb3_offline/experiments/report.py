@@ -48,6 +48,18 @@ def _interval(entry: dict) -> str:
     return f"{entry['final_iqm']:.1f} [{entry['final_iqm_low']:.1f}, {entry['final_iqm_high']:.1f}]"
 
 
+def _seeds(entry: dict) -> str:
+    """A row's own seed count and what its numbers are: ``5 (IQM [95 % CI])`` or ``3 (mean [range])``."""
+    n = len(entry.get("seeds", [])) or entry.get("runs", 0)
+    return f"{n} (IQM [95 % CI])" if entry.get("statistic", "IQM") == "IQM" and n >= 4 else f"{n} (mean [range])"
+
+
+# What a table's numbers are (each row says which, with its own seed count: _seeds)
+STATISTIC_NOTE = ("From 4 seeds on a number is the IQM over the seeds with rliable's stratified-bootstrap 95 % "
+                  "interval; below 4 it is the mean of the seeds with their lowest and highest value (with 3 seeds "
+                  "the IQM trims nothing and a bootstrap's interval is their range).")  # fmt: skip
+
+
 def _budget_sentence(budgets: list[int]) -> str:
     """What the packaged yml would have run, for an offline table that ran other budgets (sorted, distinct)."""
     if len(budgets) == 1:
@@ -249,13 +261,13 @@ def _offline_pivot(results: dict) -> list[str]:
     data = {t: reference_returns(t) for t in targets}
     lines = []
     for title, value, with_data in (
-        ("Normalized score (100: the dataset's expert reference, 0: its random one), final IQM [95 % CI]",
+        ("Normalized score (100: the dataset's expert reference, 0: its random one), final",
          lambda e: "{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if e.get("final_normalized_iqm") else "",
          False),
-        ("Return, final IQM [95 % CI]", _interval, any(r for r in data.values())),
+        ("Return, final", _interval, any(r for r in data.values())),
     ):  # fmt: skip
         shown = value
-        value = lambda e, shown=shown: shown(e) if flattened(e) else "not flattened"  # noqa: E731
+        value = lambda e, shown=shown: (shown(e) if flattened(e) else "not flattened") + f" · {_seeds(e)}"  # noqa: E731
         head = "| dataset | " + ("the data (mean episode return) | " if with_data else "") + " | ".join(algos) + " |"
         lines += [f"{title}:", "", head, "|" + "---|" * (len(algos) + 1 + with_data)]
         for target in targets:
@@ -386,8 +398,9 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".", sh
         budgets = sorted(set(budgets))
         if budgets and budgets != sorted({c["steps"] for c in cells}):
             lines += [_budget_sentence(budgets), ""]
-        lines += ["A cell of the table shows a number only where the curve has flattened: the IQM over the last fifth of "
-                  "the evaluation points lies within the 95 % interval of the final IQM.", ""]  # fmt: skip
+        lines += ["A cell of the table shows a number only where the curve has flattened: the curve's value (IQM or "
+                  "mean) over the last fifth of the evaluation points lies within the final value's interval. Each "
+                  f"cell names its own seeds. {STATISTIC_NOTE}", ""]  # fmt: skip
         lines += _offline_pivot(results) + reading(folder, finished_cells)
         return lines + (_figures(folder, figures_dir, page_dir, results, shown=shown) if figures_dir is not None else [])
     study: dict[str, dict[str, Any]] = STUDY_UNIFORM if protocol == "uniform" else {}
@@ -398,19 +411,19 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".", sh
         study = {t: lunar for t in targets if "lunarlander" in t.lower()}
     normalized = any(e.get("final_normalized_iqm") for e in results.values())
     switch = protocol == "offline-to-online"  # the offline phase's last evaluation, beside the final one
-    header = "| target | algo |" + (" IQM at the switch [95 % CI] |" if switch else "") + " final IQM [95 % CI] |"
+    header = "| target | algo | seeds |" + (" at the switch |" if switch else "") + " final |"
     if normalized:
-        header += " normalized final IQM [95 % CI] |"
-    header += " regret (the study's definition) [95 % CI] |"
+        header += " normalized final |"
+    header += " regret (the study's definition) |"
     references = sorted({e["reference"] for e in results.values() if "reference_regret" in e})
     if references:
-        header += (f" regret against {references[0]:g} [95 % CI] |" if len(references) == 1
-                   else " regret against the env's fixed return [95 % CI] |")  # fmt: skip
+        header += (f" regret against {references[0]:g} |" if len(references) == 1
+                   else " regret against the env's fixed return |")  # fmt: skip
     if study:
         header += f" {label} |"
-    lines += [header, "|" + "---|" * (header.count("|") - 1)]
+    lines += [STATISTIC_NOTE, "", header, "|" + "---|" * (header.count("|") - 1)]
     for entry in results.values():
-        row = f"| {entry['target']} | {entry['algo']} |" + (f" {_at_switch(entry)} |" if switch else "")
+        row = f"| {entry['target']} | {entry['algo']} | {_seeds(entry)} |" + (f" {_at_switch(entry)} |" if switch else "")
         row += f" {_interval(entry)} |"
         if normalized:
             score = entry.get("final_normalized_iqm")
@@ -639,9 +652,11 @@ def write_page(paths: list[str], output: str = "docs/results.md", figures: bool 
         shlex.join(["sb3-offline", "report", *paths, "-o", output] + ([] if figures else ["--no-figures"])),
         "```",
         "",
-        "Final IQM: the interquartile mean over seeds of the last evaluation (each the mean return of its episodes),",
-        "with rliable's stratified-bootstrap 95 % interval. The study's regret: the sum over the evaluation points of",
-        "the algorithm's best Q3 minus its IQM (lower is better). Core-hours: the cells' own CPU time, summed (one",
+        "Final: the last evaluation of each seed (the mean return of its episodes), summed up over the seeds as the IQM",
+        "with rliable's stratified-bootstrap 95 % interval from 4 seeds on, and below 4 as the mean with the seeds'",
+        "range; every row names its own seeds. The study's regret: the sum over the evaluation points of",
+        "the algorithm's best Q3 minus its IQM (lower is better; below 4 seeds, the mean of each seed's own).",
+        "Core-hours: the cells' own CPU time, summed (one",
         "torch thread per cell); cells that predate its record count their wall time, which on this shared machine",
         "also counts the other work that ran beside them.",
         "",

@@ -1126,8 +1126,8 @@ def collect_results(cells: list[Cell], folder: str, reference: float | dict[str,
                  **summary(scores, online_from=online_from,
                            reference=reference.get(env_ids[0]) if isinstance(reference, dict) else reference)}  # fmt: skip
         if all(v is not None for v in normalized):
-            from sb3_offline.experiments.metrics import iqm_interval
+            from sb3_offline.experiments.metrics import center_interval
 
-            entry["final_normalized_iqm"] = iqm_interval(np.array(normalized)[:, None])
+            entry["final_normalized_iqm"] = center_interval(normalized)
         out[f"{algo}/{target}"] = entry
     return out
