@@ -112,5 +112,17 @@ def test_the_package_names_an_algorithm_only_in_its_folder_and_its_export_line(n
         from algorithm_files import mentions
     finally:
         sys.path.pop(0)
-    lines = [line for line in mentions(name)["package_lines_outside_folder"] if not line.startswith(STUDY_CODE)]
+    # (another algorithm may build on it, as ReBRAC on TD3BC: that is no list of algorithms)
+    others = tuple(folder.replace(".", "/") + "/" for folder in FOLDERS)
+    lines = [line for line in mentions(name)["package_lines_outside_folder"] if not line.startswith(STUDY_CODE + others)]
     assert len(lines) <= 1 and all(line.startswith("sb3_offline/__init__.py:") for line in lines), lines
+
+
+@pytest.mark.parametrize("name", list(DECLARATIONS))
+def test_every_algorithm_takes_real_keyword_arguments(name):
+    """SB3's convention: help(), IDEs and the API docs show every argument with its default (no *args / **kwargs)."""
+    import inspect
+
+    parameters = inspect.signature(DECLARATIONS[name].load()).parameters.values()
+    hidden = [p.name for p in parameters if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    assert not hidden, f"{name} hides its arguments behind {hidden}"

@@ -19,7 +19,7 @@ from typing import Any
 import torch as th
 import torch.nn.functional as F
 from stable_baselines3.common.torch_layers import NatureCNN, create_mlp
-from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch import nn
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
@@ -85,15 +85,66 @@ class DiscreteBCQ(DiscreteQLearning):
                       "CnnPolicy": DiscreteBCQCnnPolicy}  # fmt: skip
     policy: DiscreteBCQPolicy
 
-    def __init__(self, policy: Any, env: Any, *args: Any, threshold: float = 0.3, imitation_beta: float = 0.01,
-                 **kwargs: Any):  # fmt: skip
+    def __init__(
+        self,
+        policy: str | type[DiscreteBCQPolicy],
+        env: GymEnv | str | None,
+        dataset: Any = None,
+        offline_steps: int = 100_000,
+        online_steps: int = 0,
+        learning_rate: float | Schedule = 6.25e-5,
+        threshold: float = 0.3,
+        imitation_beta: float = 0.01,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 0,
+        batch_size: int = 32,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        target_update_interval: int = 8000,
+        max_grad_norm: float | None = 10.0,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        normalize_observations: bool | str = "auto",
+        normalize_reward: bool = False,
+        reward_scale: float = 1.0,
+        reward_bias: float = 0.0,
+        mixing_ratio: float | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        offline_log_interval: int = 1000,
+        torch_compile: bool | str = False,
+        validation_fraction: float = 0.0,
+        validation_episodes: int | list[int] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
         if not 0.0 <= threshold < 1.0:
             raise ValueError(f"threshold must be in [0, 1), not {threshold}")
         if imitation_beta < 0:
             raise ValueError(f"imitation_beta must be >= 0, not {imitation_beta}")
         self.threshold, self.imitation_beta = threshold, imitation_beta
-        kwargs["policy_kwargs"] = {**(kwargs.get("policy_kwargs") or {}), "threshold": threshold}
-        super().__init__(policy, env, *args, **kwargs)
+        policy_kwargs = {**(policy_kwargs or {}), "threshold": threshold}
+        super().__init__(
+            policy, env,
+            dataset=dataset, offline_steps=offline_steps, online_steps=online_steps, learning_rate=learning_rate,
+            buffer_size=buffer_size, learning_starts=learning_starts, batch_size=batch_size, gamma=gamma,
+            train_freq=train_freq, gradient_steps=gradient_steps, target_update_interval=target_update_interval,
+            max_grad_norm=max_grad_norm, exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps, exploration_final_eps=exploration_final_eps,
+            normalize_observations=normalize_observations, normalize_reward=normalize_reward,
+            reward_scale=reward_scale, reward_bias=reward_bias, mixing_ratio=mixing_ratio,
+            replay_buffer_kwargs=replay_buffer_kwargs, policy_kwargs=policy_kwargs,
+            offline_log_interval=offline_log_interval, torch_compile=torch_compile,
+            validation_fraction=validation_fraction, validation_episodes=validation_episodes,
+            stats_window_size=stats_window_size, tensorboard_log=tensorboard_log, verbose=verbose, seed=seed,
+            device=device, _init_setup_model=_init_setup_model,
+        )  # fmt: skip
 
     def losses(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         q_data = self.policy.q_net(data.observations).gather(1, data.actions.long())

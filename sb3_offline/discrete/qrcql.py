@@ -17,6 +17,7 @@ from typing import Any
 
 import torch as th
 from stable_baselines3.common.torch_layers import NatureCNN
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
@@ -79,18 +80,65 @@ class DiscreteQRCQL(DiscreteQLearning):
                       "CnnPolicy": QuantileCnnPolicy}  # fmt: skip
     policy: QuantileQPolicy
 
-    def __init__(self, policy: Any, env: Any, *args: Any, cql_alpha: float = 1.0, learning_rate: Any = 5e-5,
-                 batch_size: int = 32, target_update_interval: int = 2000, max_grad_norm: float | None = None,
-                 policy_kwargs: dict[str, Any] | None = None, **kwargs: Any):  # fmt: skip
+    def __init__(
+        self,
+        policy: str | type[QuantileQPolicy],
+        env: GymEnv | str | None,
+        dataset: Any = None,
+        offline_steps: int = 100_000,
+        online_steps: int = 0,
+        learning_rate: float | Schedule = 5e-5,
+        cql_alpha: float = 1.0,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 0,
+        batch_size: int = 32,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        target_update_interval: int = 2000,
+        max_grad_norm: float | None = None,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        normalize_observations: bool | str = "auto",
+        normalize_reward: bool = False,
+        reward_scale: float = 1.0,
+        reward_bias: float = 0.0,
+        mixing_ratio: float | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        offline_log_interval: int = 1000,
+        torch_compile: bool | str = False,
+        validation_fraction: float = 0.0,
+        validation_episodes: int | list[int] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
         if cql_alpha < 0:
             raise ValueError(f"cql_alpha must be >= 0, not {cql_alpha}")
         self.cql_alpha = cql_alpha
         policy_kwargs = dict(policy_kwargs or {})
         if "optimizer_class" not in policy_kwargs:  # sb3-contrib's QRDQN and the authors: Adam, eps 0.01 / batch
             policy_kwargs.setdefault("optimizer_kwargs", {"eps": 0.01 / batch_size})
-        super().__init__(policy, env, *args, learning_rate=learning_rate, batch_size=batch_size,
-                         target_update_interval=target_update_interval, max_grad_norm=max_grad_norm,
-                         policy_kwargs=policy_kwargs, **kwargs)  # fmt: skip
+        super().__init__(
+            policy, env,
+            dataset=dataset, offline_steps=offline_steps, online_steps=online_steps, learning_rate=learning_rate,
+            buffer_size=buffer_size, learning_starts=learning_starts, batch_size=batch_size, gamma=gamma,
+            train_freq=train_freq, gradient_steps=gradient_steps, target_update_interval=target_update_interval,
+            max_grad_norm=max_grad_norm, exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps, exploration_final_eps=exploration_final_eps,
+            normalize_observations=normalize_observations, normalize_reward=normalize_reward,
+            reward_scale=reward_scale, reward_bias=reward_bias, mixing_ratio=mixing_ratio,
+            replay_buffer_kwargs=replay_buffer_kwargs, policy_kwargs=policy_kwargs,
+            offline_log_interval=offline_log_interval, torch_compile=torch_compile,
+            validation_fraction=validation_fraction, validation_episodes=validation_episodes,
+            stats_window_size=stats_window_size, tensorboard_log=tensorboard_log, verbose=verbose, seed=seed,
+            device=device, _init_setup_model=_init_setup_model,
+        )  # fmt: skip
 
     def losses(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:
         n_quantiles = self.policy.n_quantiles
