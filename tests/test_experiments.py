@@ -152,8 +152,8 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
     from sb3_offline.experiments.report import flattened
 
     entries = [results[f"{a}/{pendulum_small.id}"] for a in ("iql", "sacn")]
-    cells_text = ["{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if flattened(e) else "not flattened"
-                  for e in entries]  # fmt: skip
+    cells_text = [("{:.1f} [{:.1f}, {:.1f}]".format(*e["final_normalized_iqm"]) if flattened(e) else "not flattened")
+                  + " · 1 (mean [range])" for e in entries]  # one seed each: its value, labelled so  # fmt: skip
     assert "| dataset | iql | sacn |" in text and f"| {pendulum_small.id} | {' | '.join(cells_text)} |" in text
     assert "core-hours of training (CPU time) over its finished cells" in text and "(in one process)" in text
     # the cells ran 60 steps, not the yml's budget for their data, and the page says what that budget is
@@ -287,7 +287,7 @@ def test_offline_to_online_from_the_command_line(tmp_path, minari_root, capsys):
 
     at = lambda k: f"{entry['iqm'][k]:.1f} [{entry['iqm_low'][k]:.1f}, {entry['iqm_high'][k]:.1f}]"  # noqa: E731
     page = "\n".join(section(str(folder)))
-    assert f"| {dataset} | iql | {at(0)} | {at(1)} |" in page
+    assert f"| {dataset} | iql | 1 (mean [range]) | {at(0)} | {at(1)} |" in page
     # and the data's own level, from the fingerprint the cell recorded
     fingerprint = json.load(open(folder / "cells" / f"iql__{dataset.replace('/', '-')}__seed0" / "result.json"))[
         "dataset_fingerprint"]  # fmt: skip
@@ -560,15 +560,16 @@ def test_the_offline_table_shows_the_data_s_own_return_beside_the_algorithms():
 
     def entry(algo, target):
         return {"algo": algo, "target": target, "final_iqm": 200.0, "final_iqm_low": 190.0, "final_iqm_high": 210.0,
-                "iqm": [200.0, 200.0]}  # fmt: skip
+                "iqm": [200.0, 200.0], "seeds": [0, 1, 2]}  # fmt: skip
 
     with open(os.path.join(pinned_folder("cartpole"), "reference.json")) as f:
         returns = json_.load(f)["fingerprints"]["medium"]["episode_returns"]
     results = {"a": entry("discrete_cql", "sb3-offline/cartpole/medium-v0"), "b": entry("discrete_cql", "d/x-v0")}
     text = "\n".join(_offline_pivot(results))
-    row = f"| sb3-offline/cartpole/medium-v0 | {np.mean(returns):.1f} ({len(returns)} episodes) | 200.0 [190.0, 210.0] |"
+    shown = "200.0 [190.0, 210.0] · 3 (mean [range])"  # three seeds: their mean and range, labelled so
+    row = f"| sb3-offline/cartpole/medium-v0 | {np.mean(returns):.1f} ({len(returns)} episodes) | {shown} |"
     assert row in text and f"{np.mean(returns):.1f}" == "216.5"  # (the medium data's mean, as the docs say)
-    assert "| d/x-v0 |  | 200.0 [190.0, 210.0] |" in text and "the data (mean episode return)" in text
+    assert f"| d/x-v0 |  | {shown} |" in text and "the data (mean episode return)" in text
     assert "the data (mean episode return)" not in "\n".join(_offline_pivot({"b": results["b"]}))
 
 

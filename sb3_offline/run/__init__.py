@@ -122,12 +122,28 @@ class FixedStarts(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-class FixedStartsEvalCallback(EvalCallback):
-    """SB3's ``EvalCallback`` whose every evaluation restarts its :class:`FixedStarts` env first."""
+class VecFixedStarts:
+    """The fixed starts of a VecEnv (``sb3-offline train``'s ``n_envs`` / ``frame_stack``), whose workers reset
+    themselves: before every evaluation, sub-env ``i`` is reseeded with ``first_seed + i``, so each evaluation's
+    episodes are the same (a single env's, :class:`FixedStarts`, are so episode by episode)."""
 
-    def __init__(self, eval_env: FixedStarts, **kwargs: Any):
+    def __init__(self, venv: Any, first_seed: int = EVAL_SEED):
+        self.venv, self.first_seed = venv, first_seed
+
+    @property
+    def seeds(self) -> list[int]:
+        return [self.first_seed + k for k in range(self.venv.num_envs)]
+
+    def restart(self) -> None:
+        self.venv.seed(self.first_seed)
+
+
+class FixedStartsEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` whose every evaluation restarts its fixed starts first."""
+
+    def __init__(self, eval_env: Any, starts: FixedStarts | VecFixedStarts, **kwargs: Any):
         super().__init__(eval_env, **kwargs)
-        self.starts = eval_env
+        self.starts = starts
 
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
@@ -160,7 +176,10 @@ def evaluation_callback(
     kwargs = dict(n_eval_episodes=episodes, eval_freq=1, log_path=log_path, best_model_save_path=best_model_save_path,
                   deterministic=True, verbose=0, warn=False, callback_after_eval=callback_after_eval)  # fmt: skip
     if check_rule(rule) == "fixed-starts":
-        return FixedStartsEvalCallback(FixedStarts(eval_env, episodes), **kwargs)
+        if hasattr(eval_env, "num_envs"):  # a VecEnv
+            return FixedStartsEvalCallback(eval_env, VecFixedStarts(eval_env), **kwargs)
+        env = FixedStarts(eval_env, episodes)
+        return FixedStartsEvalCallback(env, env, **kwargs)
     return EvalCallback(eval_env, **kwargs)
 
 
