@@ -528,7 +528,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--offline-steps", type=int)
     train.add_argument("--online-steps", type=int)
     train.add_argument("-n", "--n-timesteps", type=int, help="offline + online steps (default: the configured schedule)")
-    train.add_argument("--eval-freq", type=int, default=5000, help="evaluate every N steps (both phases)")
+    train.add_argument("--eval-freq", type=_count(0), default=5000,
+                       help="evaluate every N steps (both phases); 0: only the final evaluation")  # fmt: skip
     train.add_argument("--eval-episodes", type=_count(1), default=10)
     train.add_argument("-f", "--log-folder", default="logs")
     train.add_argument("--device", default="auto")
@@ -684,7 +685,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_offline.files import InUseError
 
     user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError,
-                   InUseError)  # fmt: skip
+                   NotADirectoryError, InUseError)  # fmt: skip
     from sb3_offline.files import Drained
 
     try:

@@ -62,13 +62,14 @@ def fsync_path(path: str) -> None:
 
 
 def remove_stale_temps(target: str) -> list[str]:
-    """Remove the temporary siblings of ``target`` left by writers that died; returns what was removed."""
-    folder, name = os.path.split(os.path.abspath(target))
+    """Remove the temporary files beside ``target`` (of any file of its folder: a checkpoint's name changes with each
+    save) left by writers of this host that died; returns what was removed."""
+    folder = os.path.dirname(os.path.abspath(target))
     removed = []
     with contextlib.suppress(FileNotFoundError):
         for entry in os.listdir(folder):
             pid = writer_pid(entry)
-            if entry.startswith(f".{name}.tmp-") and pid is not None and not pid_alive(pid):
+            if entry.startswith(".") and pid is not None and not pid_alive(pid):
                 with contextlib.suppress(FileNotFoundError, IsADirectoryError):
                     os.remove(os.path.join(folder, entry))
                     removed.append(entry)

@@ -7,8 +7,9 @@ import json
 import os
 import shutil
 import tempfile
+import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -29,7 +30,7 @@ from sb3_offline.datasets.loading import (
     dataset_state,
     datasets_root,
 )
-from sb3_offline.files import fsync_path, temp_tag
+from sb3_offline.files import InUseError, exclusive_use, fsync_path, temp_tag
 
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
 
@@ -336,6 +337,36 @@ def check_can_write(dataset_id: str, overwrite: bool) -> None:
         )
 
 
+# How often a writer that waits for another one of the same dataset id looks again, in seconds
+WAIT_POLL = 0.5
+
+
+@contextlib.contextmanager
+def writing(dataset_id: str, wait: bool = False, verbose: int = 0) -> Iterator[None]:
+    """Hold ``dataset_id`` for writing: a second process writing the same id (another ``collect``, a recipe build) is
+    refused with :class:`~sb3_offline.files.InUseError` naming the first (``wait=False``: two collections of one id
+    are two different datasets, and one would silently replace the other), or waits for it (``wait=True``: a recipe,
+    whose builds are the same bytes; the caller then finds it on disk). The lock is a file under the datasets root's
+    hidden ``.locks`` folder, which Minari does not list; one left by a killed writer is taken over."""
+    check_dataset_id(dataset_id)
+    folder = os.path.join(datasets_root(), ".locks")
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, dataset_id.replace("/", "__") + ".lock")
+    told = False
+    while True:
+        try:
+            with exclusive_use(path, f"Dataset {dataset_id!r}"):
+                yield
+            return
+        except InUseError as e:
+            if not wait:
+                raise InUseError(f"{e} This writer is refused: nothing was written.") from None
+            if verbose and not told:
+                print(f"[sb3-offline] waiting for another process that writes {dataset_id} ({path})", flush=True)
+                told = True
+            time.sleep(WAIT_POLL)
+
+
 def write_dataset(
     dataset_id: str,
     episodes: Sequence[EpisodeBuffer],
@@ -361,6 +392,13 @@ def write_dataset(
     if not episodes:
         raise DatasetError(f"No episodes to write for {dataset_id!r}.")
     check_reference_scores(ref_min_score, ref_max_score)
+    with writing(dataset_id):
+        return _write_dataset(dataset_id, episodes, env, eval_env, ref_min_score, ref_max_score, algorithm_name,
+                              description, overwrite, extra_metadata)  # fmt: skip
+
+
+def _write_dataset(dataset_id, episodes, env, eval_env, ref_min_score, ref_max_score, algorithm_name, description,
+                   overwrite, extra_metadata) -> MinariDataset:  # fmt: skip
     check_can_write(dataset_id, overwrite)
     root = datasets_root()
     tmp_root = os.path.join(root, temp_tag())
@@ -467,7 +505,14 @@ def collect_dataset(
         keys, types and shapes as the reset's (MuJoCo v5 envs do not: their reset and step infos differ).
     """
     check_reference_scores(ref_min_score, ref_max_score)
-    check_can_write(dataset_id, overwrite)
+    with writing(dataset_id):  # held from before the rollout: a second collection of the id is refused at once
+        check_can_write(dataset_id, overwrite)
+        return _collect(dataset_id, env, policy, n_steps, n_episodes, deterministic, seed, eval_env, ref_min_score,
+                        ref_max_score, ref_episodes, algorithm_name, description, overwrite, record_infos)  # fmt: skip
+
+
+def _collect(dataset_id, env, policy, n_steps, n_episodes, deterministic, seed, eval_env, ref_min_score, ref_max_score,
+             ref_episodes, algorithm_name, description, overwrite, record_infos) -> MinariDataset:  # fmt: skip
     own_env = isinstance(env, str)
     env = gym.make(env) if own_env else env
     try:

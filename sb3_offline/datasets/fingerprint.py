@@ -40,29 +40,45 @@ def _as_dict(episode: Any) -> dict[str, np.ndarray]:
     return {name: _rows(getattr(episode, name) if not isinstance(episode, dict) else episode[name]) for name in FIELDS}
 
 
+class Fingerprinter:
+    """A fingerprint built episode by episode, as a loader reads them (:meth:`add` gives the episode back, so it can
+    sit in a generator between the reader and the packer); :meth:`result` is :func:`fingerprint`'s dict."""
+
+    def __init__(self):
+        self.digest = hashlib.sha256()
+        self.lengths: list[int] = []
+        self.returns: list[float] = []
+        self.first: dict[str, np.ndarray] | None = None
+
+    def add(self, episode: Any) -> Any:
+        ep = _as_dict(episode)
+        self.first = self.first or ep
+        self.lengths.append(len(ep["rewards"]))
+        self.returns.append(round(float(np.sum(ep["rewards"], dtype=np.float64)), 6))
+        for name in FIELDS:
+            self.digest.update(np.ascontiguousarray(ep[name], dtype=np.float32).tobytes())
+        return episode
+
+    def result(self) -> dict[str, Any]:
+        if self.first is None:
+            raise ValueError("no episodes to fingerprint")
+        return {
+            "total_steps": int(sum(self.lengths)),
+            "n_episodes": len(self.lengths),
+            "observation_shape": list(self.first["observations"].shape[1:]),
+            "action_shape": list(self.first["actions"].shape[1:]),
+            "episode_lengths": list(self.lengths),
+            "episode_returns": list(self.returns),
+            "sha256": self.digest.hexdigest(),
+        }
+
+
 def fingerprint(episodes: Sequence[Any]) -> dict[str, Any]:
     """The fingerprint of a list of episodes (Minari ``EpisodeBuffer`` / ``EpisodeData`` or dicts of arrays)."""
-    digest = hashlib.sha256()
-    lengths, returns = [], []
-    first = None
+    prints = Fingerprinter()
     for episode in episodes:
-        ep = _as_dict(episode)
-        first = first or ep
-        lengths.append(len(ep["rewards"]))
-        returns.append(round(float(np.sum(ep["rewards"], dtype=np.float64)), 6))
-        for name in FIELDS:
-            digest.update(np.ascontiguousarray(ep[name], dtype=np.float32).tobytes())
-    if first is None:
-        raise ValueError("no episodes to fingerprint")
-    return {
-        "total_steps": int(sum(lengths)),
-        "n_episodes": len(lengths),
-        "observation_shape": list(first["observations"].shape[1:]),
-        "action_shape": list(first["actions"].shape[1:]),
-        "episode_lengths": lengths,
-        "episode_returns": returns,
-        "sha256": digest.hexdigest(),
-    }
+        prints.add(episode)
+    return prints.result()
 
 
 def dataset_fingerprint(dataset: Any) -> dict[str, Any]:

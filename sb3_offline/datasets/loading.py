@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from minari import MinariDataset
 
+from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, Fingerprinter
 from sb3_offline.datasets.layout import PackedLayout, channels_first, is_image_observation
 from sb3_offline.datasets.wrappers import (
     flat_observation_space,
@@ -74,6 +75,9 @@ class OfflineData:
     observation_keys: tuple[str, ...] | None = None
     source_observation_space: spaces.Dict | None = None
     frames: np.ndarray | None = None
+    # The fingerprint (sb3_offline.datasets.fingerprint) of the episodes as read to make these rows: what a result
+    # records it was trained on. None for data built or filtered in code.
+    fingerprint: dict[str, Any] | None = None
 
     def __post_init__(self):
         for name, view in PackedLayout.of(self.observation_space, self.action_space).fields(self.packed).items():
@@ -779,12 +783,18 @@ def read_offline_data(ds: MinariDataset) -> OfflineData:
     n = int(ds.total_steps)
     if n == 0 or ds.total_episodes == 0:
         raise DatasetError(f"{where} is empty (0 transitions): there is nothing to train on.")
-    episodes = _read_episodes(ds)
+    prints = Fingerprinter()  # of the bytes read, as they are read (cheap beside the training)
+    episodes = (prints.add(ep) for ep in _read_episodes(ds))
     packed, ends, frames = pack_episodes(episodes, ds.observation_space, ds.action_space, n, ds.total_episodes, where)
     check_transitions(packed, ends, observation_space, ds.action_space, where)
     arrays = PackedLayout.of(observation_space, ds.action_space).fields(packed)
     scale_actions(arrays["actions"], ds.action_space)
     metadata = dict(ds.storage.metadata)
+    computed = prints.result()
+    recorded = metadata.get(FINGERPRINT_KEY) or {}
+    # (a Dict space's rows read only the entries they hold, so its bytes read are not all the bytes written)
+    if recorded.get("sha256") not in (None, computed["sha256"]) and source_space is None:
+        _changed_since_written(ds, recorded["sha256"], computed["sha256"])
     arrays["mc_returns"][:] = np.nan
     return OfflineData(
         packed=packed,
@@ -797,7 +807,21 @@ def read_offline_data(ds: MinariDataset) -> OfflineData:
         observation_keys=flatten_keys(source_space) if source_space is not None else None,
         source_observation_space=source_space,
         frames=frames,
+        fingerprint=computed,
     )
+
+
+def _changed_since_written(ds: MinariDataset, recorded: str, computed: str) -> None:
+    """The dataset's arrays are not the bytes its writer fingerprinted (edited in place, or damaged so that it still
+    reads): a pinned recipe's is refused (its results would be reported under the reference's hash); another is
+    used with a warning, and results record the bytes read."""
+    file_path = _fast_path_file(ds) or getattr(ds.storage, "_file_path", None) or dataset_folder(ds.id)
+    problem = (f"Dataset {ds.id!r} ({file_path}) is not the bytes it was written with: the arrays read have sha256 "
+               f"{computed[:16]}..., its metadata records {recorded[:16]}... (the file was changed after it was "
+               "written)")  # fmt: skip
+    if ds.storage.metadata.get("sb3_offline_behaviour") == "pinned":
+        raise DatasetError(f"{problem}. A pinned recipe must be its reference's bytes: {_fix_hint(ds.id)}.")
+    warnings.warn(f"{problem}; results record the bytes read ({computed[:16]}...).", stacklevel=3)
 
 
 def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.ndarray | float:

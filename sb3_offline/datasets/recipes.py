@@ -54,6 +54,7 @@ from sb3_offline.datasets.collect import (
     mean_return,
     rollout_episodes,
     write_dataset,
+    writing,
 )
 from sb3_offline.datasets.loading import NAMESPACE, check_not_broken, dataset_exists, datasets_root
 
@@ -715,9 +716,15 @@ def make_dataset(
         first episodes are those of the full build. A pinned medium or expert build that plays recorded actions takes
         at most the recipe's.
     """
+    env_key, kind = parse_recipe_id(dataset_id)
+    # Two processes building one recipe (cells of a run, two commands): the second waits and then finds it on disk
+    with writing(dataset_id, wait=True, verbose=verbose):
+        return _make_dataset(dataset_id, env_key, kind, seed, overwrite, verbose, train_behaviour, n_steps)
+
+
+def _make_dataset(dataset_id, env_key, kind, seed, overwrite, verbose, train_behaviour, n_steps) -> MinariDataset:
     import minari
 
-    env_key, kind = parse_recipe_id(dataset_id)
     check_not_broken(dataset_id, overwrite)
     if dataset_exists(dataset_id) and not overwrite:
         ds = minari.load_dataset(dataset_id, download=False)

@@ -12,6 +12,8 @@ The cells of the experiment then name it like any dataset (``Cell("offline-to-on
 from __future__ import annotations
 
 import os
+import zipfile
+import zlib
 from typing import Any
 
 import numpy as np
@@ -157,6 +159,25 @@ def save_source(dataset_id: str, path: str) -> str:
     return path
 
 
+def check_source_file(path: str) -> None:
+    """Refuse a damaged ``source.npz`` (a bit flipped, a truncated copy) as such, before its content is trusted: every
+    member's CRC-32 is checked (``np.load`` reads a member's bytes without checking it), so damage is not mistaken
+    for an env that computes otherwise."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+            problem = None if bad is None else f"its member {bad} fails its CRC-32 check"
+    except (zipfile.BadZipFile, EOFError, zlib.error, ValueError) as e:
+        problem = f"it does not read as a zip file ({type(e).__name__}: {e})"
+    if problem is not None:
+        from sb3_offline.datasets.loading import DatasetError
+
+        raise DatasetError(
+            f"{path} is damaged: {problem}. Restore it (it is committed with the results: git checkout -- {path}), "
+            "or remove it and the command trains the source again"
+        )
+
+
 def replay_source(path: str) -> str:
     """Write the source dataset that ``path`` (:func:`save_source`) describes, by playing its actions again from each
     episode's seed; returns its id. Raises :class:`~sb3_offline.datasets.loading.DatasetError` when an episode ends
@@ -170,6 +191,7 @@ def replay_source(path: str) -> str:
     from sb3_offline.datasets.loading import DatasetError
     from sb3_offline.run import dataset_summary
 
+    check_source_file(path)
     with np.load(path) as saved:
         about = json.loads(str(saved["about"]))
         seeds, lengths, actions = saved["seeds"], saved["lengths"], source_actions(saved)
@@ -214,6 +236,7 @@ def folder_source(folder: str, dataset_id: str, env_id: str, sources: tuple[str,
 
     path = os.path.join(folder, SOURCE_FILE)
     if os.path.isfile(path):
+        check_source_file(path)
         with np.load(path) as saved:
             about = json.loads(str(saved["about"]))
         if about["dataset"] != dataset_id:

@@ -13,6 +13,11 @@ evaluate (periodically, and always once at the end) and sum up a result the same
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -183,6 +188,29 @@ def evaluation_callback(
     return EvalCallback(eval_env, **kwargs)
 
 
+@contextlib.contextmanager
+def finishing(what: str = "saving the model and its result") -> Iterator[None]:
+    """Hold Ctrl-C back while a run finishes (its final evaluation, the model's save, ``result.json``): a Ctrl-C
+    then prints one line and is otherwise ignored, so the files are written whole and the process ends as the first
+    Ctrl-C asked (a kill still stops it: every file is written beside its target and moved in). Only the main
+    thread can hold signals; elsewhere the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    told = []
+
+    def hold(signum: int, frame: Any) -> None:
+        if not told:
+            told.append(signum)
+            print(f"sb3-offline: {what}: Ctrl-C is held until that is done", file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def train_and_evaluate(
     model: Any,
     total_timesteps: int | None,
@@ -198,7 +226,7 @@ def train_and_evaluate(
     the last evaluation was at that step.
 
     ``stop_on_interrupt``: Ctrl-C (KeyboardInterrupt) stops the training instead of the program, and the final
-    evaluation still comes (a second Ctrl-C stops that). Returns whether the training was interrupted."""
+    evaluation still comes, with Ctrl-C held (:func:`finishing`). Returns whether the training was interrupted."""
     every = [OnTimesteps(eval_freq, evaluation)] if eval_freq > 0 else []
     interrupted = False
     try:
@@ -208,7 +236,8 @@ def train_and_evaluate(
         if not (stop_on_interrupt and _from_interrupt(error)):
             raise
         interrupted = True
-    final_evaluation(model, evaluation)
+    with finishing("evaluating the model a last time") if stop_on_interrupt else contextlib.nullcontext():
+        final_evaluation(model, evaluation)
     return interrupted
 
 
@@ -253,7 +282,8 @@ def dataset_summary(data: Any) -> dict[str, Any] | None:
         dataset_id, metadata = data, dict(open_stored(data).storage.metadata)
     else:
         dataset_id, metadata = data.dataset_id, data.metadata
-    recorded = metadata.get(FINGERPRINT_KEY)
+    # the bytes trained on, as they were read; else (an id, data built in code) what the dataset's writer recorded
+    recorded = getattr(data, "fingerprint", None) or metadata.get(FINGERPRINT_KEY)
     return {
         "dataset": dataset_id,
         **(summary(recorded) if recorded else {"sha256": None}),

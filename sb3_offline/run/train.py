@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from sb3_offline.registry import algo_class
-from sb3_offline.run import make_env
+from sb3_offline.run import finishing, make_env
 from sb3_offline.run.folder import first_env, run_folder, spec_summary, write_run_file, write_zoo_files, yaml_safe
 
 
@@ -142,6 +142,20 @@ def check_model_path(path: str, option: str) -> None:
         raise RunError(f"{option} {path}: no such file")
 
 
+def check_action_space(algo: str, env_id: str, action_space: Any) -> None:
+    """Refuse an algorithm for actions it does not take (Discrete for a Box one, and the other way), naming those
+    that do."""
+    from gymnasium import spaces
+
+    from sb3_offline.registry import declaration, names
+
+    discrete = isinstance(action_space, spaces.Discrete)
+    if (discrete and not declaration(algo).discrete) or (not discrete and not declaration(algo).box):
+        kind = "Discrete" if discrete else "continuous (Box)"
+        raise RunError(f"--algo {algo} does not act in {env_id}, whose actions are {kind} ({action_space}): the "
+                       f"algorithms for them are {', '.join(names(discrete=True) if discrete else names(box=True))}")
+
+
 def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     """One training run (see the module's docstring). Returns its ``result.json`` (with ``run_folder``) and whether
     Ctrl-C stopped the training (then ``result.json`` has ``interrupted_at``)."""
@@ -158,7 +172,10 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     if options.threads:
         th.set_num_threads(options.threads)
     for module in options.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
-        importlib.import_module(module)
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise RunError(f"--gym-packages: cannot import {module!r} ({e}): install it, or check its name") from None
     cls = algo_class(options.algo, sb3=False)
     check_device(options.device)
     if options.dataset is None and options.env is None:
@@ -196,7 +213,13 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
 
     def one_env(eval_env: bool):
         kwargs = eval_env_kwargs if eval_env else env_kwargs
-        return make_env(options.env, options.dataset, eval_env, kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
+        try:
+            return make_env(options.env, options.dataset, eval_env, kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
+        except TypeError as e:  # gym.make passes the kwargs to the env's constructor
+            if not kwargs:
+                raise
+            flag = "--eval-env-kwargs" if eval_env and options.eval_env_kwargs is not None else "--env-kwargs"
+            raise RunError(f"{flag} {kwargs}: {env_id} does not take them ({e})") from None
 
     def vectorized(env_fn, n: int):
         from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
@@ -210,6 +233,7 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     env = one_env(False) if plain else vectorized(lambda: one_env(False), zoo["n_envs"])
     plain_eval = plain and options.n_eval_envs == 1
     eval_env = one_env(True) if plain_eval else vectorized(lambda: one_env(True), options.n_eval_envs)
+    check_action_space(options.algo, env_id, env.action_space)
     if zoo["action_noise"] is not None:
         params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
     if options.trained_agent:  # RL Zoo's -i: go on from the saved model (never its offline phase again)
@@ -221,6 +245,8 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
                          verbose=options.verbose, **overrides)  # fmt: skip
     else:
         policy = special.get("policy", "MlpPolicy")
+        if isinstance(policy, str) and policy not in cls.policy_aliases:
+            raise RunError(f"policy {policy!r} ({key}) is not one of {options.algo}'s: {', '.join(cls.policy_aliases)}")
         model = cls(policy, env, dataset=data, seed=options.seed, device=options.device, verbose=options.verbose, **params)
     # The run folder is made once the model stands: a run refused on its input leaves no folder behind.
     import uuid
@@ -251,12 +277,14 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     options.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
     interrupted = train_and_evaluate(model, n_timesteps, evaluation, options.eval_freq, callbacks,
                                      progress_bar=options.progress, stop_on_interrupt=True)  # fmt: skip
-    model.save(os.path.join(folder, env_name))
-    if options.save_replay_buffer:  # RL Zoo's name and place
-        model.save_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
-    model_path = os.path.join(folder, env_name + ".zip")
-    summary: dict[str, Any] = {"run_folder": folder, "model": model_path, "env": env_id, **summarize(model, evaluation, data)}
-    if interrupted:
-        summary["interrupted_at"] = model.num_timesteps
-    write_run_file(os.path.join(folder, "result.json"), summary)
+    with finishing():  # a Ctrl-C now (a second one, or the first as training ends) waits for the files
+        model.save(os.path.join(folder, env_name))
+        if options.save_replay_buffer:  # RL Zoo's name and place
+            model.save_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
+        model_path = os.path.join(folder, env_name + ".zip")
+        summary: dict[str, Any] = {"run_folder": folder, "model": model_path, "env": env_id,
+                                   **summarize(model, evaluation, data)}  # fmt: skip
+        if interrupted:
+            summary["interrupted_at"] = model.num_timesteps
+        write_run_file(os.path.join(folder, "result.json"), summary)
     return summary, interrupted
