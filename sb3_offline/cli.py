@@ -693,6 +693,14 @@ def main(argv: list[str] | None = None) -> int:
     except Drained as e:  # asked for: not an error, and not a finished run either (job scripts tell them apart)
         print(f"sb3-offline {args.command}: {e}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM to an experiment's driver (runner.Interrupted: "signal 15")
+        if getattr(args, "verbose", 0) >= 2:
+            raise
+        how = str(e) or "Ctrl-C"
+        goes_on = (" Its finished cells are kept (and running ones' checkpoints): the same command goes on from them."
+                   if args.command == "experiment" else "")  # fmt: skip
+        print(f"sb3-offline {args.command}: stopped by {how}.{goes_on}", file=sys.stderr)
+        return 128 + int(how.split()[-1]) if how.startswith("signal ") else 130
     except (*user_errors, TrainingDivergedError) as e:
         library_error = isinstance(e, (ValueError, KeyError)) and not isinstance(
             e, (CLIError, DatasetError, TrainingDivergedError)

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import pathlib
 import re
 import socket
 import uuid
+import zipfile
+import zlib
 from collections.abc import Iterator
 from typing import IO, Any
 
@@ -223,3 +226,38 @@ def exclusive_use(path: str | os.PathLike, what: str) -> Iterator[bool]:
         if taken:
             with contextlib.suppress(FileNotFoundError):
                 os.remove(path)
+
+
+class DamagedFileError(ValueError):
+    """A file this package wrote does not read (truncated, corrupted, edited by hand): the message names it and what
+    to do."""
+
+
+def damaged(path: str | os.PathLike, error: BaseException, fix: str) -> DamagedFileError:
+    """The one-line error of a damaged file: its path, what reading it found, and ``fix``."""
+    return DamagedFileError(f"{os.fspath(path)} is damaged ({type(error).__name__}: {error}): {fix}")
+
+
+def read_json(path: str | os.PathLike, fix: str) -> Any:
+    """``json.load`` of ``path``; a file that does not parse raises :class:`DamagedFileError` naming it and ``fix``
+    (a missing file raises ``FileNotFoundError`` as it is)."""
+    with open(path, "rb") as f:
+        text = f.read()
+    try:
+        return json.loads(text)
+    except ValueError as e:  # (JSONDecodeError, UnicodeDecodeError)
+        raise damaged(path, e, fix) from None
+
+
+def read_npz(path: str | os.PathLike, fix: str) -> dict[str, Any]:
+    """Every array of the ``.npz`` file ``path``, read whole (so a truncated member is found here, not later); a file
+    that does not read raises :class:`DamagedFileError` naming it and ``fix``."""
+    import numpy as np
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{os.fspath(path)} does not exist")
+    try:
+        with np.load(path) as saved:
+            return {name: saved[name] for name in saved.files}
+    except (zipfile.BadZipFile, EOFError, zlib.error, ValueError, OSError) as e:
+        raise damaged(path, e, fix) from None

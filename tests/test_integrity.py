@@ -242,3 +242,71 @@ def test_a_log_folder_that_is_a_file_is_one_line(tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(tmp_path / "file") in err and "Not a directory" in err
+
+
+@pytest.mark.parametrize("signum", ["SIGTERM", "SIGINT"])
+def test_a_stopped_experiment_driver_says_in_one_line_how_to_go_on(tmp_path, signum):
+    import signal
+    import time
+
+    folder = tmp_path / "run"
+    argv = [sys.executable, "-m", "sb3_offline.cli", "experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac",
+            "--steps", "1000000", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    process = subprocess.Popen(argv, env={**os.environ, "OMP_NUM_THREADS": "1"}, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    deadline = time.time() + 300
+    while not (folder / "experiment.json").exists() and process.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(2)  # into the cell's training
+    process.send_signal(getattr(signal, signum))
+    try:
+        _, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    number = getattr(signal, signum).value
+    assert process.returncode == (130 if signum == "SIGINT" else 128 + number), err
+    how = "Ctrl-C" if signum == "SIGINT" else f"signal {number}"
+    assert err.strip().splitlines()[-1] == (f"sb3-offline experiment: stopped by {how}. Its finished cells are kept (and "
+                                            "running ones' checkpoints): the same command goes on from them.")  # fmt: skip
+    assert "Traceback" not in err
+
+
+def _tiny_experiment(folder) -> list[str]:
+    return ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--seeds", "1", "--steps", "40",
+            "--eval-freq", "20", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+
+
+@pytest.mark.parametrize("name,damage", [
+    ("result.json", lambda data: data[: len(data) // 2]),
+    ("evaluations.npz", lambda data: data[:100]),
+])  # fmt: skip
+def test_a_damaged_cell_file_is_one_line_naming_it_and_the_fix(name, damage, tmp_path, capsys):
+    folder = tmp_path / "run"
+    assert main(_tiny_experiment(folder)) == 0
+    path = folder / "cells" / "sac__Pendulum-v1__seed0" / name
+    kept = damage(path.read_bytes())
+    path.write_bytes(kept)
+    capsys.readouterr()
+    assert main(_tiny_experiment(folder)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{path} is damaged" in err, err
+    assert f"remove {folder / 'cells' / 'sac__Pendulum-v1__seed0'} and the same command runs that cell again" in err
+    assert path.read_bytes() == kept  # nothing rewritten over it
+
+
+def test_a_damaged_checkpoint_is_one_line_naming_it(tmp_path, pendulum_small):
+    from sb3_offline.experiments.runner import Cell, train_cell
+    from sb3_offline.files import DamagedFileError
+
+    cell = Cell("offline", "iql", 0, 60, dataset=pendulum_small.id, eval_freq=30, eval_episodes=1,
+                hyperparams={"policy_kwargs": {"net_arch": [16]}, "batch_size": 32})  # fmt: skip
+    checkpoints = tmp_path / "ck"
+    train_cell(cell, str(checkpoints), 30)
+    (step,) = [p for p in checkpoints.iterdir() if p.is_dir()]
+    buffer = step / "replay_buffer.pkl"
+    buffer.write_bytes(buffer.read_bytes()[:1000])
+    with pytest.raises(DamagedFileError, match=rf"{step} is damaged .*: remove {checkpoints} and the cell starts over"):
+        train_cell(cell, str(checkpoints), 30)

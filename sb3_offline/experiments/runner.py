@@ -15,12 +15,15 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import pickle
 import re
 import shutil
 import signal
 import sys
 import threading
 import time
+import zipfile
+import zlib
 from collections.abc import Collection
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, replace
@@ -28,7 +31,17 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.files import Drained, atomic_open, exclusive_use, pid_alive, temp_tag, writer_pid
+from sb3_offline.files import (
+    Drained,
+    atomic_open,
+    damaged,
+    exclusive_use,
+    pid_alive,
+    read_json,
+    read_npz,
+    temp_tag,
+    writer_pid,
+)
 from sb3_offline.registry import SB3_ALGOS, algo_class
 
 
@@ -244,9 +257,13 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
         processor = this_processor()  # what the cell's CPU time was spent on (None: on more than one, or unknown)
         arguments = described_arguments(cell, eval_env_id)  # what the model is (or was) built with
         if checkpoint is not None:
-            state = ckpt.load_checkpoint_state(checkpoint)
-            arguments = _resumable_arguments(checkpoint_dir or checkpoint, cell, state, arguments)
-            model = _resume(cell, checkpoint, train_env, buffer)
+            try:
+                state = ckpt.load_checkpoint_state(checkpoint)
+                arguments = _resumable_arguments(checkpoint_dir or checkpoint, cell, state, arguments)
+                model = _resume(cell, checkpoint, train_env, buffer)
+            except (EOFError, pickle.UnpicklingError, zipfile.BadZipFile, zlib.error) as e:  # written whole: damaged since
+                raise damaged(checkpoint, e, f"remove {checkpoint_dir or checkpoint} and the cell starts over (or restore "
+                              "it from a copy)") from None  # fmt: skip
             ckpt.restore_checkpoint(model, state, evaluation, eval_env)
             spent = float(state["extra"].get("seconds", 0.0)) / share  # (a group's time: the cell's share)
             # (a checkpoint from before CPU time was kept: its wall time stands in)
@@ -781,8 +798,7 @@ def _recorded_fingerprints(folder: str, cells: list[Cell], dataset: str) -> set[
     """The sha256 of ``dataset`` as the finished cells of ``folder`` among ``cells`` recorded it."""
     recorded = set()
     for cell in (c for c in cells if c.dataset == dataset and finished(folder, c)):
-        with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
-            sha = (json.load(f).get("dataset_fingerprint") or {}).get("sha256")
+        sha = (read_cell_json(folder, cell).get("dataset_fingerprint") or {}).get("sha256")
         if sha:
             recorded.add(sha)
     return recorded
@@ -842,8 +858,7 @@ def check_same_cells(folder: str, cells: list[Cell]) -> None:
         path = os.path.join(folder, "cells", cell.name, "result.json")
         if not os.path.isfile(path):
             continue
-        with open(path) as f:
-            result = json.load(f)
+        result = read_json(path, _rerun_fix(folder, cell))
         stored_cell = result.get("cell")
         if stored_cell is None:  # a result from before cells were recorded: nothing to compare with
             continue
@@ -983,6 +998,20 @@ def run_experiment(
                                batch_seeds)  # fmt: skip
 
 
+def _rerun_fix(folder: str, cell: Cell) -> str:
+    return (f"restore it (git checkout, where it is committed), or remove {os.path.join(folder, 'cells', cell.name)} "
+            "and the same command runs that cell again")
+
+
+def _record_fix(folder: str) -> str:
+    return f"restore it (git checkout, where it is committed); without it {folder}'s cells cannot be told apart"
+
+
+def read_cell_json(folder: str, cell: Cell) -> dict[str, Any]:
+    """A finished cell's ``result.json``; a damaged one raises a one-line error naming it and the fix."""
+    return read_json(os.path.join(folder, "cells", cell.name, "result.json"), _rerun_fix(folder, cell))
+
+
 def evaluation_rule(folder: str) -> str:
     """The evaluation rule of the experiment in ``folder``: the one its ``experiment.json`` records, ``"continued"``
     for one started before the rules were recorded, and ``"fixed-starts"`` for a new one. New seeds of a stored
@@ -990,8 +1019,7 @@ def evaluation_rule(folder: str) -> str:
     path = os.path.join(folder, "experiment.json")
     if not os.path.isfile(path):
         return "fixed-starts"
-    with open(path) as f:
-        return json.load(f).get("evaluation", "continued")
+    return read_json(path, _record_fix(folder)).get("evaluation", "continued")
 
 
 def _run_experiment(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds):
@@ -1087,8 +1115,7 @@ def _record_timing(folder: str, run: dict[str, Any]) -> None:
     path = os.path.join(folder, "timing.json")
     runs = []
     if os.path.isfile(path):
-        with open(path) as f:
-            runs = json.load(f)
+        runs = read_json(path, "restore it (git checkout, where it is committed) or remove it: it only adds up the runs' time")
     with atomic_open(path) as f:
         json.dump([*runs, run], f, indent=2)
 
@@ -1106,11 +1133,10 @@ def collect_results(cells: list[Cell], folder: str, reference: float | dict[str,
     for (algo, target), members in sorted(groups.items()):
         curves, timesteps, finals, normalized, env_ids = [], None, [], [], []
         for cell in sorted(members, key=lambda c: c.seed):
-            evaluations = np.load(os.path.join(folder, "cells", cell.name, "evaluations.npz"))
+            evaluations = read_npz(os.path.join(folder, "cells", cell.name, "evaluations.npz"), _rerun_fix(folder, cell))
             curves.append(evaluations["results"].mean(axis=1))
             timesteps = evaluations["timesteps"].tolist()
-            with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
-                result = json.load(f)
+            result = read_cell_json(folder, cell)
             # (``final_*``: the keys of cells finished before one training path summed up every run)
             finals.append(result["mean_return"] if "mean_return" in result else result["final_mean_return"])
             normalized.append(result.get("normalized_score", result.get("final_normalized_score")))
