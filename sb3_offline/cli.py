@@ -272,9 +272,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     from sb3_offline.files import Drained, exclusive_use
 
     check_same_cells(folder, cells)  # before the source runs, which take as long as a cell
+    made = not os.path.exists(folder)
     os.makedirs(folder, exist_ok=True)
     # the source runs inside the folder's lock too; SIGTERM raises, so that the lock goes whatever ends the command
-    with interrupts_end_workers(), exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"):
+    with contextlib.ExitStack() as stack:
+        stack.callback(lambda: made and not os.listdir(folder) and os.rmdir(folder))  # refused: no empty folder left
+        stack.enter_context(interrupts_end_workers())
+        stack.enter_context(exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}"))
         with contextlib.suppress(FileNotFoundError):
             os.remove(os.path.join(folder, DRAIN_FILE))  # a request made to an earlier run
         if build_source is not None:

@@ -310,3 +310,48 @@ def test_a_damaged_checkpoint_is_one_line_naming_it(tmp_path, pendulum_small):
     buffer.write_bytes(buffer.read_bytes()[:1000])
     with pytest.raises(DamagedFileError, match=rf"{step} is damaged .*: remove {checkpoints} and the cell starts over"):
         train_cell(cell, str(checkpoints), 30)
+
+
+def test_an_experiment_on_an_unknown_dataset_leaves_nothing_behind(tmp_path, capsys):
+    folder = tmp_path / "run"
+    argv = ["experiment", "offline", "--datasets", "me/nothere/x-v0", "--algos", "iql", "--steps", "10", "-f", str(folder),
+            "--jobs", "0"]  # fmt: skip
+    assert main(argv) == 2
+    assert "Dataset 'me/nothere/x-v0' is not on disk" in capsys.readouterr().err
+    assert not folder.exists()
+
+
+def test_a_nan_hyperparameter_gets_no_hint_to_write_nan(tmp_path, capsys):
+    argv = ["train", "--algo", "iql", "--env", "Pendulum-v1", "--online-steps", "10", "-params", "gamma:nan",
+            "-f", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "gamma='nan' is not allowed: gamma must be a number in (0, 1]." in err and "write nan" not in err
+
+
+def test_a_zip_whose_spaces_do_not_load_here_says_so(tmp_path):
+    """A zip saved by another layout: its pickled space names a class that is gone. SB3 would drop the space with a
+    warning and fail on "observation_space and action_space were not given"; the load says which and what to do."""
+    import base64
+    import json
+    import zipfile
+
+    from sb3_offline import IQL
+
+    model = IQL("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [8]}, online_steps=0)
+    model.save(tmp_path / "m.zip")
+    with zipfile.ZipFile(tmp_path / "m.zip") as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(members["data"])
+    data["observation_space"][":serialized:"] = base64.b64encode(b"cgone_module\nSpace\n.").decode()
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+    with pytest.raises(ValueError, match=r"old.zip: its observation_space does not load here \(ModuleNotFoundError.*"
+                                         r"custom_objects=\{'observation_space': env.observation_space\}"):  # fmt: skip
+        IQL.load(tmp_path / "old.zip")
+    import gymnasium as gym
+
+    space = gym.make("Pendulum-v1").observation_space
+    assert IQL.load(tmp_path / "old.zip", custom_objects={"observation_space": space}).observation_space == space

@@ -121,10 +121,10 @@ def _looks_numeric(value: Any) -> bool:
     if not isinstance(value, str):
         return False
     try:
-        float(value)
+        number = float(value)
     except ValueError:
         return False
-    return True
+    return math.isfinite(number)  # ("nan" and "inf" parse, and are no numbers to suggest)
 
 
 def check_hyperparameters(**values: Any) -> None:

@@ -90,6 +90,29 @@ def check_saved_by(cls: type, path: Any, custom_objects: dict[str, Any] | None =
     )
 
 
+def check_spaces_load(path: Any, custom_objects: dict[str, Any] | None = None) -> None:
+    """Refuse, naming the cause, a zip whose observation or action space does not load here (saved by an older
+    layout of a class, or with another gymnasium): SB3 would drop them with a warning and then fail with "The
+    observation_space and action_space were not given"."""
+    import base64
+
+    import cloudpickle
+
+    data = saved_model_data(path) or {}
+    for key in ("observation_space", "action_space"):
+        entry = data.get(key)
+        if (custom_objects and key in custom_objects) or not isinstance(entry, dict) or ":serialized:" not in entry:
+            continue
+        try:
+            cloudpickle.loads(base64.b64decode(entry[":serialized:"]))
+        except Exception as e:  # noqa: BLE001 - whatever unpickling raises, the message says which and what to do
+            raise ValueError(
+                f"{path}: its {key} does not load here ({type(e).__name__}: {e}); it was saved by another version of "
+                f"sb3-offline, SB3 or gymnasium. Load it with that version, or give the space: "
+                f"load(..., custom_objects={{{key!r}: env.{key}}})"
+            ) from None
+
+
 def check_model_file(cls: type, path: Any) -> None:
     """A path to load must be a file, or one with SB3's ``.zip`` added: else FileNotFoundError naming the path
     given and the file looked for (SB3's own error names the path with ``.zip`` added once more)."""
@@ -171,6 +194,7 @@ class Persistence:
         when training needs it. The offline steps already done are never run again (see :meth:`learn`)."""
         check_model_file(cls, path)
         check_saved_by(cls, path, custom_objects)
+        check_spaces_load(path, custom_objects)
         if isinstance(env, str):
             env = gym.make(env)
         check_not_vec_normalized(env)

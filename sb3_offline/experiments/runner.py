@@ -815,21 +815,21 @@ def _other_bytes(folder: str, dataset: str, recorded: set[str], current: str) ->
 def check_same_data(folder: str, cells: list[Cell]) -> None:
     """Refuse to add cells to a run folder whose finished cells were trained on other bytes of the same dataset id
     (each ``result.json`` records the data's fingerprint): a fresh clone that rebuilt a dataset differently, or a
-    dataset collected again, would mix two datasets under one name. A missing recipe dataset is built first (here,
-    not in the workers after this check, and not in several of them at once)."""
-    from sb3_offline.datasets import open_dataset
+    dataset collected again, would mix two datasets under one name; the bytes are those read now, not what the
+    dataset's metadata says it holds. A missing recipe dataset is built first (here, not in the workers after this
+    check, and not in several of them at once); an id that is neither on disk nor a recipe is refused."""
+    from sb3_offline.datasets import load_offline_data, open_dataset
     from sb3_offline.datasets.loading import dataset_exists
     from sb3_offline.datasets.recipes import is_recipe_id
-    from sb3_offline.run import dataset_summary
 
     for dataset in sorted({c.dataset for c in cells if c.dataset is not None}):
-        if not dataset_exists(dataset) and is_recipe_id(dataset):  # once here, not in each worker at once
-            open_dataset(dataset)
+        if not dataset_exists(dataset):  # once here, not in each worker at once
+            open_dataset(dataset, build=is_recipe_id(dataset))  # (an unknown id: its error, before any record)
         recorded = _recorded_fingerprints(folder, cells, dataset)
-        if not recorded or not dataset_exists(dataset):
+        if not recorded:
             continue
-        current = (dataset_summary(dataset) or {}).get("sha256")
-        if current and recorded - {current}:
+        current = load_offline_data(dataset).fingerprint["sha256"]
+        if recorded - {current}:
             raise _other_bytes(folder, dataset, recorded, current)
 
 
@@ -988,7 +988,16 @@ def run_experiment(
 
     ``command``: the command line that made the experiment, kept in ``experiment.json`` (the CLI gives it).
     ``reference``: a fixed reference return of the env, for the regret against it (``reference_regret``)."""
+    made = not os.path.exists(folder)
     os.makedirs(folder, exist_ok=True)
+    try:
+        return _locked_run(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds)
+    finally:
+        if made and not os.listdir(folder):  # refused before anything was written: no empty folder left either
+            os.rmdir(folder)
+
+
+def _locked_run(cells, folder, jobs, progress, ray_address, command, reference, checkpoint_freq, batch_seeds):
     # SIGTERM raises from here on, so that the lock goes whatever ends the run
     with interrupts_end_workers(), exclusive_use(os.path.join(folder, LOCK_FILE), f"the run folder {folder}") as taken:
         if taken:  # a drain request is for the run it was made to: not this one (an outer holder removed its own)
