@@ -15,23 +15,18 @@
 
 from __future__ import annotations
 
-import csv
+import hashlib
 import json
 import os
 from typing import Any
 
 import numpy as np
+import torch as th
+from PIL import Image
 
-
-def _pyplot():
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as e:  # pragma: no cover - exercised only without the extra
-        raise ImportError("plots need matplotlib: pip install 'sb3-offline[experiments]'") from e
-    return plt
+from sb3_offline.experiments.figures import pyplot, save, write_csv
+from sb3_offline.experiments.metrics import last_evaluations
+from sb3_offline.experiments.runner import Cell, model_class
 
 
 def _regret_bars(ax, entries: list[dict], key: str, rows: list[list]) -> list[str]:
@@ -59,12 +54,6 @@ def _title(target: str, width: int = 48) -> str:
     return f"{head}/\n{tail}"
 
 
-def _write_csv(path: str, header: list[str], rows: list[list[Any]]) -> None:
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(header)
-        writer.writerows(rows)
-
 
 def _switch(folder: str) -> int | None:
     """The timestep of the offline-to-online switch, when the experiment's cells have one."""
@@ -91,9 +80,7 @@ def _read_results(path: str) -> dict[str, Any]:
 def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
     """Write the plots and their CSV files of the run folder ``folder`` (from its ``results.json``, or from
     ``results``: the statistics of its finished cells, for a run in progress); returns the paths written."""
-    from sb3_offline.experiments.metrics import last_evaluations
-
-    plt = _pyplot()
+    plt = pyplot()
     if results is None:
         results = _read_results(os.path.join(folder, "results.json"))
     out_dir = os.path.join(folder, "plots")
@@ -117,8 +104,8 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
             ax.axvline(switch, color="k", linestyle="--", linewidth=1, label="offline -> online")
         ax.set(xlabel="timesteps", ylabel="evaluation return (IQM, Q1-Q3)", title=_title(target))
         ax.legend()
-        written += _save(fig, plt, out_dir, f"curves-{name}")
-        _write_csv(os.path.join(out_dir, f"curves-{name}.csv"), ["algo", "timestep", "iqm", "q1", "q3"], rows)
+        written += save(fig, plt, out_dir, f"curves-{name}")
+        write_csv(os.path.join(out_dir, f"curves-{name}.csv"), ["algo", "timestep", "iqm", "q1", "q3"], rows)
         written.append(os.path.join(out_dir, f"curves-{name}.csv"))
         # Histograms of the last 1 % of the evaluations (per-seed means of each evaluation).
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -130,8 +117,8 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
             rows += [[entry["algo"], float(v)] for v in values]
         ax.set(xlabel="evaluation return, last 1 % of the points", ylabel="count", title=_title(target))
         ax.legend()
-        written += _save(fig, plt, out_dir, f"histogram-{name}")
-        _write_csv(os.path.join(out_dir, f"histogram-{name}.csv"), ["algo", "return"], rows)
+        written += save(fig, plt, out_dir, f"histogram-{name}")
+        write_csv(os.path.join(out_dir, f"histogram-{name}.csv"), ["algo", "return"], rows)
         written.append(os.path.join(out_dir, f"histogram-{name}.csv"))
         # Regret bars: the study's, and beside them the regret against a fixed return where the results have one.
         algos = [e["algo"] for e in entries]
@@ -145,8 +132,8 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
                 label = "regret (sum of best Q3 - IQM)"
             columns += _regret_bars(ax, entries, key, regret_rows)
             ax.set(ylabel=label + (", 95 % CI" if all(f"{key}_low" in e for e in entries) else ""), title=_title(target))
-        written += _save(fig, plt, out_dir, f"regret-{name}")
-        _write_csv(os.path.join(out_dir, f"regret-{name}.csv"), columns, regret_rows)
+        written += save(fig, plt, out_dir, f"regret-{name}")
+        write_csv(os.path.join(out_dir, f"regret-{name}.csv"), columns, regret_rows)
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))
         for entry in entries:
             written += _grid_plots(folder, entry, out_dir)
@@ -164,8 +151,6 @@ def state_values(model, observations: np.ndarray) -> tuple[np.ndarray, np.ndarra
     The value is the one the algorithm learns: ``V(s)`` where it has a state-value network (AFU: ``min(V1, V2)``;
     IQL), otherwise the critic's ``min_i Q_i(s, pi(s))`` at the deterministic action (SAC, TD3, DDPG, SAC-N, EDAC,
     CQL, Cal-QL)."""
-    import torch as th
-
     policy = model.policy
     policy.set_training_mode(False)
     obs = th.as_tensor(np.asarray(observations, dtype=np.float32), device=policy.device)
@@ -195,7 +180,7 @@ def plot_pendulum_grid(
 ) -> list[str]:
     """Write ``<name>.png`` (value left, action right) and ``<name>.csv`` (theta, theta_dot, value, action).
     ``source``: what the grid was drawn from, kept in the PNG's ``Source`` text (:func:`png_source`)."""
-    plt = _pyplot()
+    plt = pyplot()
     grid = pendulum_grid(model, resolution)
     extent = (-np.pi, np.pi, -PENDULUM_MAX_SPEED, PENDULUM_MAX_SPEED)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
@@ -203,16 +188,14 @@ def plot_pendulum_grid(
         image = ax.imshow(grid[key], origin="lower", extent=extent, aspect="auto", cmap="viridis")
         fig.colorbar(image, ax=ax, label=label)
         ax.set(xlabel="theta (0: upright)", ylabel="theta_dot", title=f"{title}: {label}")
-    written = _save(fig, plt, out_dir, name, {"Source": source} if source else None)
+    written = save(fig, plt, out_dir, name, {"Source": source} if source else None)
     rows = [[float(grid[k].flat[i]) for k in ("theta", "theta_dot", "value", "action")] for i in range(grid["theta"].size)]
-    _write_csv(os.path.join(out_dir, f"{name}.csv"), ["theta", "theta_dot", "value", "action"], rows)
+    write_csv(os.path.join(out_dir, f"{name}.csv"), ["theta", "theta_dot", "value", "action"], rows)
     return written + [os.path.join(out_dir, f"{name}.csv")]
 
 
 def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
     """The Pendulum grid of an entry's first seed, when its env is Pendulum and the cell kept its model."""
-    from sb3_offline.experiments.runner import Cell, model_class
-
     cell_dir = _cell_dir(folder, entry, entry["seeds"][0])
     with open(os.path.join(cell_dir, "result.json")) as f:
         result = json.load(f)
@@ -228,8 +211,6 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
 def grid_source(folder: str, entry: dict[str, Any]) -> str:
     """What an entry's Pendulum grid is drawn from: its first seed's cell, by name and the sha256 of its
     ``result.json`` (a cell trained again is another source)."""
-    import hashlib
-
     cell_dir = _cell_dir(folder, entry, entry["seeds"][0])
     with open(os.path.join(cell_dir, "result.json"), "rb") as f:
         return f"{os.path.basename(cell_dir)} {hashlib.sha256(f.read()).hexdigest()[:16]}"
@@ -237,8 +218,6 @@ def grid_source(folder: str, entry: dict[str, Any]) -> str:
 
 def png_source(path: str) -> str | None:
     """The ``Source`` text a plot of this module wrote into a PNG (:func:`plot_pendulum_grid`), if any."""
-    from PIL import Image
-
     try:
         with Image.open(path) as image:
             return getattr(image, "text", {}).get("Source")
@@ -255,8 +234,6 @@ def grid_name(entry: dict[str, Any]) -> str:
 
 def _cell_dir(folder: str, entry: dict[str, Any], seed: int) -> str:
     """The folder of a results entry's cell of ``seed`` (named as ``Cell.name``)."""
-    from sb3_offline.experiments.runner import Cell
-
     name = Cell("", entry["algo"], seed, 0, dataset=entry["target"]).name
     return os.path.join(folder, "cells", name)
 
@@ -269,10 +246,3 @@ def _seed_curves(folder: str, entry: dict[str, Any]) -> np.ndarray:
         curves.append(evaluations["results"].mean(axis=1)[: len(entry["timesteps"])])
     return np.array(curves)
 
-
-def _save(fig, plt, out_dir: str, name: str, metadata: dict[str, str] | None = None) -> list[str]:
-    path = os.path.join(out_dir, f"{name}.png")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120, metadata=metadata)
-    plt.close(fig)
-    return [path]

@@ -24,9 +24,18 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_offline.common.dataset_binding import choose_validation_episodes
+from sb3_offline.datasets import load_offline_data
+from sb3_offline.datasets.loading import dataset_exists, normalized_score
+from sb3_offline.experiments.figures import pyplot, save, write_csv
+from sb3_offline.experiments.metrics import mean_intervals
+from sb3_offline.experiments.runner import Cell, finished
 from sb3_offline.ope.estimators import ESTIMATORS, HIGHER_IS_BETTER, estimate
+from sb3_offline.ope.fqe import FQE
+from sb3_offline.ope.selection import absolute_error, bandit_curve, bandit_summary, regret_at_k, spearman
 
 # The estimates in the env's return units, scored by their absolute error against the discounted return too.
 IN_RETURN_UNITS = ("initial_state_value", "fqe")
@@ -81,10 +90,6 @@ class SelectionRecorder(BaseCallback):
         return True
 
     def _fqe(self) -> float:
-        import torch as th
-
-        from sb3_offline.ope.fqe import FQE
-
         states = th.random.get_rng_state(), np.random.get_state(), random.getstate()
         cuda = th.cuda.get_rng_state_all() if th.cuda.is_available() else None
         try:
@@ -126,10 +131,6 @@ def select_cells(
     """The cells of a selection on ``dataset``: each algorithm x its grid's points (``grids[algo]``) x seed, trained
     ``steps`` offline steps and recorded at ``checkpoints`` evenly spaced points; the same validation episodes
     (``validation_fraction`` of the dataset's, drawn with seed 0) are held out of every run."""
-    from sb3_offline.common.dataset_binding import choose_validation_episodes
-    from sb3_offline.datasets import load_offline_data
-    from sb3_offline.experiments.runner import Cell
-
     if checkpoints < 1 or steps % checkpoints:
         raise ValueError(
             f"--steps must be a multiple of --checkpoints (the candidates are evenly spaced, the last at the end), got "
@@ -158,8 +159,6 @@ def select_cells(
 def _intervals(series: dict[str, list[float]]) -> dict[str, list[float]]:
     """Each series' mean over the seeds and its bootstrap 95 % interval (rliable's, seeds resampled): the series
     without a NaN in one bootstrap, each other one on its finite values alone (all NaN: NaN)."""
-    from sb3_offline.experiments.metrics import mean_intervals
-
     complete = [k for k, v in series.items() if v and np.all(np.isfinite(v))]
     out: dict[str, list[float]] = {}
     if complete:
@@ -175,8 +174,6 @@ def _intervals(series: dict[str, list[float]]) -> dict[str, list[float]]:
 def load_candidates(folder: str) -> list[dict[str, Any]]:
     """Every recorded candidate of a select run folder's finished cells, with its cell's algorithm, variant, seed and
     dataset."""
-    from sb3_offline.experiments.runner import Cell, finished
-
     with open(os.path.join(folder, "experiment.json")) as f:
         cells = [Cell(**c) for c in json.load(f)["cells"]]
     out = []
@@ -196,8 +193,6 @@ def _score_scale(dataset: str, normalized_score, pinned: bool = True):
     """Returns -> the scale regret is measured in: normalized score where the dataset has reference scores. Where
     the dataset is not on this machine, a pinned recipe's are the shipped behaviour's, which are the cells' data's
     only when they were trained on its build (``pinned``): else regret is in return units."""
-    from sb3_offline.datasets.loading import dataset_exists
-
     if not pinned and not dataset_exists(dataset):
         return (lambda r: np.asarray(r, float)), "return"
     try:
@@ -211,9 +206,6 @@ def selection_results(folder: str, bandit_pulls: int = 200, bandit_trials: int =
     """Per dataset: each estimator's rank correlation, regret@1, regret@3 and (in return units) absolute error,
     per seed and as mean [95 % interval] over seeds; the online-budget curve of the bandit and each estimator's pick
     with no online episode (true score, mean over seeds)."""
-    from sb3_offline.datasets.loading import normalized_score
-    from sb3_offline.ope.selection import absolute_error, bandit_curve, bandit_summary, regret_at_k, spearman
-
     out: dict[str, Any] = {}
     candidates = load_candidates(folder)
     for dataset in sorted({c["dataset"] for c in candidates}):
@@ -287,9 +279,7 @@ def selection_results(folder: str, bandit_pulls: int = 200, bandit_trials: int =
 def plot_selection(folder: str, results: dict[str, Any]) -> list[str]:
     """Per dataset: the estimate against the truth for every estimator (``select-<dataset>.png``) and the
     online-budget curve (``budget-<dataset>.png``), each with its CSV beside it."""
-    from sb3_offline.experiments.plots import _pyplot, _save, _write_csv
-
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = os.path.join(folder, "plots")
     os.makedirs(out_dir, exist_ok=True)
     written: list[str] = []
@@ -315,9 +305,9 @@ def plot_selection(folder: str, results: dict[str, Any]) -> list[str]:
             ax.axis("off")
         axes.flat[0].legend(fontsize=7)
         fig.suptitle(dataset)
-        written += _save(fig, plt, out_dir, f"select-{name}")
+        written += save(fig, plt, out_dir, f"select-{name}")
         path = os.path.join(out_dir, f"select-{name}.csv")
-        _write_csv(path, ["estimator", "algo", "variant", "seed", "timestep", "estimate", "true_return"], rows)
+        write_csv(path, ["estimator", "algo", "variant", "seed", "timestep", "estimate", "true_return"], rows)
         written.append(path)
         # The online-budget curve.
         bandit = entry["bandit"]
@@ -331,9 +321,9 @@ def plot_selection(folder: str, results: dict[str, Any]) -> list[str]:
         ylabel = f"true {entry['unit']} of the pick"
         ax.set(xscale="log", xlabel="online evaluation episodes (k)", ylabel=ylabel, title=dataset)
         ax.legend(fontsize=6, loc="lower right")
-        written += _save(fig, plt, out_dir, f"budget-{name}")
+        written += save(fig, plt, out_dir, f"budget-{name}")
         path = os.path.join(out_dir, f"budget-{name}.csv")
         columns = ("pulls", "mean", "low", "high")
-        _write_csv(path, list(columns), [list(r) for r in zip(*(bandit[k] for k in columns))])
+        write_csv(path, list(columns), [list(r) for r in zip(*(bandit[k] for k in columns))])
         written.append(path)
     return written
