@@ -96,16 +96,6 @@ def clip_grad_norm_per_replica(params: Sequence[th.Tensor], max_norm: float, rep
     return norms
 
 
-def replica_major(x: th.Tensor, replicas: int, batch: int, back: bool = False) -> th.Tensor:
-    """Rows (dimension -2) in blocks ``[blocks, K, B]`` reordered replica by replica, ``[K, blocks, B]`` (``back``:
-    the other way), so that a network can run every layer on each replica's rows as one contiguous group and copy
-    its input and output once, instead of every layer's."""
-    *lead, rows, features = x.shape
-    blocks = rows // (replicas * batch)
-    shape = (blocks, replicas) if not back else (replicas, blocks)
-    return x.reshape(*lead, *shape, batch, features).transpose(-4, -3).reshape(*lead, rows, features)
-
-
 def _per_replica(x: th.Tensor, weight: th.Tensor, bias: th.Tensor, batch: int | None) -> th.Tensor:
     """Rows ``[..., rows, in]`` (replica ``(r // batch) % K`` for row ``r``) through weights ``[K, in, out]``."""
     *lead, rows, features = x.shape

@@ -96,15 +96,14 @@ class EnsembleMLP(nn.Sequential):
         # The rows reordered replica by replica once (when they come in several blocks: n sampled actions per
         # state), then every layer on [members x replicas, rows of one replica, features] with no view in between
         # (an in-place activation on a view's output would make autograd copy it back whole), one view out.
-        from sb3_offline.common.replica_layers import ReplicaEnsembleLinear, replica_major
-
         k, rows = self.replicas, x.shape[-2]
         blocks = rows // (k * batch)
         if blocks > 1:
             x = replica_major(x, k, batch)
         x = (x.expand(self.n, *x.shape) if x.dim() == 2 else x).reshape(self.n * k, rows // k, x.shape[-1])
         for layer in self:
-            x = layer.members_forward(x) if isinstance(layer, ReplicaEnsembleLinear) else layer(x)
+            # a ReplicaEnsembleLinear (every member of every replica on its own rows), else an activation or a norm
+            x = layer.members_forward(x) if hasattr(layer, "members_forward") else layer(x)
         x = x.view(self.n, rows, x.shape[-1])
         return replica_major(x, k, batch, back=True) if blocks > 1 else x
 
@@ -128,6 +127,16 @@ class EnsembleMLP(nn.Sequential):
             else:  # an activation, or a layer with replicas side by side (its own member_forward)
                 x = layer.member_forward(j, x) if hasattr(layer, "member_forward") else layer(x)
         return x
+
+
+def replica_major(x: th.Tensor, replicas: int, batch: int, back: bool = False) -> th.Tensor:
+    """Rows (dimension -2) in blocks ``[blocks, K, B]`` reordered replica by replica, ``[K, blocks, B]`` (``back``:
+    the other way), so that a network can run every layer on each replica's rows as one contiguous group and copy
+    its input and output once, instead of every layer's."""
+    *lead, rows, features = x.shape
+    blocks = rows // (replicas * batch)
+    shape = (blocks, replicas) if not back else (replicas, blocks)
+    return x.reshape(*lead, *shape, batch, features).transpose(-4, -3).reshape(*lead, rows, features)
 
 
 class NormalizedFlattenExtractor(BaseFeaturesExtractor):
