@@ -6,17 +6,14 @@ from __future__ import annotations
 
 import json
 import os
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import gymnasium as gym
 import yaml
 
 from sb3_offline.files import atomic_open
-
-if TYPE_CHECKING:
-    import gymnasium as gym
-
-    from sb3_offline.run.train import TrainOptions
-
+from sb3_offline.run import dataset_env
+from sb3_offline.run.options import TrainOptions
 
 
 def run_folder(log_folder: str, algo: str, name: str, suffix: str = "") -> str:
@@ -79,8 +76,6 @@ def write_zoo_files(
     hyperparams = {**params, **special, "dataset": options.dataset}
     hyperparams.pop("action_noise", None)
     if options.env is None and options.dataset is not None:  # the dataset's env: its kwargs and step limit, for `enjoy`
-        from sb3_offline.run import dataset_env
-
         env_kwargs = {**dataset_env(options.dataset)[1], **env_kwargs}
     if env_kwargs:
         hyperparams["env_kwargs"] = env_kwargs

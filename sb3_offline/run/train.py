@@ -7,69 +7,34 @@ stops it and keeps the run (the model, a final evaluation, ``result.json``).
 
 from __future__ import annotations
 
-import dataclasses
+import importlib
 import os
+import uuid
 from typing import Any
 
 import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 
+from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.common.checks import VEC_NORMALIZE_FIX, check_hyperparameters
+from sb3_offline.datasets.ids import load_offline_data, open_dataset
+from sb3_offline.datasets.loading import dataset_exists
+from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
 from sb3_offline.registry import algo_class
-from sb3_offline.run import make_env
+from sb3_offline.run import evaluation_callback, hyperparams_for, make_env, seed_eval_env, summarize, train_and_evaluate
 from sb3_offline.run.folder import first_env, run_folder, spec_summary, write_run_file, write_zoo_files, yaml_safe
+from sb3_offline.run.options import TrainOptions
 
 
 class RunError(ValueError):
     """A run refused on its input (printed as one line by the command line)."""
 
 
-@dataclasses.dataclass
-class TrainOptions:
-    """The options of a training run, named as ``sb3-offline train``'s flags (and RL Zoo's) name them."""
-
-    algo: str
-    dataset: str | None = None
-    env: str | None = None
-    conf_file: str | None = None
-    seed: int = 0
-    offline_steps: int | None = None
-    online_steps: int | None = None
-    n_timesteps: int | None = None
-    eval_freq: int = 5000
-    eval_episodes: int = 10
-    log_folder: str = "logs"
-    device: str = "auto"
-    threads: int = 0
-    verbose: int = 0
-    progress: bool = True
-    hyperparams: dict[str, Any] | None = None
-    tensorboard_log: str = ""
-    trained_agent: str = ""
-    save_freq: int = -1
-    env_kwargs: dict[str, Any] | None = None
-    gym_packages: list[str] = dataclasses.field(default_factory=list)
-    eval_env_kwargs: dict[str, Any] | None = None
-    n_eval_envs: int = 1
-    save_replay_buffer: bool = False
-    uuid: bool = False
-    # set once the training starts: from there an error is the run's, not its input's
-    training_started: bool = dataclasses.field(default=False, compare=False)
-
-    @classmethod
-    def from_namespace(cls, namespace: Any) -> TrainOptions:
-        names = {f.name for f in dataclasses.fields(cls)} - {"training_started"}
-        return cls(**{k: v for k, v in vars(namespace).items() if k in names})
-
-    def arguments(self) -> dict[str, Any]:
-        """The options as RL Zoo's ``args.yml`` keeps them."""
-        return {k: v for k, v in sorted(dataclasses.asdict(self).items()) if k != "training_started"}
-
-
 def env_id_of(dataset: str) -> str | None:
     """The env id of a dataset, without building a recipe that is not on disk yet."""
-    from sb3_offline.datasets.ids import open_dataset
-    from sb3_offline.datasets.loading import dataset_exists
-    from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
-
     if is_recipe_id(dataset) and not dataset_exists(dataset):
         return RECIPE_ENVS[parse_recipe_id(dataset)[0]].env_id
     env = open_dataset(dataset, build=False).recover_environment(eval_env=True)
@@ -79,7 +44,7 @@ def env_id_of(dataset: str) -> str | None:
 
 def zoo_function(name: str, key: str):
     """One of RL Zoo's own helpers (``rl_zoo3.utils``), for the yml keys that RL Zoo defines: the [zoo] extra."""
-    try:
+    try:  # the [zoo] extra, and importing rl_zoo3 patches gymnasium's TimeLimit for the whole process: only when asked
         import rl_zoo3.utils
     except ImportError:
         raise RunError(f"the yml key {key!r} is RL Zoo's: install the [zoo] extra (pip install 'sb3-offline[zoo]')") from None
@@ -92,11 +57,6 @@ def zoo_keys(special: dict[str, Any], dataset: str | None) -> dict[str, Any]:
     :return: ``n_envs``, ``env_wrapper`` / ``vec_env_wrapper`` (classes or None), ``callbacks``, ``frame_stack``,
         ``monitor_kwargs``, ``action_noise`` (a function of the number of actions, or None).
     """
-    import numpy as np
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-
-    from sb3_offline.common.checks import VEC_NORMALIZE_FIX
-
     if special.get("normalize"):
         raise RunError(f"normalize: {special['normalize']!r}: {VEC_NORMALIZE_FIX}")
     n_envs = special.get("n_envs", 1)
@@ -125,8 +85,6 @@ def zoo_keys(special: dict[str, Any], dataset: str | None) -> dict[str, Any]:
 
 def check_device(device: str) -> None:
     """``--device``: ``auto``, or a torch device this machine has (``cpu``, ``cuda``, ``cuda:N``, ``mps``)."""
-    import torch as th
-
     if device == "auto":
         return
     try:
@@ -145,16 +103,6 @@ def check_model_path(path: str, option: str) -> None:
 def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     """One training run (see the module's docstring). Returns its ``result.json`` (with ``run_folder``) and whether
     Ctrl-C stopped the training (then ``result.json`` has ``interrupted_at``)."""
-    import importlib
-
-    import torch as th
-    from stable_baselines3.common.callbacks import CheckpointCallback
-
-    from sb3_offline.common.callbacks import OnTimesteps
-    from sb3_offline.common.checks import check_hyperparameters
-    from sb3_offline.datasets.ids import load_offline_data
-    from sb3_offline.run import evaluation_callback, hyperparams_for, seed_eval_env, summarize, train_and_evaluate
-
     if options.threads:
         th.set_num_threads(options.threads)
     for module in options.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
@@ -199,8 +147,6 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
         return make_env(options.env, options.dataset, eval_env, kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
 
     def vectorized(env_fn, n: int):
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
-
         venv = DummyVecEnv([env_fn] * n)
         venv = zoo["vec_env_wrapper"](venv) if zoo["vec_env_wrapper"] is not None else venv
         return VecFrameStack(venv, zoo["frame_stack"]) if zoo["frame_stack"] else venv
@@ -223,8 +169,6 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
         policy = special.get("policy", "MlpPolicy")
         model = cls(policy, env, dataset=data, seed=options.seed, device=options.device, verbose=options.verbose, **params)
     # The run folder is made once the model stands: a run refused on its input leaves no folder behind.
-    import uuid
-
     folder = run_folder(options.log_folder, options.algo, env_name, f"_{uuid.uuid4()}" if options.uuid else "")
     model.tensorboard_log = os.path.join(options.tensorboard_log, env_name) if options.tensorboard_log else folder
     config = {
