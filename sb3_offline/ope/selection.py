@@ -11,7 +11,7 @@ import numpy as np
 def spearman(estimates: Sequence[float], truth: Sequence[float]) -> float:
     """Spearman's rank correlation of ``estimates`` with ``truth`` (ties take their average rank; SciPy's
     ``spearmanr``). NaN when either side is constant."""
-    from scipy.stats import spearmanr
+    from scipy.stats import spearmanr  # SciPy comes with the [experiments] extra (rliable's), not with the package
 
     estimates, truth = np.asarray(estimates, float), np.asarray(truth, float)
     if len(estimates) != len(truth) or len(truth) < 2:
@@ -88,13 +88,17 @@ def _argmax_random_ties(values: np.ndarray, rng: np.random.Generator) -> np.ndar
 
 def bandit_summary(scores: np.ndarray, n_bootstrap: int = 1000, seed: int = 0) -> dict[str, np.ndarray]:
     """The mean over trials of :func:`bandit_curve`'s scores at each pull count, with a percentile-bootstrap 95 %
-    interval over the trials (Unifloral's)."""
-    rng = np.random.default_rng(seed)
-    n = len(scores)
-    means = np.stack([scores[rng.integers(n, size=n)].mean(axis=0) for _ in range(n_bootstrap)])
-    return {
-        "pulls": np.arange(1, scores.shape[1] + 1),
-        "mean": scores.mean(axis=0),
-        "low": np.percentile(means, 2.5, axis=0),
-        "high": np.percentile(means, 97.5, axis=0),
-    }
+    interval over the trials (Unifloral's; SciPy's ``bootstrap``, the trials resampled together for every pull
+    count). One trial has no spread: its interval is its score."""
+    scores = np.asarray(scores, dtype=np.float64)
+    mean = scores.mean(axis=0)
+    low, high = mean, mean
+    if len(scores) > 1:
+        from scipy.stats import bootstrap  # SciPy comes with the [experiments] extra (rliable's), not with the package
+
+        # resamples in batches of about 128 MB: all of them at once would hold n_bootstrap copies of the scores
+        batch = max(1, 2**24 // scores.size)
+        result = bootstrap((scores,), np.mean, n_resamples=n_bootstrap, confidence_level=0.95, method="percentile",
+                           axis=0, vectorized=True, batch=batch, rng=np.random.default_rng(seed))  # fmt: skip
+        low, high = result.confidence_interval
+    return {"pulls": np.arange(1, scores.shape[1] + 1), "mean": mean, "low": low, "high": high}
