@@ -62,7 +62,7 @@ def test_a_cell_records_its_cpu_time_and_the_page_counts_core_hours_by_it(tmp_pa
     """``cpu_seconds`` (the process's CPU time) beside ``seconds`` (wall time): on a shared machine the wall time
     counts what else ran, so the page's core-hours come from the CPU time; cells that predate it count their wall
     time, and the page says how many."""
-    from sb3_offline.experiments.report import _times
+    from sb3_offline.experiments.cell_records import times
 
     folder = str(tmp_path / "run")
     cells = _cells(steps=100)
@@ -74,17 +74,17 @@ def test_a_cell_records_its_cpu_time_and_the_page_counts_core_hours_by_it(tmp_pa
     assert all(0 < r["cpu_seconds"] for r in results)
     cpu = sum(r["cpu_seconds"] for r in results)
     stored = [dataclasses.asdict(c) for c in cells]
-    assert _times(folder, stored).startswith(f"Time: {cpu / 3600:.2f} core-hours of training (CPU time) over its "
+    assert times(folder, stored).startswith(f"Time: {cpu / 3600:.2f} core-hours of training (CPU time) over its "
                                              "finished cells, ")  # fmt: skip
     path = os.path.join(folder, "cells", cells[0].name, "result.json")
     with open(path, "w") as f:  # a cell of an older version: wall time only
         json.dump({k: v for k, v in results[0].items() if k != "cpu_seconds"}, f)
-    assert "(1 of the 4 cells predate CPU time: their wall time counts)" in _times(folder, stored)
-    assert "offline" not in _times(folder, stored)  # uniform cells: one phase
+    assert "(1 of the 4 cells predate CPU time: their wall time counts)" in times(folder, stored)
+    assert "offline" not in times(folder, stored)  # uniform cells: one phase
     for cell, result in zip(cells, results):  # offline-to-online cells keep their offline phase's share
         with open(os.path.join(folder, "cells", cell.name, "result.json"), "w") as f:
             json.dump({**result, "offline_cpu_seconds": result["cpu_seconds"] / 4}, f)
-    assert _times(folder, stored).split(" min of their wall time")[1].startswith(
+    assert times(folder, stored).split(" min of their wall time")[1].startswith(
         f" ({cpu / 4 / 3600:.2f} of the core-hours offline, {(cpu - cpu / 4) / 3600:.2f} online)")  # fmt: skip
 
 
@@ -360,7 +360,7 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
 def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
     """The study's order by regret on LunarLander is AFU < SAC < Cal-QL < IQL. Each pair of the algorithms present
     holds, is reversed, or is not separated, by the 95 % intervals of the regret."""
-    from sb3_offline.experiments.report import study_ordering
+    from sb3_offline.experiments.study import study_ordering
 
     def entry(algo, regret, low, high):
         return {"algo": algo, "target": "experiments/lunarlandercontinuous/x-v0", "seeds": [0, 1, 2],
@@ -412,12 +412,12 @@ def test_the_page_puts_the_headline_first_then_the_offline_tables(tmp_path):
 def test_a_section_shows_its_curves_and_regret_then_its_grids_in_the_table_s_order():
     """Grids drawn here and grids kept from before (their cells' models are not on this machine) go in the table's
     order, after the curves and the regret bars, whichever of them was drawn."""
-    from sb3_offline.experiments.report import _in_figure_order
+    from sb3_offline.experiments.page_figures import in_figure_order
 
     results = {f"{algo}/d": {"algo": algo, "target": "d"} for algo in ("calql", "calql[a]", "calql[b]")}
     drawn = ["curves-d.png", "grid-d-calql-b.png", "regret-d.png"]
     kept = ["grid-d-calql.png", "grid-d-calql-a.png"]
-    assert _in_figure_order([*drawn, *kept], results) == [
+    assert in_figure_order([*drawn, *kept], results) == [
         "curves-d.png", "regret-d.png", "grid-d-calql.png", "grid-d-calql-a.png", "grid-d-calql-b.png"]
 
 
@@ -620,7 +620,8 @@ def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():
     assert sum(os.path.getsize(os.path.join(root, t)) for t in tracked if os.path.isfile(os.path.join(root, t))) < 20 * 2**20
     assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t or "/plots/" in t]
     from sb3_offline.datasets.recipes import is_recipe_id
-    from sb3_offline.experiments.report import folder_results, off_reference, run_folders
+    from sb3_offline.experiments.cell_records import off_reference
+    from sb3_offline.experiments.report import folder_results, run_folders
 
     finished = 0
     for folder in run_folders([store]):
@@ -664,7 +665,8 @@ def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_refe
     """A cell whose data's fingerprint is not the pinned reference of its recipe id (another machine's build, or an
     older pinning) is named on its section; one on the reference's bytes is not."""
     from sb3_offline.datasets.recipes import reference_sha256
-    from sb3_offline.experiments.report import off_reference, section
+    from sb3_offline.experiments.cell_records import off_reference
+    from sb3_offline.experiments.report import section
 
     folder = str(tmp_path / "run")
     cells = _cells(steps=100)[:2]
@@ -692,7 +694,8 @@ def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_refe
 def test_the_page_names_cells_trained_under_an_earlier_yml_entry(tmp_path, pendulum_small):
     """A finished cell whose recorded model arguments are not what its settings give now (its yml entry changed
     since) is named on its section, with the keys that moved, and the command refuses it as the note says."""
-    from sb3_offline.experiments.report import moved_arguments, section
+    from sb3_offline.experiments.cell_records import moved_arguments
+    from sb3_offline.experiments.report import section
 
     folder = str(tmp_path / "run")
     cells = [Cell("offline", "iql", seed, 20, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1, hyperparams=TINY)
