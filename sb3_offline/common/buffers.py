@@ -8,6 +8,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_offline.datasets.layout import PackedLayout, is_image_observation
@@ -187,8 +188,6 @@ class OfflineReplayBuffer(ReplayBuffer):
 
     @device.setter
     def device(self, device: th.device | str) -> None:
-        from stable_baselines3.common.utils import get_device
-
         device = get_device(device)
         if device == self._device:
             return

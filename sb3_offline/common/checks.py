@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 import torch as th
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, is_vecenv_wrapped
 
 
 class TrainingDivergedError(FloatingPointError, ValueError):
@@ -19,8 +20,6 @@ class TrainingDivergedError(FloatingPointError, ValueError):
 def check_not_vec_normalized(env: Any) -> None:
     """Refuse an env wrapped in SB3's ``VecNormalize``: its running statistics would change the observations (and
     rewards) under a model whose offline rows are raw, so the model would train on one scale and act on another."""
-    from stable_baselines3.common.vec_env import VecEnv, VecNormalize, is_vecenv_wrapped
-
     if isinstance(env, VecEnv) and is_vecenv_wrapped(env, VecNormalize):
         raise ValueError(f"The env is wrapped in VecNormalize. {VEC_NORMALIZE_FIX}")
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import time
 import types
 import warnings
+from collections import deque
 from typing import Any, TypeVar
 
 import gymnasium as gym
@@ -389,9 +391,6 @@ class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAl
                 self.replay_buffer.end_unfinished_episodes()
             return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         # No env: the same bookkeeping as SB3's, without the env reset.
-        import time
-        from collections import deque
-
         self.start_time = time.time_ns()
         if self.ep_info_buffer is None or reset_num_timesteps:
             self.ep_info_buffer = deque(maxlen=self._stats_window_size)

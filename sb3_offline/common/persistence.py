@@ -5,9 +5,11 @@ saved it is the one loading it). :class:`Persistence` is one of
 
 from __future__ import annotations
 
+import base64
 import os
 from typing import Any
 
+import cloudpickle
 import gymnasium as gym
 import torch as th
 
@@ -50,10 +52,6 @@ def _saved_policy_class(path: Any, custom_objects: dict[str, Any] | None) -> typ
     entry = (data or {}).get("policy_class")
     if not isinstance(entry, dict) or ":serialized:" not in entry:
         return None
-    import base64
-
-    import cloudpickle
-
     try:
         policy = cloudpickle.loads(base64.b64decode(entry[":serialized:"]))
     except Exception:  # SB3's load reports it (or the custom_objects fix it)

@@ -50,7 +50,7 @@ ALGORITHMS = (
 
 def __getattr__(name: str) -> Any:
     if name in ("DiscreteQRCQL", "QuantileQPolicy"):
-        from sb3_offline.discrete import qrcql
+        from sb3_offline.discrete import qrcql  # on sb3-contrib, the [contrib] extra: imported when it is asked for
 
         return getattr(qrcql, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

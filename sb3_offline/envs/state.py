@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 import gymnasium as gym
@@ -43,8 +44,6 @@ def register_adapter(adapter: StateAdapter) -> StateAdapter:
 
 def adapter_for(env: gym.Env) -> StateAdapter:
     """The adapter of ``env``'s unwrapped class (LunarLander's is loaded on first use: it needs box2d)."""
-    import importlib
-
     unwrapped = env.unwrapped
     module = LAZY_ADAPTERS.get(type(unwrapped).__name__)
     if module is not None and type(unwrapped) not in STATE_ADAPTERS:

@@ -22,7 +22,7 @@ def statistic_name(runs: int) -> str:
 
 
 def _rliable():
-    try:
+    try:  # rliable is the [experiments] extra
         from rliable import library, metrics
     except ImportError as e:  # pragma: no cover - exercised only without the extra
         raise ImportError("IQM and its intervals come from rliable: pip install 'sb3-offline[experiments]'") from e

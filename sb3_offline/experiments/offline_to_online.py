@@ -11,22 +11,29 @@ The cells of the experiment then name it like any dataset (``Cell("offline-to-on
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 from typing import Any
 
+import gymnasium as gym
+import minari
 import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.datasets import collect, rollout_episodes
+from sb3_offline.datasets.loading import DatasetError, dataset_exists, open_stored
+from sb3_offline.experiments.runner import worker_pool
+from sb3_offline.experiments.study import study_hyperparams
+from sb3_offline.files import atomic_open
+from sb3_offline.registry import SB3_ALGOS, algo_class
+from sb3_offline.run import dataset_summary
 
 
 def _source_run(env_id: str, algo: str, steps: int, eval_freq: int, eval_episodes: int, seed: int) -> list[Any]:
     """Train ``algo`` online and return the evaluation episodes it played (Minari episode buffers)."""
-    import gymnasium as gym
-    import torch as th
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    from sb3_offline.common.callbacks import OnTimesteps
-    from sb3_offline.datasets import rollout_episodes
-    from sb3_offline.registry import SB3_ALGOS, algo_class
-
     th.set_num_threads(1)
     episodes: list[Any] = []
 
@@ -36,8 +43,6 @@ def _source_run(env_id: str, algo: str, steps: int, eval_freq: int, eval_episode
                                       seed=seed * 1_000_003 + self.num_timesteps, first_episode_id=len(episodes))  # fmt: skip
             episodes.extend(played)
             return True
-
-    from sb3_offline.experiments.study import study_hyperparams
 
     # The study's settings, and the same random warm-up for every source: a tenth of the run, at most AFU's 10,000.
     kwargs: dict[str, Any] = {**study_hyperparams(algo), "learning_starts": min(10_000, steps // 10)}
@@ -69,17 +74,11 @@ def source_dataset(
 ) -> str:
     """The dataset of the evaluation episodes of online runs of ``sources`` (one run each, in parallel); built
     once: an existing ``dataset_id`` is returned as it is. Returns the id."""
-    from sb3_offline.datasets.loading import dataset_exists
-
     if dataset_exists(dataset_id):
         return dataset_id
-    from sb3_offline.experiments.runner import worker_pool
-
     jobs = min(len(sources), (os.cpu_count() or 1) if jobs is None else max(jobs, 1))
     with worker_pool(jobs) as pool:
         runs = list(pool.map(_source_run, *zip(*[(env_id, s, steps, eval_freq, eval_episodes, seed) for s in sources])))
-    import dataclasses
-
     episodes = [dataclasses.replace(e, id=k) for k, e in enumerate(e for run in runs for e in run)]
     description = (
         f"Evaluation episodes of online runs of {', '.join(sources)} on {env_id} ({steps} steps each, {eval_episodes} "
@@ -90,8 +89,6 @@ def source_dataset(
 
 
 def _write_source(dataset_id: str, episodes: list[Any], env_id: str, sources, description: str) -> None:
-    from sb3_offline.datasets import collect
-
     returns = [float(np.sum(e.rewards)) for e in episodes]
     metadata = {"sb3_offline_sources": list(sources), "sb3_offline_mean_return": float(np.mean(returns))}
     collect.write_dataset(dataset_id, episodes, env_id, algorithm_name="+".join(sources), description=description,
@@ -128,12 +125,6 @@ def source_actions(saved: Any) -> np.ndarray:
 def save_source(dataset_id: str, path: str) -> str:
     """Write what makes the source dataset ``dataset_id`` (its episodes' seeds and actions, its env, description and
     sha256) to ``path``, atomically. Returns ``path``."""
-    import json
-
-    from sb3_offline.datasets.loading import open_stored
-    from sb3_offline.files import atomic_open
-    from sb3_offline.run import dataset_summary
-
     dataset = open_stored(dataset_id)
     episodes = list(dataset.iterate_episodes())
     seeds = [m.get("seed") for m in dataset.storage.get_episode_metadata([ep.id for ep in episodes])]
@@ -162,14 +153,6 @@ def replay_source(path: str) -> str:
     episode's seed; returns its id. Raises :class:`~sb3_offline.datasets.loading.DatasetError` when an episode ends
     at another step than it did, or the dataset written is not the original's bytes (this machine's env computes
     otherwise)."""
-    import json
-
-    import gymnasium as gym
-
-    from sb3_offline.datasets import rollout_episodes
-    from sb3_offline.datasets.loading import DatasetError
-    from sb3_offline.run import dataset_summary
-
     with np.load(path) as saved:
         about = json.loads(str(saved["about"]))
         seeds, lengths, actions = saved["seeds"], saved["lengths"], source_actions(saved)
@@ -192,8 +175,6 @@ def replay_source(path: str) -> str:
     _write_source(about["dataset"], episodes, about["env_id"], about["sources"], about["description"])
     sha = (dataset_summary(about["dataset"]) or {}).get("sha256")
     if sha != about["sha256"]:  # (a source without a recorded sha256 is not checked: it is refused as other bytes)
-        import minari
-
         minari.delete_dataset(about["dataset"])
         raise DatasetError(
             f"{path}: playing its actions again wrote other bytes (sha256 {str(sha)[:16]}... for "
@@ -207,11 +188,6 @@ def folder_source(folder: str, dataset_id: str, env_id: str, sources: tuple[str,
     """The source dataset of the run folder ``folder``: on this machine already, else played again from the folder's
     ``source.npz`` (a fresh clone, another machine), else trained by :func:`source_dataset`; the folder then keeps
     its seeds and actions (:func:`save_source`). Returns its id."""
-    import json
-
-    from sb3_offline.datasets.loading import dataset_exists
-    from sb3_offline.run import dataset_summary
-
     path = os.path.join(folder, SOURCE_FILE)
     if os.path.isfile(path):
         with np.load(path) as saved:

@@ -18,11 +18,17 @@ and not yet measured by the folder is timed as it will train, side by side
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import time
 from collections.abc import Collection
 from typing import Any
 
+import numpy as np
+import torch as th
+
+from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
+from sb3_offline.datasets.loading import dataset_exists
 from sb3_offline.experiments.runner import (
     Cell,
     _build,
@@ -50,8 +56,6 @@ def _timed_learn(model: Any, steps: int) -> float:
 def measure_rates(cell: Cell, steps: int = 100, warmup: int = 20) -> dict[str, float]:
     """CPU seconds per timestep of ``cell``'s model in each of its phases (``offline``, ``online``) and per step of a
     deterministic evaluation (``evaluation``), on this process's torch threads."""
-    import numpy as np
-
     rates: dict[str, float] = {}
     if cell.protocol == "offline-to-online":  # one model through both phases: offline_steps = warmup + steps
         hyperparams = {**cell.hyperparams, "offline_steps": warmup + steps}
@@ -85,8 +89,6 @@ def measure_batched_rate(cells: list[Cell], steps: int = 100, warmup: int = 20,
     timed in alternating rounds (alone, side by side, alone, ...; ``steps`` in all each way, rounded down to whole
     rounds), so that a change of the machine's load while it measures weighs on both alike. ``None`` when
     ``SeedBatch`` cannot stack the models (they train one by one)."""
-    from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
-
     def build(cell: Cell) -> Any:
         probe = dataclasses.replace(cell, steps=warmup + steps)
         train_env, eval_env = _envs(probe)
@@ -157,10 +159,6 @@ def plan(cells: list[Cell], folder: str, steps: int = 100, env_id: str | None = 
 
     A cell whose dataset is not made yet (an offline-to-online source) is measured online on ``env_id``, on the model
     it will train (:func:`online_probe`), for both phases: an upper bound, as an offline step makes no env step."""
-    import torch as th
-
-    from sb3_offline.datasets.loading import dataset_exists
-
     check_same_cells(folder, cells)  # a plan that counts a cell of other settings as done would be wrong too
     th.set_num_threads(1)
     processor = this_processor()
@@ -251,8 +249,6 @@ def _label(key: tuple[Any, ...]) -> str:
 def took_by(folder: str, cell: Cell) -> float | None:
     """The seconds a finished cell took: its CPU time where it recorded it, else its wall time (``None`` when its
     result gives neither)."""
-    import json
-
     try:
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             result = json.load(f)

@@ -7,6 +7,7 @@ import os
 from typing import Any
 
 import yaml
+from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_offline.hyperparams.safe_eval import parse_kwargs
 
@@ -40,8 +41,6 @@ def parse_schedule(name: str, value: Any) -> Any:
         start = float(value[len("lin_") :])
     except ValueError:
         raise ValueError(f"{name}: {value!r} is not lin_<number> (e.g. lin_3e-4)") from None
-    from stable_baselines3.common.utils import LinearSchedule
-
     return LinearSchedule(start, 0.0, 1.0)
 
 

@@ -27,6 +27,7 @@ from sb3_offline.common.offline_algorithm import OfflineAlgorithm
 from sb3_offline.common.policies import DiscreteEnsembleCritic, EnsembleCritic
 from sb3_offline.common.torch_layers import NormalizedFlattenExtractor
 from sb3_offline.datasets.loading import OfflineData
+from sb3_offline.ope.estimators import estimate
 
 
 class FQEPolicy(BasePolicy):
@@ -231,8 +232,6 @@ class FQE(OfflineAlgorithm):
         """FQE's estimate of the evaluated policy's discounted return (discount ``gamma``) in the env's reward units:
         the mean of ``Q(s_0, pi(s_0))`` over the first state of every episode of ``data`` (default: the data FQE
         was fitted on, or its validation episodes when it has them)."""
-        from sb3_offline.ope.estimators import estimate
-
         if data is None:
             data = self.validation_data
         if data is None:

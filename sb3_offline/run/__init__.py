@@ -18,8 +18,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.monitor import Monitor
 
+from sb3_offline import hyperparams
 from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
+from sb3_offline.datasets.ids import recover_env
+from sb3_offline.datasets.loading import DatasetError, normalized_score, open_stored
 from sb3_offline.registry import EVAL_RULES, EVAL_SEED, EVAL_SEED_OFFSET, algo_class, int_steps
 
 
@@ -34,10 +39,8 @@ def hyperparams_for(
     """The yml entry of ``algo`` (its class from :func:`~sb3_offline.registry.algo_class`; ``name`` the yml file's
     name when another, e.g. an offline-to-online ``sac`` is ``sacn``) for ``dataset`` / ``env_id``: ``(key, params,
     special)`` as :func:`~sb3_offline.hyperparams.load_hyperparams` gives them, step counts as ints."""
-    from sb3_offline.hyperparams import load_hyperparams
-
     cls = algo_class(name or algo)
-    key, params, special = load_hyperparams(cls, name or algo, dataset, env_id, conf_file, dict(overrides or {}))
+    key, params, special = hyperparams.load_hyperparams(cls, name or algo, dataset, env_id, conf_file, dict(overrides or {}))
     return key, int_steps(params), int_steps(special)
 
 
@@ -52,11 +55,6 @@ def make_env(
     """``gym.make(env_id, **env_kwargs)`` when an env id is given, else the dataset's own env as Minari recorded it
     (its env kwargs and step limit; ``eval_env_spec`` for evaluation, ``env_spec`` for online steps; ``env_kwargs``
     on top), in a ``Monitor``, then ``wrapper`` (SB3's ``make_vec_env`` order, as RL Zoo's)."""
-    import gymnasium as gym
-    from stable_baselines3.common.monitor import Monitor
-
-    from sb3_offline.datasets.ids import recover_env
-
     if env_id is not None:
         env = gym.make(env_id, **(env_kwargs or {}))
     else:
@@ -70,11 +68,6 @@ def dataset_env(dataset: str, eval_env: bool = False) -> tuple[str, dict[str, An
     """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env Minari recorded
     (``env_spec``, or ``eval_env_spec`` with ``eval_env=True``: its own kwargs, and its step limit where that differs
     from the registered one); builds a recipe on first use."""
-    import gymnasium as gym
-
-    from sb3_offline.datasets.ids import recover_env
-    from sb3_offline.datasets.loading import DatasetError
-
     try:
         env = recover_env(dataset, eval_env=eval_env)
     except ValueError as e:  # Minari: no env spec recorded
@@ -243,13 +236,9 @@ def write_evaluations(evaluation: EvalCallback, path: str) -> None:
 def dataset_summary(data: Any) -> dict[str, Any] | None:
     """The data a result was measured on (an ``OfflineData``, a dataset id, or ``None`` for an online-only run): the
     dataset's id, fingerprint hash and size, and where its behaviour came from."""
-    from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
-
     if data is None:
         return None
     if isinstance(data, str):
-        from sb3_offline.datasets.loading import open_stored
-
         dataset_id, metadata = data, dict(open_stored(data).storage.metadata)
     else:
         dataset_id, metadata = data.dataset_id, data.metadata
@@ -266,8 +255,6 @@ def normalized(data: Any, mean_return: float) -> float | None:
     where there is no dataset or it has no reference scores."""
     if data is None:
         return None
-    from sb3_offline.datasets.loading import normalized_score
-
     try:
         return float(normalized_score(data, mean_return))
     except (ValueError, FileNotFoundError):

@@ -13,10 +13,11 @@ Both run RL Zoo's own ``train`` / ``enjoy`` (its ``ExperimentManager``, log layo
 from __future__ import annotations
 
 from sb3_offline.registry import DECLARATIONS, algo_class
+from sb3_offline.zoo.hyperparams_opt import CONVERTERS, SAMPLERS
 
 
 def _import_zoo():
-    try:
+    try:  # RL Zoo is the [zoo] extra
         import rl_zoo3.hyperparams_opt
         import rl_zoo3.utils
     except ImportError as e:  # pragma: no cover - exercised only without the extra
@@ -30,7 +31,6 @@ def register() -> dict[str, type]:
     """Add every sb3-offline algorithm to RL Zoo's ``ALGOS`` and its samplers to ``HYPERPARAMS_SAMPLER`` /
     ``HYPERPARAMS_CONVERTER`` (idempotent). Returns the algorithms added, by RL Zoo name."""
     rl_zoo3 = _import_zoo()
-    from sb3_offline.zoo.hyperparams_opt import CONVERTERS, SAMPLERS
 
     added = {name: algo_class(name) for name in DECLARATIONS}
     rl_zoo3.utils.ALGOS.update(added)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import sys
 
+from sb3_offline.zoo import register
+
 
 def main(argv: list[str] | None = None) -> None:
-    from sb3_offline.zoo import register
-
     register()
-    from rl_zoo3.enjoy import enjoy
+    from rl_zoo3.enjoy import enjoy  # RL Zoo is the [zoo] extra
 
     saved = sys.argv
     sys.argv = [saved[0], *(sys.argv[1:] if argv is None else argv)]

@@ -9,10 +9,10 @@ from __future__ import annotations
 import runpy
 import sys
 
+from sb3_offline.zoo import register
+
 
 def main(argv: list[str] | None = None) -> None:
-    from sb3_offline.zoo import register
-
     register()
     saved = sys.argv
     sys.argv = ["rl_zoo3.record_video", *(sys.argv[1:] if argv is None else argv)]

@@ -13,6 +13,7 @@ Every RL Zoo flag works as in ``python -m rl_zoo3.train``. Two additions:
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import shutil
 import sys
@@ -21,8 +22,11 @@ from typing import Any
 
 import yaml
 
+from sb3_offline.files import saved_model_data
+from sb3_offline.hyperparams import HYPERPARAMS_DIR, lookup, read_yaml
 from sb3_offline.registry import algo_class, int_steps
 from sb3_offline.run import dataset_env
+from sb3_offline.zoo import register
 
 
 class ZooArgumentError(SystemExit):
@@ -31,7 +35,7 @@ class ZooArgumentError(SystemExit):
 
 
 def _pre_parser() -> argparse.ArgumentParser:
-    from rl_zoo3.utils import StoreDict
+    from rl_zoo3.utils import StoreDict  # RL Zoo is the [zoo] extra, and importing it patches gymnasium's TimeLimit
 
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--algo", default="ppo")
@@ -50,8 +54,6 @@ def _pre_parser() -> argparse.ArgumentParser:
 def zoo_hyperparams(algo: str, dataset: str | None, env_id: str, overrides: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """sb3-offline's entry for (dataset, env) in RL Zoo's form: the key it came from, and the entry with
     ``n_timesteps`` and ``dataset``."""
-    from sb3_offline.hyperparams import HYPERPARAMS_DIR, lookup, read_yaml
-
     algo_class(algo, sb3=False)  # a clear error for an unknown name
     path = os.path.join(HYPERPARAMS_DIR, f"{algo}.yml")
     key, params = lookup(read_yaml(path), [dataset, env_id], path)
@@ -95,8 +97,6 @@ def _as_store_dict(kwargs: dict[str, Any]) -> list[str]:
 def _remaining_steps(model_path: str, offline_steps: int, online_steps: int) -> int:
     """What is left of an ``offline_steps + online_steps`` schedule for the saved model at ``model_path``: its
     offline phase goes on where it stopped (see ``OfflineAlgorithm.learn``), then ``online_steps``."""
-    from sb3_offline.files import saved_model_data
-
     data = saved_model_data(model_path)
     if data is None:
         raise ZooArgumentError(f"{model_path} is not a readable SB3 model zip")
@@ -109,8 +109,6 @@ def prepare_argv(argv: list[str]) -> list[str]:
     and ``-conf`` filled in, the dataset's env kwargs and step limit passed as ``--env-kwargs`` (and
     ``--eval-env-kwargs``, from Minari's ``eval_env_spec``) merged under the user's, and, with ``-i`` and no ``-n``,
     ``-n`` set to what is left of the model's schedule."""
-    import importlib
-
     known, _ = _pre_parser().parse_known_args(argv)
     argv = _drop([a for a in argv if not a.startswith("--dataset=")], ("--dataset",))
     for module in known.gym_packages:
@@ -157,10 +155,8 @@ def prepare_argv(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from sb3_offline.zoo import register
-
     register()
-    from rl_zoo3.train import train
+    from rl_zoo3.train import train  # RL Zoo is the [zoo] extra
 
     argv = prepare_argv(sys.argv[1:] if argv is None else argv)
     saved = sys.argv
