@@ -100,22 +100,10 @@ def check_model_path(path: str, option: str) -> None:
         raise RunError(f"{option} {path}: no such file")
 
 
-def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
-    """One training run (see the module's docstring). Returns its ``result.json`` (with ``run_folder``) and whether
-    Ctrl-C stopped the training (then ``result.json`` has ``interrupted_at``)."""
-    if options.threads:
-        th.set_num_threads(options.threads)
-    for module in options.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
-        importlib.import_module(module)
-    cls = algo_class(options.algo, sb3=False)
-    check_device(options.device)
-    if options.dataset is None and options.env is None:
-        raise RunError("give --dataset (offline, then online if configured) or --env (online only)")
-    if options.trained_agent:
-        check_model_path(options.trained_agent, "--trained-agent")
-    # Everything is checked before the dataset is read or a recipe built.
-    env_id = options.env or env_id_of(options.dataset)
-    key, params, special = hyperparams_for(options.algo, options.dataset, env_id, options.hyperparams, options.conf_file)
+def _schedule(options: TrainOptions, key: str, params: dict[str, Any], special: dict[str, Any]) -> int | None:
+    """The command's offline and online steps over the yml's (``params``, updated), none offline without a dataset
+    (a yml written for RL Zoo's train loop may name its own); returns ``n_timesteps`` (RL Zoo's ``-n``, or the
+    yml's)."""
     if options.dataset is None and special.get("dataset"):  # a yml written for RL Zoo's train loop names its dataset
         options.dataset = special["dataset"]
     if options.offline_steps is not None:
@@ -134,12 +122,12 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     n_timesteps = options.n_timesteps if options.n_timesteps is not None else special.get("n_timesteps")
     if options.dataset is None and n_timesteps is None and not params.get("online_steps") and not options.trained_agent:
         raise RunError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
-    check_hyperparameters(**params, n_timesteps=n_timesteps)
-    env_kwargs = {**(special.get("env_kwargs") or {}), **(options.env_kwargs or {})}
-    zoo = zoo_keys(special, options.dataset)
-    data = load_offline_data(options.dataset) if options.dataset else None  # builds a recipe dataset on first use
-    env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
+    return n_timesteps
 
+
+def _envs(options: TrainOptions, zoo: dict[str, Any], env_kwargs: dict[str, Any]) -> tuple[Any, Any]:
+    """The training and evaluation envs (:func:`~sb3_offline.run.make_env`), vectorized as RL Zoo's keys ``zoo`` and
+    ``--n-eval-envs`` ask, plain where they ask nothing."""
     eval_env_kwargs = env_kwargs if options.eval_env_kwargs is None else {**env_kwargs, **options.eval_env_kwargs}
 
     def one_env(eval_env: bool):
@@ -156,6 +144,33 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     env = one_env(False) if plain else vectorized(lambda: one_env(False), zoo["n_envs"])
     plain_eval = plain and options.n_eval_envs == 1
     eval_env = one_env(True) if plain_eval else vectorized(lambda: one_env(True), options.n_eval_envs)
+    return env, eval_env
+
+
+def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
+    """One training run (see the module's docstring). Returns its ``result.json`` (with ``run_folder``) and whether
+    Ctrl-C stopped the training (then ``result.json`` has ``interrupted_at``)."""
+    if options.threads:
+        th.set_num_threads(options.threads)
+    for module in options.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
+        importlib.import_module(module)
+    cls = algo_class(options.algo, sb3=False)
+    check_device(options.device)
+    if options.dataset is None and options.env is None:
+        raise RunError("give --dataset (offline, then online if configured) or --env (online only)")
+    if options.trained_agent:
+        check_model_path(options.trained_agent, "--trained-agent")
+    # Everything is checked before the dataset is read or a recipe built.
+    env_id = options.env or env_id_of(options.dataset)
+    key, params, special = hyperparams_for(options.algo, options.dataset, env_id, options.hyperparams, options.conf_file)
+    n_timesteps = _schedule(options, key, params, special)
+    check_hyperparameters(**params, n_timesteps=n_timesteps)
+    env_kwargs = {**(special.get("env_kwargs") or {}), **(options.env_kwargs or {})}
+    zoo = zoo_keys(special, options.dataset)
+    data = load_offline_data(options.dataset) if options.dataset else None  # builds a recipe dataset on first use
+    env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
+
+    env, eval_env = _envs(options, zoo, env_kwargs)
     if zoo["action_noise"] is not None:
         params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
     if options.trained_agent:  # RL Zoo's -i: go on from the saved model (never its offline phase again)
