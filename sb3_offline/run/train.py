@@ -7,69 +7,43 @@ stops it and keeps the run (the model, a final evaluation, ``result.json``).
 
 from __future__ import annotations
 
-import dataclasses
+import importlib
 import os
+import uuid
 from typing import Any
 
 import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 
-from sb3_offline.registry import algo_class
-from sb3_offline.run import finishing, make_env
+from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.common.checks import VEC_NORMALIZE_FIX, check_hyperparameters
+from sb3_offline.datasets.ids import load_offline_data, open_dataset
+from sb3_offline.datasets.loading import dataset_exists
+from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
+from sb3_offline.registry import algo_class, declaration, names
+from sb3_offline.run import (
+    evaluation_callback,
+    finishing,
+    hyperparams_for,
+    make_env,
+    seed_eval_env,
+    summarize,
+    train_and_evaluate,
+)
 from sb3_offline.run.folder import first_env, run_folder, spec_summary, write_run_file, write_zoo_files, yaml_safe
+from sb3_offline.run.options import TrainOptions
 
 
 class RunError(ValueError):
     """A run refused on its input (printed as one line by the command line)."""
 
 
-@dataclasses.dataclass
-class TrainOptions:
-    """The options of a training run, named as ``sb3-offline train``'s flags (and RL Zoo's) name them."""
-
-    algo: str
-    dataset: str | None = None
-    env: str | None = None
-    conf_file: str | None = None
-    seed: int = 0
-    offline_steps: int | None = None
-    online_steps: int | None = None
-    n_timesteps: int | None = None
-    eval_freq: int = 5000
-    eval_episodes: int = 10
-    log_folder: str = "logs"
-    device: str = "auto"
-    threads: int = 0
-    verbose: int = 0
-    progress: bool = True
-    hyperparams: dict[str, Any] | None = None
-    tensorboard_log: str = ""
-    trained_agent: str = ""
-    save_freq: int = -1
-    env_kwargs: dict[str, Any] | None = None
-    gym_packages: list[str] = dataclasses.field(default_factory=list)
-    eval_env_kwargs: dict[str, Any] | None = None
-    n_eval_envs: int = 1
-    save_replay_buffer: bool = False
-    uuid: bool = False
-    # set once the training starts: from there an error is the run's, not its input's
-    training_started: bool = dataclasses.field(default=False, compare=False)
-
-    @classmethod
-    def from_namespace(cls, namespace: Any) -> TrainOptions:
-        names = {f.name for f in dataclasses.fields(cls)} - {"training_started"}
-        return cls(**{k: v for k, v in vars(namespace).items() if k in names})
-
-    def arguments(self) -> dict[str, Any]:
-        """The options as RL Zoo's ``args.yml`` keeps them."""
-        return {k: v for k, v in sorted(dataclasses.asdict(self).items()) if k != "training_started"}
-
-
 def env_id_of(dataset: str) -> str | None:
     """The env id of a dataset, without building a recipe that is not on disk yet."""
-    from sb3_offline.datasets.ids import open_dataset
-    from sb3_offline.datasets.loading import dataset_exists
-    from sb3_offline.datasets.recipes import RECIPE_ENVS, is_recipe_id, parse_recipe_id
-
     if is_recipe_id(dataset) and not dataset_exists(dataset):
         return RECIPE_ENVS[parse_recipe_id(dataset)[0]].env_id
     env = open_dataset(dataset, build=False).recover_environment(eval_env=True)
@@ -79,7 +53,7 @@ def env_id_of(dataset: str) -> str | None:
 
 def zoo_function(name: str, key: str):
     """One of RL Zoo's own helpers (``rl_zoo3.utils``), for the yml keys that RL Zoo defines: the [zoo] extra."""
-    try:
+    try:  # the [zoo] extra, and importing rl_zoo3 patches gymnasium's TimeLimit for the whole process: only when asked
         import rl_zoo3.utils
     except ImportError:
         raise RunError(f"the yml key {key!r} is RL Zoo's: install the [zoo] extra (pip install 'sb3-offline[zoo]')") from None
@@ -92,11 +66,6 @@ def zoo_keys(special: dict[str, Any], dataset: str | None) -> dict[str, Any]:
     :return: ``n_envs``, ``env_wrapper`` / ``vec_env_wrapper`` (classes or None), ``callbacks``, ``frame_stack``,
         ``monitor_kwargs``, ``action_noise`` (a function of the number of actions, or None).
     """
-    import numpy as np
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-
-    from sb3_offline.common.checks import VEC_NORMALIZE_FIX
-
     if special.get("normalize"):
         raise RunError(f"normalize: {special['normalize']!r}: {VEC_NORMALIZE_FIX}")
     n_envs = special.get("n_envs", 1)
@@ -125,8 +94,6 @@ def zoo_keys(special: dict[str, Any], dataset: str | None) -> dict[str, Any]:
 
 def check_device(device: str) -> None:
     """``--device``: ``auto``, or a torch device this machine has (``cpu``, ``cuda``, ``cuda:N``, ``mps``)."""
-    import torch as th
-
     if device == "auto":
         return
     try:
@@ -145,10 +112,6 @@ def check_model_path(path: str, option: str) -> None:
 def check_action_space(algo: str, env_id: str, action_space: Any) -> None:
     """Refuse an algorithm for actions it does not take (Discrete for a Box one, and the other way), naming those
     that do."""
-    from gymnasium import spaces
-
-    from sb3_offline.registry import declaration, names
-
     discrete = isinstance(action_space, spaces.Discrete)
     if (discrete and not declaration(algo).discrete) or (not discrete and not declaration(algo).box):
         kind = "Discrete" if discrete else "continuous (Box)"
@@ -156,35 +119,10 @@ def check_action_space(algo: str, env_id: str, action_space: Any) -> None:
                        f"algorithms for them are {', '.join(names(discrete=True) if discrete else names(box=True))}")
 
 
-def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
-    """One training run (see the module's docstring). Returns its ``result.json`` (with ``run_folder``) and whether
-    Ctrl-C stopped the training (then ``result.json`` has ``interrupted_at``)."""
-    import importlib
-
-    import torch as th
-    from stable_baselines3.common.callbacks import CheckpointCallback
-
-    from sb3_offline.common.callbacks import OnTimesteps
-    from sb3_offline.common.checks import check_hyperparameters
-    from sb3_offline.datasets.ids import load_offline_data
-    from sb3_offline.run import evaluation_callback, hyperparams_for, seed_eval_env, summarize, train_and_evaluate
-
-    if options.threads:
-        th.set_num_threads(options.threads)
-    for module in options.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
-        try:
-            importlib.import_module(module)
-        except ImportError as e:
-            raise RunError(f"--gym-packages: cannot import {module!r} ({e}): install it, or check its name") from None
-    cls = algo_class(options.algo, sb3=False)
-    check_device(options.device)
-    if options.dataset is None and options.env is None:
-        raise RunError("give --dataset (offline, then online if configured) or --env (online only)")
-    if options.trained_agent:
-        check_model_path(options.trained_agent, "--trained-agent")
-    # Everything is checked before the dataset is read or a recipe built.
-    env_id = options.env or env_id_of(options.dataset)
-    key, params, special = hyperparams_for(options.algo, options.dataset, env_id, options.hyperparams, options.conf_file)
+def _schedule(options: TrainOptions, key: str, params: dict[str, Any], special: dict[str, Any]) -> int | None:
+    """The command's offline and online steps over the yml's (``params``, updated), none offline without a dataset
+    (a yml written for RL Zoo's train loop may name its own); returns ``n_timesteps`` (RL Zoo's ``-n``, or the
+    yml's)."""
     if options.dataset is None and special.get("dataset"):  # a yml written for RL Zoo's train loop names its dataset
         options.dataset = special["dataset"]
     if options.offline_steps is not None:
@@ -203,12 +141,12 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     n_timesteps = options.n_timesteps if options.n_timesteps is not None else special.get("n_timesteps")
     if options.dataset is None and n_timesteps is None and not params.get("online_steps") and not options.trained_agent:
         raise RunError(f"no --dataset and {key}'s online_steps is 0: give --online-steps N (or -n N) to train online")
-    check_hyperparameters(**params, n_timesteps=n_timesteps)
-    env_kwargs = {**(special.get("env_kwargs") or {}), **(options.env_kwargs or {})}
-    zoo = zoo_keys(special, options.dataset)
-    data = load_offline_data(options.dataset) if options.dataset else None  # builds a recipe dataset on first use
-    env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
+    return n_timesteps
 
+
+def _envs(options: TrainOptions, zoo: dict[str, Any], env_kwargs: dict[str, Any]) -> tuple[Any, Any]:
+    """The training and evaluation envs (:func:`~sb3_offline.run.make_env`), vectorized as RL Zoo's keys ``zoo`` and
+    ``--n-eval-envs`` ask, plain where they ask nothing."""
     eval_env_kwargs = env_kwargs if options.eval_env_kwargs is None else {**env_kwargs, **options.eval_env_kwargs}
 
     def one_env(eval_env: bool):
@@ -219,11 +157,9 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
             if not kwargs:
                 raise
             flag = "--eval-env-kwargs" if eval_env and options.eval_env_kwargs is not None else "--env-kwargs"
-            raise RunError(f"{flag} {kwargs}: {env_id} does not take them ({e})") from None
+            raise RunError(f"{flag} {kwargs}: {options.env or options.dataset} does not take them ({e})") from None
 
     def vectorized(env_fn, n: int):
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
-
         venv = DummyVecEnv([env_fn] * n)
         venv = zoo["vec_env_wrapper"](venv) if zoo["vec_env_wrapper"] is not None else venv
         return VecFrameStack(venv, zoo["frame_stack"]) if zoo["frame_stack"] else venv
@@ -233,6 +169,36 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     env = one_env(False) if plain else vectorized(lambda: one_env(False), zoo["n_envs"])
     plain_eval = plain and options.n_eval_envs == 1
     eval_env = one_env(True) if plain_eval else vectorized(lambda: one_env(True), options.n_eval_envs)
+    return env, eval_env
+
+
+def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
+    """One training run (see the module's docstring). Returns its ``result.json`` (with ``run_folder``) and whether
+    Ctrl-C stopped the training (then ``result.json`` has ``interrupted_at``)."""
+    if options.threads:
+        th.set_num_threads(options.threads)
+    for module in options.gym_packages:  # RL Zoo's --gym-packages: modules that register envs
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise RunError(f"--gym-packages: cannot import {module!r} ({e}): install it, or check its name") from None
+    cls = algo_class(options.algo, sb3=False)
+    check_device(options.device)
+    if options.dataset is None and options.env is None:
+        raise RunError("give --dataset (offline, then online if configured) or --env (online only)")
+    if options.trained_agent:
+        check_model_path(options.trained_agent, "--trained-agent")
+    # Everything is checked before the dataset is read or a recipe built.
+    env_id = options.env or env_id_of(options.dataset)
+    key, params, special = hyperparams_for(options.algo, options.dataset, env_id, options.hyperparams, options.conf_file)
+    n_timesteps = _schedule(options, key, params, special)
+    check_hyperparameters(**params, n_timesteps=n_timesteps)
+    env_kwargs = {**(special.get("env_kwargs") or {}), **(options.env_kwargs or {})}
+    zoo = zoo_keys(special, options.dataset)
+    data = load_offline_data(options.dataset) if options.dataset else None  # builds a recipe dataset on first use
+    env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
+
+    env, eval_env = _envs(options, zoo, env_kwargs)
     check_action_space(options.algo, env_id, env.action_space)
     if zoo["action_noise"] is not None:
         params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
@@ -249,8 +215,6 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
             raise RunError(f"policy {policy!r} ({key}) is not one of {options.algo}'s: {', '.join(cls.policy_aliases)}")
         model = cls(policy, env, dataset=data, seed=options.seed, device=options.device, verbose=options.verbose, **params)
     # The run folder is made once the model stands: a run refused on its input leaves no folder behind.
-    import uuid
-
     folder = run_folder(options.log_folder, options.algo, env_name, f"_{uuid.uuid4()}" if options.uuid else "")
     model.tensorboard_log = os.path.join(options.tensorboard_log, env_name) if options.tensorboard_log else folder
     config = {
