@@ -175,8 +175,16 @@ def _check_protocol(protocol: str, name: str) -> None:
     if protocol not in PROTOCOL_NEEDS or (name not in DECLARATIONS and protocol != "select"):
         return  # (SB3's sac / td3 / ddpg: the offline protocol refuses them with its own words; o2o's sac is SAC-N)
     needs, words = PROTOCOL_NEEDS[protocol]
-    if name not in DECLARATIONS or any(getattr(DECLARATIONS[name], flag) != value for flag, value in needs.items()):
-        raise CLIError(f"the {protocol} protocol {words}: {name!r} does not; it takes {', '.join(names(**needs))}")
+    lacks = ["is SB3's"] if name not in DECLARATIONS else [
+        LACKS[flag] for flag, value in needs.items() if getattr(DECLARATIONS[name], flag) != value]  # fmt: skip
+    if lacks:
+        raise CLIError(f"the {protocol} protocol {words}: {name!r} {' and '.join(lacks)}; it takes "
+                       f"{', '.join(names(**needs))}")  # fmt: skip
+
+
+# What an algorithm lacks for a protocol, by the declaration's flag it does not have
+LACKS = {"offline": "does not train on a dataset", "online": "does not train online",
+         "box": "acts on Discrete actions only", "discrete": "acts on Box actions only"}  # fmt: skip
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:

@@ -355,3 +355,12 @@ def test_a_zip_whose_spaces_do_not_load_here_says_so(tmp_path):
 
     space = gym.make("Pendulum-v1").observation_space
     assert IQL.load(tmp_path / "old.zip", custom_objects={"observation_space": space}).observation_space == space
+
+
+def test_a_protocol_names_what_an_algorithm_lacks_for_it(tmp_path, capsys):
+    argv = ["experiment", "select", "--datasets", "sb3-offline/pendulum/medium-v0", "--algos", "discrete_cql",
+            "--steps", "10", "-f", str(tmp_path / "s")]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "the select protocol trains offline, with Box actions: 'discrete_cql' acts on Discrete actions only" in err
+    assert not (tmp_path / "s").exists()
