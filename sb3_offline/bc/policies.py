@@ -42,6 +42,7 @@ class BCPolicy(OfflinePolicy):
     """
 
     actor: DeterministicActor | CategoricalActor
+    has_values = False  # no critic: predict_value and the offline estimators refuse BC
 
     def __init__(
         self,

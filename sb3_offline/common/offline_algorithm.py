@@ -22,6 +22,7 @@ from sb3_offline.common.buffers import OfflineReplayBuffer
 from sb3_offline.common.callbacks import ScheduleProgressBarCallback
 from sb3_offline.common.checks import TrainingMonitor, check_hyperparameters, check_not_vec_normalized
 from sb3_offline.common.dataset_binding import DatasetBinding, check_env_matches_dataset, reward_normalizer
+from sb3_offline.common.inference import Inference
 from sb3_offline.common.persistence import Persistence
 from sb3_offline.common.replica_layers import clip_grad_norm_per_replica
 from sb3_offline.datasets.loading import DatasetError, check_spaces
@@ -47,13 +48,17 @@ def _own_code(method: Any) -> Any:
     return types.MethodType(own, method.__self__)
 
 
-class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, OffPolicyAlgorithm):
+class OfflineAlgorithm(DatasetBinding, Persistence, TrainingMonitor, Inference, OffPolicyAlgorithm):
     """Base class of the offline algorithms: a dataset in an :class:`OfflineReplayBuffer`, ``offline_steps``
     gradient steps on it, then online interaction as in SB3's off-policy algorithms.
 
     ``num_timesteps`` counts both phases (one offline gradient step = one timestep), so ``learn(total_timesteps)``,
     ``EvalCallback(eval_freq=...)``, ``CheckpointCallback``, ``StopTrainingOn...``, ``CallbackList`` and
     ``progress_bar=True`` work unchanged across the switch and a learning curve has one x-axis.
+
+    Besides SB3's ``predict``, a model gives its value estimates (``predict_value(observation, action=None)``) and
+    writes its deterministic policy to a TorchScript or ONNX file (``export(path, format=...)``): see
+    :class:`~sb3_offline.common.inference.Inference`.
 
     :param dataset: a Minari dataset id (this project's recipe ids are built on first use), a ``MinariDataset``
         or loaded :class:`OfflineData`. Optional when the env alone is enough (online-only algorithms).

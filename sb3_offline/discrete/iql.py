@@ -77,10 +77,13 @@ class DiscreteIQLPolicy(BasePolicy):
             raise ValueError(f"normalize_observations needs NormalizedFlattenExtractor, not {name}")
         self.features_extractor.set_statistics(mean, std)
 
+    def q_values(self, obs: th.Tensor) -> th.Tensor:
+        """``min(Q1, Q2)(s, .)`` [B, n_actions], the reduction of the targets."""
+        return self.q_net(self.features(obs)).min(dim=0).values
+
     def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``min(Q1, Q2)(s, a)`` [B, 1] of the (index) actions given."""
-        q = self.q_net(self.features(obs)).min(dim=0).values
-        return q.gather(1, actions.reshape(-1, 1).long())
+        return self.q_values(obs).gather(1, actions.reshape(-1, 1).long())
 
     def logits(self, obs: th.Tensor) -> th.Tensor:
         return self.actor(self.features(obs))

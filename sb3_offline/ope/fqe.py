@@ -83,6 +83,10 @@ class FQEPolicy(BasePolicy):
     def q_estimate(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         return self.critic.q_values(obs, actions).min(dim=0).values
 
+    def q_values(self, obs: th.Tensor) -> th.Tensor:
+        """``Q(s, .)`` [B, n_actions] (Discrete actions): the minimum over the critic's members."""
+        return self.critic.all_q_values(obs).min(dim=0).values
+
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self.target_policy._predict(observation, deterministic=True)
 
