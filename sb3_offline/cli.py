@@ -1,4 +1,5 @@
-"""``sb3-offline train | collect | evaluate``: RL-Zoo-style runs on Minari datasets."""
+"""The ``sb3-offline`` command: RL-Zoo-style runs on Minari datasets (train, collect, evaluate, export, datasets,
+experiment, plot, report); argument parsing and printing only."""
 
 from __future__ import annotations
 
@@ -22,6 +23,42 @@ if TYPE_CHECKING:
 # RL Zoo's train options that belong to its Optuna search: `sb3-offline train` points to python -m sb3_offline.zoo.train.
 ZOO_ONLY = ("-optimize", "--optimize-hyperparameters", "--trial-id", "--storage", "--study-name", "--n-trials",
             "-optimize-hyperparameters", "--sampler", "--pruner", "--n-startup-trials", "--n-evaluations")  # fmt: skip
+
+
+# What `sb3-offline --help` says above the commands (plain text: argparse prints it as it is).
+DESCRIPTION = """Offline and offline-to-online reinforcement learning for Stable-Baselines3, on Minari datasets.
+
+'sb3-offline COMMAND --help' shows a command's options and their defaults."""
+EPILOG = """examples:
+  sb3-offline datasets
+  sb3-offline train --algo iql --dataset sb3-offline/pendulum/medium-v0
+  sb3-offline evaluate --algo iql --model logs/iql/Pendulum-v1_1/Pendulum-v1.zip -n 10
+  sb3-offline export --algo iql --model logs/iql/Pendulum-v1_1/Pendulum-v1.zip -o policy.pt"""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions as written, and each option's default after its help (as argparse's
+    ``ArgumentDefaultsHelpFormatter``), unless the help already says it or there is none to show (a flag that is off,
+    an option that is unset by default)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        unset = default is None or default is argparse.SUPPRESS or (isinstance(default, (str, list, dict)) and not default)
+        if "default" in text or action.required or unset or action.nargs == 0:  # (nargs 0: a flag, off unless given)
+            return text
+        if action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE):
+            return text + " (default: %(default)s)"
+        return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with :class:`HelpFormatter`, for the commands too (``add_subparsers`` makes them of this
+    class)."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
 
 class CLIError(ValueError):
@@ -145,6 +182,61 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if score is not None:
         result["normalized_score"] = score
     print(json.dumps(result))
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``sb3-offline export``: the model's deterministic policy as a TorchScript or ONNX file, checked against
+    ``predict(deterministic=True)`` on observations drawn from its observation space."""
+    from sb3_offline.common.inference import EXPORT_FORMATS, check_export
+
+    cls = algo_class(args.algo, sb3=False)
+    check_model_path(args.model, "--model")
+    model = cls.load(args.model, device="cpu")
+    output = args.output or os.path.splitext(args.model)[0] + EXPORT_FORMATS[args.format]
+    path = model.export(output, format=args.format)
+    print(f"{path}: {args.format}, {model.observation_space.shape} observations -> {model.action_space} actions")
+    difference = check_export(model, path, n=args.check)
+    if difference is None:
+        print("not checked: running an ONNX file needs onnxruntime (pip install 'sb3-offline[onnx]')")
+    elif args.check:
+        print(f"checked on {args.check} observations: the largest difference to predict(deterministic=True) is "
+              f"{difference:.3g}")  # fmt: skip
+    loader = "torch.jit.load(path)" if args.format == "torchscript" else "onnxruntime.InferenceSession(path)"
+    print(f"run it with {loader}: raw observations in, env actions out (see docs/guide/export.md)")
+    return 0
+
+
+def cmd_datasets(args: argparse.Namespace) -> int:
+    """``sb3-offline datasets``: a table of this project's recipes, the datasets on disk, and the published ids the
+    packaged yml files have settings for (known without a network: nothing is downloaded)."""
+    from sb3_offline.datasets.ids import known_datasets
+    from sb3_offline.datasets.loading import dataset_exists, datasets_root
+    from sb3_offline.datasets.recipes import is_recipe_id
+    from sb3_offline.hyperparams import yml_dataset_ids
+
+    rows = known_datasets()
+    known = {row["id"] for row in rows}
+    rows += [{"id": dataset_id, "source": "published", "env": None, "transitions": None, "episodes": None,
+              "on_disk": dataset_exists(dataset_id)}
+             for dataset_id in yml_dataset_ids() if dataset_id not in known and not is_recipe_id(dataset_id)]  # fmt: skip
+    if args.source:
+        rows = [row for row in rows if row["source"] in args.source]
+    if args.on_disk:
+        rows = [row for row in rows if row["on_disk"]]
+
+    def cell(value: Any) -> str:
+        return "-" if value is None else f"{value:,}" if isinstance(value, int) and not isinstance(value, bool) else str(value)
+
+    header = ("id", "source", "env", "transitions", "episodes", "on disk")
+    table = [header] + [(r["id"], r["source"], cell(r["env"]), cell(r["transitions"]), cell(r["episodes"]),
+                         "yes" if r["on_disk"] else "no") for r in rows]  # fmt: skip
+    widths = [max(len(line[k]) for line in table) for k in range(len(header))]
+    for line in table:  # the counts right-aligned
+        print("  ".join(t.rjust(w) if k in (3, 4) else t.ljust(w) for k, (t, w) in enumerate(zip(line, widths))).rstrip())
+    print("\nrecipe: built on first use (by any command given its id, or sb3-offline collect --recipe --dataset-id ID);"
+          f" sizes as the pinned reference built them\nlocal: on disk under {datasets_root()}\npublished: ids this "
+          "package's yml files have settings for (minari list remote lists Minari's server, where it can be reached)")
     return 0
 
 
@@ -516,22 +608,23 @@ def _count(minimum: int):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sb3-offline", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="sb3-offline", description=DESCRIPTION, epilog=EPILOG)
+    sub = parser.add_subparsers(dest="command", required=True, title="commands", metavar="COMMAND")
 
     train = sub.add_parser("train", help="train an algorithm on a dataset (then online, if configured)")
-    train.add_argument("--algo", required=True, choices=list(DECLARATIONS))
+    train.add_argument("--algo", required=True, choices=list(DECLARATIONS), metavar="ALGO",
+                       help=f"the algorithm: {', '.join(DECLARATIONS)}")  # fmt: skip
     train.add_argument("--dataset", help="Minari dataset id (recipe ids are built on first use); omit to train online")
     train.add_argument("--env", help="env id for online steps and evaluation (default: the dataset's eval env)")
     train.add_argument("-conf", "--conf-file", help="hyperparameter YAML (default: the packaged <algo>.yml)")
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--offline-steps", type=int)
-    train.add_argument("--online-steps", type=int)
+    train.add_argument("--seed", type=int, default=0, help="seed of the model, the batches and the online env")
+    train.add_argument("--offline-steps", type=int, help="gradient steps on the dataset (default: the yml's)")
+    train.add_argument("--online-steps", type=int, help="env steps after the offline phase (default: the yml's)")
     train.add_argument("-n", "--n-timesteps", type=int, help="offline + online steps (default: the configured schedule)")
     train.add_argument("--eval-freq", type=int, default=5000, help="evaluate every N steps (both phases)")
-    train.add_argument("--eval-episodes", type=_count(1), default=10)
-    train.add_argument("-f", "--log-folder", default="logs")
-    train.add_argument("--device", default="auto")
+    train.add_argument("--eval-episodes", type=_count(1), default=10, help="episodes of each evaluation")
+    train.add_argument("-f", "--log-folder", default="logs", help="runs go to LOG_FOLDER/<algo>/<env>_<k>/ (RL Zoo's)")
+    train.add_argument("--device", default="auto", help="torch device: auto (CUDA if there is one), cpu, cuda, cuda:1, ...")
     train.add_argument("--threads", "--num-threads", type=_count(0), default=0, help="torch threads (0: torch's default)")
     train.add_argument("--verbose", type=int, default=0, help="1: progress messages, 2: also tracebacks on errors")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
@@ -551,40 +644,66 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=cmd_train)
 
     collect = sub.add_parser("collect", help="make a Minari dataset (a recipe, or a policy run in an env)")
-    collect.add_argument("--dataset-id", required=True)
+    collect.add_argument("--dataset-id", required=True,
+                         help="the id to write, namespace/name-vN (e.g. me/pendulum/sac-v0), or a recipe id with "
+                         "--recipe")  # fmt: skip
     collect.add_argument("--recipe", action="store_true", help="build the recipe dataset of this id")
-    collect.add_argument("--env")
+    collect.add_argument("--env", help="the env id to collect in (required without --recipe)")
     collect.add_argument("--policy", default="random", help="'random' or the path of a saved model zip")
     collect.add_argument("--policy-algo", default="sac", help="the algorithm of --policy (sac, td3, iql, ...)")
-    collect.add_argument("--n-steps", type=int)
-    collect.add_argument("--n-episodes", type=int)
-    collect.add_argument("--deterministic", action="store_true")
-    collect.add_argument("--seed", type=int, default=0)
-    collect.add_argument("--ref-min-score", type=float)
-    collect.add_argument("--ref-max-score", type=float)
-    collect.add_argument("--overwrite", action="store_true")
+    collect.add_argument("--n-steps", type=int, help="transitions to collect (default: 10000 when --n-episodes is not given)")
+    collect.add_argument("--n-episodes", type=int, help="whole episodes to collect, instead of --n-steps")
+    collect.add_argument("--deterministic", action="store_true", help="the policy's deterministic actions")
+    collect.add_argument("--seed", type=int, default=0, help="seed of the env's resets and the random policy")
+    collect.add_argument("--ref-min-score", type=float,
+                         help="the return normalized scores count as 0 (default: a random policy's, with "
+                         "--ref-max-score)")  # fmt: skip
+    collect.add_argument("--ref-max-score", type=float, help="the return normalized scores count as 100 (an expert's)")
+    collect.add_argument("--overwrite", action="store_true", help="replace a dataset of this id")
     collect.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     collect.set_defaults(func=cmd_collect)
 
     evaluate = sub.add_parser("evaluate", help="evaluate a saved model")
-    evaluate.add_argument("--algo", required=True, choices=list(DECLARATIONS))
+    evaluate.add_argument("--algo", required=True, choices=list(DECLARATIONS), metavar="ALGO",
+                          help=f"the model's algorithm: {', '.join(DECLARATIONS)}")  # fmt: skip
     evaluate.add_argument("--model", required=True, help="path of the saved model zip")
-    evaluate.add_argument("--env")
+    evaluate.add_argument("--env", help="env id to evaluate in (default: the model's dataset's evaluation env)")
     evaluate.add_argument("--dataset", help="dataset whose reference scores normalize the return")
-    evaluate.add_argument("--n-episodes", type=_count(1), default=10)
+    evaluate.add_argument("-n", "--n-episodes", type=_count(1), default=10, help="evaluation episodes (RL Zoo's -n)")
     evaluate.add_argument("--seed", type=int, default=EVAL_SEED,
                           help="episode k resets with seed SEED + k (default: %(default)s, the seeds of every evaluation "
                                "during training: the figure is the training's final one)")  # fmt: skip
-    evaluate.add_argument("--device", default="auto")
+    evaluate.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda, ...")
     evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     evaluate.set_defaults(func=cmd_evaluate)
+
+    export = sub.add_parser("export", help="write a saved model's policy as a TorchScript or ONNX file")
+    export.add_argument("--algo", required=True, choices=list(DECLARATIONS), metavar="ALGO",
+                        help=f"the model's algorithm: {', '.join(DECLARATIONS)}")  # fmt: skip
+    export.add_argument("--model", required=True, help="path of the saved model zip")
+    export.add_argument("-o", "--output", help="the file to write (default: the model's path with .pt or .onnx)")
+    export.add_argument("--format", choices=("torchscript", "onnx"), default="torchscript",
+                        help="torchscript: torch.jit.load runs it; onnx: ONNX Runtime runs it (pip install "
+                        "'sb3-offline[onnx]')")  # fmt: skip
+    export.add_argument("--check", type=_count(0), default=100,
+                        help="observations drawn from the observation space on which the file must give the actions "
+                        "of predict(deterministic=True) (0: no check)")  # fmt: skip
+    export.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
+    export.set_defaults(func=cmd_export)
+
+    datasets = sub.add_parser("datasets", help="list the datasets: recipes, those on disk, published ids with settings")
+    datasets.add_argument("--source", nargs="+", choices=("recipe", "local", "published"),
+                          help="only these sources (default: all)")  # fmt: skip
+    datasets.add_argument("--on-disk", action="store_true", help="only the datasets on disk")
+    datasets.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
+    datasets.set_defaults(func=cmd_datasets)
 
     experiment = sub.add_parser("experiment", help="several seeds of several algorithms (the seed study's protocols)")
     protocols = experiment.add_subparsers(dest="protocol", required=True)
     uniform = protocols.add_parser("uniform", help="off-policy from uniform (state, action) samples of a settable env")
     uniform.add_argument("--env", required=True, help="Pendulum-v1, MountainCarContinuous-v0, LunarLanderContinuous-v3, ...")
     offline = protocols.add_parser("offline", help="offline training on datasets: the D4RL-style table")
-    offline.add_argument("--datasets", nargs="+", required=True)
+    offline.add_argument("--datasets", nargs="+", required=True, help="dataset ids, one table row block each")
     o2o = protocols.add_parser("offline-to-online", help="offline on the evaluation episodes of online runs, then online")
     o2o.add_argument("--env", help="the env of the source runs, whose evaluation episodes make the dataset")
     o2o.add_argument("--datasets", nargs="+", help="datasets of your own instead of source runs (the yml's schedule)")
@@ -609,16 +728,16 @@ def build_parser() -> argparse.ArgumentParser:
     select = protocols.add_parser(
         "select", help="candidates (algorithms x a grid x seeds x checkpoints): each offline estimator against the truth"
     )
-    select.add_argument("--datasets", nargs="+", required=True)
+    select.add_argument("--datasets", nargs="+", required=True, help="dataset ids to select candidates on")
     select.add_argument("--steps", type=_count(1), required=True, help="offline gradient steps of every candidate run")
-    select.add_argument("--checkpoints", type=_count(1), default=5, help="candidates per run, evenly spaced (default 5)")
+    select.add_argument("--checkpoints", type=_count(1), default=5, help="candidates per run, evenly spaced")
     select.add_argument("--grid", nargs="+", action=_ParseGrid, default={},
                         help="hyperparameter values per algorithm: iql.expectile:0.7,0.9 calql.cql_alpha:1,5")  # fmt: skip
     select.add_argument("--validation-fraction", type=float, default=0.2, help="held-out episodes, the same for all")
     select.add_argument("--fqe-steps", type=_count(0), default=0, help="fit FQE to every candidate (0: no FQE)")
     select.add_argument("--soft-opc-threshold", type=float, help="default: the data's 75th percentile of returns")
     for protocol in (uniform, offline, o2o):
-        protocol.add_argument("--eval-freq", type=_count(1), default=1000)
+        protocol.add_argument("--eval-freq", type=_count(1), default=1000, help="evaluate every N steps")
         protocol.add_argument("--reference-return", type=float, help="a fixed return of the env: the regret against it")
         protocol.add_argument(
             "--ablate", nargs="+", action=_ParseAblate, default=[],
@@ -628,9 +747,10 @@ def build_parser() -> argparse.ArgumentParser:
         protocol.set_defaults(func=cmd_experiment, command="experiment")
     select.set_defaults(func=cmd_select, command="experiment")
     for protocol in (uniform, offline, o2o, select):
-        protocol.add_argument("--algos", nargs="+", required=True)
+        protocol.add_argument("--algos", nargs="+", required=True, help="algorithm names (sac, td3, ddpg too where the "
+                              "protocol takes them)")  # fmt: skip
         protocol.add_argument("--seeds", type=_count(1), default=3, help="seeds 0 .. N-1")
-        protocol.add_argument("--eval-episodes", type=_count(1), default=10)
+        protocol.add_argument("--eval-episodes", type=_count(1), default=10, help="episodes of each evaluation")
         protocol.add_argument("-f", "--folder", help="the run folder (default: experiments/<protocol>-<target>)")
         protocol.add_argument("--jobs", type=_count(0), help="cells at once (default: the cores; 0: in this process)")
         protocol.add_argument("--ray-address", help="run the cells on Ray: auto (this machine's cluster), ray://..., or local")
@@ -646,13 +766,13 @@ def build_parser() -> argparse.ArgumentParser:
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
 
     plot = sub.add_parser("plot", help="plot an experiment's run folder (PNG, with CSV beside each)")
-    plot.add_argument("run_folder")
+    plot.add_argument("run_folder", help="the folder of an 'sb3-offline experiment' run")
     plot.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     plot.set_defaults(func=cmd_plot)
 
     report = sub.add_parser("report", help="write the results page from run folders (or from results/, all of them)")
     report.add_argument("folders", nargs="+", help="run folders, or folders of run folders (results)")
-    report.add_argument("-o", "--output", default="docs/results.md")
+    report.add_argument("-o", "--output", default="docs/results.md", help="the page to write")
     report.add_argument("--no-figures", action="store_true", help="tables only (no plots copied beside the page)")
     report.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     report.set_defaults(func=cmd_report)

@@ -70,11 +70,16 @@ def test_normalized_score_uses_reference_scores(toy_dataset):
     assert normalized_score(load_offline_data(toy_dataset.id), 2.5) == pytest.approx(75.0)
 
 
-def test_unknown_dataset_lists_local_and_recipes(toy_dataset):
+def test_an_unknown_dataset_suggests_the_closest_ids_and_where_to_see_them_all(toy_dataset):
     with pytest.raises(DatasetNotFoundError) as info:
         load_offline_data("nobody/nothing/none-v0")
     message = str(info.value)
-    assert toy_dataset.id in message and "sb3-offline/pendulum/medium-v0" in message and "collect" in message
+    assert "sb3-offline datasets lists" in message and "collect" in message
+    assert "sb3-offline/pendulum/medium-v0" not in message  # no list of every recipe id
+    with pytest.raises(DatasetNotFoundError, match=f"Did you mean: {toy_dataset.id}"):  # a local one
+        load_offline_data(toy_dataset.id.replace("random", "randm"))
+    with pytest.raises(DatasetNotFoundError, match="Did you mean: sb3-offline/acrobot/expert-v0"):  # a recipe
+        load_offline_data("sb3-offline/acrobat/expert-v0")
 
 
 def _episode(obs, actions, rewards, term=None):

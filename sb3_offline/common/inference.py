@@ -106,6 +106,37 @@ def export_policy(policy: BasePolicy, path: str | os.PathLike, format: str = "to
     return path
 
 
+def run_exported(path: str | os.PathLike, observations: np.ndarray) -> np.ndarray:
+    """The actions a file written by :func:`export_policy` gives for a batch of observations: TorchScript through
+    ``torch.jit.load``, ONNX through ONNX Runtime (a ``.onnx`` file)."""
+    observations = np.asarray(observations)
+    if Path(path).suffix == ".onnx":
+        import onnxruntime
+
+        session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        return session.run(None, {"observation": observations})[0]
+    with th.no_grad():
+        return th.jit.load(str(path)).forward(th.as_tensor(observations)).numpy()
+
+
+def check_export(model, path: str | os.PathLike, n: int = 100, seed: int = 0) -> float | None:
+    """The largest difference between the actions of the exported file at ``path`` and
+    ``model.predict(obs, deterministic=True)`` on ``n`` observations drawn from the model's observation space (for
+    Discrete actions: the number of observations where they differ); ``None`` for an ONNX file when ONNX Runtime is
+    not installed."""
+    if n == 0:
+        return 0.0
+    if Path(path).suffix == ".onnx" and importlib.util.find_spec("onnxruntime") is None:
+        return None
+    space = model.policy.observation_space
+    space.seed(seed)
+    observations = np.stack([space.sample() for _ in range(n)])
+    got, want = run_exported(path, observations), model.predict(observations, deterministic=True)[0]
+    if isinstance(model.action_space, spaces.Discrete):
+        return float(np.sum(got.reshape(-1) != want.reshape(-1)))
+    return float(np.max(np.abs(got.astype(np.float64) - want)))
+
+
 def _as_batch(values: np.ndarray, vectorized: bool) -> np.ndarray:
     return values if vectorized else values[0]
 

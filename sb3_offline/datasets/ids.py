@@ -15,8 +15,24 @@ from typing import Any
 import gymnasium as gym
 from minari import MinariDataset
 
-from sb3_offline.datasets.loading import OfflineData, dataset_state, open_stored, read_offline_data
-from sb3_offline.datasets.recipes import check_stored, is_recipe_id, make_dataset, recipe_ids
+from sb3_offline.datasets.loading import (
+    OfflineData,
+    dataset_exists,
+    dataset_state,
+    list_local_ids,
+    local_datasets,
+    open_stored,
+    read_offline_data,
+)
+from sb3_offline.datasets.recipes import (
+    RECIPE_ENVS,
+    check_stored,
+    closest,
+    is_recipe_id,
+    make_dataset,
+    recipe_ids,
+    recipe_size,
+)
 
 
 def open_dataset(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> MinariDataset:
@@ -30,11 +46,37 @@ def open_dataset(dataset: str | MinariDataset, build: bool = True, download: boo
     """
     if isinstance(dataset, str) and build and is_recipe_id(dataset) and dataset_state(dataset) == "absent":
         return make_dataset(dataset)
-    ds = open_stored(dataset, download=download,
-                     missing_hint=f"Datasets this project builds on first use: {', '.join(recipe_ids())}.")  # fmt: skip
+    ds = open_stored(dataset, download=download, missing_hint=_suggestion(dataset) if isinstance(dataset, str) else "")
     if isinstance(dataset, str) and is_recipe_id(dataset):
         check_stored(dataset, ds)  # a pinned recipe on disk from an older build: a warning says how to rebuild it
     return ds
+
+
+def _suggestion(dataset_id: str) -> str:
+    """The known ids (recipes, datasets on disk) nearest to an unknown one, and where to see them all."""
+    near = closest(dataset_id, sorted({*recipe_ids(), *list_local_ids()}))
+    return (f"Did you mean: {', '.join(near)}? " if near else "") + (
+        f"sb3-offline datasets lists this project's {len(recipe_ids())} recipes (built on first use) and the datasets "
+        "on disk."
+    )
+
+
+def known_datasets() -> list[dict[str, Any]]:
+    """The datasets this package knows without a network: its recipes (on disk or not; their size as the pinned
+    reference built them), then the other datasets on disk. Each row: ``id``, ``source`` (``"recipe"`` or
+    ``"local"``), ``env``, ``transitions``, ``episodes`` (``None`` where unknown) and ``on_disk``."""
+    local = local_datasets()
+    rows = []
+    for dataset_id in recipe_ids():
+        size = (local[dataset_id]["transitions"], local[dataset_id]["episodes"]) if dataset_id in local else None
+        size = size or recipe_size(dataset_id) or (None, None)
+        env = RECIPE_ENVS[dataset_id.split("/")[1]].env_id
+        rows.append({"id": dataset_id, "source": "recipe", "env": env, "transitions": size[0], "episodes": size[1],
+                     "on_disk": dataset_id in local and dataset_exists(dataset_id)})  # fmt: skip
+    for dataset_id, entry in local.items():
+        if not is_recipe_id(dataset_id):
+            rows.append({"id": dataset_id, "source": "local", **entry, "on_disk": True})
+    return rows
 
 
 def load_offline_data(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> OfflineData:

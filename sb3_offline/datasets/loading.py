@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -331,6 +332,20 @@ def list_local_ids() -> list[str]:
     return sorted(minari.list_local_datasets().keys())
 
 
+def local_datasets() -> dict[str, dict[str, Any]]:
+    """The datasets on disk, by id: ``env`` (its env id, if recorded), ``transitions`` and ``episodes`` (from their
+    metadata; no data read)."""
+    out = {}
+    for dataset_id, metadata in sorted(minari.list_local_datasets().items()):
+        spec = metadata.get("env_spec")
+        env = getattr(spec, "id", None)
+        if env is None and isinstance(spec, str):
+            with contextlib.suppress(ValueError, TypeError):
+                env = json.loads(spec).get("id")
+        out[dataset_id] = {"env": env, "transitions": metadata.get("total_steps"), "episodes": metadata.get("total_episodes")}
+    return out
+
+
 def datasets_root() -> str:
     return os.environ.get("MINARI_DATASETS_PATH", os.path.join(os.path.expanduser("~"), ".minari", "datasets"))
 
@@ -506,9 +521,10 @@ def open_stored(dataset: str | MinariDataset, download: bool = False, missing_hi
         if download:
             return download_dataset(dataset)
         local = list_local_ids()
+        listed = ", ".join(local) if len(local) <= 5 else f"{len(local)} datasets"  # more: the hint names the nearest
         raise DatasetNotFoundError(
             f"Dataset {dataset!r} is not on disk under {datasets_root()}.\n"
-            f"Local datasets: {', '.join(local) if local else '(none)'}.\n"
+            f"Local datasets: {listed or '(none)'}.\n"
             + (f"{missing_hint}\n" if missing_hint else "")
             + "Make your own with `sb3_offline.datasets.collect_dataset(...)` or `sb3-offline collect`, "
             "or fetch a published one where a network is available with `minari download <id>` "

@@ -33,6 +33,7 @@ cached beside the datasets, so building a second recipe of the same env costs on
 from __future__ import annotations
 
 import copy
+import difflib
 import hashlib
 import json
 import os
@@ -194,14 +195,34 @@ def recipe_ids() -> list[str]:
     return [f"{NAMESPACE}/{env}/{kind}-v0" for env in RECIPE_ENVS for kind in KINDS]
 
 
+def closest(dataset_id: str, candidates: list[str], n: int = 3) -> list[str]:
+    """The ``n`` ids of ``candidates`` nearest to ``dataset_id`` (difflib's ratio, at least 0.6), nearest first."""
+    return difflib.get_close_matches(dataset_id, candidates, n=n, cutoff=0.6)
+
+
+def _not_a_recipe(dataset_id: str) -> ValueError:
+    near = closest(dataset_id, recipe_ids())
+    hint = f"; the closest: {', '.join(near)}" if near else ""
+    return ValueError(f"{dataset_id!r} is not a recipe id{hint} (sb3-offline datasets lists the {len(recipe_ids())} "
+                      "recipes)")  # fmt: skip
+
+
 def parse_recipe_id(dataset_id: str) -> tuple[str, str]:
     parts = dataset_id.split("/")
     if len(parts) != 3 or parts[0] != NAMESPACE or parts[1] not in RECIPE_ENVS:
-        raise ValueError(f"{dataset_id!r} is not a recipe id; recipe ids are {', '.join(recipe_ids())}")
+        raise _not_a_recipe(dataset_id)
     kind, _, version = parts[2].rpartition("-")
     if kind not in KINDS or version != "v0":
-        raise ValueError(f"{dataset_id!r} is not a recipe id; recipe ids are {', '.join(recipe_ids())}")
+        raise _not_a_recipe(dataset_id)
     return parts[1], kind
+
+
+def recipe_size(dataset_id: str) -> tuple[int, int] | None:
+    """(transitions, episodes) of a recipe as its pinned reference built it (``None`` when not pinned)."""
+    env_key, kind = parse_recipe_id(dataset_id)
+    folder = pinned_folder(env_key)
+    reference = {} if folder is None else reference_fingerprints(folder).get(kind, {})
+    return (int(reference["total_steps"]), int(reference["n_episodes"])) if "total_steps" in reference else None
 
 
 def is_recipe_id(dataset_id: str) -> bool:

@@ -123,3 +123,13 @@ def load_hyperparams(
         if special.get(name) is not None:
             special[name] = parse_kwargs(special[name], name)
     return key, params, special
+
+
+def yml_dataset_ids() -> list[str]:
+    """The dataset ids the packaged yml files have entries for (the keys with a ``/``: this project's recipes and
+    published Minari datasets such as ``mujoco/hopper/medium-v0``), sorted."""
+    found: set[str] = set()
+    for name in sorted(os.listdir(HYPERPARAMS_DIR)):
+        if name.endswith(".yml"):
+            found.update(str(key) for key in read_yaml(os.path.join(HYPERPARAMS_DIR, name)) if "/" in str(key))
+    return sorted(found)
