@@ -108,3 +108,24 @@ def test_on_timesteps_fires_at_multiples_in_both_phases_whatever_the_number_of_e
     record.at.clear()
     model.learn(9, callback=OnTimesteps(10, record), reset_num_timesteps=False)
     assert record.at == [41]  # goes on from 32: the next multiple is 40
+
+
+def test_the_progress_bar_names_the_phase_of_the_step_just_taken(pendulum_small, monkeypatch):
+    from sb3_offline import IQL
+    from sb3_offline.common.callbacks import ScheduleProgressBarCallback
+
+    shown = []
+    descriptions = ScheduleProgressBarCallback._on_training_end
+
+    def record(self):
+        shown.append(self._shown_phase)
+        descriptions(self)
+
+    monkeypatch.setattr(ScheduleProgressBarCallback, "_on_training_end", record)
+    kwargs = {"batch_size": 32, "policy_kwargs": {"net_arch": [8]}}
+    IQL("MlpPolicy", None, dataset=pendulum_small.id, offline_steps=10, **kwargs).learn(progress_bar=True)
+    assert shown == ["offline"]  # an offline-only run ends as "offline", not as the phase after it
+    IQL("MlpPolicy", "Pendulum-v1", dataset=pendulum_small.id, offline_steps=5, online_steps=5, **kwargs).learn(
+        progress_bar=True
+    )
+    assert shown == ["offline", "online"]

@@ -232,3 +232,11 @@ def test_collect_refuses_actions_outside_the_action_space_before_writing(minari_
     with pytest.raises(DatasetError, match=r"30 of 30 transitions .* outside the action space.*episode 0, step 0"):
         collect_dataset("tests/toywalk/wild-v0", "ToyWalk-v0", lambda obs: np.array([5.0], np.float32), n_steps=30)
     assert dataset_state("tests/toywalk/wild-v0") == "absent"
+
+
+def test_an_expert_reference_below_the_random_one_is_warned_of(minari_root, recwarn):
+    with pytest.warns(UserWarning, match="below the random one.*run backwards"):
+        collect_dataset("tests/refs/backwards-v0", "ToyWalk-v0", "random", n_steps=30, ref_min_score=1.0,
+                        ref_max_score=-1.0)  # fmt: skip
+    collect_dataset("tests/refs/forwards-v0", "ToyWalk-v0", "random", n_steps=30, ref_min_score=-1.0, ref_max_score=1.0)
+    assert not [w for w in recwarn if "run backwards" in str(w.message)]

@@ -83,6 +83,18 @@ def test_dataset_from_sb3_model_example(minari_root, tmp_path, dataset_id):
         cwd=tmp_path,
     )
     assert "400 transitions" in out and "IQL trained 20 gradient steps" in out
+    assert "training SAC" in out and "collecting 400 transitions" in out  # progress, with the bars on stderr
+    # 150 SAC steps may not beat a random policy: then the dataset has no (backwards) reference scores
+    assert ("warning: the SAC returns" in out) != ("(normalized" in out)
+
+
+def test_the_tours_evaluate_in_monitored_envs():
+    """SB3's EvalCallback warns when its env is not wrapped in a Monitor: the README's and the quickstart's are."""
+    root = os.path.join(os.path.dirname(__file__), "..")
+    for page in ("README.md", os.path.join("docs", "guide", "quickstart.md")):
+        text = open(os.path.join(root, page)).read()
+        assert "EvalCallback(" in text and "Monitor(gym.make(" in text, page
+        assert "EvalCallback(gym.make(" not in text, page
 
 
 def test_docs_build_without_warnings(tmp_path):

@@ -293,3 +293,9 @@ def test_discrete_fqe_estimates_a_fixed_policy_s_return(action, reward, tmp_path
     fqe.save(tmp_path / "fqe.zip")
     loaded = FQE.load(tmp_path / "fqe.zip", dataset=data)  # data built in code is passed again
     assert loaded.estimate_return() == pytest.approx(fqe.estimate_return(), rel=1e-6)
+
+
+def test_fqe_is_imported_as_d3rlpy_users_write_it():
+    from sb3_offline import ope
+
+    assert ope.FQE is FQE and "FQE" in ope.__all__

@@ -21,7 +21,8 @@ class ScheduleProgressBarCallback(ProgressBarCallback):
         if now != self._last:
             self.pbar.update(now - self._last)
             self._last = now
-            phase = getattr(self.model, "phase", None)
+            # the phase of the step just taken (``phase`` is already the next one's after the last offline step)
+            phase = getattr(self.model, "_running_phase", None)
             if phase is not None and getattr(self, "_shown_phase", None) != phase:
                 self.pbar.set_description(phase)
                 self._shown_phase = phase

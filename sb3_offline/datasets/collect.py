@@ -486,6 +486,12 @@ def collect_dataset(
         check_episodes(episodes, env.observation_space, env.action_space, f"{where}, collecting {dataset_id!r}")
         if ref_max_score is not None and ref_min_score is None:
             ref_min_score = mean_return(env, "random", ref_episodes)
+        if ref_max_score is not None and float(ref_max_score) < float(ref_min_score):
+            warnings.warn(
+                f"{dataset_id}: the expert reference ref_max_score={ref_max_score:.1f} is below the random one "
+                f"ref_min_score={ref_min_score:.1f}, so normalized scores run backwards (a return worse than random "
+                "scores above 100). Give an expert's return as ref_max_score (a behaviour trained longer), or none."
+            )
         return write_dataset(
             dataset_id,
             episodes,

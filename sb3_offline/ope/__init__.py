@@ -4,5 +4,6 @@
 
 from sb3_offline.ope.callbacks import OfflineEvaluationCallback
 from sb3_offline.ope.estimators import ESTIMATORS, estimate, model_functions
+from sb3_offline.ope.fqe import FQE, fqe_returns
 
-__all__ = ["ESTIMATORS", "OfflineEvaluationCallback", "estimate", "model_functions"]
+__all__ = ["ESTIMATORS", "FQE", "OfflineEvaluationCallback", "estimate", "fqe_returns", "model_functions"]
