@@ -240,3 +240,27 @@ def test_an_expert_reference_below_the_random_one_is_warned_of(minari_root, recw
                         ref_max_score=-1.0)  # fmt: skip
     collect_dataset("tests/refs/forwards-v0", "ToyWalk-v0", "random", n_steps=30, ref_min_score=-1.0, ref_max_score=1.0)
     assert not [w for w in recwarn if "run backwards" in str(w.message)]
+
+
+def test_the_create_extra_is_minari_s_own():
+    tomllib = pytest.importorskip("tomllib")
+    with open(os.path.join(os.path.dirname(__file__), "..", "pyproject.toml"), "rb") as f:
+        extras = tomllib.load(f)["project"]["optional-dependencies"]
+    assert [r for r in extras["create"] if r.startswith("minari[create]")], extras["create"]
+
+
+def test_minari_s_data_collector_writes_a_dataset_the_algorithms_train_on(minari_root):
+    pytest.importorskip("jax")  # pip install "sb3-offline[create]"
+    from minari import DataCollector
+
+    from sb3_offline import IQL
+
+    env = DataCollector(gym.make("Pendulum-v1"))
+    env.reset(seed=0)
+    for _ in range(300):
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    env.create_dataset("tests/collector/random-v0", algorithm_name="random")
+    assert len(load_offline_data("tests/collector/random-v0")) == 300
+    IQL("MlpPolicy", None, dataset="tests/collector/random-v0", offline_steps=5, batch_size=32).learn()
