@@ -188,6 +188,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     """``sb3-offline export``: the model's deterministic policy as a TorchScript or ONNX file, checked against
     ``predict(deterministic=True)`` on observations drawn from its observation space."""
+    from gymnasium import spaces
+
     from sb3_offline.common.inference import EXPORT_FORMATS, check_export
 
     cls = algo_class(args.algo, sb3=False)
@@ -199,6 +201,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     difference = check_export(model, path, n=args.check)
     if difference is None:
         print("not checked: running an ONNX file needs onnxruntime (pip install 'sb3-offline[onnx]')")
+    elif args.check and isinstance(model.action_space, spaces.Discrete):
+        print(f"checked on {args.check} observations: the file's action differs from predict(deterministic=True)'s "
+              f"on {difference:.0f}")  # fmt: skip
     elif args.check:
         print(f"checked on {args.check} observations: the largest difference to predict(deterministic=True) is "
               f"{difference:.3g}")  # fmt: skip

@@ -85,6 +85,8 @@ def test_export_leaves_the_model_as_it_was_and_refuses_unknown_formats(pendulum_
     model.policy.set_training_mode(True)
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.export(tmp_path / "a.pt")
+    model.export(tmp_path / "a.pt")  # replaced whole (written beside it, then moved), no temporary file left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.pt"]
     assert model.policy.training and all(p.requires_grad for p in model.policy.actor.parameters())
     assert all(th.equal(v, model.policy.state_dict()[k]) for k, v in before.items())
     with pytest.raises(ValueError, match="export writes 'torchscript' or 'onnx'"):

@@ -17,6 +17,8 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from torch import nn
 
+from sb3_offline.files import atomic_path
+
 # The formats of :func:`export_policy`, and the suffix a path without one gets.
 EXPORT_FORMATS = {"torchscript": ".pt", "onnx": ".onnx"}
 ONNX_OPSET = 17
@@ -84,7 +86,6 @@ def export_policy(policy: BasePolicy, path: str | os.PathLike, format: str = "to
         raise IsADirectoryError(f"{path} is a folder: give the path of the file to write (e.g. {path / 'policy'})")
     if not path.suffix:
         path = path.with_suffix(EXPORT_FORMATS[format])
-    path.parent.mkdir(parents=True, exist_ok=True)
     # A copy on the CPU, out of training mode and out of autograd: the model itself is left as it was.
     copied = copy.deepcopy(policy).to("cpu")
     copied.set_training_mode(False)
@@ -92,17 +93,18 @@ def export_policy(policy: BasePolicy, path: str | os.PathLike, format: str = "to
     module = DeterministicPolicy(copied).eval()
     space = copied.observation_space
     example = th.as_tensor(np.stack([space.sample() for _ in range(2)]))
-    with warnings.catch_warnings(), th.no_grad():
+    # written beside the path and moved over it whole, as the model zips are
+    with atomic_path(path) as tmp, warnings.catch_warnings(), th.no_grad():
         # TorchScript (torch.jit) and the TorchScript-based ONNX exporter warn that they are deprecated in torch 2.9+
         # (torch.export is their successor); both still write files that torch.jit.load and ONNX Runtime run.
         warnings.simplefilter("ignore")
         if format == "onnx":
-            th.onnx.export(module, (example,), str(path), input_names=["observation"], output_names=["action"],
+            th.onnx.export(module, (example,), tmp, input_names=["observation"], output_names=["action"],
                            dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}},
                            opset_version=ONNX_OPSET, dynamo=False)  # fmt: skip
         else:
             traced = th.jit.trace(module, example)
-            th.jit.save(th.jit.script(_BatchOrSingle(traced, len(space.shape))), str(path))
+            th.jit.save(th.jit.script(_BatchOrSingle(traced, len(space.shape))), tmp)
     return path
 
 
@@ -128,7 +130,7 @@ def check_export(model, path: str | os.PathLike, n: int = 100, seed: int = 0) ->
         return 0.0
     if Path(path).suffix == ".onnx" and importlib.util.find_spec("onnxruntime") is None:
         return None
-    space = model.policy.observation_space
+    space = copy.deepcopy(model.policy.observation_space)  # seeded apart from the model's own
     space.seed(seed)
     observations = np.stack([space.sample() for _ in range(n)])
     got, want = run_exported(path, observations), model.predict(observations, deterministic=True)[0]
