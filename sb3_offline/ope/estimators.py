@@ -81,7 +81,11 @@ class ModelFunctions:
 def q_function(policy) -> QFunction:
     """The Q estimate each algorithm acts on: ``policy.q_estimate`` where the policy has one (this project's
     policies: the minimum over the ensemble for SAC-N, EDAC, CQL, Cal-QL and IQL; AFU's Q network, member 0 of its
-    critic, the others being advantage networks), else the minimum over an SB3 critic's heads (SAC, TD3, DDPG)."""
+    critic, the others being advantage networks), else the minimum over an SB3 critic's heads (SAC, TD3, DDPG).
+
+    For this project's models it is the estimate ``model.predict_value(obs, action)`` gives
+    (:meth:`~sb3_offline.common.inference.Inference.predict_value`), here on tensors already on the device, actions
+    in [-1, 1] as the data holds them, with no round trip through numpy and the env's units."""
     if callable(getattr(policy, "q_estimate", None)):
         return lambda obs, actions: policy.q_estimate(obs, actions).reshape(-1)
     critic = getattr(policy, "critic", None)
