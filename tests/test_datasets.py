@@ -70,11 +70,16 @@ def test_normalized_score_uses_reference_scores(toy_dataset):
     assert normalized_score(load_offline_data(toy_dataset.id), 2.5) == pytest.approx(75.0)
 
 
-def test_unknown_dataset_lists_local_and_recipes(toy_dataset):
+def test_an_unknown_dataset_suggests_the_closest_ids_and_where_to_see_them_all(toy_dataset):
     with pytest.raises(DatasetNotFoundError) as info:
         load_offline_data("nobody/nothing/none-v0")
     message = str(info.value)
-    assert toy_dataset.id in message and "sb3-offline/pendulum/medium-v0" in message and "collect" in message
+    assert "sb3-offline datasets lists" in message and "collect" in message
+    assert "sb3-offline/pendulum/medium-v0" not in message  # no list of every recipe id
+    with pytest.raises(DatasetNotFoundError, match=f"Did you mean: {toy_dataset.id}"):  # a local one
+        load_offline_data(toy_dataset.id.replace("random", "randm"))
+    with pytest.raises(DatasetNotFoundError, match="Did you mean: sb3-offline/acrobot/expert-v0"):  # a recipe
+        load_offline_data("sb3-offline/acrobat/expert-v0")
 
 
 def _episode(obs, actions, rewards, term=None):
@@ -227,3 +232,35 @@ def test_collect_refuses_actions_outside_the_action_space_before_writing(minari_
     with pytest.raises(DatasetError, match=r"30 of 30 transitions .* outside the action space.*episode 0, step 0"):
         collect_dataset("tests/toywalk/wild-v0", "ToyWalk-v0", lambda obs: np.array([5.0], np.float32), n_steps=30)
     assert dataset_state("tests/toywalk/wild-v0") == "absent"
+
+
+def test_an_expert_reference_below_the_random_one_is_warned_of(minari_root, recwarn):
+    with pytest.warns(UserWarning, match="below the random one.*run backwards"):
+        collect_dataset("tests/refs/backwards-v0", "ToyWalk-v0", "random", n_steps=30, ref_min_score=1.0,
+                        ref_max_score=-1.0)  # fmt: skip
+    collect_dataset("tests/refs/forwards-v0", "ToyWalk-v0", "random", n_steps=30, ref_min_score=-1.0, ref_max_score=1.0)
+    assert not [w for w in recwarn if "run backwards" in str(w.message)]
+
+
+def test_the_create_extra_is_minari_s_own():
+    tomllib = pytest.importorskip("tomllib")
+    with open(os.path.join(os.path.dirname(__file__), "..", "pyproject.toml"), "rb") as f:
+        extras = tomllib.load(f)["project"]["optional-dependencies"]
+    assert [r for r in extras["create"] if r.startswith("minari[create]")], extras["create"]
+
+
+def test_minari_s_data_collector_writes_a_dataset_the_algorithms_train_on(minari_root):
+    pytest.importorskip("jax")  # pip install "sb3-offline[create]"
+    from minari import DataCollector
+
+    from sb3_offline import IQL
+
+    env = DataCollector(gym.make("Pendulum-v1"))
+    env.reset(seed=0)
+    for _ in range(300):
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    env.create_dataset("tests/collector/random-v0", algorithm_name="random")
+    assert len(load_offline_data("tests/collector/random-v0")) == 300
+    IQL("MlpPolicy", None, dataset="tests/collector/random-v0", offline_steps=5, batch_size=32).learn()
