@@ -433,6 +433,10 @@ def cmd_select(args: argparse.Namespace) -> int:
                                  args.validation_fraction, args.eval_episodes, args.fqe_steps, args.soft_opc_threshold,
                                  dict(args.hyperparams or {}))  # fmt: skip
     ]
+    pool = sum(1 for c in cells if c.seed == 0 and c.dataset == args.datasets[0]) * args.checkpoints
+    if pool < 2:  # a rank correlation of one candidate is NaN
+        raise CLIError(f"the select protocol ranks a seed's candidates, and this command gives {pool} per seed (its "
+                       "algorithms x settings x --checkpoints): give --checkpoints 2 or more, more --algos or a --grid")
     folder = args.folder or os.path.join("experiments", f"select-{args.datasets[0].replace('/', '-')}")
     if args.plan:
         return print_plan(args, cells, folder)

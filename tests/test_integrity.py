@@ -364,3 +364,12 @@ def test_a_protocol_names_what_an_algorithm_lacks_for_it(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "the select protocol trains offline, with Box actions: 'discrete_cql' acts on Discrete actions only" in err
     assert not (tmp_path / "s").exists()
+
+
+def test_selection_among_one_candidate_is_refused_before_it_runs(tmp_path, capsys):
+    argv = ["experiment", "select", "--datasets", "sb3-offline/pendulum/medium-v0", "--algos", "iql", "--steps", "10",
+            "--checkpoints", "1", "-f", str(tmp_path / "s")]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "this command gives 1 per seed" in err and "--checkpoints 2 or more" in err
+    assert not (tmp_path / "s").exists()
