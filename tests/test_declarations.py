@@ -3,6 +3,7 @@ settings, the docs and the layers all follow from the declarations, and a folder
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import sys
@@ -84,6 +85,9 @@ def test_a_new_folder_is_found_with_no_other_edit(tmp_path, monkeypatch):
         assert list(found)[: len(DECLARATIONS)] != [] and set(DECLARATIONS) < set(found)
     finally:
         sys.modules.pop("sb3_offline.newalgo", None)
+        vars(sb3_offline).pop("newalgo", None)  # (an import sets the submodule on its package too)
+        found = None
+        gc.collect()  # NewAlgo goes: a subclass that lived on would be one more class that loads IQL's zips
 
 
 def test_bad_declarations_are_refused():
