@@ -359,7 +359,8 @@ def test_the_results_page_is_generated_from_run_folders(tmp_path):
 
 def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
     """The study's order by regret on LunarLander is AFU < SAC < Cal-QL < IQL. Each pair of the algorithms present
-    holds, is reversed, or is not separated, by the 95 % intervals of the regret."""
+    holds, is reversed, or is not separated, by the 95 % intervals of the regret (from 4 seeds on; below, the seeds'
+    ranges)."""
     from sb3_offline.experiments.study import study_ordering
 
     def entry(algo, regret, low, high):
@@ -370,13 +371,16 @@ def test_the_headline_says_pair_by_pair_whether_the_study_s_ordering_holds():
                "c": entry("calql", 5.0, 4.0, 6.0), "i": entry("iql", 30.0, 25.0, 35.0)}  # fmt: skip
     text = study_ordering(results, in_progress=True)[0]
     assert "lowest first: afu < sac < calql < iql. Here (3 seeds): calql < afu < sac < iql so far." in text
-    assert "afu < sac is not separated (the intervals overlap)" in text
+    assert "with the seeds' ranges of the regret" in text and "afu < sac is not separated (the ranges overlap)" in text
     assert "afu < calql is reversed" in text and "sac < calql is reversed" in text
     assert "afu < iql holds" in text and "calql < iql holds" in text and text.count(";") == 5  # all 6 pairs
     assert study_ordering({"a": results["a"]}) == []  # one algorithm: nothing to order
     one = {k: {**e, "seeds": [0]} for k, e in results.items() if k in "as"}
-    assert "Here (1 seed): afu < sac. Pair by pair, with the 95 % intervals of the regret: afu < sac is not judged yet" in (
+    assert "Here (1 seed): afu < sac. Pair by pair, with the seeds' ranges of the regret: afu < sac is not judged yet" in (
         study_ordering(one)[0])  # fmt: skip
+    five = {k: {**e, "seeds": [0, 1, 2, 3, 4]} for k, e in results.items()}  # the study's 5: rliable's intervals
+    assert "with the 95 % intervals of the regret" in study_ordering(five)[0]
+    assert "afu < sac is not separated (the intervals overlap)" in study_ordering(five)[0]
     mixed = {"a": results["a"], "c": {**results["c"], "seeds": [0]}}  # a run in progress: seeds differ
     assert "Here (1 to 3 seeds an algorithm): calql < afu" in study_ordering(mixed)[0]
     assert study_ordering({"a": results["a"], "x": entry("td3", 1.0, 0.0, 2.0)}) == []  # not one of the study's

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from sb3_offline.experiments.metrics import MIN_RUNS_FOR_IQM
 from sb3_offline.registry import DECLARATIONS
 
 COMMON: dict[str, Any] = {
@@ -53,9 +54,16 @@ STUDY_O2O_LUNAR = {
 }
 
 
+def _spans(entries: dict[str, dict[str, Any]]) -> str:
+    """What the entries' intervals are: rliable's 95 % intervals from 4 seeds on, below that the seeds' ranges."""
+    fewest = min(len(e.get("seeds", [])) or int(e.get("runs", 0)) for e in entries.values())
+    return "intervals" if fewest >= MIN_RUNS_FOR_IQM else "ranges"
+
+
 def _pair_verdicts(entries: dict[str, dict[str, Any]], order: list[str], key: str) -> list[str]:
     """Each pair of ``order`` (the algorithms in ``entries``): the regret ``key`` separates it that way ("holds"), the
-    other way ("is reversed"), or not (the 95 % intervals overlap)."""
+    other way ("is reversed"), or not (their 95 % intervals, or below 4 seeds their seeds' ranges, overlap)."""
+    spans = _spans(entries)
     present = [a for a in order if a in entries]
     verdicts = []
     for i, a in enumerate(present):
@@ -68,7 +76,7 @@ def _pair_verdicts(entries: dict[str, dict[str, Any]], order: list[str], key: st
             elif y[f"{key}_high"] < x[f"{key}_low"]:
                 verdict = "is reversed"
             else:
-                verdict = "is not separated (the intervals overlap)"
+                verdict = f"is not separated (the {spans} overlap)"
             verdicts.append(f"{a} < {b} {verdict}")
     return verdicts
 
@@ -88,9 +96,10 @@ def study_ordering(results: dict[str, Any], in_progress: bool = False) -> list[s
     scale = ("" if not seeds else f" ({seeds[0]} seed{'s' if seeds != [1] else ''})" if len(seeds) == 1
              else f" ({seeds[0]} to {seeds[-1]} seeds an algorithm)")  # fmt: skip
     so_far = " so far" if in_progress else ""
+    words = "95 % intervals" if _spans(entries) == "intervals" else "seeds' ranges"
     lines = [
         f"The study's ordering by regret, lowest first: {' < '.join(study_order)}. Here{scale}: "
-        f"{' < '.join(here)}{so_far}. Pair by pair, with the 95 % intervals of the regret: "
+        f"{' < '.join(here)}{so_far}. Pair by pair, with the {words} of the regret: "
         f"{'; '.join(_pair_verdicts(entries, study_order, 'study_regret'))}. Each regret sums over its own run's "
         "evaluation points, so the order compares across the two, the magnitudes do not.",
         "",
