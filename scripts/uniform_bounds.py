@@ -7,8 +7,8 @@ uniform in the env's state box, a uniform action, one step) and prints one JSON 
 observations and of next observations outside the observation space's bounds, and the largest excess per
 dimension, and the share of the transitions leaving it that are terminal (a terminal transition's next
 observation enters no TD target). CartPole's box is the observation space's own (|x| <= 4.8, |theta| <= 0.418 rad):
-a state near its edge with a velocity pointing out steps beyond it, so the next observation of such a transition lies outside the space
-(gymnasium's env checker warns; the transition is stored as it is).
+a state near its edge with a velocity pointing out steps beyond it, so the next observation of such a transition
+lies outside the space (gymnasium's env checker warns; the transition is stored as it is).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def measure(env_id: str, transitions: int, seed: int) -> dict:
     next_share, next_excess = outside(space, next_rows)
     over = np.where(np.isfinite(space.high), np.maximum(next_rows - space.high, space.low - next_rows), 0.0)
     out = (over > 0).any(axis=1)
-    terminal = round(float(np.asarray(ends)[out].mean()), 4) if out.any() else None  # (a terminal one's s' is not bootstrapped)
+    terminal = round(float(np.asarray(ends)[out].mean()), 4) if out.any() else None
     return {"env": env_id, "transitions": transitions, "observations_outside": round(share, 4),
             "next_observations_outside": round(next_share, 4), "of_those_terminal": terminal,
             "largest_excess_next": next_excess}  # fmt: skip
