@@ -373,3 +373,13 @@ def test_selection_among_one_candidate_is_refused_before_it_runs(tmp_path, capsy
     err = capsys.readouterr().err
     assert "this command gives 1 per seed" in err and "--checkpoints 2 or more" in err
     assert not (tmp_path / "s").exists()
+
+
+def test_a_tensorboard_folder_that_cannot_be_made_leaves_no_run_folder(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    argv = ["train", "--algo", "iql", "--env", "Pendulum-v1", "--online-steps", "10", "--eval-episodes", "1",
+            "-tb", str(tmp_path / "file" / "tb"), "-f", str(tmp_path / "logs")]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"-tb / --tensorboard-log {tmp_path / 'file' / 'tb'}: cannot be made" in err
+    assert not (tmp_path / "logs").exists()

@@ -109,6 +109,16 @@ def check_model_path(path: str, option: str) -> None:
         raise RunError(f"{option} {path}: no such file")
 
 
+def check_writable_folder(path: str, option: str) -> None:
+    """Refuse a folder that cannot be made or written to (a file in the way, no permission), naming ``option``."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as e:
+        raise RunError(f"{option} {path}: cannot be made ({e.strerror or e})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise RunError(f"{option} {path}: not writable")
+
+
 def check_action_space(algo: str, env_id: str, action_space: Any) -> None:
     """Refuse an algorithm for actions it does not take (Discrete for a Box one, and the other way), naming those
     that do."""
@@ -214,6 +224,8 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
         if isinstance(policy, str) and policy not in cls.policy_aliases:
             raise RunError(f"policy {policy!r} ({key}) is not one of {options.algo}'s: {', '.join(cls.policy_aliases)}")
         model = cls(policy, env, dataset=data, seed=options.seed, device=options.device, verbose=options.verbose, **params)
+    if options.tensorboard_log:  # checked before the run folder is made: a refused run leaves none behind
+        check_writable_folder(options.tensorboard_log, "-tb / --tensorboard-log")
     # The run folder is made once the model stands: a run refused on its input leaves no folder behind.
     folder = run_folder(options.log_folder, options.algo, env_name, f"_{uuid.uuid4()}" if options.uuid else "")
     model.tensorboard_log = os.path.join(options.tensorboard_log, env_name) if options.tensorboard_log else folder
