@@ -980,7 +980,7 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     os.makedirs(os.path.join(folder, "cells", absent.name))
     json.dump({"dataset_fingerprint": recorded}, open(os.path.join(folder, "cells", absent.name, "result.json"), "w"))
     built = []
-    monkeypatch.setattr(datasets, "open_dataset", built.append)
+    monkeypatch.setattr(datasets, "open_dataset", lambda dataset, build=True: built.append(dataset))
     monkeypatch.setattr(recipes, "is_recipe_id", lambda d: d == absent.dataset)
     check_same_data(folder, [absent])
     assert built == [absent.dataset]

@@ -826,7 +826,7 @@ def check_same_data(folder: str, cells: list[Cell]) -> None:
         if not dataset_exists(dataset):  # once here, not in each worker at once
             open_dataset(dataset, build=is_recipe_id(dataset))  # (an unknown id: its error, before any record)
         recorded = _recorded_fingerprints(folder, cells, dataset)
-        if not recorded:
+        if not recorded or not dataset_exists(dataset):
             continue
         current = load_offline_data(dataset).fingerprint["sha256"]
         if recorded - {current}:
