@@ -1100,3 +1100,119 @@ def test_a_stale_lock_taken_over_by_another_process_meanwhile_is_put_back(tmp_pa
     finally:
         alive.kill()
         alive.wait()
+
+
+def _rliable_row(algo: str, scores: np.ndarray, gamma: float) -> str:
+    """The page's row of rliable's aggregates, recomputed here with rliable itself (seeded as the page seeds it)."""
+    from rliable import library, metrics
+
+    def aggregates(x):
+        return np.array([metrics.aggregate_median(x), metrics.aggregate_iqm(x), metrics.aggregate_mean(x),
+                         metrics.aggregate_optimality_gap(x, gamma)])  # fmt: skip
+
+    np.random.seed(0)
+    point, interval = library.get_interval_estimates({algo: scores}, aggregates, reps=2000)
+    cells = [f"{p:.1f} [{lo:.1f}, {hi:.1f}]" for p, lo, hi in zip(point[algo], *interval[algo])]
+    return f"| {algo} | {len(scores)} | " + " | ".join(cells) + " |"
+
+
+def _rliable_improvement(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    from rliable import library, metrics
+
+    np.random.seed(0)
+    point, interval = library.get_interval_estimates({"x,y": (x, y)}, metrics.probability_of_improvement, reps=2000)
+    return float(point["x,y"]), *np.asarray(interval["x,y"]).reshape(2)
+
+
+def test_from_4_seeds_the_page_shows_rliable_s_aggregates_profiles_and_probability_of_improvement(tmp_path):
+    folder = tmp_path / "run"
+    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "afu", "--seeds", "4", "--steps", "100",
+            "--eval-freq", "50", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    assert main(argv) == 0
+    page = tmp_path / "results.md"
+    assert main(["report", str(folder), "-o", str(page)]) == 0
+    text = page.read_text()
+    figures = tmp_path / "figures" / "results"
+    for kind in ("aggregate", "profile", "improvement"):  # drawn beside the page and shown on it
+        assert (figures / f"run-{kind}-Pendulum-v1.png").stat().st_size > 0
+        assert f"![run: {kind}-Pendulum-v1](figures/results/run-{kind}-Pendulum-v1.png)" in text
+        assert (folder / "plots" / f"{kind}-Pendulum-v1.csv").is_file()
+    # the numbers in the text are rliable's, from results.json's final returns (no reference: the gap below the best run)
+    results = json.load(open(folder / "results.json"))
+    scores = {a: np.array(results[f"{a}/Pendulum-v1"]["final_returns"])[:, None] for a in ("sac", "afu")}
+    gamma = max(float(s.max()) for s in scores.values())
+    assert f"mean shortfall below {gamma:g} (the best run)" in text
+    for algo, s in scores.items():
+        assert _rliable_row(algo, s, gamma) in text
+    from rliable import metrics
+
+    first, second = sorted(scores, key=lambda a: -metrics.aggregate_iqm(scores[a]))  # the higher IQM first
+    p, low, high = _rliable_improvement(scores[first], scores[second])
+    assert f"{first} beats {second} with probability {p:.2f} [{low:.2f}, {high:.2f}]" in text
+    with open(folder / "plots" / "improvement-Pendulum-v1.csv") as f:
+        assert next(iter(f)).strip() == "x,y,probability,low,high"
+        assert [float(v) for v in next(iter(f)).strip().split(",")[2:]] == pytest.approx([p, low, high])
+    # Below 4 seeds an algorithm is left out; with none of 4 seeds, a folder has none of these (its mean and range)
+    os.remove(folder / "results.json")
+    shutil.rmtree(folder / "cells" / "afu__Pendulum-v1__seed3")
+    assert main(["report", str(folder), "-o", str(page)]) == 0
+    text = page.read_text()
+    assert "left out, with fewer than 4 seeds: afu" in text and "| sac | 4 | " in text and "| afu | 3 | " not in text
+    assert "beats" not in text and not (figures / "run-improvement-Pendulum-v1.png").exists()
+    shutil.rmtree(folder / "cells" / "sac__Pendulum-v1__seed3")
+    assert main(["report", str(folder), "-o", str(page)]) == 0
+    text = page.read_text()
+    assert "rliable's aggregates" not in text and "| 3 (mean [range]) |" in text
+    assert sorted(os.listdir(figures)) == ["run-curves-Pendulum-v1.png", "run-grid-Pendulum-v1-afu.png",
+                                           "run-grid-Pendulum-v1-sac.png"]  # fmt: skip
+
+
+def test_normalized_scores_on_several_datasets_are_aggregated_as_rliable_s_tasks(tmp_path):
+    """Where every cell has a normalized score, the datasets are one group (rliable's tasks), the gap below 100 (the
+    expert reference); an algorithm short of 4 seeds on one dataset is left out."""
+    from sb3_offline.experiments.aggregates import ALL_DATASETS, folder_aggregates
+
+    rng = np.random.default_rng(0)
+    results, normalized = {}, {}
+    for algo, seeds in (("iql", 5), ("cql", 4), ("bc", 3)):
+        for dataset in ("d/a-v0", "d/b-v0"):
+            scores = rng.uniform(0, 120, seeds)
+            for seed, score in enumerate(scores):
+                cell = Cell("offline", algo, seed, 10, dataset=dataset)
+                os.makedirs(tmp_path / "cells" / cell.name)
+                with open(tmp_path / "cells" / cell.name / "result.json", "w") as f:
+                    json.dump({"mean_return": -1.0, "normalized_score": float(score)}, f)
+            results[f"{algo}/{dataset}"] = {"algo": algo, "target": dataset, "seeds": list(range(seeds)),
+                                            "final_returns": [-1.0] * seeds}  # fmt: skip
+            normalized[(algo, dataset)] = scores
+    aggregates = folder_aggregates(str(tmp_path), results)
+    assert list(aggregates) == [ALL_DATASETS]
+    group = aggregates[ALL_DATASETS]
+    assert group["normalized"] and group["gamma"] == 100.0 and group["left_out"] == ["bc"]
+    iql = np.stack([normalized[("iql", "d/a-v0")], normalized[("iql", "d/b-v0")]], axis=1)
+    np.testing.assert_array_equal(group["scores"]["iql"], iql)
+    from sb3_offline.experiments.report import aggregate_lines
+
+    text = "\n".join(aggregate_lines(aggregates))
+    assert _rliable_row("iql", iql, 100.0) in text and "the 2 datasets as rliable's tasks" in text
+    pair = next(iter(group["improvement"]))
+    cql = group["scores"]["cql"]
+    x, y = (iql, cql) if pair == ("iql", "cql") else (cql, iql)
+    assert group["improvement"][pair] == pytest.approx(_rliable_improvement(x, y))
+
+
+def test_four_learning_curves_get_a_panel_each_with_the_switch_marked(monkeypatch):
+    from sb3_offline.experiments import plots
+    from sb3_offline.experiments.figures import pyplot
+
+    plt = pyplot()
+    entries = [{"algo": a, "timesteps": [50, 100, 150], "iqm": [k, k + 1, k + 2], "q1": [k - 1] * 3, "q3": [k + 3] * 3}
+               for k, a in enumerate(("afu", "sac", "iql", "calql"))]  # fmt: skip
+    for n, panels in ((3, 1), (4, 4)):
+        fig, rows = plots._curves(plt, entries[:n], 100, "t")
+        shown = [ax for ax in fig.axes if ax.axison]
+        assert len(shown) == panels and len(rows) == 3 * n
+        for ax in shown:  # the switch line on every panel
+            assert any(list(line.get_xdata()) == [100, 100] for line in ax.get_lines())
+        plt.close(fig)

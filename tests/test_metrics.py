@@ -145,3 +145,18 @@ def test_below_four_runs_the_summary_is_the_mean_and_the_range_and_from_four_the
     assert out["statistic"] == "IQM"
     assert out["final_iqm"] == pytest.approx(float(np.sort(five[:, -1])[1:4].mean()))  # the middle 3 of 5
     assert out["final_iqm_low"] < out["final_iqm"] < out["final_iqm_high"]
+
+
+def test_the_vectorized_score_distribution_is_rliable_s():
+    from rliable import library
+
+    from sb3_offline.experiments.metrics import _score_distribution, performance_profile
+
+    rng = np.random.default_rng(1)
+    scores, taus = rng.normal(size=(5, 3)), np.linspace(-3, 3, 41)
+    np.testing.assert_array_equal(_score_distribution(scores, taus), library.score_distributions(scores, taus))
+    np.random.seed(0)
+    theirs, their_bands = library.create_performance_profile({"x": scores}, taus, reps=200)
+    ours, bands = performance_profile(scores, taus, reps=200)
+    np.testing.assert_array_equal(ours, theirs["x"])
+    np.testing.assert_allclose(bands, their_bands["x"])

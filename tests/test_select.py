@@ -107,3 +107,24 @@ def test_the_select_protocol_refuses_what_it_cannot_do(pendulum_small, tmp_path,
     assert "multiple of --checkpoints" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["experiment", "select", "--datasets", "d", "--algos", "iql", "--steps", "10", "--grid", "expectile:0.7"])
+
+
+def test_the_budget_plot_s_legend_is_beside_its_lines(selection, monkeypatch):
+    from sb3_offline.experiments import select
+
+    figures = {}
+
+    def keep(fig, plt, out_dir, name, metadata=None):
+        fig.canvas.draw()
+        figures[name] = fig
+        return [os.path.join(out_dir, f"{name}.png")]
+
+    monkeypatch.setattr(select, "save", keep)
+    select.plot_selection(str(selection), selection_results(str(selection)))
+    fig = figures["budget-tests-pendulum-random-v0"]
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    assert not legend.overlaps(ax.get_window_extent())  # it covers none of the lines
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

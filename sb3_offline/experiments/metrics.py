@@ -186,3 +186,61 @@ def summary(scores, online_from: int = 0, reference: float | None = None, **kwar
             own = [reference_regret(run[online_from:], reference) for run in scores]
             out["reference_regret"], out["reference_regret_low"], out["reference_regret_high"] = center_interval(own)
     return out
+
+
+# rliable's aggregate metrics, in the order of its figures (Agarwal et al. 2021, figure 9): each of ``(runs, tasks)``
+# final scores; the optimality gap is the mean shortfall below a threshold ``gamma`` (the scores clipped there).
+AGGREGATE_METRICS = ("Median", "IQM", "Mean", "Optimality gap")
+
+
+def aggregate_intervals(scores, gamma: float, confidence: float = 0.95, reps: int = 2000,
+                        seed: int = 0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The :data:`AGGREGATE_METRICS` of ``(runs, tasks)`` scores (rliable's ``aggregate_median``, ``aggregate_iqm``,
+    ``aggregate_mean``, ``aggregate_optimality_gap`` at ``gamma``) and their stratified-bootstrap intervals: the point
+    estimates (4,) and the intervals (2, 4), rows low and high."""
+    library, metrics = _rliable()
+    scores = np.asarray(scores, dtype=np.float64)
+
+    def aggregates(x: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_median(x), metrics.aggregate_iqm(x), metrics.aggregate_mean(x),
+                         metrics.aggregate_optimality_gap(x, gamma)])  # fmt: skip
+
+    np.random.seed(seed)  # one seed per algorithm: its interval does not depend on which others are beside it
+    point, interval = library.get_interval_estimates({"x": scores}, aggregates, reps=reps, confidence_interval_size=confidence)
+    return np.asarray(point["x"]), np.asarray(interval["x"])
+
+
+def improvement_probability(scores_x, scores_y, confidence: float = 0.95, reps: int = 2000,
+                            seed: int = 0) -> tuple[float, float, float]:  # fmt: skip
+    """(P(X > Y), low, high): rliable's probability of improvement of ``(runs_x, tasks)`` scores over ``(runs_y,
+    tasks)`` scores (the Mann-Whitney U statistic over the pairs of runs of each task, averaged over the tasks: the
+    chance that a run of X beats a run of Y, a tie counting half) and its stratified independent bootstrap interval
+    (the runs of X and of Y resampled apart)."""
+    library, metrics = _rliable()
+    pair = (np.asarray(scores_x, dtype=np.float64), np.asarray(scores_y, dtype=np.float64))
+    np.random.seed(seed)  # one seed per pair
+    point, interval = library.get_interval_estimates(
+        {"x,y": pair}, metrics.probability_of_improvement, reps=reps, confidence_interval_size=confidence
+    )
+    low, high = np.asarray(interval["x,y"], dtype=np.float64).reshape(2)
+    return float(point["x,y"]), float(low), float(high)
+
+
+def performance_profile(scores, taus, confidence: float = 0.95, reps: int = 2000,
+                        seed: int = 0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """rliable's performance profile of ``(runs, tasks)`` scores (its score distribution: the fraction of runs, over
+    every task, that score above each threshold of ``taus``) and its stratified-bootstrap interval: (len(taus),) and
+    (2, len(taus))."""
+    library, _ = _rliable()
+    np.random.seed(seed)  # rliable's profiles draw from NumPy's global generator (they take no random state)
+    profiles, intervals = library.create_performance_profile(
+        {"x": np.asarray(scores, dtype=np.float64)}, np.asarray(taus, dtype=np.float64), reps=reps,
+        confidence_interval_size=confidence, custom_profile_func=_score_distribution)  # fmt: skip
+    return np.asarray(profiles["x"]), np.asarray(intervals["x"])
+
+
+def _score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """rliable's ``score_distributions`` (the fraction of all the scores above each tau) at every tau at once: its own
+    is ``np.vectorize``'d over the taus, a Python call per tau in each of the bootstrap's replicates (seconds per
+    profile; ``tests/test_metrics.py`` checks the two agree)."""
+    return np.mean(scores.reshape(-1, 1) > taus.reshape(1, -1), axis=0)

@@ -20,15 +20,16 @@ def link(prefix: str, name: str, target: str, page_dir: str, shown: set[str] | N
 
 
 def section_figures(folder: str, figures_dir: str, page_dir: str, results: dict[str, Any], regret: bool = False,
-             shown: set[str] | None = None) -> list[str]:  # fmt: skip
-    """Draw the run folder's plots (``sb3-offline plot``) and copy its curves and Pendulum grids (and with ``regret``
-    its regret bars) beside the page. A Pendulum grid needs its cell's model, which the results store leaves out: one
-    that cannot be drawn here and was drawn before from the entry's current first cell stays (the PNG records its
-    source, :func:`~sb3_offline.experiments.plots.grid_source`; one drawn before sources were recorded stays too)."""
+             shown: set[str] | None = None, aggregates: dict[str, Any] | None = None) -> list[str]:  # fmt: skip
+    """Draw the run folder's plots (``sb3-offline plot``; ``aggregates``: rliable's, when the page has them already)
+    and copy its curves, rliable's figures and Pendulum grids (and with ``regret`` its regret bars) beside the page.
+    A Pendulum grid needs its cell's model, which the results store leaves out: one that cannot be drawn here and was
+    drawn before from the entry's current first cell stays (the PNG records its source,
+    :func:`~sb3_offline.experiments.plots.grid_source`; one drawn before sources were recorded stays too)."""
     os.makedirs(figures_dir, exist_ok=True)
     lines = []
     prefix = os.path.basename(os.path.normpath(folder))
-    drawn = {os.path.basename(p): p for p in plot_run(folder, results)}
+    drawn = {os.path.basename(p): p for p in plot_run(folder, results, aggregates)}
     kept = []
     for entry in results.values():
         name = f"{grid_name(entry)}.png"
@@ -36,7 +37,7 @@ def section_figures(folder: str, figures_dir: str, page_dir: str, results: dict[
         if name not in drawn and os.path.isfile(existing) and png_source(existing) in (None, grid_source(folder, entry)):
             kept.append(name)
     for name in in_figure_order([*drawn, *kept], results):
-        if name.endswith(".png") and name.startswith(("curves-", "grid-", *(("regret-",) if regret else ()))):
+        if name.endswith(".png") and name.startswith(("curves-", *RLIABLE_KINDS, "grid-", *(("regret-",) if regret else ()))):
             target = os.path.join(figures_dir, f"{prefix}-{name}")
             if name in drawn:
                 shutil.copyfile(drawn[name], target)
@@ -44,11 +45,13 @@ def section_figures(folder: str, figures_dir: str, page_dir: str, results: dict[
     return lines
 
 
-_FIGURE_ORDER = ("curves-", "regret-", "grid-")
+RLIABLE_KINDS = ("aggregate-", "profile-", "improvement-")  # (sb3_offline.experiments.aggregates)
+_FIGURE_ORDER = ("curves-", "regret-", *RLIABLE_KINDS, "grid-")
 
 
 def in_figure_order(names: list[str], results: dict[str, Any]) -> list[str]:
-    """A section's images in the page's order: the curves, the regret bars, then the Pendulum grids in the table's
+    """A section's images in the page's order: the curves, the regret bars, rliable's aggregates, performance
+    profiles and probabilities of improvement, then the Pendulum grids in the table's
     order (those drawn here and those kept from before alike); others last, each kind as it came."""
     row = {f"{grid_name(entry)}.png": i for i, entry in enumerate(results.values())}
 
@@ -59,7 +62,8 @@ def in_figure_order(names: list[str], results: dict[str, Any]) -> list[str]:
     return sorted(names, key=rank)
 
 
-_FIGURE_KINDS = "(?:curves|grid|regret|budget|select)"  # a run folder's images: <folder>-<kind>-<entry>.png
+# a run folder's images: <folder>-<kind>-<entry>.png
+_FIGURE_KINDS = "(?:curves|grid|regret|budget|select|aggregate|profile|improvement)"
 
 
 def remove_unshown(figures_dir: str, shown: set[str], prefixes: list[str], whole: bool) -> list[str]:

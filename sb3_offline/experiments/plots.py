@@ -1,7 +1,8 @@
 """Plots of an experiment's run folder (matplotlib, PNG), each with its raw numbers beside it as CSV.
 
-- ``curves-<target>.png``: per algorithm, the IQM across seeds of every evaluation with the Q1-Q3 band; the switch
-  from offline to online steps is marked when the cells have one;
+- ``curves-<target>.png``: per algorithm, the IQM across seeds of every evaluation with the Q1-Q3 band (with more
+  than :data:`MAX_BANDS_IN_ONE` algorithms, a panel each); the switch from offline to online steps is marked when the
+  cells have one;
 - ``histogram-<target>.png``: the evaluations of the last 1 % of the points, every seed (the study's histograms);
 - ``regret-<target>.png``: the study's regret per algorithm (sum over the points of its best Q3 minus its IQM), and
   beside it the regret against a fixed return where the results have one.
@@ -9,6 +10,10 @@
 - ``grid-<target>-<algo>.png`` (Pendulum only): the learned value (left) and the deterministic policy's action
   (right) over the (theta, theta_dot) grid, from the first seed's ``model.zip``, as in the seed study's figures
   22-31 (:func:`pendulum_grid`).
+
+- ``aggregate-<group>.png``, ``profile-<group>.png``, ``improvement-<group>.png``: rliable's aggregate metrics,
+  performance profiles and probabilities of improvement of the final scores, for the algorithms with at least 4 seeds
+  (:mod:`~sb3_offline.experiments.aggregates`).
 
 ``sb3-offline plot RUN_FOLDER`` writes them into ``RUN_FOLDER/plots/``.
 """
@@ -24,6 +29,7 @@ import numpy as np
 import torch as th
 from PIL import Image
 
+from sb3_offline.experiments.aggregates import folder_aggregates, plot_aggregates
 from sb3_offline.experiments.figures import pyplot, save, write_csv
 from sb3_offline.experiments.metrics import last_evaluations
 from sb3_offline.experiments.runner import Cell, model_class
@@ -77,9 +83,58 @@ def _read_results(path: str) -> dict[str, Any]:
             ) from e
 
 
-def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
+# Up to this many curves share one axes; from one more on, each algorithm has its own panel (their bands overlap).
+MAX_BANDS_IN_ONE = 3
+
+
+def _curves(plt, entries: list[dict[str, Any]], switch: int | None, target: str):
+    """The learning curves' figure and its CSV rows: every algorithm's IQM and Q1-Q3 band on one axes, or, with more
+    than :data:`MAX_BANDS_IN_ONE` algorithms, one panel each (shared axes, the others' IQM in grey behind it); the
+    switch from offline to online steps marked on each."""
+    n = len(entries)
+    panels = n > MAX_BANDS_IN_ONE
+    cols = int(np.ceil(np.sqrt(n))) if panels else 1
+    rows_n = int(np.ceil(n / cols)) if panels else 1
+    fig, axes = plt.subplots(rows_n, cols, figsize=(6, 4) if not panels else (4 * cols, 3 * rows_n), squeeze=False,
+                             sharex=True, sharey=True)  # fmt: skip
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    rows = []
+    for k, entry in enumerate(entries):
+        ax = axes.flat[k] if panels else axes[0, 0]
+        t = np.array(entry["timesteps"])
+        if panels:
+            for other in entries:
+                if other is not entry:
+                    ax.plot(other["timesteps"], other["iqm"], color="0.75", linewidth=0.8)
+        color = colors[k % len(colors)]
+        ax.plot(t, entry["iqm"], label=entry["algo"], color=color)
+        ax.fill_between(t, entry["q1"], entry["q3"], alpha=0.2, color=color)
+        rows += [[entry["algo"], int(t[i]), entry["iqm"][i], entry["q1"][i], entry["q3"][i]] for i in range(len(t))]
+    for k, ax in enumerate(axes.flat):
+        if k >= n:
+            ax.axis("off")
+            continue
+        if switch is not None:
+            ax.axvline(switch, color="k", linestyle="--", linewidth=1, label="offline -> online")
+        if panels:
+            ax.set_title(entries[k]["algo"] + ("" if k else " (grey: the others' IQM)"))
+        ax.legend(fontsize="small" if panels else None)
+    label = "evaluation return (IQM, Q1-Q3)"
+    if panels:
+        for ax in axes[:, 0]:
+            ax.set_ylabel(label)
+        for ax in axes[-1, :]:
+            ax.set_xlabel("timesteps")
+        fig.suptitle(_title(target, width=80))
+    else:
+        axes[0, 0].set(xlabel="timesteps", ylabel=label, title=_title(target))
+    return fig, rows
+
+
+def plot_run(folder: str, results: dict[str, Any] | None = None, aggregates: dict[str, Any] | None = None) -> list[str]:
     """Write the plots and their CSV files of the run folder ``folder`` (from its ``results.json``, or from
-    ``results``: the statistics of its finished cells, for a run in progress); returns the paths written."""
+    ``results``: the statistics of its finished cells, for a run in progress), rliable's among them from 4 seeds on
+    (:mod:`~sb3_offline.experiments.aggregates`; ``aggregates``: already computed); returns the paths written."""
     plt = pyplot()
     if results is None:
         results = _read_results(os.path.join(folder, "results.json"))
@@ -93,17 +148,7 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
     for target, entries in sorted(by_target.items()):
         name = target.replace("/", "-")
         # Learning curves: IQM and the Q1-Q3 band.
-        fig, ax = plt.subplots(figsize=(6, 4))
-        rows = []
-        for entry in entries:
-            t = np.array(entry["timesteps"])
-            (line,) = ax.plot(t, entry["iqm"], label=entry["algo"])
-            ax.fill_between(t, entry["q1"], entry["q3"], alpha=0.2, color=line.get_color())
-            rows += [[entry["algo"], int(t[i]), entry["iqm"][i], entry["q1"][i], entry["q3"][i]] for i in range(len(t))]
-        if switch is not None:
-            ax.axvline(switch, color="k", linestyle="--", linewidth=1, label="offline -> online")
-        ax.set(xlabel="timesteps", ylabel="evaluation return (IQM, Q1-Q3)", title=_title(target))
-        ax.legend()
+        fig, rows = _curves(plt, entries, switch, target)
         written += save(fig, plt, out_dir, f"curves-{name}")
         write_csv(os.path.join(out_dir, f"curves-{name}.csv"), ["algo", "timestep", "iqm", "q1", "q3"], rows)
         written.append(os.path.join(out_dir, f"curves-{name}.csv"))
@@ -137,7 +182,7 @@ def plot_run(folder: str, results: dict[str, Any] | None = None) -> list[str]:
         written.append(os.path.join(out_dir, f"regret-{name}.csv"))
         for entry in entries:
             written += _grid_plots(folder, entry, out_dir)
-    return written
+    return written + plot_aggregates(folder_aggregates(folder, results) if aggregates is None else aggregates, out_dir)
 
 
 PENDULUM_ENVS = ("Pendulum-v1",)

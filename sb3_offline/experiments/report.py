@@ -23,7 +23,9 @@ import sys
 from typing import Any
 
 from sb3_offline.datasets.recipes import reference_returns
+from sb3_offline.experiments.aggregates import folder_aggregates, improvement_sentence
 from sb3_offline.experiments.cell_records import data_levels, moved_arguments_lines, off_reference_lines, times
+from sb3_offline.experiments.metrics import AGGREGATE_METRICS, MIN_RUNS_FOR_IQM
 from sb3_offline.experiments.page_figures import remove_unshown, section_figures, selection_figures
 from sb3_offline.experiments.runner import Cell, collect_results, finished, yml_offline_steps
 from sb3_offline.experiments.select import selection_results
@@ -192,18 +194,47 @@ def section(folder: str, figures_dir: str | None = None, page_dir: str = ".", sh
         return lines + ["No cell has finished yet.", ""]
     if protocol == "select":
         return lines + _selection(folder, figures_dir, page_dir, shown)
+    aggregates = folder_aggregates(folder, results)  # (none below 4 seeds: the tables' means and ranges say it all)
     if protocol == "offline":
-        lines += _offline_section(folder, cells, results, finished_cells)
+        lines += _offline_section(folder, cells, results, finished_cells, aggregates)
     else:
-        lines += _runs_section(folder, experiment, results, finished_cells)
+        lines += _runs_section(folder, experiment, results, finished_cells, aggregates)
     if figures_dir is not None:
-        lines += section_figures(folder, figures_dir, page_dir, results, regret=protocol == "offline-to-online", shown=shown)
+        lines += section_figures(folder, figures_dir, page_dir, results, regret=protocol == "offline-to-online",
+                                 shown=shown, aggregates=aggregates)  # fmt: skip
     return lines
 
 
-def _offline_section(folder: str, cells: list[dict], results: dict[str, Any], finished_cells: int) -> list[str]:
+def aggregate_lines(aggregates: dict[str, Any]) -> list[str]:
+    """The page's text of a run folder's rliable aggregates (:func:`~sb3_offline.experiments.aggregates.folder_aggregates`):
+    per group a table of each algorithm's seeds, median, IQM, mean and optimality gap with their intervals, then the
+    probability of improvement of each pair, in words."""
+    lines = []
+    fmt = "{:.1f} [{:.1f}, {:.1f}]".format
+    for group in aggregates.values():
+        unit = "normalized score" if group["normalized"] else "final return"
+        n = len(group["targets"])
+        targets = group["targets"][0] if n == 1 else f"the {n} datasets as rliable's tasks"
+        header = ["algo", "seeds", *AGGREGATE_METRICS[:-1], f"{AGGREGATE_METRICS[-1]} (below {group['gamma']:g})"]
+        rows = [[algo, str(len(scores)), *map(fmt, points, *intervals)]
+                for algo, scores in group["scores"].items() for points, intervals in [group["aggregates"][algo]]]  # fmt: skip
+        left = (f"; left out, with fewer than {MIN_RUNS_FOR_IQM} seeds: {', '.join(group['left_out'])}"
+                if group["left_out"] else "")  # fmt: skip
+        one = " (one task: rliable's median, of the tasks' means, is the mean)" if n == 1 else ""
+        lines += [f"rliable's aggregates of each seed's {unit} ({targets}), with stratified-bootstrap 95 % intervals{one}; "
+                  f"the optimality gap is the mean shortfall below {group['gamma']:g} ({group['gamma_source']}){left}:", "",
+                  *_table(header, rows), ""]  # fmt: skip
+        if group["improvement"]:
+            said = [improvement_sentence(x, y, p) for (x, y), p in group["improvement"].items()]
+            lines += [f"Probability of improvement (rliable: the chance that a seed of the first beats a seed of the second "
+                      f"on its {unit}, 95 % interval): {'; '.join(said)}.", ""]  # fmt: skip
+    return lines
+
+
+def _offline_section(folder: str, cells: list[dict], results: dict[str, Any], finished_cells: int,
+                     aggregates: dict[str, Any]) -> list[str]:  # fmt: skip
     """An offline experiment's tables (:func:`_offline_pivot`), after the packaged yml's budgets where the cells ran
-    others, and the folder's reading."""
+    others, rliable's aggregates (:func:`aggregate_lines`) and the folder's reading."""
     lines = []
     budgets = []
     for c in cells:
@@ -217,13 +248,14 @@ def _offline_section(folder: str, cells: list[dict], results: dict[str, Any], fi
     lines += ["A cell of the table shows a number only where the curve has flattened: the curve's value (IQM or "
               "mean) over the last fifth of the evaluation points lies within the final value's interval. Each "
               f"cell names its own seeds. {STATISTIC_NOTE}", ""]  # fmt: skip
-    return lines + _offline_pivot(results) + reading(folder, finished_cells)
+    return lines + _offline_pivot(results) + aggregate_lines(aggregates) + reading(folder, finished_cells)
 
 
-def _runs_section(folder: str, experiment: dict[str, Any], results: dict[str, Any], finished_cells: int) -> list[str]:
+def _runs_section(folder: str, experiment: dict[str, Any], results: dict[str, Any], finished_cells: int,
+                  aggregates: dict[str, Any]) -> list[str]:  # fmt: skip
     """A uniform or offline-to-online experiment: its table (:func:`_runs_table`, beside the seed study's numbers
-    where the protocol and env match), the data's levels, what its regrets sum, the study's ordering and the
-    folder's reading."""
+    where the protocol and env match), the data's levels, what its regrets sum, the study's ordering, rliable's
+    aggregates (:func:`aggregate_lines`) and the folder's reading."""
     cells = experiment["cells"]
     protocol = cells[0]["protocol"]
     targets = sorted({c.get("dataset") or c.get("env") for c in cells})
@@ -247,7 +279,7 @@ def _runs_section(folder: str, experiment: dict[str, Any], results: dict[str, An
                   f"{fixed} minus the IQM over the same points: one level for every algorithm.", ""]  # fmt: skip
     if protocol == "offline-to-online" and study:
         lines += study_ordering(results, finished_cells < len(cells))
-    return lines + reading(folder, finished_cells)
+    return lines + aggregate_lines(aggregates) + reading(folder, finished_cells)
 
 
 def _runs_table(results: dict[str, Any], switch: bool, references: list[float], study: dict[str, dict[str, Any]],

@@ -311,7 +311,7 @@ def plot_selection(folder: str, results: dict[str, Any]) -> list[str]:
         written.append(path)
         # The online-budget curve.
         bandit = entry["bandit"]
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig, ax = plt.subplots(figsize=(8.5, 4))
         ax.plot(bandit["pulls"], bandit["mean"], color="k", label="UCB bandit")
         ax.fill_between(bandit["pulls"], bandit["low"], bandit["high"], color="k", alpha=0.15)
         for k, (est, (mean, _, _)) in enumerate(entry["picks"].items()):
@@ -320,7 +320,7 @@ def plot_selection(folder: str, results: dict[str, Any]) -> list[str]:
         ax.axhline(entry["average"][0], color="r", linewidth=1, label="average candidate")
         ylabel = f"true {entry['unit']} of the pick"
         ax.set(xscale="log", xlabel="online evaluation episodes (k)", ylabel=ylabel, title=dataset)
-        ax.legend(fontsize=6, loc="lower right")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)  # beside the lines, not on them
         written += save(fig, plt, out_dir, f"budget-{name}")
         path = os.path.join(out_dir, f"budget-{name}.csv")
         columns = ("pulls", "mean", "low", "high")
