@@ -105,6 +105,7 @@ def cmd_train(args: argparse.Namespace) -> int:
           "episodes", end="")  # fmt: skip
     print(f", normalized score {score:.1f}" if score is not None else "", end="")
     print(f"\nrun folder: {folder}")
+    print(f"plot its evaluations: sb3-offline plot {folder}")
     return 130 if interrupted else 0
 
 
@@ -513,7 +514,11 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     """``sb3-offline plot RUN_FOLDER``: an experiment's curves, histograms and regret bars, with CSV beside each."""
     from sb3_offline.experiments.plots import plot_run
+    from sb3_offline.experiments.run_plot import is_train_run, plot_train_run
 
+    if is_train_run(args.run_folder):  # an `sb3-offline train` run: its evaluations (RL Zoo's plot_train needs episodes)
+        print("\n".join(plot_train_run(args.run_folder)))
+        return 0
     results = None
     if not os.path.isfile(os.path.join(args.run_folder, "results.json")):
         if not os.path.isfile(os.path.join(args.run_folder, "experiment.json")):
@@ -648,6 +653,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
     train.add_argument("-P", "--progress", dest="progress", action="store_true", default=True,
                        help="show the progress bar (the default; RL Zoo's flag, accepted)")  # fmt: skip
+    train.add_argument("--status-interval", type=float, metavar="SECONDS",
+                       help="without a bar (--no-progress, or output not a terminal): a status line every SECONDS "
+                            "(default: $SB3_OFFLINE_STATUS_INTERVAL, else 30; 0: none)")  # fmt: skip
     train.add_argument("-params", "--hyperparams", nargs="+", action=_ParseHyperparams, help="overrides, e.g. beta:3.0")
     train.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard folder (default: the run folder)")
     train.add_argument("-i", "--trained-agent", default="", help="a saved model zip to go on training (RL Zoo's -i)")
@@ -783,8 +791,8 @@ def build_parser() -> argparse.ArgumentParser:
                               help="print the cells and their core-hours, measured on this machine; run nothing")  # fmt: skip
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
 
-    plot = sub.add_parser("plot", help="plot an experiment's run folder (PNG, with CSV beside each)")
-    plot.add_argument("run_folder", help="the folder of an 'sb3-offline experiment' run")
+    plot = sub.add_parser("plot", help="plot an experiment's run folder, or a train run's evaluations (PNG, CSV beside)")
+    plot.add_argument("run_folder", help="the folder of an 'sb3-offline experiment' run, or of an 'sb3-offline train' run")
     plot.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     plot.set_defaults(func=cmd_plot)
 

@@ -397,3 +397,44 @@ def test_collect_recipe_returns_an_existing_dataset(tmp_path, monkeypatch, capsy
     recipes.make_dataset("sb3-offline/pendulum/random-v0", verbose=0, n_steps=200)
     assert main(["collect", "--dataset-id", "sb3-offline/pendulum/random-v0", "--recipe"]) == 0
     assert "200 transitions" in capsys.readouterr().out
+
+
+def test_a_run_whose_output_is_not_a_terminal_prints_a_status_line_at_its_interval(tmp_path, pendulum_small, capsys,
+                                                                                   monkeypatch):  # fmt: skip
+    """Under pytest stdout is not a terminal (as in a log file, CI or nohup): no bar, a line every interval instead;
+    then ``sb3-offline plot`` draws the run's evaluations, the switch to online steps marked."""
+    import re
+
+    argv = ["train", "--algo", "iql", "--dataset", pendulum_small.id, "--env", "Pendulum-v1", "--offline-steps", "30",
+            "--online-steps", "20", "--eval-freq", "25", "--eval-episodes", "1", "-f", str(tmp_path),
+            "-params", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]  # fmt: skip
+    monkeypatch.setenv("SB3_OFFLINE_STATUS_INTERVAL", "0.000001")
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if line.startswith("step ")]
+    assert len(lines) >= 10  # (about one per step, at this interval)
+    status = re.compile(r"step [\d,]+ / 50 \(\d+ %, (offline|online)\), [\d,]+ steps/s(, last evaluation -?[\d.]+ at step "
+                        r"(25|50))?(, about [\dhmins ]+ left)?")  # fmt: skip
+    assert all(status.fullmatch(line) for line in lines), lines
+    assert any(", offline)" in line for line in lines) and any(", online)" in line for line in lines)
+    assert any("last evaluation" in line and "at step 25" in line for line in lines)
+    run = tmp_path / "iql" / "Pendulum-v1_1"
+    assert f"plot its evaluations: sb3-offline plot {run}" in out
+    # --status-interval wins over the environment; 0: no line; --no-progress on a terminal gets the lines too
+    assert main([*argv, "--status-interval", "0"]) == 0
+    assert not [line for line in capsys.readouterr().out.splitlines() if line.startswith("step ")]
+    monkeypatch.setattr("sys.stdout.isatty", lambda: True, raising=False)
+    assert main([*argv, "--no-progress", "--status-interval", "0.000001"]) == 0
+    assert [line for line in capsys.readouterr().out.splitlines() if line.startswith("step ")]
+    monkeypatch.setenv("SB3_OFFLINE_STATUS_INTERVAL", "soon")
+    assert main(argv) == 2
+    assert "SB3_OFFLINE_STATUS_INTERVAL 'soon': give the seconds between two status lines" in capsys.readouterr().err
+    # RL Zoo's plot_train has no training episodes to draw in the offline phase: `sb3-offline plot` draws the evaluations
+    assert main(["plot", str(run)]) == 0
+    assert sorted(os.listdir(run / "plots")) == ["evaluations.csv", "evaluations.png"]
+    with open(run / "plots" / "evaluations.csv") as f:
+        rows = [line.strip().split(",") for line in f]
+    evaluations = np.load(run / "evaluations.npz")
+    assert rows[0] == ["timestep", "mean", "std", "lowest", "highest"]
+    assert [int(r[0]) for r in rows[1:]] == evaluations["timesteps"].tolist() == [25, 50]
+    np.testing.assert_allclose([float(r[1]) for r in rows[1:]], evaluations["results"].mean(axis=1))

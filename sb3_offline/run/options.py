@@ -26,6 +26,8 @@ class TrainOptions:
     threads: int = 0
     verbose: int = 0
     progress: bool = True
+    # seconds between two status lines where there is no progress bar (None: SB3_OFFLINE_STATUS_INTERVAL, else 30)
+    status_interval: float | None = None
     hyperparams: dict[str, Any] | None = None
     tensorboard_log: str = ""
     trained_agent: str = ""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 import uuid
 from typing import Any
 
@@ -19,7 +20,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 
-from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.common.callbacks import OnTimesteps, StatusLineCallback, status_interval
 from sb3_offline.common.checks import VEC_NORMALIZE_FIX, check_hyperparameters
 from sb3_offline.datasets.ids import load_offline_data, open_dataset
 from sb3_offline.datasets.loading import dataset_exists
@@ -184,6 +185,10 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
             raise RunError(f"--gym-packages: cannot import {module!r} ({e}): install it, or check its name") from None
     cls = algo_class(options.algo, sb3=False)
     check_device(options.device)
+    try:
+        interval = status_interval(options.status_interval)
+    except ValueError as e:
+        raise RunError(str(e)) from None
     if options.dataset is None and options.env is None:
         raise RunError("give --dataset (offline, then online if configured) or --env (online only)")
     if options.trained_agent:
@@ -238,9 +243,14 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
     callbacks = list(zoo["callbacks"])
     if options.save_freq > 0:
         callbacks.append(OnTimesteps(options.save_freq, CheckpointCallback(1, folder, name_prefix="rl_model")))
+    # A bar where the output is a terminal; where it is not (a log file, CI, nohup: a bar shows only at the end), or
+    # with --no-progress, a status line every `interval` seconds.
+    bar = options.progress and sys.stdout.isatty()
+    if not bar and interval > 0:
+        callbacks.append(StatusLineCallback(interval, evaluation))
     options.training_started = True  # from here a ValueError is a failure of the run, not of its input: a traceback
     interrupted = train_and_evaluate(model, n_timesteps, evaluation, options.eval_freq, callbacks,
-                                     progress_bar=options.progress, stop_on_interrupt=True)  # fmt: skip
+                                     progress_bar=bar, stop_on_interrupt=True)  # fmt: skip
     with finishing():  # a Ctrl-C now (a second one, or the first as training ends) waits for the files
         model.save(os.path.join(folder, env_name))
         if options.save_replay_buffer:  # RL Zoo's name and place
