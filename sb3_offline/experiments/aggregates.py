@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.experiments.figures import pyplot, write_csv
+from sb3_offline.experiments.figures import pyplot, save, write_csv
 from sb3_offline.experiments.metrics import (
     AGGREGATE_METRICS,
     MIN_RUNS_FOR_IQM,
@@ -141,7 +141,7 @@ def plot_aggregates(aggregates: dict[str, Any], out_dir: str) -> list[str]:
     written: list[str] = []
     for name, group in aggregates.items():
         algos = list(group["aggregates"])
-        colors = dict(zip(algos, plt.cm.tab10.colors))
+        colors = {a: plt.cm.tab10(k % 10) for k, a in enumerate(algos)}
         unit = _unit(group)
         title = ", ".join(group["targets"]) if len(group["targets"]) == 1 else f"{len(group['targets'])} datasets"
         points = {a: group["aggregates"][a][0] for a in algos}
@@ -152,7 +152,7 @@ def plot_aggregates(aggregates: dict[str, Any], out_dir: str) -> list[str]:
                                                     xlabel=f"{unit} (95 % interval)", xlabel_y_coordinate=-0.35 / height * 1.6,
                                                     row_height=height / len(algos))  # fmt: skip
         fig.suptitle(title, y=1 + 0.55 / height, fontsize="x-large")
-        written += _save(fig, plt, out_dir, f"aggregate-{name}")
+        written += save(fig, plt, out_dir, f"aggregate-{name}", whole=True)
         rows = [[a, m, points[a][k], intervals[a][0, k], intervals[a][1, k]] for a in algos
                 for k, m in enumerate(AGGREGATE_METRICS)]  # fmt: skip
         written.append(_csv(out_dir, f"aggregate-{name}", ["algo", "metric", "value", "low", "high"], rows))
@@ -166,7 +166,7 @@ def plot_aggregates(aggregates: dict[str, Any], out_dir: str) -> list[str]:
                                              ticklabelsize="medium")  # fmt: skip
         ax.legend(fontsize="small")
         ax.set_title(title)
-        written += _save(fig, plt, out_dir, f"profile-{name}")
+        written += save(fig, plt, out_dir, f"profile-{name}", whole=True)
         rows = [[a, float(t), group["profiles"][a][0][i], group["profiles"][a][1][0, i], group["profiles"][a][1][1, i]]
                 for a in algos for i, t in enumerate(taus)]  # fmt: skip
         written.append(_csv(out_dir, f"profile-{name}", ["algo", "tau", "fraction", "low", "high"], rows))
@@ -180,23 +180,15 @@ def plot_aggregates(aggregates: dict[str, Any], out_dir: str) -> list[str]:
                                                        ticklabelsize="medium")  # fmt: skip
             ax.set_xlim(0, 1)
             ax.set_title(title, pad=24)
-            written += _save(fig, plt, out_dir, f"improvement-{name}")
+            written += save(fig, plt, out_dir, f"improvement-{name}", whole=True)
             rows = [[x, y, *p] for (x, y), p in pairs.items()]
             written.append(_csv(out_dir, f"improvement-{name}", ["x", "y", "probability", "low", "high"], rows))
     return written
 
 
-def _save(fig, plt, out_dir: str, name: str) -> list[str]:
-    """rliable's figures place labels outside their axes: saved with the whole of what they draw."""
-    path = os.path.join(out_dir, f"{name}.png")
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return [path]
-
-
 def _csv(out_dir: str, name: str, header: list[str], rows: list[list[Any]]) -> str:
     path = os.path.join(out_dir, f"{name}.csv")
-    write_csv(path, header, [[float(v) if isinstance(v, np.floating) else v for v in row] for row in rows])
+    write_csv(path, header, rows)
     return path
 
 

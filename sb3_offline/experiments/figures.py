@@ -20,11 +20,13 @@ def pyplot():
     return plt
 
 
-def save(fig, plt, out_dir: str, name: str, metadata: dict[str, str] | None = None) -> list[str]:
-    """``fig`` as ``out_dir/<name>.png`` (120 dpi, ``metadata`` in its text chunks), then closed; returns its path."""
+def save(fig, plt, out_dir: str, name: str, metadata: dict[str, str] | None = None, whole: bool = False) -> list[str]:
+    """``fig`` as ``out_dir/<name>.png`` (120 dpi, ``metadata`` in its text chunks), then closed; returns its path.
+    ``whole``: cropped to all it draws, for figures whose labels lie outside the figure (rliable's)."""
     path = os.path.join(out_dir, f"{name}.png")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120, metadata=metadata)
+    if not whole:
+        fig.tight_layout()
+    fig.savefig(path, dpi=120, metadata=metadata, bbox_inches="tight" if whole else None)
     plt.close(fig)
     return [path]
 

@@ -8,7 +8,9 @@ A folder whose experiment is not finished is reported from its finished cells, a
 are; its statistics are computed here from the cells (as ``results.json`` would have them).
 The curves and Pendulum grids of the uniform and offline-to-online folders (``sb3-offline plot``) are copied into
 ``figures/<page name>/`` beside the page (``figures/results/`` for ``results.md``) and shown under their tables
-(``--no-figures``: tables only).
+(``--no-figures``: tables only). From 4 seeds per algorithm a section also has rliable's aggregates, performance
+profiles and probabilities of improvement of the final scores, in its text and as figures
+(:mod:`~sb3_offline.experiments.aggregates`).
 The seed study's own numbers (IQM, recomputed from its result files; ALGORITHMS.md, "The seed study's protocols") are
 put beside ours where the protocol and env match.
 """
