@@ -21,7 +21,9 @@ import time
 
 import torch as th
 
-from sb3_offline.experiments.runner import Cell, run_experiment, train_cell
+from sb3_offline.experiments.cell import Cell
+from sb3_offline.experiments.runner import run_experiment
+from sb3_offline.experiments.training import train_cell
 
 
 def main() -> None:

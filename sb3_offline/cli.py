@@ -248,7 +248,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
 def _check_hyperparam_names(protocol: str, algos: list[str], hyperparams: dict[str, Any], ablations: list) -> None:
     """A misspelled -params or --ablate key, refused before anything runs (not at the first cell's build, perhaps
     hours later)."""
-    from sb3_offline.experiments.runner import Cell, model_class
+    from sb3_offline.experiments.cell import Cell, model_class
     from sb3_offline.hyperparams import check_names
 
     for algo in algos:
@@ -286,7 +286,8 @@ LACKS = {"offline": "does not train on a dataset", "online": "does not train onl
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    from sb3_offline.experiments.runner import Cell, run_experiment
+    from sb3_offline.experiments.cell import Cell
+    from sb3_offline.experiments.runner import run_experiment
 
     _experiment_extras()
     for name in args.algos:
@@ -350,7 +351,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         if (algo, target) in schedules:
             return sum(schedules[(algo, target)])
         if args.protocol == "offline" and args.steps is None:
-            from sb3_offline.experiments.runner import yml_offline_steps
+            from sb3_offline.experiments.cell import yml_offline_steps
 
             return int(hyperparams["offline_steps"]) if "offline_steps" in hyperparams else yml_offline_steps(algo, target)
         return args.steps
@@ -373,7 +374,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     if args.plan:
         return print_plan(args, cells, folder)
-    from sb3_offline.experiments.runner import DRAIN_FILE, LOCK_FILE, check_same_cells, interrupts_end_workers
+    from sb3_offline.experiments.integrity import check_same_cells
+    from sb3_offline.experiments.scheduling import interrupts_end_workers
+    from sb3_offline.experiments.store import DRAIN_FILE, LOCK_FILE
     from sb3_offline.files import Drained, exclusive_use
 
     check_same_cells(folder, cells)  # before the source runs, which take as long as a cell

@@ -18,7 +18,7 @@ import numpy as np
 
 
 def curve_summary(folder: str) -> list[dict]:
-    from sb3_offline.experiments.runner import Cell
+    from sb3_offline.experiments.cell import Cell
 
     with open(os.path.join(folder, "experiment.json")) as f:
         cells = [Cell(**c) for c in json.load(f)["cells"]]

@@ -17,7 +17,8 @@ import pytest
 
 pytest.importorskip("rliable")
 
-from sb3_offline.experiments.runner import Cell, train_cell  # noqa: E402
+from sb3_offline.experiments.cell import Cell  # noqa: E402
+from sb3_offline.experiments.training import train_cell  # noqa: E402
 
 TINY = {"policy_kwargs": {"net_arch": [32]}, "batch_size": 32}
 CELLS = {
@@ -64,7 +65,8 @@ def _alive(pid: int) -> bool:
 
 def _driver(folder: str, kind: str) -> list[str]:
     code = textwrap.dedent(f"""
-        from sb3_offline.experiments.runner import Cell, run_experiment
+        from sb3_offline.experiments.cell import Cell
+        from sb3_offline.experiments.runner import run_experiment
         from tests.test_checkpoint import _cell
         run_experiment([_cell({kind!r})], {folder!r}, jobs=1, progress=False, checkpoint_freq=100)
     """)
@@ -227,7 +229,8 @@ def test_a_batched_group_killed_mid_run_resumes_to_the_same_evaluations(tmp_path
     goes on from it, and every seed ends with the evaluations of a group that never stopped, bit for bit."""
     import torch as th
 
-    from sb3_offline.experiments.runner import group_checkpoint_folder, train_cells_together
+    from sb3_offline.experiments.store import group_checkpoint_folder
+    from sb3_offline.experiments.training import train_cells_together
 
     th.set_num_threads(1)
     cells = _group()
@@ -282,7 +285,7 @@ def test_parallel_runs_start_the_cells_with_the_most_work_left(tmp_path):
     steps left after a cell's newest checkpoint (its own, or its replica's in a group), at the seconds a step that the
     folder's finished cells of its label or algorithm took (CPU time where any recorded it)."""
     from sb3_offline.experiments.checkpoint import GROUP_MARKER
-    from sb3_offline.experiments.runner import longest_first, seconds_per_step, work_left
+    from sb3_offline.experiments.scheduling import longest_first, seconds_per_step, work_left
 
     folder = str(tmp_path)
     cell = lambda algo, seed, **kw: Cell("offline", algo, seed, 100, dataset="d/x-v0", **kw)  # noqa: E731
@@ -338,7 +341,7 @@ def test_several_workers_submit_in_longest_first_s_order(tmp_path, monkeypatch, 
     def on_ray(tasks, *rest):
         raise Submitted([arguments[0].seed for _, arguments, _ in tasks])
 
-    monkeypatch.setattr(runner, "_run_on_ray", on_ray)
+    monkeypatch.setattr(runner, "run_on_ray", on_ray)
     cells = [Cell("uniform", "sac", s, 100, env="Pendulum-v1") for s in range(3)]
     with pytest.raises(Submitted) as submitted:
         runner.run_experiment(cells, str(tmp_path), jobs=jobs, progress=False, ray_address="auto" if ray else None)
@@ -353,7 +356,8 @@ def test_seed_groups_pass_over_no_checkpoint(tmp_path):
     import shutil
 
     from sb3_offline.experiments.checkpoint import GROUP_MARKER
-    from sb3_offline.experiments.runner import replica_checkpoint, resume_point, seed_groups
+    from sb3_offline.experiments.scheduling import seed_groups
+    from sb3_offline.experiments.store import replica_checkpoint, resume_point
 
     folder = str(tmp_path)
     iql = [Cell("offline", "iql", s, 100, dataset="d/x-v0") for s in range(5)]
@@ -408,7 +412,9 @@ def test_a_group_checkpoint_goes_on_cell_by_cell_without_batch_seeds(tmp_path, p
     import torch as th
     from stops import stop_after_checkpoint  # (tests/; imported here: a driver subprocess imports this module)
 
-    from sb3_offline.experiments.runner import group_checkpoint_folder, run_experiment, train_cells_together
+    from sb3_offline.experiments.runner import run_experiment
+    from sb3_offline.experiments.store import group_checkpoint_folder
+    from sb3_offline.experiments.training import train_cells_together
 
     th.set_num_threads(1)
     cells = _short_group()
@@ -453,10 +459,10 @@ def test_a_cell_s_own_checkpoint_trains_it_alone_under_batch_seeds(tmp_path, pen
     with pytest.raises(Stopped):
         run_experiment(cells[:1], folder, jobs=0, progress=False, checkpoint_freq=100)
     monkeypatch.undo()
-    from sb3_offline.experiments import runner
+    from sb3_offline.experiments import training
 
     # resumed on another processor: the resumed cell's CPU time was spent on two, the new one's on that one
-    monkeypatch.setattr(runner, "this_processor", lambda: "Another CPU (avx2)")
+    monkeypatch.setattr(training, "this_processor", lambda: "Another CPU (avx2)")
     run_experiment(cells, folder, jobs=0, progress=False, checkpoint_freq=100, batch_seeds=True)
     results = []
     for cell in cells:
@@ -475,7 +481,8 @@ def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, 
     import torch as th
     from stops import stop_after_checkpoint  # (tests/; imported here: a driver subprocess imports this module)
 
-    from sb3_offline.experiments.runner import run_experiment, train_cells_together
+    from sb3_offline.experiments.runner import run_experiment
+    from sb3_offline.experiments.training import train_cells_together
 
     th.set_num_threads(1)
     pair = _short_group()
@@ -492,7 +499,7 @@ def test_a_group_checkpoint_resumes_beside_a_new_seed(tmp_path, pendulum_small, 
         with open(os.path.join(folder, "cells", cell.name, "result.json")) as f:
             results.append(json.load(f))
     assert [r["resumed_from"] for r in results] == [100, 100, None] and all(r["cpu_seconds"] > 0 for r in results)
-    from sb3_offline.experiments.runner import this_processor
+    from sb3_offline.experiments.training import this_processor
 
     assert {r["processor"] for r in results} == {this_processor()}
     assert [r.get("batched_with") for r in results] == [[0, 1], [0, 1], None]

@@ -13,7 +13,9 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_offline import IQL, TD3BC
-from sb3_offline.experiments.runner import Cell, evaluation_rule, run_experiment
+from sb3_offline.experiments.cell import Cell
+from sb3_offline.experiments.runner import run_experiment
+from sb3_offline.experiments.store import evaluation_rule
 from sb3_offline.registry import EVAL_SEED
 from sb3_offline.run import FixedStarts, evaluation_callback, seed_eval_env, train_and_evaluate
 

@@ -19,7 +19,8 @@ from stops import stop_after_checkpoint
 
 from sb3_offline.cli import main  # noqa: E402
 from sb3_offline.experiments import runner  # noqa: E402
-from sb3_offline.experiments.runner import Cell, run_experiment  # noqa: E402
+from sb3_offline.experiments.cell import Cell, yml_offline_steps  # noqa: E402
+from sb3_offline.experiments.runner import run_experiment  # noqa: E402
 from sb3_offline.files import HOST  # noqa: E402
 
 TINY = {"policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
@@ -159,7 +160,7 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
     # the cells ran 60 steps, not the yml's budget for their data, and the page says what that budget is
     from sb3_offline.experiments.report import _budget_sentence
 
-    assert _budget_sentence(sorted({runner.yml_offline_steps(a, pendulum_small.id) for a in ("iql", "sacn")})) in text
+    assert _budget_sentence(sorted({yml_offline_steps(a, pendulum_small.id) for a in ("iql", "sacn")})) in text
     assert _budget_sentence([20000]).startswith("The packaged yml's own budget for these cells is 20000 offline steps")
     assert _budget_sentence([5000, 20000]).startswith("The packaged yml's own budgets for these cells are 5000-20000")
 
@@ -257,7 +258,7 @@ def _load_script(name: str):
 def test_curve_summary_gives_where_the_offline_phase_peaked(tmp_path):
     from dataclasses import asdict
 
-    from sb3_offline.experiments.runner import Cell
+    from sb3_offline.experiments.cell import Cell
 
     cell = Cell("offline-to-online", "calql", 0, 6000, dataset="sb3-offline/pendulum/medium-replay-v0",
                 hyperparams={"offline_steps": 4000})  # fmt: skip
@@ -425,8 +426,9 @@ def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_p
     """Offline-to-online, where the command gave no ``--reference-return``: the page's regret is also taken against
     200 for LunarLander (Gymnasium's docstring calls an episode of at least 200 a solution), each entry by its own
     evaluation env; an experiment's own reference wins, and the offline table gets none."""
+    from sb3_offline.experiments.cell import Cell
     from sb3_offline.experiments.report import page_reference
-    from sb3_offline.experiments.runner import Cell, collect_results
+    from sb3_offline.experiments.runner import collect_results
 
     def experiment(protocol="offline-to-online", reference=None):
         return {"reference": reference, "cells": [{"protocol": protocol}]}
@@ -526,7 +528,7 @@ def test_the_study_s_protocols_use_its_hyperparameters_under_the_user_s(tmp_path
 
 
 def test_the_offline_protocol_s_budget_defaults_to_the_yml_s(tmp_path, pendulum_small):
-    from sb3_offline.experiments.runner import yml_offline_steps
+    from sb3_offline.experiments.cell import yml_offline_steps
 
     # by the dataset's env (Pendulum-v1) in iql.yml and edac.yml
     assert yml_offline_steps("iql", pendulum_small.id) == 20_000 and yml_offline_steps("edac", pendulum_small.id) == 12_000
@@ -769,7 +771,7 @@ def _finished_as(folder, cell, stored_cell):
 def test_a_finished_cell_of_other_settings_is_not_counted_as_done(tmp_path):
     """Cell folders are named by algorithm, label, data and seed: a finished cell trained with another --steps or
     -params value under the same name must stop the run, not be skipped as done."""
-    from sb3_offline.experiments.runner import check_same_cells
+    from sb3_offline.experiments.integrity import check_same_cells
 
     folder = str(tmp_path / "run")
     cell = _cells()[0]
@@ -816,7 +818,8 @@ def test_a_finished_cell_whose_yml_entry_changed_since_is_not_counted_as_done(tm
 def test_model_arguments_read_the_same_in_every_process():
     """The record compares as text: sets sorted, numpy scalars as Python's, NaN equal to itself, keys of mixed types
     sorted by their text, objects by their repr without the memory address."""
-    from sb3_offline.experiments.runner import _canonical, _check_same_arguments
+    from sb3_offline.experiments.cell import _canonical
+    from sb3_offline.experiments.integrity import _check_same_arguments
 
     class Thing:
         pass
@@ -960,7 +963,8 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     so that the check before the run sees it."""
     from sb3_offline import datasets
     from sb3_offline.datasets import recipes
-    from sb3_offline.experiments.runner import check_same_data, check_stored_data, store_and_clean
+    from sb3_offline.experiments.integrity import check_same_data, check_stored_data
+    from sb3_offline.experiments.runner import store_and_clean
 
     folder = str(tmp_path / "run")
     cells = [Cell("offline", "iql", seed, 20, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1, hyperparams=TINY)

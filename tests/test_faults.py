@@ -81,7 +81,7 @@ def _stub_measurements(monkeypatch, measured: list, rates: dict[str, float] | No
 
 
 def _finished(folder: str, cell, **result) -> None:
-    from sb3_offline.experiments.runner import this_processor
+    from sb3_offline.experiments.training import this_processor
 
     os.makedirs(os.path.join(folder, "cells", cell.name))
     with open(os.path.join(folder, "cells", cell.name, "result.json"), "w") as f:
@@ -94,7 +94,7 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     (nothing measured), else at the measured rates (its phases and its evaluations after the checkpoint's step). A
     finished cell shows what it took."""
     from sb3_offline.experiments import plan as planning
-    from sb3_offline.experiments.runner import Cell
+    from sb3_offline.experiments.cell import Cell
 
     folder = str(tmp_path)
     cell = lambda algo, seed, data="x", **kw: Cell("offline", algo, seed, 1000, dataset=f"d/{data}-v0", eval_freq=100, **kw)  # noqa: E731
@@ -131,7 +131,7 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
     assert rows["afu__d-x-v0__seed0"]["seconds"] == pytest.approx(750 * 0.5 + 8 * 10 * 1000 * 0.001)
     assert rows["afu__d-x-v0__seed1"]["seconds"] == pytest.approx(1000 * 0.5 + 10 * 10 * 1000 * 0.001)
     assert rows["afu__d-x-v0__seed1"]["rate"] == "measured"
-    from sb3_offline.experiments.runner import this_processor
+    from sb3_offline.experiments.training import this_processor
 
     assert out["processor"] == this_processor()
     assert out["cells_to_run"] == 7
@@ -148,8 +148,8 @@ def test_a_plan_takes_the_folder_s_finished_cells_rate_and_counts_from_each_chec
 def test_a_plan_counts_the_evaluations_the_runner_makes():
     """One every eval_freq steps and a last one at the end when it falls between them, none at step 0; after a
     checkpoint, only those past its step (a checkpoint's step has had its own)."""
+    from sb3_offline.experiments.cell import Cell
     from sb3_offline.experiments.plan import cell_seconds
-    from sb3_offline.experiments.runner import Cell
 
     cell = Cell("offline", "iql", 0, 1050, dataset="d/x-v0", eval_freq=100, eval_episodes=1)
     evaluations = lambda start: cell_seconds(cell, {"offline": 0.0, "evaluation": 1.0}, 1, start)  # noqa: E731
@@ -164,8 +164,9 @@ def test_a_plan_times_an_unmade_source_on_the_model_its_cells_will_train(tmp_pat
     """Before the offline-to-online source is made, a cell is timed online in the env on the model it will train:
     the yml's entry for its env and its own hyperparameters, not the algorithm's class defaults (Cal-QL's default
     3 x 256 critics and 10 sampled actions cost 3x the Pendulum entry's 2 x 256 and 4); SAC is SAC-N."""
+    from sb3_offline.experiments.cell import Cell
     from sb3_offline.experiments.plan import online_probe
-    from sb3_offline.experiments.runner import Cell, _build, _envs
+    from sb3_offline.experiments.training import _build, _envs
 
     dataset = "experiments/pendulum/sac-afu-400-eval2x200-seed0-v0"
     cell = Cell("offline-to-online", "calql", 0, 400, dataset=dataset, hyperparams={"offline_steps": 200, "cql_alpha": 5.0})
@@ -366,7 +367,7 @@ def test_the_plan_times_a_probe_by_cpu_time_not_the_wall_clock():
 
 
 def test_a_processor_is_its_model_name_and_widest_vector_extension(tmp_path):
-    from sb3_offline.experiments.runner import this_processor
+    from sb3_offline.experiments.training import this_processor
 
     intel = tmp_path / "intel"
     core = "model name\t: Intel(R) Xeon(R) Gold 6230\nflags\t\t: fpu sse4_2 avx avx2 fma\n"

@@ -298,7 +298,8 @@ def test_a_damaged_cell_file_is_one_line_naming_it_and_the_fix(name, damage, tmp
 
 
 def test_a_damaged_checkpoint_is_one_line_naming_it(tmp_path, pendulum_small):
-    from sb3_offline.experiments.runner import Cell, train_cell
+    from sb3_offline.experiments.cell import Cell
+    from sb3_offline.experiments.training import train_cell
     from sb3_offline.files import DamagedFileError
 
     cell = Cell("offline", "iql", 0, 60, dataset=pendulum_small.id, eval_freq=30, eval_episodes=1,

@@ -20,8 +20,6 @@ sys.path.pop(0)
 WAITING = {
     # the dataset object (datasets/): reference scores below loading.py, recipes built by collect.py alone
     frozenset({"sb3_offline.datasets.collect", "sb3_offline.datasets.loading", "sb3_offline.datasets.recipes"}),
-    # the runner's split: Cell and finished() out of runner.py, so that select.py need not import the runner back
-    frozenset({"sb3_offline.experiments.runner", "sb3_offline.experiments.select"}),
 }
 
 

@@ -212,7 +212,8 @@ def test_the_runner_trains_the_seeds_of_a_cell_side_by_side(algo, fixture, reque
     one by one, the same evaluations (to float rounding), and each result names the seeds it trained with."""
     import json
 
-    from sb3_offline.experiments.runner import Cell, run_experiment
+    from sb3_offline.experiments.cell import Cell
+    from sb3_offline.experiments.runner import run_experiment
 
     dataset = request.getfixturevalue(fixture)
     cells = [Cell("offline", algo, seed, 40, dataset=dataset.id, eval_freq=20, eval_episodes=1,
@@ -235,7 +236,8 @@ def test_ray_trains_the_seeds_of_a_cell_side_by_side_too(pendulum_small, tmp_pat
     pytest.importorskip("ray")
     import json
 
-    from sb3_offline.experiments.runner import Cell, run_experiment
+    from sb3_offline.experiments.cell import Cell
+    from sb3_offline.experiments.runner import run_experiment
 
     cells = [Cell("offline", algo, seed, 40, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1,
                   hyperparams={"batch_size": 16, "policy_kwargs": {"net_arch": [16, 16]}})
@@ -257,7 +259,8 @@ def test_the_runner_trains_cells_seed_batch_cannot_stack_one_by_one(minari_root,
 
     from sb3_offline.common.seed_batch import NotBatchable
     from sb3_offline.datasets import collect_dataset
-    from sb3_offline.experiments.runner import Cell, run_experiment
+    from sb3_offline.experiments.cell import Cell
+    from sb3_offline.experiments.runner import run_experiment
 
     data = collect_dataset("tests/toyatari/batch-v0", "ToyAtari-v0", "random", n_steps=120, seed=0)
     kwargs = {"dataset": data.id, "offline_steps": 2, "batch_size": 4}
@@ -281,7 +284,8 @@ def test_a_group_stopped_after_a_checkpoint_resumes_to_the_same_evaluations(algo
     import io
     import os
 
-    from sb3_offline.experiments.runner import Cell, model_class, train_cells_together
+    from sb3_offline.experiments.cell import Cell, model_class
+    from sb3_offline.experiments.training import train_cells_together
 
     th.set_num_threads(1)
     dataset = request.getfixturevalue(fixture)

@@ -9,7 +9,8 @@ import os
 from typing import Any
 
 from sb3_offline.datasets.recipes import reference_sha256
-from sb3_offline.experiments.runner import Cell, differing_arguments, recorded_arguments
+from sb3_offline.experiments.cell import Cell
+from sb3_offline.experiments.integrity import differing_arguments, recorded_arguments
 
 
 def times(folder: str, cells: list[dict]) -> str:
@@ -89,7 +90,7 @@ def moved_arguments(folder: str, cells: list[dict]) -> dict[str, list[str]]:
     """The finished ``cells`` of ``folder`` whose model arguments as their ``result.json`` records them
     (``model_arguments``) are not what their settings give now, each with the keys that differ: a packaged yml entry
     they read has changed since they trained, and the command refuses them (the same comparison,
-    :func:`~sb3_offline.experiments.runner.recorded_arguments`). Cells that recorded none are not counted."""
+    :func:`~sb3_offline.experiments.integrity.recorded_arguments`). Cells that recorded none are not counted."""
     moved: dict[str, list[str]] = {}
     for cell in map(lambda c: Cell(**c), cells):
         path = os.path.join(folder, "cells", cell.name, "result.json")

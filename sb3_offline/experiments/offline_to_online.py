@@ -27,7 +27,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_offline.common.callbacks import OnTimesteps
 from sb3_offline.datasets import collect, rollout_episodes
 from sb3_offline.datasets.loading import DatasetError, dataset_exists, open_stored
-from sb3_offline.experiments.runner import worker_pool
+from sb3_offline.experiments.scheduling import worker_pool
 from sb3_offline.experiments.study import study_hyperparams
 from sb3_offline.files import atomic_open
 from sb3_offline.registry import SB3_ALGOS, algo_class

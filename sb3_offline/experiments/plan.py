@@ -2,7 +2,7 @@
 
 A cell still to run costs its timesteps after its newest mid-cell checkpoint. Where the run folder has finished cells
 of the same label (algorithm and variant) on the same target, trained the same way (alone, or in a group of as many
-seeds), on this processor (:func:`~sb3_offline.experiments.runner.this_processor`: cells of another, or from before
+seeds), on this processor (:func:`~sb3_offline.experiments.training.this_processor`: cells of another, or from before
 processors were recorded, are not counted), their CPU time a timestep is the rate: measured over whole cells, their
 evaluations in it. Else the plan
 times a short run of the cell's own model on one torch thread (a few warm-up steps, then ``n`` timed steps in each
@@ -29,22 +29,11 @@ import torch as th
 
 from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
 from sb3_offline.datasets.loading import dataset_exists
-from sb3_offline.experiments.runner import (
-    Cell,
-    _build,
-    _envs,
-    batchable,
-    batched_algos,
-    check_same_cells,
-    finished,
-    model_arguments,
-    model_step,
-    rate_key,
-    resume_point,
-    seconds_per_step,
-    seed_groups,
-    this_processor,
-)
+from sb3_offline.experiments.cell import Cell, finished, model_arguments
+from sb3_offline.experiments.integrity import check_same_cells
+from sb3_offline.experiments.scheduling import rate_key, seconds_per_step, seed_groups
+from sb3_offline.experiments.store import model_step, resume_point
+from sb3_offline.experiments.training import _build, _envs, batchable, batched_algos, this_processor
 
 
 def _timed_learn(model: Any, steps: int) -> float:

@@ -24,9 +24,9 @@ import numpy as np
 import torch as th
 from PIL import Image
 
+from sb3_offline.experiments.cell import Cell, model_class
 from sb3_offline.experiments.figures import pyplot, save, write_csv
 from sb3_offline.experiments.metrics import last_evaluations
-from sb3_offline.experiments.runner import Cell, model_class
 
 
 def _regret_bars(ax, entries: list[dict], key: str, rows: list[list]) -> list[str]:

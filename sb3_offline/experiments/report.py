@@ -23,9 +23,10 @@ import sys
 from typing import Any
 
 from sb3_offline.datasets.recipes import reference_returns
+from sb3_offline.experiments.cell import Cell, finished, yml_offline_steps
 from sb3_offline.experiments.cell_records import data_levels, moved_arguments_lines, off_reference_lines, times
 from sb3_offline.experiments.page_figures import remove_unshown, section_figures, selection_figures
-from sb3_offline.experiments.runner import Cell, collect_results, finished, yml_offline_steps
+from sb3_offline.experiments.runner import collect_results
 from sb3_offline.experiments.select import selection_results
 from sb3_offline.experiments.study import STUDY_O2O_LUNAR, STUDY_UNIFORM, study_hyperparams, study_ordering
 

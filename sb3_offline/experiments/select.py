@@ -30,9 +30,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_offline.common.dataset_binding import choose_validation_episodes
 from sb3_offline.datasets import load_offline_data
 from sb3_offline.datasets.loading import dataset_exists, normalized_score
+from sb3_offline.experiments.cell import Cell, finished
 from sb3_offline.experiments.figures import pyplot, save, write_csv
 from sb3_offline.experiments.metrics import mean_intervals
-from sb3_offline.experiments.runner import Cell, finished
 from sb3_offline.ope.estimators import ESTIMATORS, HIGHER_IS_BETTER, estimate
 from sb3_offline.ope.fqe import FQE
 from sb3_offline.ope.selection import absolute_error, bandit_curve, bandit_summary, regret_at_k, spearman
