@@ -115,7 +115,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     # Everything is checked before the policy is loaded or a step is taken.
     if args.recipe:  # an existing recipe dataset is returned as it is
         from sb3_offline.datasets.collect import check_dataset_id
-        from sb3_offline.datasets.recipes import parse_recipe_id
+        from sb3_offline.datasets.references import parse_recipe_id
 
         parse_recipe_id(args.dataset_id)
         check_dataset_id(args.dataset_id)
@@ -217,7 +217,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     packaged yml files have settings for (known without a network: nothing is downloaded)."""
     from sb3_offline.datasets.ids import known_datasets
     from sb3_offline.datasets.loading import dataset_exists, datasets_root
-    from sb3_offline.datasets.recipes import is_recipe_id
+    from sb3_offline.datasets.references import is_recipe_id
     from sb3_offline.hyperparams import yml_dataset_ids
 
     rows = known_datasets()

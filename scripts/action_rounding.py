@@ -43,7 +43,7 @@ def main() -> None:
     from stable_baselines3 import SAC
 
     from sb3_offline.datasets import open_dataset
-    from sb3_offline.datasets.recipes import RECIPE_ENVS, pinned_folder
+    from sb3_offline.datasets.references import RECIPE_ENVS, pinned_folder
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("envs", nargs="+")

@@ -27,14 +27,8 @@ import time
 
 import torch as th
 
-from sb3_offline.datasets.recipes import (
-    PINNED_DIR,
-    ROLLOUTS,
-    pin_behaviour,
-    record_rollouts,
-    reference_fingerprints,
-    write_reference,
-)
+from sb3_offline.datasets.pinning import pin_behaviour, record_rollouts, write_reference
+from sb3_offline.datasets.references import PINNED_DIR, ROLLOUTS, reference_fingerprints
 
 
 def _fingerprints(folder: str) -> dict[str, str]:

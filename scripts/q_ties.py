@@ -20,7 +20,7 @@ def main() -> None:
     from stable_baselines3 import DQN
 
     from sb3_offline.datasets import open_dataset
-    from sb3_offline.datasets.recipes import pinned_folder
+    from sb3_offline.datasets.references import pinned_folder
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("envs", nargs="+")

@@ -334,13 +334,13 @@ def test_run_folders_are_race_free(tmp_path):
 def test_building_a_recipe_evaluates_in_a_monitored_env(tmp_path, monkeypatch):
     import warnings
 
-    from sb3_offline.datasets import recipes
+    from sb3_offline.datasets import recipes, references
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     sac = {"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}}
-    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=100, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+    tiny = references.EnvRecipe("Pendulum-v1", 200, dataset_steps=100, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
                              sac_kwargs=sac)  # fmt: skip
-    monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny-pendulum", tiny)
+    monkeypatch.setitem(references.RECIPE_ENVS, "tiny-pendulum", tiny)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         recipes.build_behaviour("tiny-pendulum", seed=0, verbose=0)

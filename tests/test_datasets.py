@@ -14,7 +14,8 @@ from sb3_offline.datasets import (
     normalized_score,
     write_dataset,
 )
-from sb3_offline.datasets.recipes import is_recipe_id, parse_recipe_id, replay_episodes
+from sb3_offline.datasets.recipes import replay_episodes
+from sb3_offline.datasets.references import is_recipe_id, parse_recipe_id
 
 
 def test_loader_matches_raw_minari_episodes(toy_dataset):
@@ -167,9 +168,9 @@ def test_pendulum_recipe_is_d4rl_like(pendulum_medium):
 
 def test_recipes_are_deterministic_for_a_seed(tmp_path, monkeypatch):
     """A whole recipe pipeline at toy scale, built twice in two roots: the same arrays."""
-    from sb3_offline.datasets import recipes
+    from sb3_offline.datasets import recipes, references
 
-    toy = recipes.EnvRecipe(
+    toy = references.EnvRecipe(
         "ToyWalk-v0",
         sac_steps=300,
         dataset_steps=200,
@@ -178,7 +179,7 @@ def test_recipes_are_deterministic_for_a_seed(tmp_path, monkeypatch):
         ref_episodes=2,
         sac_kwargs={"learning_starts": 100},
     )
-    monkeypatch.setitem(recipes.RECIPE_ENVS, "toywalk", toy)
+    monkeypatch.setitem(references.RECIPE_ENVS, "toywalk", toy)
     built = []
     for name in ("a", "b"):
         monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / name))

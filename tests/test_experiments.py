@@ -557,7 +557,7 @@ def test_the_offline_table_shows_the_data_s_own_return_beside_the_algorithms():
     dataset that is not a recipe has the column empty, and a table without recipes has none."""
     import json as json_
 
-    from sb3_offline.datasets.recipes import pinned_folder
+    from sb3_offline.datasets.references import pinned_folder
     from sb3_offline.experiments.report import _offline_pivot
 
     def entry(algo, target):
@@ -621,7 +621,7 @@ def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():
     # what the repository holds (a checkout may also have the ignored model zips and checkpoints beside)
     assert sum(os.path.getsize(os.path.join(root, t)) for t in tracked if os.path.isfile(os.path.join(root, t))) < 20 * 2**20
     assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t or "/plots/" in t]
-    from sb3_offline.datasets.recipes import is_recipe_id
+    from sb3_offline.datasets.references import is_recipe_id
     from sb3_offline.experiments.cell_records import off_reference
     from sb3_offline.experiments.report import folder_results, run_folders
 
@@ -666,7 +666,7 @@ def test_a_run_folder_refuses_cells_on_other_bytes_of_its_dataset(tmp_path, pend
 def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_reference(tmp_path):
     """A cell whose data's fingerprint is not the pinned reference of its recipe id (another machine's build, or an
     older pinning) is named on its section; one on the reference's bytes is not."""
-    from sb3_offline.datasets.recipes import reference_sha256
+    from sb3_offline.datasets.references import reference_sha256
     from sb3_offline.experiments.cell_records import off_reference
     from sb3_offline.experiments.report import section
 
@@ -961,8 +961,7 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     """A worker may build a recipe dataset itself (after the driver's check) or run on another node: the driver
     checks each trained cell's fingerprint again before it stores it; and a missing recipe is built by the driver,
     so that the check before the run sees it."""
-    from sb3_offline import datasets
-    from sb3_offline.datasets import recipes
+    from sb3_offline.experiments import integrity
     from sb3_offline.experiments.integrity import check_same_data, check_stored_data
     from sb3_offline.experiments.runner import store_and_clean
 
@@ -980,8 +979,8 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     os.makedirs(os.path.join(folder, "cells", absent.name))
     json.dump({"dataset_fingerprint": recorded}, open(os.path.join(folder, "cells", absent.name, "result.json"), "w"))
     built = []
-    monkeypatch.setattr(datasets, "open_dataset", built.append)
-    monkeypatch.setattr(recipes, "is_recipe_id", lambda d: d == absent.dataset)
+    monkeypatch.setattr(integrity, "open_dataset", built.append)
+    monkeypatch.setattr(integrity, "is_recipe_id", lambda d: d == absent.dataset)
     check_same_data(folder, [absent])
     assert built == [absent.dataset]
 

@@ -16,11 +16,8 @@ from house import circles, ties  # noqa: E402
 
 sys.path.pop(0)
 
-# Issue 46's circles that other parts of it open, each until its part lands (then this test says to strike it):
-WAITING = {
-    # the dataset object (datasets/): reference scores below loading.py, recipes built by collect.py alone
-    frozenset({"sb3_offline.datasets.collect", "sb3_offline.datasets.loading", "sb3_offline.datasets.recipes"}),
-}
+# Circles that a change in progress leaves open, each until its part lands (then this test says to strike it): none.
+WAITING: set[frozenset[str]] = set()
 
 
 def check_no_circles(graph: grimp.ImportGraph, waiting: set[frozenset[str]] = frozenset()) -> None:

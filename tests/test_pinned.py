@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from sb3_offline.datasets import fingerprint as fp
-from sb3_offline.datasets import load_offline_data, recipes
+from sb3_offline.datasets import load_offline_data, pinning, recipes, references
 
-PINNED = [env for env in recipes.RECIPE_ENVS if recipes.pinned_folder(env)]
-PLAYED = [env for env in PINNED if recipes.RECIPE_ENVS[env].action_grid_bits is None]  # those with rollouts.npz
+PINNED = [env for env in references.RECIPE_ENVS if references.pinned_folder(env)]
+PLAYED = [env for env in PINNED if references.RECIPE_ENVS[env].action_grid_bits is None]  # those with rollouts.npz
 
 
 def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
@@ -28,11 +28,11 @@ def _build(env_key: str, kind: str, n_steps: int | None = None, **kwargs):
 def test_every_recipe_is_pinned():
     assert PINNED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot", "lunarlander", "halfcheetah"]
     for env_key in PINNED:
-        folder = recipes.pinned_folder(env_key)
-        assert recipes.check_pinned_files(folder) == []
+        folder = references.pinned_folder(env_key)
+        assert references.check_pinned_files(folder) == []
         reference = json.load(open(os.path.join(folder, "reference.json")))
-        assert sorted(reference["fingerprints"]) == sorted(recipes.KINDS)
-        assert sorted(os.listdir(folder)) == sorted([*recipes.RECIPE_ENVS[env_key].pinned_files, "reference.json"])
+        assert sorted(reference["fingerprints"]) == sorted(references.KINDS)
+        assert sorted(os.listdir(folder)) == sorted([*references.RECIPE_ENVS[env_key].pinned_files, "reference.json"])
         assert sum(os.path.getsize(os.path.join(folder, f)) for f in os.listdir(folder)) < 4_000_000
     assert PLAYED == ["pendulum", "mountaincar-continuous", "cartpole", "acrobot", "lunarlander"]
 
@@ -42,7 +42,7 @@ def test_pinned_recipes_build_to_the_shipped_bytes(tmp_path, monkeypatch, env_ke
     """The kinds made from the shipped files (medium and expert played from ``rollouts.npz``, or HalfCheetah's
     computed by its checkpoints on the float64 grid; medium-replay from ``replay.npz``) build whole to the
     reference's sha256; random, reduced and built twice, matches the reference's fingerprint, and itself."""
-    reference = json.load(open(os.path.join(recipes.pinned_folder(env_key), "reference.json")))["fingerprints"]
+    reference = json.load(open(os.path.join(references.pinned_folder(env_key), "reference.json")))["fingerprints"]
     randoms = []
     for name in ("a", "b"):
         monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / name))
@@ -66,14 +66,14 @@ def test_the_recorded_collections_start_as_the_shipped_checkpoints_act(env_key):
 
     from sb3_offline.datasets.collect import rollout_episodes
 
-    recipe = recipes.RECIPE_ENVS[env_key]
-    folder = recipes.pinned_folder(env_key)
-    recorded = np.load(os.path.join(folder, recipes.ROLLOUTS))
+    recipe = references.RECIPE_ENVS[env_key]
+    folder = references.pinned_folder(env_key)
+    recorded = np.load(os.path.join(folder, references.ROLLOUTS))
     reference = json.load(open(os.path.join(folder, "reference.json")))["fingerprints"]
-    assert sorted(recorded.files) == sorted(recipes.POLICY_KINDS)
+    assert sorted(recorded.files) == sorted(references.POLICY_KINDS)
     env = gym.make(recipe.env_id)
     discrete = isinstance(env.action_space, gym.spaces.Discrete)
-    for kind, offset in recipes.POLICY_KINDS.items():
+    for kind, offset in references.POLICY_KINDS.items():
         actions = recorded[kind]
         assert actions.shape == (recipe.dataset_steps, *env.action_space.shape)
         assert actions.dtype == env.action_space.dtype
@@ -123,13 +123,13 @@ def test_a_played_back_collection_is_the_checkpoint_s_own_rollout(tmp_path, monk
 
     from sb3_offline.datasets.collect import rollout_episodes
 
-    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=450, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+    tiny = references.EnvRecipe("Pendulum-v1", 200, dataset_steps=450, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
                              sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}})  # fmt: skip
-    monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny", tiny)
-    folder = recipes.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
-    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    monkeypatch.setitem(references.RECIPE_ENVS, "tiny", tiny)
+    folder = pinning.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
+    monkeypatch.setattr(references, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
-    for kind, offset in recipes.POLICY_KINDS.items():
+    for kind, offset in references.POLICY_KINDS.items():
         played = list(_build("tiny", kind).iterate_episodes())
         policy = SAC.load(os.path.join(folder, f"{kind}.zip"), device="cpu")
         rolled = rollout_episodes(gym.make("Pendulum-v1"), policy, n_steps=450, seed=offset)
@@ -152,14 +152,14 @@ def test_a_stored_build_that_is_not_the_reference_is_named_with_how_to_rebuild_i
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         open_dataset(dataset_id)  # the reference's bytes: quiet
-    real = recipes._reference
+    real = references._reference
 
     def moved(folder):  # as if the reference had other bytes of the same episodes
         reference = json.loads(json.dumps(real(folder)))
         reference["fingerprints"]["medium"]["sha256"] = "0" * 64
         return reference
 
-    monkeypatch.setattr(recipes, "_reference", moved)
+    monkeypatch.setattr(references, "_reference", moved)
     with pytest.warns(UserWarning, match=f"Rebuild it: sb3-offline collect --recipe --dataset-id {dataset_id} --overwrite"):
         open_dataset(dataset_id)
     with warnings.catch_warnings():
@@ -183,9 +183,9 @@ def test_a_stored_build_that_is_not_the_reference_is_named_with_how_to_rebuild_i
 
 
 def test_a_missing_pinned_file_is_named(tmp_path, monkeypatch):
-    shutil.copytree(recipes.PINNED_DIR, tmp_path / "pinned")
-    os.remove(tmp_path / "pinned" / "pendulum" / recipes.ROLLOUTS)
-    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    shutil.copytree(references.PINNED_DIR, tmp_path / "pinned")
+    os.remove(tmp_path / "pinned" / "pendulum" / references.ROLLOUTS)
+    monkeypatch.setattr(references, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
     with pytest.raises(FileNotFoundError, match="rollouts.npz is missing, or the reference .* was not made from it"):
         recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=200)
@@ -194,14 +194,14 @@ def test_a_missing_pinned_file_is_named(tmp_path, monkeypatch):
 def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
     from stable_baselines3 import SAC
 
-    shipped = recipes.PINNED_DIR
+    shipped = references.PINNED_DIR
     shutil.copytree(shipped, tmp_path / "pinned")
     folder = tmp_path / "pinned" / "pendulum"
     model = SAC.load(folder / "medium.zip", device="cpu")
     with __import__("torch").no_grad():
         model.actor.mu.bias.add_(0.3)  # a changed medium policy
     model.save(folder / "medium.zip")
-    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    monkeypatch.setattr(references, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
     with warnings.catch_warnings(record=True) as caught:  # the checkpoint only records rollouts.npz: same data
         warnings.simplefilter("always")
@@ -210,9 +210,9 @@ def test_a_tampered_checkpoint_or_collection_is_detected(tmp_path, monkeypatch):
     assert "medium.zip is not the pinned file: sha256" in messages and "It only records rollouts.npz" in messages
     assert "differs from the pinned reference" not in messages
     shutil.copy(os.path.join(shipped, "pendulum", "medium.zip"), folder / "medium.zip")
-    recorded = dict(np.load(folder / recipes.ROLLOUTS))
+    recorded = dict(np.load(folder / references.ROLLOUTS))
     recorded["medium"] = recorded["medium"] * 0.5  # a changed collection
-    np.savez_compressed(folder / recipes.ROLLOUTS, **recorded)
+    np.savez_compressed(folder / references.ROLLOUTS, **recorded)
     with pytest.warns(UserWarning) as caught:
         recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, n_steps=600, overwrite=True)
     messages = " ".join(str(w.message) for w in caught)
@@ -250,9 +250,9 @@ def test_fingerprint_compare_by_hand():
 
 
 def test_train_behaviour_locally_is_still_available(tmp_path, monkeypatch):
-    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=100, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+    tiny = references.EnvRecipe("Pendulum-v1", 200, dataset_steps=100, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
                              sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}})  # fmt: skip
-    monkeypatch.setitem(recipes.RECIPE_ENVS, "pendulum", tiny)
+    monkeypatch.setitem(references.RECIPE_ENVS, "pendulum", tiny)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     ds = recipes.make_dataset("sb3-offline/pendulum/medium-v0", verbose=0, train_behaviour=True)
     assert ds.storage.metadata["sb3_offline_behaviour"] == "trained locally" and ds.total_steps == 100
@@ -264,14 +264,14 @@ def test_train_behaviour_locally_is_still_available(tmp_path, monkeypatch):
 def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monkeypatch, grid):
     """What a pinned recipe ships (``rollouts.npz`` only where the collections are played again, not where they act
     on the float64 grid), and a build from it gives the reference's bytes."""
-    tiny = recipes.EnvRecipe("Pendulum-v1", 200, dataset_steps=200, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
+    tiny = references.EnvRecipe("Pendulum-v1", 200, dataset_steps=200, checkpoint_every=100, eval_episodes=1, ref_episodes=1,
                              sac_kwargs={"learning_starts": 100, "policy_kwargs": {"net_arch": [8]}},
                              action_grid_bits=grid)  # fmt: skip
-    monkeypatch.setitem(recipes.RECIPE_ENVS, "tiny", tiny)
-    folder = recipes.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
+    monkeypatch.setitem(references.RECIPE_ENVS, "tiny", tiny)
+    folder = pinning.pin_behaviour("tiny", str(tmp_path / "pinned"), verbose=0)
     assert sorted(os.listdir(folder)) == sorted([*tiny.pinned_files, "reference.json"])
-    assert recipes.PINNED_DIR != str(tmp_path / "pinned")  # restored
-    monkeypatch.setattr(recipes, "PINNED_DIR", str(tmp_path / "pinned"))
+    assert references.PINNED_DIR != str(tmp_path / "pinned")  # restored
+    monkeypatch.setattr(references, "PINNED_DIR", str(tmp_path / "pinned"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "data"))
     ds = _build("tiny", "medium")
     assert ds.storage.metadata[fp.FINGERPRINT_KEY]["sha256"] == json.load(open(os.path.join(folder, "reference.json")))[
@@ -280,7 +280,7 @@ def test_pin_behaviour_writes_files_that_build_to_their_reference(tmp_path, monk
     assert np.any(actions * 2**16 != np.round(actions * 2**16)) == (grid is None)
     if grid is not None:
         with pytest.raises(ValueError, match="act on a float64 grid .* there are none to record"):
-            recipes.record_rollouts(folder, "tiny")
+            pinning.record_rollouts(folder, "tiny")
 
 
 def test_a_sac_behaviour_on_the_float64_grid_takes_predict_s_stochastic_action():
@@ -379,7 +379,7 @@ def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env
     folder = tmp_path / "behaviour"
     folder.mkdir()
     np.savez_compressed(folder / "replay.npz", **compact)
-    recipe = recipes.EnvRecipe(env_id, 0, 0, 1, replay_actions_only=True)
+    recipe = references.EnvRecipe(env_id, 0, 0, 1, replay_actions_only=True)
     loaded = recipes.load_replay(str(folder), recipe)
     assert all(np.array_equal(loaded[k], replay[k]) for k in replay)
     np.savez_compressed(folder / "replay.npz", **{**compact, "sha256": np.array("0" * 64)})
@@ -403,7 +403,7 @@ def test_a_pinned_checkpoint_keeps_what_acting_needs(tmp_path):
     path = str(tmp_path / "behaviour.zip")
     model.save(path)
     before = os.path.getsize(path)
-    recipes.acting_only(path, SAC)
+    pinning.acting_only(path, SAC)
     assert os.path.getsize(path) < before / 2
     loaded = SAC.load(path, device="cpu")
     assert all(float(p.abs().max()) == 0.0 for p in loaded.policy.critic.parameters())
@@ -415,15 +415,15 @@ def test_a_pinned_checkpoint_keeps_what_acting_needs(tmp_path):
 
 
 def test_a_failed_reference_build_leaves_the_reference_as_it_was(tmp_path, monkeypatch):
-    shutil.copytree(os.path.join(recipes.PINNED_DIR, "pendulum"), tmp_path / "pendulum")
+    shutil.copytree(os.path.join(references.PINNED_DIR, "pendulum"), tmp_path / "pendulum")
     before = (tmp_path / "pendulum" / "reference.json").read_bytes()
 
     def broken(*args, **kwargs):
         raise RuntimeError("the build failed")
 
-    monkeypatch.setattr(recipes, "make_dataset", broken)
+    monkeypatch.setattr(pinning, "make_dataset", broken)
     with pytest.raises(RuntimeError, match="the build failed"):
-        recipes.write_reference("pendulum", str(tmp_path), verbose=0)
+        pinning.write_reference("pendulum", str(tmp_path), verbose=0)
     assert (tmp_path / "pendulum" / "reference.json").read_bytes() == before
 
 
@@ -433,9 +433,9 @@ def test_pin_script_refuses_to_record_rollouts_for_a_grid_env_and_leaves_its_fil
     import subprocess
     import sys
 
-    grid_env = next(env for env in PINNED if recipes.RECIPE_ENVS[env].action_grid_bits is not None)
+    grid_env = next(env for env in PINNED if references.RECIPE_ENVS[env].action_grid_bits is not None)
     out = tmp_path / "pinned"
-    shutil.copytree(recipes.pinned_folder(grid_env), out / grid_env)
+    shutil.copytree(references.pinned_folder(grid_env), out / grid_env)
     before = {name: (out / grid_env / name).read_bytes() for name in os.listdir(out / grid_env)}
     script = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "pin_recipes.py")
     done = subprocess.run([sys.executable, script, grid_env, "--record-rollouts", "--out", str(out)],

@@ -3,7 +3,8 @@
 from sb3_offline.datasets.collect import collect_dataset, rollout_episodes, write_dataset
 from sb3_offline.datasets.ids import load_offline_data, open_dataset, recover_env
 from sb3_offline.datasets.loading import DatasetError, DatasetNotFoundError, OfflineData, download_dataset, normalized_score
-from sb3_offline.datasets.recipes import RECIPE_ENVS, make_dataset, recipe_ids
+from sb3_offline.datasets.recipes import make_dataset
+from sb3_offline.datasets.references import RECIPE_ENVS, recipe_ids
 from sb3_offline.datasets.wrappers import (
     FlattenGoalObservation,
     VecFlattenGoalObservation,

@@ -5,7 +5,8 @@
 - published Minari datasets, fetched from Minari's server only when asked (``download=True``).
 
 :mod:`.loading` reads what is on disk and :mod:`.recipes` builds; neither resolves an id, so the import arrows of
-the package run one way: ids -> recipes -> collect -> loading.
+the package run one way: ids -> recipes -> collect -> loading -> references (the recipes' catalogue and their pinned
+reference scores).
 """
 
 from __future__ import annotations
@@ -24,15 +25,8 @@ from sb3_offline.datasets.loading import (
     open_stored,
     read_offline_data,
 )
-from sb3_offline.datasets.recipes import (
-    RECIPE_ENVS,
-    check_stored,
-    closest,
-    is_recipe_id,
-    make_dataset,
-    recipe_ids,
-    recipe_size,
-)
+from sb3_offline.datasets.recipes import make_dataset
+from sb3_offline.datasets.references import RECIPE_ENVS, check_stored, closest, is_recipe_id, recipe_ids, recipe_size
 
 
 def open_dataset(dataset: str | MinariDataset, build: bool = True, download: bool = False) -> MinariDataset:

@@ -20,6 +20,7 @@ from minari import MinariDataset
 
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, Fingerprinter
 from sb3_offline.datasets.layout import PackedLayout, channels_first, is_image_observation
+from sb3_offline.datasets.references import NAMESPACE, reference_scores
 from sb3_offline.datasets.wrappers import (
     flat_observation_space,
     flatten_keys,
@@ -389,10 +390,6 @@ def dataset_state(dataset_id: str) -> str:
 def dataset_exists(dataset_id: str) -> bool:
     """Whether ``dataset_id`` is on disk and its metadata reads, without reading every local dataset's metadata."""
     return dataset_state(dataset_id) == "ok"
-
-
-# This project's own datasets (its recipes) live under this namespace.
-NAMESPACE = "sb3-offline"
 
 
 def _fix_hint(dataset_id: str) -> str:
@@ -855,8 +852,6 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     :return: a float for a single return, an array otherwise.
     :raises DatasetError: the dataset has no reference scores, or equal ones.
     """
-    from sb3_offline.datasets.recipes import reference_scores  # (recipes builds on this module)
-
     # what get_normalized_score reads of a MinariDataset: its storage's metadata (and its id, for errors)
     def metadata_only(name: str | None, metadata: dict[str, Any]) -> Any:
         return SimpleNamespace(storage=SimpleNamespace(metadata=metadata), spec=SimpleNamespace(dataset_id=name))

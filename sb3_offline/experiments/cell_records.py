@@ -8,7 +8,7 @@ import json
 import os
 from typing import Any
 
-from sb3_offline.datasets.recipes import reference_sha256
+from sb3_offline.datasets.references import reference_sha256
 from sb3_offline.experiments.cell import Cell
 from sb3_offline.experiments.integrity import differing_arguments, recorded_arguments
 

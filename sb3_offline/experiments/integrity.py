@@ -12,7 +12,7 @@ from typing import Any
 
 from sb3_offline.datasets import load_offline_data, open_dataset
 from sb3_offline.datasets.loading import dataset_exists
-from sb3_offline.datasets.recipes import is_recipe_id
+from sb3_offline.datasets.references import is_recipe_id
 from sb3_offline.experiments.cell import Cell, described_arguments, finished
 from sb3_offline.experiments.store import evaluation_rule, read_cell_json, rerun_fix
 from sb3_offline.files import read_json

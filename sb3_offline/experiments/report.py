@@ -22,7 +22,7 @@ import shlex
 import sys
 from typing import Any
 
-from sb3_offline.datasets.recipes import reference_returns
+from sb3_offline.datasets.references import reference_returns
 from sb3_offline.experiments.cell import Cell, finished, yml_offline_steps
 from sb3_offline.experiments.cell_records import data_levels, moved_arguments_lines, off_reference_lines, times
 from sb3_offline.experiments.page_figures import remove_unshown, section_figures, selection_figures
