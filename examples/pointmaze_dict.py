@@ -21,7 +21,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_offline import IQL
 from sb3_offline.datasets import collect_dataset, load_offline_data, recover_env
-from sb3_offline.datasets.loading import dataset_exists
+from sb3_offline.datasets.on_disk import dataset_exists
 
 LOCAL_ID = "examples/pointmaze-umaze/random-v0"
 

@@ -216,7 +216,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     """``sb3-offline datasets``: a table of this project's recipes, the datasets on disk, and the published ids the
     packaged yml files have settings for (known without a network: nothing is downloaded)."""
     from sb3_offline.datasets.ids import known_datasets
-    from sb3_offline.datasets.loading import dataset_exists, datasets_root
+    from sb3_offline.datasets.on_disk import dataset_exists, datasets_root
     from sb3_offline.datasets.references import is_recipe_id
     from sb3_offline.hyperparams import yml_dataset_ids
 
@@ -475,7 +475,7 @@ def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams
 
 def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
     """``--plan``: the cells and their measured estimate, nothing run (see :mod:`sb3_offline.experiments.plan`)."""
-    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.datasets.on_disk import dataset_exists
     from sb3_offline.experiments.offline_to_online import SOURCE_FILE
     from sb3_offline.experiments.plan import plan, source_plan
 
@@ -809,7 +809,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run a command; a user error (bad file, id, key or value) prints one line on stderr and returns 2, a diverged
     training returns 1; ``--verbose 2`` shows the traceback instead."""
     from sb3_offline.common.checks import TrainingDivergedError
-    from sb3_offline.datasets.loading import DatasetError
+    from sb3_offline.datasets.checks import DatasetError
 
     words = list(sys.argv[1:] if argv is None else argv)
     zoo_only = [w for w in words if w.split("=")[0] in ZOO_ONLY]

@@ -13,7 +13,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from sb3_offline import AFU, CQL, EDAC, IQL, SACN, CalQL
 from sb3_offline.common.checks import TrainingDivergedError
 from sb3_offline.datasets import collect_dataset, load_offline_data, normalized_score
-from sb3_offline.datasets.loading import DatasetError
+from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.hyperparams import constructor_parameters
 from sb3_offline.registry import DECLARATIONS
 

@@ -218,7 +218,7 @@ class _Broken(gym.Wrapper):
 
 @pytest.mark.parametrize("field", ["rewards", "observations"])
 def test_collect_refuses_nan_or_inf_values_before_writing(minari_root, field):
-    from sb3_offline.datasets.loading import dataset_state
+    from sb3_offline.datasets.on_disk import dataset_state
 
     dataset_id = f"tests/toywalk/broken-{field}-v0"
     step = 2 if field == "rewards" else 3  # transition 2's reward, or the observation after 3 steps (transition 3's)
@@ -228,7 +228,7 @@ def test_collect_refuses_nan_or_inf_values_before_writing(minari_root, field):
 
 
 def test_collect_refuses_actions_outside_the_action_space_before_writing(minari_root):
-    from sb3_offline.datasets.loading import dataset_state
+    from sb3_offline.datasets.on_disk import dataset_state
 
     with pytest.raises(DatasetError, match=r"30 of 30 transitions .* outside the action space.*episode 0, step 0"):
         collect_dataset("tests/toywalk/wild-v0", "ToyWalk-v0", lambda obs: np.array([5.0], np.float32), n_steps=30)

@@ -9,8 +9,9 @@ from gymnasium import spaces
 from sb3_offline import IQL, DiscreteCQL
 from sb3_offline.common.buffers import OfflineReplayBufferSamples
 from sb3_offline.datasets import collect_dataset, load_offline_data
+from sb3_offline.datasets.checks import DatasetError, check_discrete_actions
 from sb3_offline.datasets.layout import PackedLayout
-from sb3_offline.datasets.loading import DatasetError, OfflineData, check_discrete_actions
+from sb3_offline.datasets.loading import OfflineData
 from sb3_offline.discrete import DiscreteBCQ, DiscreteIQL, DiscreteQRCQL
 
 
@@ -310,7 +311,7 @@ def test_discrete_estimates_and_spaces(cartpole_random):
     q = model.policy.q_net(th.as_tensor(data.observations)).detach().numpy()
     assert got["dataset_q"] == pytest.approx(np.mean(q[np.arange(len(q)), data.actions[:, 0].astype(int)]), rel=1e-5)
     with pytest.raises(DatasetError, match="starting at 1"):
-        from sb3_offline.datasets.loading import check_spaces
+        from sb3_offline.datasets.checks import check_spaces
 
         check_spaces(spaces.Box(-1, 1, (2,)), spaces.Discrete(3, start=1), "Env X", discrete=True)
 
@@ -468,7 +469,7 @@ def test_image_datasets_are_refused_where_they_cannot_train(atari_dataset):
         IQL("MlpPolicy", None, dataset=atari_dataset.id)
     with pytest.raises(ValueError, match="normalize_observations=True.*image observations"):
         DiscreteCQL("CnnPolicy", None, dataset=atari_dataset.id, normalize_observations=True)
-    from sb3_offline.datasets.loading import check_spaces
+    from sb3_offline.datasets.checks import check_spaces
 
     with pytest.raises(DatasetError, match=r"shape \(4, 4\).*uint8 images"):
         check_spaces(spaces.Box(0, 1, (4, 4), np.float32), spaces.Discrete(2), "X", discrete=True)

@@ -879,7 +879,7 @@ def test_checkpoints_that_finished_cells_supersede_are_removed_at_the_start(tmp_
 
 def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, capsys):
     """offline-to-online --env trains its sources (as long as a cell) only once the run folder is known to fit."""
-    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.datasets.on_disk import dataset_exists
 
     folder = tmp_path / "run"
     argv = ["experiment", "offline-to-online", "--env", "MountainCarContinuous-v0", "--algos", "iql", "--seeds", "1",
@@ -902,7 +902,7 @@ def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, 
      "--grid", "iql.expectle:0.7,0.9"],
 ])  # fmt: skip
 def test_a_misspelled_hyperparameter_is_refused_before_anything_runs(tmp_path, minari_root, capsys, words):
-    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.datasets.on_disk import dataset_exists
 
     argv = ["experiment", *words, "--algos", "iql", "--seeds", "1", "-f", str(tmp_path / "run"), "--jobs", "0"]
     assert main(argv) == 2
@@ -915,7 +915,8 @@ def test_a_misspelled_hyperparameter_is_refused_before_anything_runs(tmp_path, m
 def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_path, minari_root, monkeypatch, capsys):
     """The source's seeds and actions go into the run folder; in a datasets root without the source, the same command
     writes it again by playing them (the same sha256), and a changed action is detected, not trained on."""
-    from sb3_offline.datasets.loading import DatasetError, dataset_exists
+    from sb3_offline.datasets.checks import DatasetError
+    from sb3_offline.datasets.on_disk import dataset_exists
     from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source, replay_source, source_actions
     from sb3_offline.run import dataset_summary
 

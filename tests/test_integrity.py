@@ -51,7 +51,7 @@ def test_a_second_collection_of_one_id_is_refused_while_the_first_writes(writer_
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "This writer is refused: nothing was written" in err
-    from sb3_offline.datasets.loading import dataset_state
+    from sb3_offline.datasets.on_disk import dataset_state
 
     assert dataset_state("me/pend/x-v0") == "absent"  # the refused one wrote nothing
     first.kill()
@@ -87,7 +87,7 @@ def _edit_rewards(dataset_id: str, delta: float) -> str:
     """Add ``delta`` to every reward of a local dataset, in place in its hdf5 file (as h5py would by hand)."""
     import h5py
 
-    from sb3_offline.datasets.loading import dataset_folder
+    from sb3_offline.datasets.on_disk import dataset_folder
 
     path = os.path.join(dataset_folder(dataset_id), "data", "main_data.hdf5")
     with h5py.File(path, "r+") as f:
@@ -115,7 +115,8 @@ def test_the_fingerprint_is_computed_from_the_bytes_trained_on(minari_root):
 def test_a_pinned_recipe_whose_bytes_were_edited_is_refused(pendulum_medium, tmp_path, monkeypatch, capsys):
     import shutil
 
-    from sb3_offline.datasets.loading import DatasetError, dataset_folder
+    from sb3_offline.datasets.checks import DatasetError
+    from sb3_offline.datasets.on_disk import dataset_folder
 
     copy = tmp_path / "datasets"  # a copy of the session's pinned build, edited there (other tests read the original)
     shutil.copytree(dataset_folder(pendulum_medium.id), copy / pendulum_medium.id)
@@ -135,7 +136,7 @@ def test_a_damaged_source_file_is_called_damaged_not_blamed_on_the_env(tmp_path)
     """A bit flipped in an experiment's ``source.npz``: refused as a damaged file before anything is played."""
     import json
 
-    from sb3_offline.datasets.loading import DatasetError
+    from sb3_offline.datasets.checks import DatasetError
     from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source
 
     about = {"dataset": "experiments/pendulum/x-v0", "env_id": "Pendulum-v1", "sources": [], "description": "",

@@ -89,7 +89,8 @@ def test_the_recorded_collections_start_as_the_shipped_checkpoints_act(env_key):
 def test_a_pinned_recipe_not_built_here_scores_as_its_build_does(tmp_path, monkeypatch):
     """The results page normalizes a fresh clone's stored returns without building their datasets."""
     from sb3_offline.datasets import normalized_score
-    from sb3_offline.datasets.loading import DatasetError, dataset_exists
+    from sb3_offline.datasets.checks import DatasetError
+    from sb3_offline.datasets.on_disk import dataset_exists
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     dataset_id, returns = "sb3-offline/cartpole/medium-replay-v0", [20.0, 150.0, 500.0]
@@ -360,7 +361,7 @@ def test_a_behaviour_run_kept_as_its_actions_plays_back_to_its_replay_buffer(env
     import torch as th
     from stable_baselines3 import SAC
 
-    from sb3_offline.datasets.loading import DatasetError
+    from sb3_offline.datasets.checks import DatasetError
 
     th.set_num_threads(1)
     model = SAC("MlpPolicy", env_id, seed=3, learning_starts=50, policy_kwargs={"net_arch": [16]}, device="cpu")

@@ -36,8 +36,9 @@ from sb3_offline.datasets import (
     normalized_score,
     open_dataset,
 )
+from sb3_offline.datasets.checks import check_spaces
 from sb3_offline.datasets.collect import _datasets_path
-from sb3_offline.datasets.loading import check_spaces, dataset_folder
+from sb3_offline.datasets.on_disk import dataset_folder
 
 if "ToyGoal-v0" not in gym.registry:
     gym.register("ToyGoal-v0", entry_point="toy_env:ToyGoalEnv", max_episode_steps=50)

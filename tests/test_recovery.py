@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from sb3_offline.datasets import collect_dataset, load_offline_data
-from sb3_offline.datasets.loading import DatasetError, dataset_exists
+from sb3_offline.datasets.checks import DatasetError
+from sb3_offline.datasets.on_disk import dataset_exists
 from sb3_offline.edac import SACN
 from sb3_offline.files import atomic_open
 

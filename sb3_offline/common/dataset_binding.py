@@ -11,8 +11,9 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_offline.common.buffers import OfflineReplayBuffer
+from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.ids import load_offline_data
-from sb3_offline.datasets.loading import DatasetError, OfflineData
+from sb3_offline.datasets.loading import OfflineData
 from sb3_offline.datasets.wrappers import observation_leaves
 
 

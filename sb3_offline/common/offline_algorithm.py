@@ -27,7 +27,7 @@ from sb3_offline.common.dataset_binding import DatasetBinding, check_env_matches
 from sb3_offline.common.inference import Inference
 from sb3_offline.common.persistence import Persistence
 from sb3_offline.common.replica_layers import clip_grad_norm_per_replica
-from sb3_offline.datasets.loading import DatasetError, check_spaces
+from sb3_offline.datasets.checks import DatasetError, check_spaces
 from sb3_offline.datasets.wrappers import dict_observation_space, flatten_dict_env, flatten_observation
 
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")

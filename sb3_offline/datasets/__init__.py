@@ -1,8 +1,10 @@
 """Minari datasets in and out: loading into arrays, collecting from SB3 agents, D4RL-style recipes."""
 
+from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.collect import collect_dataset, rollout_episodes, write_dataset
 from sb3_offline.datasets.ids import load_offline_data, open_dataset, recover_env
-from sb3_offline.datasets.loading import DatasetError, DatasetNotFoundError, OfflineData, download_dataset, normalized_score
+from sb3_offline.datasets.loading import OfflineData, normalized_score
+from sb3_offline.datasets.on_disk import DatasetNotFoundError, download_dataset
 from sb3_offline.datasets.recipes import make_dataset
 from sb3_offline.datasets.references import RECIPE_ENVS, recipe_ids
 from sb3_offline.datasets.wrappers import (

@@ -20,16 +20,10 @@ from minari import MinariDataset
 from minari.data_collector import EpisodeBuffer
 from minari.namespace import list_local_namespaces
 
+from sb3_offline.datasets.checks import DatasetError, check_spaces
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, fingerprint
-from sb3_offline.datasets.loading import (
-    DatasetError,
-    check_episodes,
-    check_not_broken,
-    check_spaces,
-    dataset_folder,
-    dataset_state,
-    datasets_root,
-)
+from sb3_offline.datasets.loading import check_episodes
+from sb3_offline.datasets.on_disk import check_not_broken, dataset_folder, dataset_state, datasets_root
 from sb3_offline.files import InUseError, exclusive_use, fsync_path, temp_tag
 
 PolicyLike = Any  # "random", None, an SB3 BaseAlgorithm, or a callable obs -> action
@@ -483,7 +477,7 @@ def collect_dataset(
 
     The episodes go to Minari through its buffer API (``create_dataset_from_buffers``), not a per-step
     wrapper, so collection runs at the speed of the env and the policy. Episodes the loader would refuse (NaN or
-    inf values, actions outside the action space: see :func:`~sb3_offline.datasets.loading.check_transitions`) are
+    inf values, actions outside the action space: see :func:`~sb3_offline.datasets.checks.check_transitions`) are
     refused before anything is written.
 
     :param dataset_id: ``namespace/env/name-vN``; must not exist unless ``overwrite=True``.

@@ -16,15 +16,8 @@ from typing import Any
 import gymnasium as gym
 from minari import MinariDataset
 
-from sb3_offline.datasets.loading import (
-    OfflineData,
-    dataset_exists,
-    dataset_state,
-    list_local_ids,
-    local_datasets,
-    open_stored,
-    read_offline_data,
-)
+from sb3_offline.datasets.loading import OfflineData, read_offline_data
+from sb3_offline.datasets.on_disk import dataset_exists, dataset_state, list_local_ids, local_datasets, open_stored
 from sb3_offline.datasets.recipes import make_dataset
 from sb3_offline.datasets.references import RECIPE_ENVS, check_stored, closest, is_recipe_id, recipe_ids, recipe_size
 

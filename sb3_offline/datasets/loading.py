@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
-import json
 import os
-import shutil
-import socket
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -18,9 +14,18 @@ import numpy as np
 from gymnasium import spaces
 from minari import MinariDataset
 
+from sb3_offline.datasets.checks import DatasetError, check_spaces, check_transitions
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, Fingerprinter
 from sb3_offline.datasets.layout import PackedLayout, channels_first, is_image_observation
-from sb3_offline.datasets.references import NAMESPACE, reference_scores
+from sb3_offline.datasets.on_disk import (
+    corrupt_dataset_error,
+    dataset_exists,
+    dataset_folder,
+    dataset_state,
+    fix_hint,
+    open_stored,
+)
+from sb3_offline.datasets.references import reference_scores
 from sb3_offline.datasets.wrappers import (
     flat_observation_space,
     flatten_keys,
@@ -29,18 +34,6 @@ from sb3_offline.datasets.wrappers import (
     observation_leaves,
     text_leaves,
 )
-from sb3_offline.files import pid_alive, writer_pid
-
-
-class DatasetError(ValueError):
-    """A dataset that cannot be trained on: the message names the problem and the fix."""
-
-
-class DatasetNotFoundError(DatasetError, FileNotFoundError):
-    """A dataset id that is neither on disk nor one of this project's recipes."""
-
-
-FIELDS = ("observations", "actions", "rewards", "next_observations", "terminations", "truncations")
 
 
 @dataclass
@@ -162,379 +155,6 @@ def scale_actions(actions: np.ndarray, action_space: spaces.Space) -> np.ndarray
     actions -= 1.0
     np.clip(actions, -1.0, 1.0, out=actions)
     return actions
-
-
-# Out-of-bounds actions in a dataset: clipped with a warning up to this fraction of the transitions, refused above it
-# (and refused whatever their number when one lies farther outside than the width of the box: not a rounding slip).
-MAX_OUT_OF_BOUNDS_FRACTION = 0.01
-
-
-def _first_at(row: int, episode_ends: np.ndarray | None) -> str:
-    """`` (the first at episode k, step t)`` of a transition row, or nothing without the episode ends."""
-    if episode_ends is None:
-        return ""
-    k = int(np.searchsorted(episode_ends, row, side="right"))
-    return f" (the first at episode {k}, step {row - (int(episode_ends[k - 1]) if k else 0)})"
-
-
-def check_discrete_actions(actions: np.ndarray, action_space: spaces.Discrete, where: str,
-                           episode_ends: np.ndarray | None = None, fix: str = "Clean the actions.") -> int:
-    """Every action of a Discrete space is one of its ``n`` indices (``start`` .. ``start + n - 1``); refused
-    otherwise, naming the first. Returns 0 (nothing is clipped)."""
-    values = actions.reshape(len(actions), -1)[:, 0].astype(np.float64) - int(action_space.start)
-    bad = (values != np.round(values)) | (values < 0) | (values >= action_space.n)
-    if bad.any():
-        first = int(np.argmax(bad))
-        raise DatasetError(
-            f"{where}: {int(bad.sum())} of {len(actions)} transitions have actions that are not indices of "
-            f"{action_space}, e.g. {actions.reshape(len(actions), -1)[first, 0]!r}{_first_at(first, episode_ends)}. {fix}"
-        )
-    return 0
-
-
-def check_action_bounds(
-    actions: np.ndarray,
-    action_space: spaces.Space,
-    where: str,
-    episode_ends: np.ndarray | None = None,
-    fix: str = "Clean the actions (or fix the dataset's action space).",
-) -> int:
-    """Count the actions outside the action space (beyond a 1e-5 relative tolerance); warn or refuse.
-
-    :param episode_ends: the transitions' episode ends (see :class:`OfflineData`): the message then names the
-        episode and step of the first action out of bounds.
-    :return: the number of transitions whose action is out of bounds (they are clipped when scaled).
-    :raises DatasetError: more than :data:`MAX_OUT_OF_BOUNDS_FRACTION` of them, or one farther outside than the
-        box's width.
-    """
-    if isinstance(action_space, spaces.Discrete):
-        return check_discrete_actions(actions, action_space, where, episode_ends, fix)
-    low = action_space.low.astype(np.float64)
-    high = action_space.high.astype(np.float64)
-    width = np.where(high > low, high - low, 1.0)  # a zero-width dimension: compared in absolute terms
-    count, largest, worst_ratio, first = 0, 0.0, 0.0, None
-    for i in range(0, len(actions), 65536):
-        block = actions[i : i + 65536].astype(np.float64)
-        over = np.maximum(block - high, low - block)
-        out = over > 1e-5 * width
-        rows = out.any(axis=1)
-        count += int(rows.sum())
-        if out.any():
-            largest = max(largest, float(over[out].max()))
-            worst_ratio = max(worst_ratio, float((over / width).max()))
-            first = i + int(np.argmax(rows)) if first is None else first
-    if count == 0:
-        return 0
-    fraction = count / len(actions)
-    message = (
-        f"{where}: {count} of {len(actions)} transitions ({fraction:.2%}) have actions outside the action space "
-        f"[{np.round(low, 4).tolist()}, {np.round(high, 4).tolist()}], by up to {largest:.4g}{_first_at(first, episode_ends)}"
-    )
-    if fraction > MAX_OUT_OF_BOUNDS_FRACTION or worst_ratio > 1.0:
-        raise DatasetError(
-            f"{message}. Refused: more than {MAX_OUT_OF_BOUNDS_FRACTION:.0%} of the transitions, or an action farther "
-            f"outside than the width of the box, is not rounding. {fix}"
-        )
-    warnings.warn(f"{message}; they are clipped to the bounds when loaded.", stacklevel=4)
-    return count
-
-
-def check_transitions(
-    packed: np.ndarray,
-    episode_ends: np.ndarray,
-    observation_space: spaces.Box,
-    action_space: spaces.Box,
-    where: str,
-    fix: str | None = None,
-) -> int:
-    """The rule a dataset's transitions must pass, applied when one is loaded (:func:`read_offline_data`) and
-    before one is collected is written (:func:`check_episodes`): every value of :data:`FIELDS` finite, then the
-    actions within the action space (:func:`check_action_bounds`: a few near misses are clipped, with a warning).
-
-    :param packed: the transitions in the packed layout (see :func:`pack_episodes`), actions not yet scaled.
-    :param observation_space: the flat observation Box.
-    :param fix: what to do, at the end of an error (default: clean the dataset).
-    :return: the number of transitions whose action is out of bounds (clipped when loaded).
-    :raises DatasetError: naming the field, the count of bad values and the episode and step of the first.
-    """
-    layout = PackedLayout.of(observation_space, action_space)
-    arrays = layout.fields(packed)
-    stored = layout.slices["mc_returns"].start  # the columns before the MC returns, which the buffer fills later
-    n = len(packed)
-    # Checked in blocks (a mask of the whole array would cost a byte per value); counted per field only on failure.
-    if not all(np.isfinite(packed[i : i + 65536, :stored]).all() for i in range(0, n, 65536)):
-        for name in FIELDS:
-            finite = np.isfinite(arrays[name])
-            bad = int(finite.size - np.count_nonzero(finite))
-            if bad:
-                first = int(np.argmin(finite.reshape(n, -1).all(axis=1)))
-                raise DatasetError(
-                    f"{where}: field {name!r} holds {bad} NaN or inf values{_first_at(first, episode_ends)}; "
-                    f"{fix or 'clean the dataset first.'}"
-                )
-    if fix is None:
-        return check_action_bounds(arrays["actions"], action_space, where, episode_ends)
-    return check_action_bounds(arrays["actions"], action_space, where, episode_ends, fix[:1].upper() + fix[1:])
-
-
-def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, where: str, discrete: bool = False) -> None:
-    """Refuse the spaces this project does not support yet, with the reason; ``discrete``: Discrete actions are
-    supported (datasets, and the discrete-action algorithms), otherwise refused with a pointer to those.
-
-    ``Dict`` observations are accepted when every entry is a Box, a Discrete or a Text: they are flattened (see
-    :mod:`sb3_offline.datasets.wrappers`: Box entries raveled, Discrete ones one-hot, Text ones left out) and the flat
-    Box is checked like any other.
-    """
-    if isinstance(observation_space, spaces.Dict):
-        try:
-            leaves = observation_leaves(observation_space)
-        except ValueError as e:
-            raise DatasetError(f"{where} has Dict observations that cannot be flattened: {e}") from e
-        if not leaves:
-            raise DatasetError(f"{where} has Dict observations with no entry to train on ({observation_space}).")
-        observation_space = flat_observation_space(observation_space)
-    if isinstance(observation_space, spaces.Tuple):
-        raise DatasetError(
-            f"{where} has Tuple observations: only Box (and Dict, flattened) observations are supported yet. "
-            "Flatten them (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
-        )
-    if not isinstance(observation_space, spaces.Box):
-        raise DatasetError(f"{where} has {observation_space} observations: only Box observations are supported yet.")
-    if is_image_observation(observation_space):
-        if not discrete:
-            raise DatasetError(
-                f"{where} has image observations {observation_space}: the discrete-action algorithms take them (their "
-                "CnnPolicy, as SB3's DQN); this algorithm's networks take flat (1-D) observations."
-            )
-    elif len(observation_space.shape) != 1:
-        raise DatasetError(
-            f"{where} has observations of shape {observation_space.shape}: only flat (1-D) Box observations, Dict ones "
-            "(flattened) and uint8 images (a Box of 3 dimensions, bounds 0 and 255: Atari's frames) are supported. "
-            "Flatten other ones (gymnasium.wrappers.FlattenObservation) before collecting the dataset."
-        )
-    if isinstance(action_space, spaces.Discrete):
-        if int(action_space.start) != 0:
-            raise DatasetError(
-                f"{where} has Discrete actions starting at {action_space.start} ({action_space}): only Discrete spaces "
-                "from 0 are supported yet (SB3's DQN assumes them)."
-            )
-        if not discrete:
-            raise DatasetError(
-                f"{where} has Discrete actions ({action_space}): this algorithm takes continuous Box actions; for "
-                "Discrete ones use DiscreteCQL (sb3_offline.discrete)."
-            )
-        return
-    if not isinstance(action_space, spaces.Box):
-        raise DatasetError(
-            f"{where} has {type(action_space).__name__} actions ({action_space}): only Box and Discrete actions "
-            "are supported yet."
-        )
-    if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
-        raise DatasetError(f"{where} has an unbounded action space {action_space}: actions cannot be scaled to [-1, 1].")
-
-
-def list_local_ids() -> list[str]:
-    return sorted(minari.list_local_datasets().keys())
-
-
-def local_datasets() -> dict[str, dict[str, Any]]:
-    """The datasets on disk, by id: ``env`` (its env id, if recorded), ``transitions`` and ``episodes`` (from their
-    metadata; no data read)."""
-    out = {}
-    for dataset_id, metadata in sorted(minari.list_local_datasets().items()):
-        spec = metadata.get("env_spec")
-        env = getattr(spec, "id", None)
-        if env is None and isinstance(spec, str):
-            with contextlib.suppress(ValueError, TypeError):
-                env = json.loads(spec).get("id")
-        out[dataset_id] = {"env": env, "transitions": metadata.get("total_steps"), "episodes": metadata.get("total_episodes")}
-    return out
-
-
-def datasets_root() -> str:
-    return os.environ.get("MINARI_DATASETS_PATH", os.path.join(os.path.expanduser("~"), ".minari", "datasets"))
-
-
-def dataset_folder(dataset_id: str) -> str:
-    return os.path.join(datasets_root(), dataset_id)
-
-
-def _metadata_problem(dataset_id: str) -> str | None:
-    """Why the dataset's ``metadata.json`` cannot be read, or ``None`` when it reads as a JSON object."""
-    path = os.path.join(dataset_folder(dataset_id), "data", "metadata.json")
-    try:
-        with open(path) as f:
-            content = json.load(f)
-    except FileNotFoundError:
-        return f"{path} is missing"
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        return f"{path} is not valid JSON ({e})"
-    if not isinstance(content, dict):
-        return f"{path} does not hold a JSON object"
-    return None
-
-
-def _holds_files(folder: str) -> bool:
-    return any(files for _, _, files in os.walk(folder))
-
-
-def dataset_state(dataset_id: str) -> str:
-    """``"absent"`` (no folder, or one without any file), ``"ok"`` (its metadata reads) or ``"broken"``."""
-    recover_interrupted_writes()
-    folder = dataset_folder(dataset_id)
-    if not os.path.isdir(folder) or not _holds_files(folder):
-        return "absent"
-    return "ok" if _metadata_problem(dataset_id) is None else "broken"
-
-
-def dataset_exists(dataset_id: str) -> bool:
-    """Whether ``dataset_id`` is on disk and its metadata reads, without reading every local dataset's metadata."""
-    return dataset_state(dataset_id) == "ok"
-
-
-def _fix_hint(dataset_id: str) -> str:
-    if dataset_id.startswith(f"{NAMESPACE}/"):
-        return (
-            f"rebuild it with make_dataset({dataset_id!r}, overwrite=True) or "
-            f"`sb3-offline collect --recipe --dataset-id {dataset_id} --overwrite`"
-        )
-    if dataset_id.split("/")[0] in ("mujoco", "D4RL", "minigrid", "atari"):
-        return f"download it again where a network is available: `minari download {dataset_id} --force`"
-    return "collect it again with overwrite=True (or `sb3-offline collect ... --overwrite`), or delete the folder"
-
-
-def corrupt_dataset_error(dataset_id: str, problem: str) -> DatasetError:
-    """The error of a dataset whose files are damaged: the id, the file and what to do."""
-    return DatasetError(
-        f"Dataset {dataset_id!r} at {dataset_folder(dataset_id)} cannot be read: {problem}. To fix it, "
-        f"{_fix_hint(dataset_id)}."
-    )
-
-
-def check_not_broken(dataset_id: str, overwrite: bool, state: str | None = None) -> None:
-    """Refuse to write over a folder that holds data but does not load, unless ``overwrite``."""
-    if not overwrite and (state or dataset_state(dataset_id)) == "broken":
-        raise DatasetError(
-            f"Dataset folder {dataset_folder(dataset_id)} holds files but does not load "
-            f"({_metadata_problem(dataset_id)}): it is kept as it is. Pass overwrite=True to replace it, or move it away."
-        )
-
-
-def recover_interrupted_writes() -> list[str]:
-    """Clean the temporary folders of dataset writers that died (see ``write_dataset``).
-
-    A writer killed between moving the old dataset aside and moving the new one in left the old one in its temporary
-    folder: it is moved back when its place is still empty. Returns the ids restored.
-    """
-    root = datasets_root()
-    restored = []
-    try:
-        entries = os.listdir(root)
-    except (FileNotFoundError, NotADirectoryError):
-        return restored
-    for entry in entries:
-        pid = writer_pid(entry)
-        if not entry.startswith(".tmp-") or pid is None or pid_alive(pid):
-            continue
-        tmp = os.path.join(root, entry)
-        replaced = os.path.join(tmp, "replaced")
-        try:
-            with open(os.path.join(tmp, "target.json")) as f:
-                target = json.load(f)["dataset_id"]
-            if os.path.isdir(replaced) and not os.path.exists(dataset_folder(target)):
-                os.replace(replaced, dataset_folder(target))
-                restored.append(target)
-        except (OSError, ValueError, KeyError, TypeError) as e:
-            if os.path.isdir(replaced):
-                warnings.warn(f"{tmp} holds a dataset a killed writer moved aside; it could not be put back ({e}).")
-                continue
-        shutil.rmtree(tmp, ignore_errors=True)
-    return restored
-
-
-# Exceptions of the HTTP stacks Minari's remotes use (requests, urllib3, httpx, huggingface_hub, google-cloud): a
-# failure of one of them during a download means the server could not be reached (or answered with an error).
-_NETWORK_ERROR_NAMES = frozenset(
-    {
-        "ConnectError", "ConnectTimeout", "ConnectionError", "HTTPError", "HTTPException", "HTTPStatusError",
-        "MaxRetryError", "NetworkError", "NewConnectionError", "ProtocolError", "ProxyError", "ReadTimeout",
-        "RemoteDisconnected", "RequestError", "RequestException", "RetryError", "SSLError", "Timeout",
-        "TimeoutException", "TransportError", "URLError", "OfflineModeIsEnabled",
-    }
-)
-_NETWORK_MODULES = frozenset({"requests", "urllib3", "httpx", "httpx2", "httpcore", "huggingface_hub", "google", "aiohttp"})
-
-
-def is_network_error(error: BaseException) -> bool:
-    """Whether an exception (or one it was raised from) is a failure to reach or hear from a server."""
-    seen = set()
-    while error is not None and id(error) not in seen:
-        seen.add(id(error))
-        if isinstance(error, (ConnectionError, TimeoutError, socket.gaierror, socket.herror)):
-            return True
-        if type(error).__module__.split(".")[0] in _NETWORK_MODULES:
-            return True
-        if any(cls.__name__ in _NETWORK_ERROR_NAMES for cls in type(error).__mro__):
-            return True
-        error = error.__cause__ or error.__context__
-    return False
-
-
-def download_dataset(dataset_id: str) -> MinariDataset:
-    """Fetch ``dataset_id`` from Minari's server into ``MINARI_DATASETS_PATH`` (``minari.load_dataset(id,
-    download=True)``) and open it.
-
-    :raises DatasetError: the server could not be reached (what to do instead: copy the dataset folder into
-        ``MINARI_DATASETS_PATH``, or run ``minari download <id>`` where a network is available), or Minari refused
-        the id (not on the server, or no version compatible with the installed Minari).
-    """
-    try:
-        return minari.load_dataset(dataset_id, download=True)
-    except Exception as e:
-        root = datasets_root()
-        if is_network_error(e):
-            raise DatasetError(
-                f"Dataset {dataset_id!r} is not on disk under {root} and Minari's server could not be reached to "
-                f"download it ({type(e).__name__}: {e}). To get it: on a machine with a network run "
-                f"`minari download {dataset_id}`, then copy its folder (<datasets root>/{dataset_id}) into "
-                f"MINARI_DATASETS_PATH here ({os.path.join(root, dataset_id)}); or point MINARI_DATASETS_PATH at a "
-                "folder that already holds it."
-            ) from e
-        if isinstance(e, ValueError):  # Minari's refusals: unknown id, no compatible version
-            raise DatasetNotFoundError(f"Dataset {dataset_id!r} could not be downloaded: {e}") from e
-        raise
-
-
-def open_stored(dataset: str | MinariDataset, download: bool = False, missing_hint: str = "") -> MinariDataset:
-    """A :class:`MinariDataset` that is on disk (or, with ``download``, fetched from Minari's server), or as given.
-    Builds nothing: ids are resolved, recipes included, by :func:`sb3_offline.datasets.ids.open_dataset`.
-
-    :param missing_hint: a line added to the error for an id that is not on disk (the resolver names its recipes).
-    """
-    if isinstance(dataset, MinariDataset):
-        return dataset
-    if not isinstance(dataset, str):
-        raise TypeError(f"dataset must be a Minari dataset id or a MinariDataset, not {type(dataset).__name__}")
-    state = dataset_state(dataset)
-    if state == "broken":
-        raise corrupt_dataset_error(dataset, _metadata_problem(dataset) or "its metadata does not read")
-    if state == "absent":
-        if download:
-            return download_dataset(dataset)
-        local = list_local_ids()
-        listed = ", ".join(local) if len(local) <= 5 else f"{len(local)} datasets"  # more: the hint names the nearest
-        raise DatasetNotFoundError(
-            f"Dataset {dataset!r} is not on disk under {datasets_root()}.\n"
-            f"Local datasets: {listed or '(none)'}.\n"
-            + (f"{missing_hint}\n" if missing_hint else "")
-            + "Make your own with `sb3_offline.datasets.collect_dataset(...)` or `sb3-offline collect`, "
-            "or fetch a published one where a network is available with `minari download <id>` "
-            "(or load it with download=True)."
-        )
-    try:
-        return minari.load_dataset(dataset, download=False)
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:  # Minari's errors on damaged files
-        raise corrupt_dataset_error(dataset, f"{type(e).__name__}: {e}") from e
 
 
 _EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
@@ -833,7 +453,7 @@ def _changed_since_written(ds: MinariDataset, recorded: str, computed: str) -> N
                f"{computed[:16]}..., its metadata records {recorded[:16]}... (the file was changed after it was "
                "written)")  # fmt: skip
     if ds.storage.metadata.get("sb3_offline_behaviour") == "pinned":
-        raise DatasetError(f"{problem}. A pinned recipe must be its reference's bytes: {_fix_hint(ds.id)}.")
+        raise DatasetError(f"{problem}. A pinned recipe must be its reference's bytes: {fix_hint(ds.id)}.")
     warnings.warn(f"{problem}; results record the bytes read ({computed[:16]}...).", stacklevel=3)
 
 

@@ -50,8 +50,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_offline.datasets import fingerprint as fingerprints
+from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.collect import float64_gridded_sac, mean_return, rollout_episodes, write_dataset, writing
-from sb3_offline.datasets.loading import DatasetError, check_not_broken, dataset_exists, datasets_root
+from sb3_offline.datasets.on_disk import check_not_broken, dataset_exists, datasets_root
 from sb3_offline.datasets.references import (
     NAMESPACE,
     POLICY_KINDS,

@@ -11,7 +11,7 @@ from dataclasses import asdict, replace
 from typing import Any
 
 from sb3_offline.datasets import load_offline_data, open_dataset
-from sb3_offline.datasets.loading import dataset_exists
+from sb3_offline.datasets.on_disk import dataset_exists
 from sb3_offline.datasets.references import is_recipe_id
 from sb3_offline.experiments.cell import Cell, described_arguments, finished
 from sb3_offline.experiments.store import evaluation_rule, read_cell_json, rerun_fix

@@ -26,7 +26,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_offline.common.callbacks import OnTimesteps
 from sb3_offline.datasets import collect, rollout_episodes
-from sb3_offline.datasets.loading import DatasetError, dataset_exists, open_stored
+from sb3_offline.datasets.checks import DatasetError
+from sb3_offline.datasets.on_disk import dataset_exists, open_stored
 from sb3_offline.experiments.scheduling import worker_pool
 from sb3_offline.experiments.study import study_hyperparams
 from sb3_offline.files import atomic_open
@@ -169,7 +170,7 @@ def check_source_file(path: str) -> None:
 
 def replay_source(path: str) -> str:
     """Write the source dataset that ``path`` (:func:`save_source`) describes, by playing its actions again from each
-    episode's seed; returns its id. Raises :class:`~sb3_offline.datasets.loading.DatasetError` when an episode ends
+    episode's seed; returns its id. Raises :class:`~sb3_offline.datasets.checks.DatasetError` when an episode ends
     at another step than it did, or the dataset written is not the original's bytes (this machine's env computes
     otherwise)."""
     check_source_file(path)

@@ -28,7 +28,7 @@ import numpy as np
 import torch as th
 
 from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
-from sb3_offline.datasets.loading import dataset_exists
+from sb3_offline.datasets.on_disk import dataset_exists
 from sb3_offline.experiments.cell import Cell, finished, model_arguments
 from sb3_offline.experiments.integrity import check_same_cells
 from sb3_offline.experiments.scheduling import rate_key, seconds_per_step, seed_groups

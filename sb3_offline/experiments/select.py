@@ -29,7 +29,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_offline.common.dataset_binding import choose_validation_episodes
 from sb3_offline.datasets import load_offline_data
-from sb3_offline.datasets.loading import dataset_exists, normalized_score
+from sb3_offline.datasets.loading import normalized_score
+from sb3_offline.datasets.on_disk import dataset_exists
 from sb3_offline.experiments.cell import Cell, finished
 from sb3_offline.experiments.figures import pyplot, save, write_csv
 from sb3_offline.experiments.metrics import mean_intervals

@@ -27,9 +27,11 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_offline import hyperparams
 from sb3_offline.common.callbacks import OnTimesteps
+from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
 from sb3_offline.datasets.ids import recover_env
-from sb3_offline.datasets.loading import DatasetError, normalized_score, open_stored
+from sb3_offline.datasets.loading import normalized_score
+from sb3_offline.datasets.on_disk import open_stored
 from sb3_offline.registry import EVAL_RULES, EVAL_SEED, EVAL_SEED_OFFSET, algo_class, int_steps
 
 

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 from sb3_offline.common.callbacks import OnTimesteps
 from sb3_offline.common.checks import VEC_NORMALIZE_FIX, check_hyperparameters
 from sb3_offline.datasets.ids import load_offline_data, open_dataset
-from sb3_offline.datasets.loading import dataset_exists
+from sb3_offline.datasets.on_disk import dataset_exists
 from sb3_offline.datasets.references import RECIPE_ENVS, is_recipe_id, parse_recipe_id
 from sb3_offline.registry import algo_class, declaration, names
 from sb3_offline.run import (
