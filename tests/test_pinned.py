@@ -292,7 +292,7 @@ def test_a_sac_behaviour_on_the_float64_grid_takes_predict_s_stochastic_action()
     import torch as th
     from stable_baselines3 import SAC
 
-    from sb3_offline.datasets.collect import float64_gridded_sac
+    from sb3_offline.datasets.actors import float64_gridded_sac
 
     th.set_num_threads(1)
     model = SAC("MlpPolicy", "Pendulum-v1", seed=0, policy_kwargs={"net_arch": [32, 32]}, device="cpu")
@@ -329,7 +329,7 @@ def test_a_dqn_behaviour_takes_its_greedy_action_from_float64_q_values():
     import torch as th
     from stable_baselines3 import DQN
 
-    from sb3_offline.datasets.collect import make_actor
+    from sb3_offline.datasets.actors import make_actor
 
     env = gym.make("CartPole-v1")
     model = DQN("MlpPolicy", env, policy_kwargs={"net_arch": []}, seed=0)

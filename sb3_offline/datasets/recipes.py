@@ -23,7 +23,7 @@ float32 arithmetic rounds differently on another processor, and a rounding in an
 (MountainCar's medium collection, rolled out from the checkpoint on another machine, gave other bytes: over the same
 108 episodes a mean return of 1.10 against the reference's 0.13). HalfCheetah's 2 x 200k actions would take 8.5 MB, so
 its collections act instead with the checkpoint's action computed in float64 and rounded to a grid of 2**-16
-(``EnvRecipe.action_grid_bits``, :func:`~sb3_offline.datasets.collect.float64_gridded_sac`), which processors agree
+(``EnvRecipe.action_grid_bits``, :func:`~sb3_offline.datasets.actors.float64_gridded_sac`), which processors agree
 on. The build is checked against the reference, and a warning names both when they differ.
 ``make_dataset(..., train_behaviour=True)`` (or another seed) trains the behaviour locally instead. A dataset's
 metadata says which (``sb3_offline_behaviour``: ``"pinned"`` or ``"trained locally"``). A trained behaviour is
@@ -50,8 +50,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_offline.datasets import fingerprint as fingerprints
+from sb3_offline.datasets.actors import float64_gridded_sac
 from sb3_offline.datasets.checks import DatasetError
-from sb3_offline.datasets.collect import float64_gridded_sac, mean_return, rollout_episodes, write_dataset, writing
+from sb3_offline.datasets.collect import mean_return, rollout_episodes, write_dataset, writing
 from sb3_offline.datasets.on_disk import check_not_broken, dataset_exists, datasets_root
 from sb3_offline.datasets.references import (
     NAMESPACE,

@@ -49,7 +49,7 @@ class EnvRecipe:
     # files too large (HalfCheetah: 17 floats of observation twice per step against 6 of action).
     replay_actions_only: bool = False
     # The medium and expert collections act with the SAC checkpoint's action computed in float64 and rounded to a
-    # multiple of 2**-action_grid_bits (``collect.float64_gridded_sac``), so that every processor computes the same
+    # multiple of 2**-action_grid_bits (``actors.float64_gridded_sac``), so that every processor computes the same
     # actions and no recorded actions need shipping (``rollouts.npz``; HalfCheetah's would be 8.5 MB). ``None``: the
     # checkpoint acts through ``predict`` and the pinned builds play the recorded actions again.
     action_grid_bits: int | None = None
