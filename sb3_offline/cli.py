@@ -5,20 +5,44 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import json
 import os
 import re
+import shlex
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+import stable_baselines3
+from gymnasium import spaces
+from stable_baselines3.common.evaluation import evaluate_policy
 
+from sb3_offline.common.checks import TrainingDivergedError
+from sb3_offline.common.inference import EXPORT_FORMATS, check_export
+from sb3_offline.datasets import collect_dataset, load_offline_data, make_dataset
+from sb3_offline.datasets.checks import DatasetError
+from sb3_offline.datasets.collect import check_can_write, check_dataset_id, check_reference_scores
+from sb3_offline.datasets.ids import known_datasets
+from sb3_offline.datasets.on_disk import dataset_exists, datasets_root
+from sb3_offline.datasets.references import is_recipe_id, parse_recipe_id
+from sb3_offline.experiments.cell import Cell, model_class, yml_offline_steps
+from sb3_offline.experiments.integrity import check_same_cells
+from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source, source_dataset_id
+from sb3_offline.experiments.plan import plan, source_plan
+from sb3_offline.experiments.plots import plot_run
+from sb3_offline.experiments.report import folder_results, write_page
+from sb3_offline.experiments.runner import run_experiment
+from sb3_offline.experiments.scheduling import interrupts_end_workers
+from sb3_offline.experiments.select import plot_selection, select_cells, selection_results, variant_label
+from sb3_offline.experiments.store import DRAIN_FILE, LOCK_FILE
+from sb3_offline.experiments.study import study_hyperparams
+from sb3_offline.files import Drained, InUseError, exclusive_use
+from sb3_offline.hyperparams import check_names, yml_dataset_ids
+from sb3_offline.hyperparams.safe_eval import parse_kwargs
 from sb3_offline.registry import DECLARATIONS, EVAL_SEED, SB3_ALGOS, algo_class, names
-from sb3_offline.run import make_env
-from sb3_offline.run.train import check_device, check_model_path, env_id_of
-
-if TYPE_CHECKING:
-    pass
+from sb3_offline.run import FixedStarts, hyperparams_for, make_env, normalized
+from sb3_offline.run.train import TrainOptions, check_device, check_model_path, env_id_of, train
 
 # RL Zoo's train options that belong to its Optuna search: `sb3-offline train` points to python -m sb3_offline.zoo.train.
 ZOO_ONLY = ("-optimize", "--optimize-hyperparameters", "--trial-id", "--storage", "--study-name", "--n-trials",
@@ -89,8 +113,6 @@ class CLIError(ValueError):
 
 def cmd_train(args: argparse.Namespace) -> int:
     """``sb3-offline train``: :func:`sb3_offline.run.train.train` with the command's options, and its summary."""
-    from sb3_offline.run.train import TrainOptions, train
-
     options = TrainOptions.from_namespace(args)
     try:
         summary, interrupted = train(options)
@@ -109,14 +131,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
-    from sb3_offline.datasets import collect_dataset, make_dataset
-    from sb3_offline.datasets.collect import check_can_write, check_reference_scores
-
     # Everything is checked before the policy is loaded or a step is taken.
     if args.recipe:  # an existing recipe dataset is returned as it is
-        from sb3_offline.datasets.collect import check_dataset_id
-        from sb3_offline.datasets.references import parse_recipe_id
-
         parse_recipe_id(args.dataset_id)
         check_dataset_id(args.dataset_id)
         ds = make_dataset(args.dataset_id, seed=args.seed, overwrite=args.overwrite)
@@ -127,8 +143,6 @@ def cmd_collect(args: argparse.Namespace) -> int:
         check_reference_scores(args.ref_min_score, args.ref_max_score)
         policy: Any = "random"
         if args.policy and args.policy != "random":
-            import stable_baselines3
-
             check_model_path(args.policy, "--policy")
             name = args.policy_algo
             cls = algo_class(name) if name in DECLARATIONS else getattr(stable_baselines3, name.upper(), None)
@@ -147,9 +161,6 @@ def cmd_collect(args: argparse.Namespace) -> int:
             ref_max_score=args.ref_max_score,
             overwrite=args.overwrite,
         )
-    from sb3_offline.datasets import load_offline_data
-    from sb3_offline.run import normalized
-
     data = load_offline_data(ds)
     mean = float(data.episode_returns().mean())
     score = normalized(data, mean)
@@ -161,10 +172,6 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from stable_baselines3.common.evaluation import evaluate_policy
-
-    from sb3_offline.run import FixedStarts, normalized
-
     cls = algo_class(args.algo, sb3=False)
     check_device(args.device)
     check_model_path(args.model, "--model")
@@ -188,10 +195,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     """``sb3-offline export``: the model's deterministic policy as a TorchScript or ONNX file, checked against
     ``predict(deterministic=True)`` on observations drawn from its observation space."""
-    from gymnasium import spaces
-
-    from sb3_offline.common.inference import EXPORT_FORMATS, check_export
-
     cls = algo_class(args.algo, sb3=False)
     check_model_path(args.model, "--model")
     model = cls.load(args.model, device="cpu")
@@ -215,11 +218,6 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_datasets(args: argparse.Namespace) -> int:
     """``sb3-offline datasets``: a table of this project's recipes, the datasets on disk, and the published ids the
     packaged yml files have settings for (known without a network: nothing is downloaded)."""
-    from sb3_offline.datasets.ids import known_datasets
-    from sb3_offline.datasets.on_disk import dataset_exists, datasets_root
-    from sb3_offline.datasets.references import is_recipe_id
-    from sb3_offline.hyperparams import yml_dataset_ids
-
     rows = known_datasets()
     known = {row["id"] for row in rows}
     rows += [{"id": dataset_id, "source": "published", "env": None, "transitions": None, "episodes": None,
@@ -248,9 +246,6 @@ def cmd_datasets(args: argparse.Namespace) -> int:
 def _check_hyperparam_names(protocol: str, algos: list[str], hyperparams: dict[str, Any], ablations: list) -> None:
     """A misspelled -params or --ablate key, refused before anything runs (not at the first cell's build, perhaps
     hours later)."""
-    from sb3_offline.experiments.cell import Cell, model_class
-    from sb3_offline.hyperparams import check_names
-
     for algo in algos:
         cls = model_class(Cell(protocol, algo, 0, 0))
         check_names(cls, hyperparams, "-params")
@@ -286,9 +281,6 @@ LACKS = {"offline": "does not train on a dataset", "online": "does not train onl
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    from sb3_offline.experiments.cell import Cell
-    from sb3_offline.experiments.runner import run_experiment
-
     _experiment_extras()
     for name in args.algos:
         if name not in DECLARATIONS and name not in SB3_ALGOS:
@@ -322,8 +314,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                 schedules[(algo, target)] = _o2o_schedule(algo, target, args, hyperparams)
         targets, key = args.datasets, "dataset"
     elif args.protocol == "offline-to-online":
-        from sb3_offline.experiments.offline_to_online import source_dataset_id
-
         if args.env is None or args.offline_steps is None or args.online_steps is None:
             raise CLIError("give --env, --offline-steps and --online-steps (the source runs' env and the schedule), "
                            "or --datasets to train on datasets of your own")  # fmt: skip
@@ -339,8 +329,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     else:
         targets = args.datasets if args.protocol == "offline" else [args.env]
         key = "dataset" if args.protocol == "offline" else "env"
-    from sb3_offline.experiments.study import study_hyperparams
-
     def algo_hyperparams(algo: str, target: str) -> dict[str, Any]:
         own = {**hyperparams, "offline_steps": schedules[(algo, target)][0]} if (algo, target) in schedules else hyperparams
         if args.protocol == "offline" or not args.study_hyperparams:
@@ -351,8 +339,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         if (algo, target) in schedules:
             return sum(schedules[(algo, target)])
         if args.protocol == "offline" and args.steps is None:
-            from sb3_offline.experiments.cell import yml_offline_steps
-
             return int(hyperparams["offline_steps"]) if "offline_steps" in hyperparams else yml_offline_steps(algo, target)
         return args.steps
 
@@ -369,16 +355,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     ]
     name = args.env if args.protocol != "offline" and args.env else targets[0]
     folder = args.folder or os.path.join("experiments", f"{args.protocol}-{name.replace('/', '-')}")
-    import shlex
-
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     if args.plan:
         return print_plan(args, cells, folder)
-    from sb3_offline.experiments.integrity import check_same_cells
-    from sb3_offline.experiments.scheduling import interrupts_end_workers
-    from sb3_offline.experiments.store import DRAIN_FILE, LOCK_FILE
-    from sb3_offline.files import Drained, exclusive_use
-
     check_same_cells(folder, cells)  # before the source runs, which take as long as a cell
     made = not os.path.exists(folder)
     os.makedirs(folder, exist_ok=True)
@@ -390,8 +369,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         with contextlib.suppress(FileNotFoundError):
             os.remove(os.path.join(folder, DRAIN_FILE))  # a request made to an earlier run
         if build_source is not None:
-            from sb3_offline.experiments.offline_to_online import folder_source
-
             folder_source(folder, *build_source, jobs=args.jobs)
             if os.path.exists(os.path.join(folder, DRAIN_FILE)):
                 raise Drained(f"stopped as {os.path.join(folder, DRAIN_FILE)} asked, after the source runs; the "
@@ -411,8 +388,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def _experiment_extras() -> None:
-    import importlib.util
-
     missing = [m for m in ("rliable", "matplotlib") if importlib.util.find_spec(m) is None]
     if missing:  # before the first cell, not after the last: the statistics and plots need them
         raise CLIError(f"sb3-offline experiment needs {' and '.join(missing)}: pip install 'sb3-offline[experiments]'")
@@ -421,9 +396,6 @@ def _experiment_extras() -> None:
 def cmd_select(args: argparse.Namespace) -> int:
     """``sb3-offline experiment select``: the candidates, their true returns and every offline estimator, then how
     well each estimator picks (see :mod:`sb3_offline.experiments.select`)."""
-    from sb3_offline.experiments.runner import run_experiment
-    from sb3_offline.experiments.select import plot_selection, select_cells, selection_results
-
     _experiment_extras()
     for name in args.algos:
         _check_protocol("select", name)
@@ -439,8 +411,6 @@ def cmd_select(args: argparse.Namespace) -> int:
     folder = args.folder or os.path.join("experiments", f"select-{args.datasets[0].replace('/', '-')}")
     if args.plan:
         return print_plan(args, cells, folder)
-    import shlex
-
     command = shlex.join(["sb3-offline", *args.argv]) if getattr(args, "argv", None) else None
     run_experiment(cells, folder, jobs=args.jobs, progress=not args.quiet, ray_address=args.ray_address,
                    command=command, checkpoint_freq=args.checkpoint_freq)  # fmt: skip
@@ -462,8 +432,6 @@ def cmd_select(args: argparse.Namespace) -> int:
 def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams: dict[str, Any]) -> tuple[int, int]:
     """The (offline, online) steps of an offline-to-online cell on a given dataset: ``--offline-steps`` /
     ``--online-steps``, else ``-params``, else the packaged yml's for the dataset (``sac`` is ``sacn``'s entry)."""
-    from sb3_offline.run import hyperparams_for
-
     _, params, _ = hyperparams_for(algo, dataset, env_id_of(dataset), name="sacn" if algo == "sac" else None)
     params.update({k: v for k, v in hyperparams.items() if k in ("offline_steps", "online_steps")})
     offline = args.offline_steps if args.offline_steps is not None else int(params.get("offline_steps", 0))
@@ -475,10 +443,6 @@ def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams
 
 def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
     """``--plan``: the cells and their measured estimate, nothing run (see :mod:`sb3_offline.experiments.plan`)."""
-    from sb3_offline.datasets.on_disk import dataset_exists
-    from sb3_offline.experiments.offline_to_online import SOURCE_FILE
-    from sb3_offline.experiments.plan import plan, source_plan
-
     out = plan(cells, folder, env_id=getattr(args, "env", None), batch_seeds=getattr(args, "batch_seeds", False))
     kept = os.path.join(folder, SOURCE_FILE)
     source_missing = args.protocol == "offline-to-online" and not args.datasets and not dataset_exists(cells[0].dataset)
@@ -515,14 +479,10 @@ def print_plan(args: argparse.Namespace, cells: list, folder: str) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """``sb3-offline plot RUN_FOLDER``: an experiment's curves, histograms and regret bars, with CSV beside each."""
-    from sb3_offline.experiments.plots import plot_run
-
     results = None
     if not os.path.isfile(os.path.join(args.run_folder, "results.json")):
         if not os.path.isfile(os.path.join(args.run_folder, "experiment.json")):
             raise CLIError(f"{args.run_folder} holds no experiment.json: give the folder of an `sb3-offline experiment` run")
-        from sb3_offline.experiments.report import folder_results
-
         _, results, done = folder_results(args.run_folder)  # a run in progress (or drained): its finished cells
         if not done:
             raise CLIError(f"{args.run_folder}: no cell has finished yet, so there is nothing to plot")
@@ -533,8 +493,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """``sb3-offline report RUN_FOLDER... -o PAGE``: the results page (see :mod:`sb3_offline.experiments.report`)."""
-    from sb3_offline.experiments.report import write_page
-
     print(write_page(args.folders, args.output, figures=not args.no_figures))
     return 0
 
@@ -542,8 +500,6 @@ def cmd_report(args: argparse.Namespace) -> int:
 def parse_value(key: str, value: str) -> Any:
     """A ``-params`` value: a Python literal (or ``dict(...)`` / a named torch class), else a plain word as a string
     (``variant:beta``); anything else (``0.9x``, an unbalanced ``dict(``) is an error naming the key."""
-    from sb3_offline.hyperparams.safe_eval import parse_kwargs
-
     try:
         return parse_kwargs(f"dict(v={value})", name=key)["v"]
     except ValueError:
@@ -588,8 +544,6 @@ class _ParseAblate(argparse.Action):
     value whole (commas included, as in ``dict(...)``); the label names the variant (default ``key=value``)."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from sb3_offline.experiments.select import variant_label
-
         out = []
         for item in values:
             name, sep, value = item.partition(":")
@@ -808,9 +762,6 @@ def _one_line(error: BaseException) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run a command; a user error (bad file, id, key or value) prints one line on stderr and returns 2, a diverged
     training returns 1; ``--verbose 2`` shows the traceback instead."""
-    from sb3_offline.common.checks import TrainingDivergedError
-    from sb3_offline.datasets.checks import DatasetError
-
     words = list(sys.argv[1:] if argv is None else argv)
     zoo_only = [w for w in words if w.split("=")[0] in ZOO_ONLY]
     if words[:1] == ["train"] and zoo_only:  # RL Zoo's hyperparameter search and its Optuna storage
@@ -822,12 +773,8 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = words  # the command, as typed (kept by `experiment`)
     if getattr(args, "command", None) == "collect" and not args.recipe and args.n_steps is None and args.n_episodes is None:
         args.n_steps = 10_000
-    from sb3_offline.files import InUseError
-
     user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError,
                    NotADirectoryError, InUseError)  # fmt: skip
-    from sb3_offline.files import Drained
-
     try:
         return args.func(args)
     except Drained as e:  # asked for: not an error, and not a finished run either (job scripts tell them apart)

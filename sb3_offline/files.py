@@ -14,11 +14,14 @@ import os
 import pathlib
 import re
 import socket
+import time
 import uuid
 import zipfile
 import zlib
 from collections.abc import Iterator
 from typing import IO, Any
+
+import numpy as np
 
 _TEMP = re.compile(r"\.tmp-(\d+)-([0-9a-f]{8})-[0-9a-f]{8,32}")
 # Writers are told apart by host and process: a folder shared between machines never has another host's files cleaned.
@@ -117,9 +120,6 @@ def sb3_path(path: str | os.PathLike, suffix: str) -> str:
 def saved_model_data(path: Any) -> dict[str, Any] | None:
     """The ``data`` entry (JSON) of an SB3 model zip, read alone (small, without the networks), or ``None`` when
     ``path`` is a file object or not a readable SB3 zip."""
-    import json
-    import zipfile
-
     if not isinstance(path, (str, os.PathLike)):
         return None
     try:
@@ -139,8 +139,6 @@ class InUseError(RuntimeError):
 
 
 def _lock_holder(path: str) -> dict[str, Any]:
-    import json
-
     try:
         with open(path) as f:
             holder = json.load(f)
@@ -170,9 +168,6 @@ def _link_or_create(source: str, path: str) -> bool:
 
 def _take_lock(path: str, what: str) -> bool:
     """Create the lock file ``path`` for this process; ``False`` when this process holds it already."""
-    import json
-    import time
-
     mine = {"pid": os.getpid(), "host": HOST, "started": time.strftime("%Y-%m-%d %H:%M:%S")}
     for _ in range(3):
         # Written whole beside it, then linked into place: the lock never exists without its content
@@ -252,8 +247,6 @@ def read_json(path: str | os.PathLike, fix: str) -> Any:
 def read_npz(path: str | os.PathLike, fix: str) -> dict[str, Any]:
     """Every array of the ``.npz`` file ``path``, read whole (so a truncated member is found here, not later); a file
     that does not read raises :class:`DamagedFileError` naming it and ``fix``."""
-    import numpy as np
-
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{os.fspath(path)} does not exist")
     try:

@@ -162,7 +162,7 @@ _EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "trunca
 
 def _is_minari_hdf5_storage(storage) -> bool:
     try:
-        from minari.dataset._storages.hdf5_storage import HDF5Storage
+        from minari.dataset._storages.hdf5_storage import HDF5Storage  # (imports h5py: see below)
     except ImportError:  # h5py (or pillow) missing: Minari could not have opened an hdf5 dataset either
         return False
     return isinstance(storage, HDF5Storage) and getattr(storage, "FORMAT", None) == "hdf5"
@@ -172,7 +172,7 @@ def _hdf5_layout_problem(group, observation_space: spaces.Space, action_space: s
     """Why one ``episode_{idx}`` group does not have the layout the fast path reads, or ``None`` when it does:
     the five fields as datasets (a Dict space's observations as nested groups, ``observations/<key>``), one row
     per observation / step, of the spaces' shapes."""
-    import h5py
+    import h5py  # (here: 0.8 s to import, and only the fast path reads with it)
 
     for name in _EPISODE_FIELDS:
         if name not in group:
@@ -205,7 +205,7 @@ def _fast_path_file(dataset: MinariDataset) -> str | None:
     file_path = getattr(storage, "_file_path", None)
     if file_path is None or not _is_minari_hdf5_storage(storage) or not os.path.isfile(file_path):
         return None
-    import h5py
+    import h5py  # (here: 0.8 s to import, and only the fast path reads with it)
 
     indices = dataset.episode_indices
     try:
@@ -225,7 +225,7 @@ def _fast_path_file(dataset: MinariDataset) -> str | None:
 def _hdf5_episodes(dataset: MinariDataset, file_path: str):
     """The fast path: each episode's fields read straight from the hdf5 file, one bulk read per field. A Dict
     space's observations come as a nested dict holding only the entries a flat row needs."""
-    import h5py
+    import h5py  # (here: 0.8 s to import, and only the fast path reads with it)
 
     space = dataset.observation_space
     paths = None
