@@ -584,7 +584,19 @@ def _count(minimum: int):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sb3-offline", description=DESCRIPTION, epilog=EPILOG)
     sub = parser.add_subparsers(dest="command", required=True, title="commands", metavar="COMMAND")
+    _train_parser(sub)
+    _collect_parser(sub)
+    _evaluate_parser(sub)
+    _export_parser(sub)
+    _datasets_parser(sub)
+    _experiment_parser(sub)
+    _plot_parser(sub)
+    _report_parser(sub)
+    return parser
 
+
+def _train_parser(sub) -> None:
+    """The options of ``sb3-offline train``."""
     train = sub.add_parser("train", help="train an algorithm on a dataset (then online, if configured)")
     train.add_argument("--algo", required=True, choices=list(DECLARATIONS), metavar="ALGO",
                        help=f"the algorithm: {', '.join(DECLARATIONS)}")  # fmt: skip
@@ -618,6 +630,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("-uuid", "--uuid", action="store_true", help="a unique run folder: <env>_<k>_<uuid4> (RL Zoo's)")
     train.set_defaults(func=cmd_train)
 
+
+def _collect_parser(sub) -> None:
+    """The options of ``sb3-offline collect``."""
     collect = sub.add_parser("collect", help="make a Minari dataset (a recipe, or a policy run in an env)")
     collect.add_argument("--dataset-id", required=True,
                          help="the id to write, namespace/name-vN (e.g. me/pendulum/sac-v0), or a recipe id with "
@@ -638,6 +653,9 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     collect.set_defaults(func=cmd_collect)
 
+
+def _evaluate_parser(sub) -> None:
+    """The options of ``sb3-offline evaluate``."""
     evaluate = sub.add_parser("evaluate", help="evaluate a saved model")
     evaluate.add_argument("--algo", required=True, choices=list(DECLARATIONS), metavar="ALGO",
                           help=f"the model's algorithm: {', '.join(DECLARATIONS)}")  # fmt: skip
@@ -652,6 +670,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     evaluate.set_defaults(func=cmd_evaluate)
 
+
+def _export_parser(sub) -> None:
+    """The options of ``sb3-offline export``."""
     export = sub.add_parser("export", help="write a saved model's policy as a TorchScript or ONNX file")
     export.add_argument("--algo", required=True, choices=list(DECLARATIONS), metavar="ALGO",
                         help=f"the model's algorithm: {', '.join(DECLARATIONS)}")  # fmt: skip
@@ -666,6 +687,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     export.set_defaults(func=cmd_export)
 
+
+def _datasets_parser(sub) -> None:
+    """The options of ``sb3-offline datasets``."""
     datasets = sub.add_parser("datasets", help="list the datasets: recipes, those on disk, published ids with settings")
     datasets.add_argument("--source", nargs="+", choices=("recipe", "local", "published"),
                           help="only these sources (default: all)")  # fmt: skip
@@ -673,6 +697,9 @@ def build_parser() -> argparse.ArgumentParser:
     datasets.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     datasets.set_defaults(func=cmd_datasets)
 
+
+def _experiment_parser(sub) -> None:
+    """The options of ``sb3-offline experiment (one subcommand per protocol)``."""
     experiment = sub.add_parser("experiment", help="several seeds of several algorithms (the seed study's protocols)")
     protocols = experiment.add_subparsers(dest="protocol", required=True)
     uniform = protocols.add_parser("uniform", help="off-policy from uniform (state, action) samples of a settable env")
@@ -740,18 +767,23 @@ def build_parser() -> argparse.ArgumentParser:
                               help="print the cells and their core-hours, measured on this machine; run nothing")  # fmt: skip
         protocol.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
 
+
+def _plot_parser(sub) -> None:
+    """The options of ``sb3-offline plot``."""
     plot = sub.add_parser("plot", help="plot an experiment's run folder (PNG, with CSV beside each)")
     plot.add_argument("run_folder", help="the folder of an 'sb3-offline experiment' run")
     plot.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     plot.set_defaults(func=cmd_plot)
 
+
+def _report_parser(sub) -> None:
+    """The options of ``sb3-offline report``."""
     report = sub.add_parser("report", help="write the results page from run folders (or from results/, all of them)")
     report.add_argument("folders", nargs="+", help="run folders, or folders of run folders (results)")
     report.add_argument("-o", "--output", default="docs/results.md", help="the page to write")
     report.add_argument("--no-figures", action="store_true", help="tables only (no plots copied beside the page)")
     report.add_argument("--verbose", type=int, default=0, help="2: tracebacks on errors")
     report.set_defaults(func=cmd_report)
-    return parser
 
 
 def _one_line(error: BaseException) -> str:
