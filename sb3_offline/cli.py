@@ -279,9 +279,9 @@ LACKS = {"offline": "does not train on a dataset", "online": "does not train onl
          "box": "acts on Discrete actions only", "discrete": "acts on Box actions only"}  # fmt: skip
 
 
-def cmd_experiment(args: argparse.Namespace) -> int:
-    """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    _experiment_extras()
+def _check_experiment_args(args: argparse.Namespace) -> None:
+    """The algorithms, ``--batch-seeds`` and ``--ablate`` of ``sb3-offline experiment``, refused before anything runs
+    (``args.batch_seeds`` then says which algorithms train their seeds side by side)."""
     for name in args.algos:
         if name not in DECLARATIONS and name not in SB3_ALGOS:
             raise CLIError(f"unknown algorithm {name!r}; available: {', '.join([*DECLARATIONS, *SB3_ALGOS])}")
@@ -302,6 +302,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if len({(algo, label) for label, algo, *_ in ablations}) < len(ablations):
         raise CLIError("--ablate: two changes of one algorithm have the same label; give each its own "
                        "(label=algo.key:value)")  # fmt: skip
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
+    _experiment_extras()
+    _check_experiment_args(args)
+    ablations = args.ablate or []
     hyperparams = dict(args.hyperparams or {})
     _check_hyperparam_names(args.protocol, args.algos, hyperparams, ablations)
     schedules: dict[tuple[str, str], tuple[int, int]] = {}
@@ -329,6 +336,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     else:
         targets = args.datasets if args.protocol == "offline" else [args.env]
         key = "dataset" if args.protocol == "offline" else "env"
+
     def algo_hyperparams(algo: str, target: str) -> dict[str, Any]:
         own = {**hyperparams, "offline_steps": schedules[(algo, target)][0]} if (algo, target) in schedules else hyperparams
         if args.protocol == "offline" or not args.study_hyperparams:
@@ -377,6 +385,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                  command=command, reference=args.reference_return,
                                  checkpoint_freq=args.checkpoint_freq,
                                  batch_seeds=getattr(args, "batch_seeds", False))  # fmt: skip
+    _print_results(results, folder)
+    return 0
+
+
+def _print_results(results: dict[str, Any], folder: str) -> None:
+    """An experiment's line per (algorithm, target): its final IQM and interval, normalized score and regret."""
     for name, entry in results.items():
         low, high = entry["final_iqm_low"], entry["final_iqm_high"]
         line = f"{name}: final IQM {entry['final_iqm']:.1f} [{low:.1f}, {high:.1f}] over {len(entry['seeds'])} seeds"
@@ -384,7 +398,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             line += f", normalized {entry['final_normalized_iqm'][0]:.1f}"
         print(line + f", regret {entry['study_regret']:.1f}")
     print(f"results: {os.path.join(folder, 'results.json')}")
-    return 0
 
 
 def _experiment_extras() -> None:
