@@ -304,14 +304,11 @@ def _check_experiment_args(args: argparse.Namespace) -> None:
                        "(label=algo.key:value)")  # fmt: skip
 
 
-def cmd_experiment(args: argparse.Namespace) -> int:
-    """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
-    _experiment_extras()
-    _check_experiment_args(args)
-    ablations = args.ablate or []
-    hyperparams = dict(args.hyperparams or {})
-    _check_hyperparam_names(args.protocol, args.algos, hyperparams, ablations)
-    schedules: dict[tuple[str, str], tuple[int, int]] = {}
+def _experiment_targets(args: argparse.Namespace, hyperparams: dict[str, Any],
+                        schedules: dict[tuple[str, str], tuple[int, int]]) -> tuple[list[str], str, tuple | None]:  # fmt: skip
+    """What an experiment's cells train on (its datasets, or its env), the Cell field that names it, and the
+    offline-to-online source runs to make first (``None``: none). Offline-to-online on given datasets fills
+    ``schedules``; on source runs, ``args.steps`` and ``hyperparams["offline_steps"]`` are set."""
     build_source: tuple[Any, ...] | None = None
     if args.protocol == "offline-to-online" and args.datasets:  # given datasets: no source runs
         if args.env is not None:
@@ -324,7 +321,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         if args.env is None or args.offline_steps is None or args.online_steps is None:
             raise CLIError("give --env, --offline-steps and --online-steps (the source runs' env and the schedule), "
                            "or --datasets to train on datasets of your own")  # fmt: skip
-
         sources = tuple(args.sources)
         source_steps = args.source_steps or args.offline_steps
         dataset = source_dataset_id(args.env, sources, source_steps, args.eval_freq, args.eval_episodes)
@@ -336,6 +332,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     else:
         targets = args.datasets if args.protocol == "offline" else [args.env]
         key = "dataset" if args.protocol == "offline" else "env"
+    return targets, key, build_source
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    """``sb3-offline experiment uniform | offline``: several seeds of several algorithms, resumable, in parallel."""
+    _experiment_extras()
+    _check_experiment_args(args)
+    ablations = args.ablate or []
+    hyperparams = dict(args.hyperparams or {})
+    _check_hyperparam_names(args.protocol, args.algos, hyperparams, ablations)
+    schedules: dict[tuple[str, str], tuple[int, int]] = {}
+    targets, key, build_source = _experiment_targets(args, hyperparams, schedules)
 
     def algo_hyperparams(algo: str, target: str) -> dict[str, Any]:
         own = {**hyperparams, "offline_steps": schedules[(algo, target)][0]} if (algo, target) in schedules else hyperparams
