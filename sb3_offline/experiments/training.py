@@ -76,6 +76,33 @@ def _resume(cell: Cell, checkpoint: str, env: Any, replay_buffer: Any = None):
     return model
 
 
+def _evaluation(cell: Cell, eval_env: Any, log_path: str) -> tuple[Any, Any, Any, Any]:
+    """A cell's evaluation: its env in a ``Monitor``, the callback, and for the select protocol what records the
+    candidates and the discounted returns of the episodes (``None`` and ``None`` otherwise)."""
+    recorder = returns = None
+    if cell.protocol == "select":
+        eval_env = returns = DiscountedReturns(eval_env)
+        recorder = SelectionRecorder(eval_env, **cell.options)
+    eval_env = Monitor(eval_env)
+    evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=log_path, callback_after_eval=recorder,
+                                         rule=cell.evaluation)  # fmt: skip
+    return eval_env, evaluation, recorder, returns
+
+
+def _resume_point(checkpoint_dir: str | None, replica: tuple[str, int, list[int]] | None) -> tuple[Any, ...]:
+    """Where :func:`train_cell` goes on from: (the checkpoint or ``None``, its step, the replay buffer a group
+    checkpoint kept for the cell or ``None``, the share of the checkpoint's time that is the cell's, and the
+    ``batched_with`` / ``batched_until`` entries of a cell that trained side by side first)."""
+    checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
+    if replica is None:
+        return checkpoint, model_step(checkpoint), None, 1, {}
+    group_step, k, group_seeds = replica  # the seeds' group checkpoint holds this cell's newest state
+    step = model_step(group_step)
+    # trained side by side with these seeds up to batched_until, then alone
+    batched = {"batched_with": list(group_seeds), "batched_until": step}
+    return os.path.join(group_step, f"replica-{k}"), step, ckpt.load_group_buffers(group_step)[k], len(group_seeds), batched
+
+
 def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: int = 0,
                replica: tuple[str, int, list[int]] | None = None) -> dict[str, Any]:  # fmt: skip
     """Train one cell with periodic deterministic evaluation (and a final one, whatever ``eval_freq``), in a temporary
@@ -92,22 +119,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
         train_env, eval_env = _envs(cell)
         eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
-        recorder = returns = None
-        if cell.protocol == "select":
-            eval_env = returns = DiscountedReturns(eval_env)
-            recorder = SelectionRecorder(eval_env, **cell.options)
-        eval_env = Monitor(eval_env)
-        evaluation = run.evaluation_callback(eval_env, cell.eval_episodes, log_path=tmp, callback_after_eval=recorder,
-                                             rule=cell.evaluation)  # fmt: skip
-        checkpoint = ckpt.latest_checkpoint(checkpoint_dir) if checkpoint_dir else None
-        resumed_step = model_step(checkpoint)
-        buffer, share, batched = None, 1, {}
-        if replica is not None:  # the seeds' group checkpoint holds this cell's newest state
-            group_step, k, group_seeds = replica
-            checkpoint, resumed_step = os.path.join(group_step, f"replica-{k}"), model_step(group_step)
-            buffer, share = ckpt.load_group_buffers(group_step)[k], len(group_seeds)
-            # trained side by side with these seeds up to batched_until, then alone
-            batched = {"batched_with": list(group_seeds), "batched_until": resumed_step}
+        eval_env, evaluation, recorder, returns = _evaluation(cell, eval_env, tmp)
+        checkpoint, resumed_step, buffer, share, batched = _resume_point(checkpoint_dir, replica)
         spent = cpu_spent = 0.0
         offline_cpu: list[float | None] = [None]  # offline-to-online: the CPU time at the switch, once there
         processor = this_processor()  # what the cell's CPU time was spent on (None: on more than one, or unknown)
@@ -143,21 +156,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
                     **({"offline_cpu_seconds": offline_cpu[0]} if offline_cpu[0] is not None else {}),
                     **({"candidates": recorder.candidates} if recorder else {})}  # fmt: skip
 
-        callbacks: list[Any] = []
-        switch = int(getattr(model, "offline_steps", 0)) if cell.protocol == "offline-to-online" else 0
-        # (a cell resumed past the switch from a checkpoint without it records none: its CPU time is both phases')
-        if 0 < switch < cell.steps and offline_cpu[0] is None:
-            if model.num_timesteps == switch:  # resumed from a checkpoint at the switch that predates the field
-                offline_cpu[0] = cpu_spent
-            elif model.num_timesteps < switch:  # before the checkpoints, so that one at the switch has it
-
-                class PhaseClock(BaseCallback):  # after the evaluation callback: the switch's evaluation is offline
-                    def _on_step(self) -> bool:
-                        if offline_cpu[0] is None and self.num_timesteps >= switch:
-                            offline_cpu[0] = cpu_spent + time.process_time() - cpu_start
-                        return True
-
-                callbacks.append(PhaseClock())
+        callbacks = _phase_clock(cell, model, offline_cpu, cpu_spent, cpu_start)
         if checkpoint_dir and checkpoint_freq > 0:
             callbacks.append(ckpt.CellCheckpoint(checkpoint_dir, checkpoint_freq, evaluation, eval_env, extra=extra))
         run.train_and_evaluate(model, max(0, cell.steps - model.num_timesteps), evaluation, cell.eval_freq, callbacks,
@@ -177,15 +176,40 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             **batched,
             **({"candidates": recorder.candidates} if recorder is not None else {}),
         }
-        # From the callback's lists, not its own file: a cell resumed from a checkpoint at its last step evaluates
-        # nothing more, and its evaluations so far came with the checkpoint.
-        run.write_evaluations(evaluation, os.path.join(tmp, "evaluations.npz"))
-        with open(os.path.join(tmp, "evaluations.npz"), "rb") as f:
-            npz = f.read()
-        model.save(os.path.join(tmp, "model.zip"))
-        with open(os.path.join(tmp, "model.zip"), "rb") as f:
-            model_zip = f.read()
-    return {"result": result, "evaluations": npz, "model": model_zip}
+        files = _cell_files(model, evaluation, os.path.join(tmp, "evaluations.npz"), os.path.join(tmp, "model.zip"))
+    return {"result": result, **files}
+
+
+def _phase_clock(cell: Cell, model: Any, offline_cpu: list[float | None], cpu_spent: float,
+                 cpu_start: float) -> list[BaseCallback]:  # fmt: skip
+    """Offline-to-online: what records the cell's CPU time at the switch to online in ``offline_cpu[0]``: at once for
+    a cell resumed at the switch from a checkpoint that predates the field, a callback for one before the switch
+    (before the checkpoints, so that one at the switch has it), nothing once it is recorded (a cell resumed past the
+    switch from a checkpoint without it records none: its CPU time is both phases')."""
+    switch = int(getattr(model, "offline_steps", 0)) if cell.protocol == "offline-to-online" else 0
+    if not 0 < switch < cell.steps or offline_cpu[0] is not None or model.num_timesteps > switch:
+        return []
+    if model.num_timesteps == switch:
+        offline_cpu[0] = cpu_spent
+        return []
+
+    class PhaseClock(BaseCallback):  # after the evaluation callback: the switch's evaluation is offline
+        def _on_step(self) -> bool:
+            if offline_cpu[0] is None and self.num_timesteps >= switch:
+                offline_cpu[0] = cpu_spent + time.process_time() - cpu_start
+            return True
+
+    return [PhaseClock()]
+
+
+def _cell_files(model: Any, evaluation: Any, npz: str, zip_path: str) -> dict[str, bytes]:
+    """A trained cell's ``evaluations.npz`` and ``model.zip`` as bytes, written at ``npz`` and ``zip_path`` first.
+    The evaluations from the callback's lists, not its own file: a cell resumed from a checkpoint at its last step
+    evaluates nothing more, and its evaluations so far came with the checkpoint."""
+    run.write_evaluations(evaluation, npz)
+    model.save(zip_path)
+    with open(npz, "rb") as f, open(zip_path, "rb") as g:
+        return {"evaluations": f.read(), "model": g.read()}
 
 
 def same_but_seed(cell: Cell) -> tuple:
@@ -286,11 +310,8 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
                       "seconds": seconds, "cpu_seconds": cpu_seconds, "processor": processor,
                       "resumed_from": model_step(checkpoint),
                       "batched_with": [c.seed for c in cells]}  # fmt: skip
-            npz, zip_path = os.path.join(tmp, f"{k}.npz"), os.path.join(tmp, f"{k}.zip")
-            run.write_evaluations(evaluation, npz)
-            model.save(zip_path)
-            with open(npz, "rb") as f, open(zip_path, "rb") as g:
-                outputs.append({"result": result, "evaluations": f.read(), "model": g.read()})
+            outputs.append({"result": result, **_cell_files(model, evaluation, os.path.join(tmp, f"{k}.npz"),
+                                                              os.path.join(tmp, f"{k}.zip"))})  # fmt: skip
     return outputs
 
 
