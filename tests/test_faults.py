@@ -24,7 +24,7 @@ def _uniform(tmp_path, *extra):
 @pytest.mark.parametrize("argv,option", [
     (["train", "--algo", "iql", "--env", "Pendulum-v1", "--eval-episodes", "0"], "--eval-episodes"),
     (["train", "--algo", "iql", "--env", "Pendulum-v1", "--threads", "-3"], "--threads"),
-    (["evaluate", "--algo", "iql", "--model", "m.zip", "--n-episodes", "-2"], "--n-episodes"),
+    (["evaluate", "--algo", "iql", "--model", "m.zip", "--n-episodes", "-2"], "-n/--n-episodes"),
     (["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "10", "--seeds", "0"], "--seeds"),
     (["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "10", "--seeds", "-1"], "--seeds"),
     (["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--steps", "10", "--eval-episodes", "-2"],
