@@ -19,7 +19,8 @@ from stops import stop_after_checkpoint
 
 from sb3_offline.cli import main  # noqa: E402
 from sb3_offline.experiments import runner  # noqa: E402
-from sb3_offline.experiments.runner import Cell, run_experiment  # noqa: E402
+from sb3_offline.experiments.cell import Cell, yml_offline_steps  # noqa: E402
+from sb3_offline.experiments.runner import run_experiment  # noqa: E402
 from sb3_offline.files import HOST  # noqa: E402
 
 TINY = {"policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
@@ -159,7 +160,7 @@ def test_the_offline_protocol_gives_normalized_scores(tmp_path, pendulum_small):
     # the cells ran 60 steps, not the yml's budget for their data, and the page says what that budget is
     from sb3_offline.experiments.report import _budget_sentence
 
-    assert _budget_sentence(sorted({runner.yml_offline_steps(a, pendulum_small.id) for a in ("iql", "sacn")})) in text
+    assert _budget_sentence(sorted({yml_offline_steps(a, pendulum_small.id) for a in ("iql", "sacn")})) in text
     assert _budget_sentence([20000]).startswith("The packaged yml's own budget for these cells is 20000 offline steps")
     assert _budget_sentence([5000, 20000]).startswith("The packaged yml's own budgets for these cells are 5000-20000")
 
@@ -257,7 +258,7 @@ def _load_script(name: str):
 def test_curve_summary_gives_where_the_offline_phase_peaked(tmp_path):
     from dataclasses import asdict
 
-    from sb3_offline.experiments.runner import Cell
+    from sb3_offline.experiments.cell import Cell
 
     cell = Cell("offline-to-online", "calql", 0, 6000, dataset="sb3-offline/pendulum/medium-replay-v0",
                 hyperparams={"offline_steps": 4000})  # fmt: skip
@@ -429,8 +430,9 @@ def test_the_page_takes_lunarlander_s_regret_against_its_solved_return_too(tmp_p
     """Offline-to-online, where the command gave no ``--reference-return``: the page's regret is also taken against
     200 for LunarLander (Gymnasium's docstring calls an episode of at least 200 a solution), each entry by its own
     evaluation env; an experiment's own reference wins, and the offline table gets none."""
+    from sb3_offline.experiments.cell import Cell
     from sb3_offline.experiments.report import page_reference
-    from sb3_offline.experiments.runner import Cell, collect_results
+    from sb3_offline.experiments.runner import collect_results
 
     def experiment(protocol="offline-to-online", reference=None):
         return {"reference": reference, "cells": [{"protocol": protocol}]}
@@ -530,7 +532,7 @@ def test_the_study_s_protocols_use_its_hyperparameters_under_the_user_s(tmp_path
 
 
 def test_the_offline_protocol_s_budget_defaults_to_the_yml_s(tmp_path, pendulum_small):
-    from sb3_offline.experiments.runner import yml_offline_steps
+    from sb3_offline.experiments.cell import yml_offline_steps
 
     # by the dataset's env (Pendulum-v1) in iql.yml and edac.yml
     assert yml_offline_steps("iql", pendulum_small.id) == 20_000 and yml_offline_steps("edac", pendulum_small.id) == 12_000
@@ -559,7 +561,7 @@ def test_the_offline_table_shows_the_data_s_own_return_beside_the_algorithms():
     dataset that is not a recipe has the column empty, and a table without recipes has none."""
     import json as json_
 
-    from sb3_offline.datasets.recipes import pinned_folder
+    from sb3_offline.datasets.references import pinned_folder
     from sb3_offline.experiments.report import _offline_pivot
 
     def entry(algo, target):
@@ -623,7 +625,7 @@ def test_the_results_store_is_small_and_every_folder_in_it_makes_the_page():
     # what the repository holds (a checkout may also have the ignored model zips and checkpoints beside)
     assert sum(os.path.getsize(os.path.join(root, t)) for t in tracked if os.path.isfile(os.path.join(root, t))) < 20 * 2**20
     assert not [t for t in tracked if t.endswith((".zip", ".pkl")) or "/checkpoints/" in t or "/plots/" in t]
-    from sb3_offline.datasets.recipes import is_recipe_id
+    from sb3_offline.datasets.references import is_recipe_id
     from sb3_offline.experiments.cell_records import off_reference
     from sb3_offline.experiments.report import folder_results, run_folders
 
@@ -668,7 +670,7 @@ def test_a_run_folder_refuses_cells_on_other_bytes_of_its_dataset(tmp_path, pend
 def test_the_page_names_cells_trained_on_other_bytes_than_a_pinned_recipe_s_reference(tmp_path):
     """A cell whose data's fingerprint is not the pinned reference of its recipe id (another machine's build, or an
     older pinning) is named on its section; one on the reference's bytes is not."""
-    from sb3_offline.datasets.recipes import reference_sha256
+    from sb3_offline.datasets.references import reference_sha256
     from sb3_offline.experiments.cell_records import off_reference
     from sb3_offline.experiments.report import section
 
@@ -773,7 +775,7 @@ def _finished_as(folder, cell, stored_cell):
 def test_a_finished_cell_of_other_settings_is_not_counted_as_done(tmp_path):
     """Cell folders are named by algorithm, label, data and seed: a finished cell trained with another --steps or
     -params value under the same name must stop the run, not be skipped as done."""
-    from sb3_offline.experiments.runner import check_same_cells
+    from sb3_offline.experiments.integrity import check_same_cells
 
     folder = str(tmp_path / "run")
     cell = _cells()[0]
@@ -820,7 +822,8 @@ def test_a_finished_cell_whose_yml_entry_changed_since_is_not_counted_as_done(tm
 def test_model_arguments_read_the_same_in_every_process():
     """The record compares as text: sets sorted, numpy scalars as Python's, NaN equal to itself, keys of mixed types
     sorted by their text, objects by their repr without the memory address."""
-    from sb3_offline.experiments.runner import _canonical, _check_same_arguments
+    from sb3_offline.experiments.cell import _canonical
+    from sb3_offline.experiments.integrity import _check_same_arguments
 
     class Thing:
         pass
@@ -880,7 +883,7 @@ def test_checkpoints_that_finished_cells_supersede_are_removed_at_the_start(tmp_
 
 def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, capsys):
     """offline-to-online --env trains its sources (as long as a cell) only once the run folder is known to fit."""
-    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.datasets.on_disk import dataset_exists
 
     folder = tmp_path / "run"
     argv = ["experiment", "offline-to-online", "--env", "MountainCarContinuous-v0", "--algos", "iql", "--seeds", "1",
@@ -903,7 +906,7 @@ def test_the_settings_check_comes_before_the_source_runs(tmp_path, minari_root, 
      "--grid", "iql.expectle:0.7,0.9"],
 ])  # fmt: skip
 def test_a_misspelled_hyperparameter_is_refused_before_anything_runs(tmp_path, minari_root, capsys, words):
-    from sb3_offline.datasets.loading import dataset_exists
+    from sb3_offline.datasets.on_disk import dataset_exists
 
     argv = ["experiment", *words, "--algos", "iql", "--seeds", "1", "-f", str(tmp_path / "run"), "--jobs", "0"]
     assert main(argv) == 2
@@ -916,7 +919,8 @@ def test_a_misspelled_hyperparameter_is_refused_before_anything_runs(tmp_path, m
 def test_a_run_folder_keeps_its_source_and_another_machine_plays_it_again(tmp_path, minari_root, monkeypatch, capsys):
     """The source's seeds and actions go into the run folder; in a datasets root without the source, the same command
     writes it again by playing them (the same sha256), and a changed action is detected, not trained on."""
-    from sb3_offline.datasets.loading import DatasetError, dataset_exists
+    from sb3_offline.datasets.checks import DatasetError
+    from sb3_offline.datasets.on_disk import dataset_exists
     from sb3_offline.experiments.offline_to_online import SOURCE_FILE, folder_source, replay_source, source_actions
     from sb3_offline.run import dataset_summary
 
@@ -962,9 +966,9 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     """A worker may build a recipe dataset itself (after the driver's check) or run on another node: the driver
     checks each trained cell's fingerprint again before it stores it; and a missing recipe is built by the driver,
     so that the check before the run sees it."""
-    from sb3_offline import datasets
-    from sb3_offline.datasets import recipes
-    from sb3_offline.experiments.runner import check_same_data, check_stored_data, store_and_clean
+    from sb3_offline.experiments import integrity
+    from sb3_offline.experiments.integrity import check_same_data, check_stored_data
+    from sb3_offline.experiments.runner import store_and_clean
 
     folder = str(tmp_path / "run")
     cells = [Cell("offline", "iql", seed, 20, dataset=pendulum_small.id, eval_freq=20, eval_episodes=1, hyperparams=TINY)
@@ -980,8 +984,8 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     os.makedirs(os.path.join(folder, "cells", absent.name))
     json.dump({"dataset_fingerprint": recorded}, open(os.path.join(folder, "cells", absent.name, "result.json"), "w"))
     built = []
-    monkeypatch.setattr(datasets, "open_dataset", lambda dataset, build=True: built.append(dataset))
-    monkeypatch.setattr(recipes, "is_recipe_id", lambda d: d == absent.dataset)
+    monkeypatch.setattr(integrity, "open_dataset", lambda dataset, build=True: built.append(dataset))
+    monkeypatch.setattr(integrity, "is_recipe_id", lambda d: d == absent.dataset)
     check_same_data(folder, [absent])
     assert built == [absent.dataset]
 

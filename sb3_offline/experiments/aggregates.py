@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_offline.experiments.cell import Cell
 from sb3_offline.experiments.figures import pyplot, save, write_csv
 from sb3_offline.experiments.metrics import (
     AGGREGATE_METRICS,
@@ -33,7 +34,6 @@ from sb3_offline.experiments.metrics import (
     improvement_probability,
     performance_profile,
 )
-from sb3_offline.experiments.runner import Cell
 
 # The thresholds of a performance profile: this many between the lowest and the highest score of the group.
 PROFILE_POINTS = 101
