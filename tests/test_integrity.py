@@ -385,3 +385,20 @@ def test_a_tensorboard_folder_that_cannot_be_made_leaves_no_run_folder(tmp_path,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"-tb / --tensorboard-log {tmp_path / 'file' / 'tb'}: cannot be made" in err
     assert not (tmp_path / "logs").exists()
+
+
+def test_observations_wider_than_the_metadata_name_the_dataset_and_episode(minari_root):
+    import h5py
+
+    from sb3_offline.datasets.loading import DatasetError, dataset_folder
+
+    collect_dataset("me/pend/wide-v0", "Pendulum-v1", n_steps=30, seed=1)
+    path = os.path.join(dataset_folder("me/pend/wide-v0"), "data", "main_data.hdf5")
+    with h5py.File(path, "r+") as f:
+        group = f["episode_0"]
+        wide = np.concatenate([group["observations"][()], np.zeros((len(group["observations"]), 1))], axis=1)
+        del group["observations"]
+        group["observations"] = wide.astype(np.float32)
+    with pytest.raises(DatasetError, match=r"Dataset 'me/pend/wide-v0': episode 0's observations have shape \(4,\) per "
+                                           r"step, and the dataset's observation space .* gives \(3,\)"):  # fmt: skip
+        load_offline_data("me/pend/wide-v0")
