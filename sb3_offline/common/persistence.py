@@ -92,10 +92,6 @@ def check_spaces_load(path: Any, custom_objects: dict[str, Any] | None = None) -
     """Refuse, naming the cause, a zip whose observation or action space does not load here (saved by an older
     layout of a class, or with another gymnasium): SB3 would drop them with a warning and then fail with "The
     observation_space and action_space were not given"."""
-    import base64
-
-    import cloudpickle
-
     data = saved_model_data(path) or {}
     for key in ("observation_space", "action_space"):
         entry = data.get(key)

@@ -186,3 +186,12 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, wh
         )
     if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
         raise DatasetError(f"{where} has an unbounded action space {action_space}: actions cannot be scaled to [-1, 1].")
+
+
+def check_observation_shape(values, wanted: tuple[int, ...], space: spaces.Space, where: str, k: int) -> None:
+    """An episode's observations must have the width its dataset's observation space gives (``wanted`` per step)."""
+    shape = np.asarray(values).shape[1:]
+    if shape != wanted and np.prod(shape) != np.prod(wanted):
+        raise DatasetError(f"{where}: episode {k}'s observations have shape {shape} per step, and the dataset's "
+                           f"observation space {space} gives {wanted}: the data and its metadata disagree (collect it "
+                           "again, or fix its observation_space).")  # fmt: skip

@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from minari import MinariDataset
 
-from sb3_offline.datasets.checks import DatasetError, check_spaces, check_transitions
+from sb3_offline.datasets.checks import DatasetError, check_observation_shape, check_spaces, check_transitions
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, Fingerprinter
 from sb3_offline.datasets.layout import PackedLayout, channels_first, is_image_observation
 from sb3_offline.datasets.on_disk import (
@@ -328,13 +328,7 @@ def pack_episodes(
         if end > n:
             raise DatasetError(f"{where}: episodes hold more steps than the metadata's total_steps={n}.")
         for values, cols in obs:
-            wanted = arrays["observations"][pos:end, cols].shape[1:]
-            if np.asarray(values).shape[1:] != wanted and np.prod(np.asarray(values).shape[1:]) != np.prod(wanted):
-                raise DatasetError(
-                    f"{where}: episode {k}'s observations have shape {np.asarray(values).shape[1:]} per step, and the "
-                    f"dataset's observation space {observation_space} gives {wanted}: the data and its metadata "
-                    "disagree (collect it again, or fix its observation_space)."
-                )
+            check_observation_shape(values, arrays["observations"][pos:end, cols].shape[1:], observation_space, where, k)
             arrays["observations"][pos:end, cols] = values[:-1]
             arrays["next_observations"][pos:end, cols] = values[1:]
         arrays["actions"][pos:end] = np.asarray(ep["actions"]).reshape(t, -1)  # a Discrete action: one column
