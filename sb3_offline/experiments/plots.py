@@ -249,6 +249,8 @@ def _grid_plots(folder: str, entry: dict[str, Any], out_dir: str) -> list[str]:
         return []
     cell = Cell(**result["cell"])
     model = model_class(cell).load(os.path.join(cell_dir, "model.zip"), device="cpu")
+    if not callable(getattr(model.policy, "value", None)) and not hasattr(model.policy, "critic"):
+        return []  # no value to draw (BC)
     title = f"{entry['algo']} (seed {cell.seed})"
     return plot_pendulum_grid(model, out_dir, grid_name(entry), title, source=grid_source(folder, entry))
 
