@@ -169,7 +169,7 @@ def test_cli_uses_the_dataset_s_env_kwargs_and_step_limit(minari_root, tmp_path)
                "--no-progress", "-f", str(tmp_path), "-params", "batch_size:16"]  # fmt: skip
     out = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert out.returncode == 0, out.stderr
-    folder = out.stdout.strip().splitlines()[-1].removeprefix("run folder: ")
+    (folder,) = [line.removeprefix("run folder: ") for line in out.stdout.splitlines() if line.startswith("run folder: ")]
     config = yaml.safe_load(open(f"{folder}/config.yml"))
     for key in ("env_spec", "eval_env_spec"):
         assert config[key]["kwargs"] == {"g": 4.0} and config[key]["max_episode_steps"] == 40
