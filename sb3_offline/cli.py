@@ -841,7 +841,12 @@ def main(argv: list[str] | None = None) -> int:
     user_errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError,
                    NotADirectoryError, InUseError)  # fmt: skip
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # here, so that a reader gone away is caught below, not at the interpreter's exit
+        return status
+    except BrokenPipeError:  # the reader of stdout went away (`sb3-offline datasets | head`): end quietly, as cat does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush goes nowhere)
+        return 141  # 128 + SIGPIPE
     except Drained as e:  # asked for: not an error, and not a finished run either (job scripts tell them apart)
         print(f"sb3-offline {args.command}: {e}", file=sys.stderr)
         return 3

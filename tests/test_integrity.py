@@ -402,3 +402,11 @@ def test_observations_wider_than_the_metadata_name_the_dataset_and_episode(minar
     with pytest.raises(DatasetError, match=r"Dataset 'me/pend/wide-v0': episode 0's observations have shape \(4,\) per "
                                            r"step, and the dataset's observation space .* gives \(3,\)"):  # fmt: skip
         load_offline_data("me/pend/wide-v0")
+
+
+def test_a_listing_piped_into_head_ends_without_a_traceback():
+    listing = subprocess.Popen([sys.executable, "-m", "sb3_offline.cli", "datasets"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE)  # fmt: skip
+    listing.stdout.close()  # the reader gone before the listing is written, as `| head -1` is once it has its line
+    err = listing.stderr.read().decode()
+    assert listing.wait(120) == 141 and "Traceback" not in err and "BrokenPipeError" not in err, err
