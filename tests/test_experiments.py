@@ -510,14 +510,19 @@ def test_the_pendulum_grid_shows_each_algorithm_s_own_value_and_its_policy(tmp_p
         assert next(f).strip() == "theta,theta_dot,value,action" and sum(1 for _ in f) == 25
 
 
+
+def _tiny_uniform(folder, algos: list[str], seeds: int, eval_freq: int) -> list[str]:
+    """A uniform experiment on Pendulum of 100 steps, tiny networks, in this process."""
+    return ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", *algos, "--seeds", str(seeds), "--steps", "100",
+            "--eval-freq", str(eval_freq), "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
+            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+
 def test_the_study_s_protocols_use_its_hyperparameters_under_the_user_s(tmp_path):
     from sb3_offline import AFU
     from sb3_offline.experiments.study import study_hyperparams
 
     folder = tmp_path / "run"
-    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "afu", "sac", "--seeds", "1", "--steps", "100",
-            "--eval-freq", "100", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
-            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
+    argv = _tiny_uniform(folder, ["afu", "sac"], seeds=1, eval_freq=100)
     assert main(argv) == 0
     cells = {c["algo"]: c["hyperparams"] for c in json.load(open(folder / "experiment.json"))["cells"]}
     assert cells["afu"] == {**study_hyperparams("afu"), "policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
@@ -1134,10 +1139,7 @@ def _rliable_improvement(x: np.ndarray, y: np.ndarray) -> tuple[float, float, fl
 
 def test_from_4_seeds_the_page_shows_rliable_s_aggregates_profiles_and_probability_of_improvement(tmp_path):
     folder = tmp_path / "run"
-    argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "afu", "--seeds", "4", "--steps", "100",
-            "--eval-freq", "50", "--eval-episodes", "1", "-f", str(folder), "--jobs", "0", "--quiet",
-            "-params", "policy_kwargs:dict(net_arch=[16])", "batch_size:32"]  # fmt: skip
-    assert main(argv) == 0
+    assert main(_tiny_uniform(folder, ["sac", "afu"], seeds=4, eval_freq=50)) == 0
     page = tmp_path / "results.md"
     assert main(["report", str(folder), "-o", str(page)]) == 0
     text = page.read_text()
