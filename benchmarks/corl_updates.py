@@ -4,7 +4,10 @@ thread, each side's whole offline training loop (sampling, update, its own loggi
 ``--pairs`` times, and the ratio is given pair by pair (the machine is shared: absolute rates drift).
 
     python benchmarks/corl_updates.py --corl /path/to/CORL [--algos td3_bc awac bc rebrac] [--steps 1000] [--pairs 3]
-        [--jax-python /path/to/jax-venv/bin/python]
+        [--jax-python /path/to/jax-venv/bin/python] [--compile]
+
+``--compile`` also times ours with ``torch_compile=True`` (the package's option: the gradient step compiled by
+``torch.compile``), after 20 warm-up updates that hold its compilation, as ``ratio_compiled`` beside the eager ratio.
 
 ReBRAC's reference is CORL's JAX code (the authors'): it runs in its own venv with jax, flax, optax and chex
 (``python -m venv jx && jx/bin/pip install jax flax optax chex``), given by ``--jax-python``, timed over jitted epochs
@@ -33,12 +36,12 @@ from common import offline_model_updates, synthetic_data
 from sb3_offline import AWAC, BC, TD3BC, ReBRAC
 
 OURS = {
-    "td3_bc": lambda data: TD3BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu"),
-    "awac": lambda data: AWAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
-                              awac_lambda=1 / 3),  # fmt: skip
-    "bc": lambda data: BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu"),
-    "rebrac": lambda data: ReBRAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
-                                  actor_bc_coef=0.001, critic_bc_coef=0.01),  # fmt: skip
+    "td3_bc": lambda data, **kw: TD3BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu", **kw),
+    "awac": lambda data, **kw: AWAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
+                                    awac_lambda=1 / 3, **kw),  # fmt: skip
+    "bc": lambda data, **kw: BC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu", **kw),
+    "rebrac": lambda data, **kw: ReBRAC("MlpPolicy", None, dataset=data, offline_steps=10**9, seed=0, device="cpu",
+                                        actor_bc_coef=0.001, critic_bc_coef=0.01, **kw),  # fmt: skip
 }
 
 
@@ -101,6 +104,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--pairs", type=int, default=3)
     parser.add_argument("--jax-python", default=os.environ.get("JAX_PYTHON"), help="a venv's python with jax and flax")
+    parser.add_argument("--compile", action="store_true",
+                        help="also time ours with torch_compile=True (its compilation in the warm-up, not the rate)")
     args = parser.parse_args()
     th.set_num_threads(1)
     np.random.seed(0)
@@ -116,10 +121,17 @@ def main() -> None:
                 corl = jax_rebrac_updates(args.jax_python, args.corl, max(args.steps, 1000)) if args.jax_python else None
             else:
                 corl = corl_updates_per_second(module, algo, data, args.steps)
-            pairs.append({"sb3_offline": ours, "corl": corl, "ratio": ours / corl if corl else None})
+            pair = {"sb3_offline": ours, "corl": corl, "ratio": ours / corl if corl else None}
+            if args.compile:  # after the eager side, before the next pair's CORL: A B A' B ...
+                compiled = offline_model_updates(OURS[algo](data, torch_compile=True), args.steps, warmup=20)
+                pair.update(sb3_offline_compiled=compiled["updates_per_s"],
+                            ratio_compiled=compiled["updates_per_s"] / corl if corl else None)
+            pairs.append(pair)
         ratios = [p["ratio"] for p in pairs if p["ratio"] is not None]
+        compiled_ratios = [p["ratio_compiled"] for p in pairs if p.get("ratio_compiled") is not None]
         row = {"algo": algo, "threads": 1, "steps": args.steps, "pairs": pairs,
-               "median_ratio": statistics.median(ratios) if ratios else None}  # fmt: skip
+               "median_ratio": statistics.median(ratios) if ratios else None,
+               **({"median_ratio_compiled": statistics.median(compiled_ratios)} if compiled_ratios else {})}  # fmt: skip
         results.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "corl_updates", "processor": _processor(), "results": results}, indent=2))

@@ -23,7 +23,7 @@ from sb3_offline.common.inference import EXPORT_FORMATS, check_export
 from sb3_offline.datasets import collect_dataset, load_offline_data, make_dataset
 from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.collect import check_can_write, check_dataset_id, check_reference_scores
-from sb3_offline.datasets.ids import known_datasets
+from sb3_offline.datasets.ids import known_datasets, resolve
 from sb3_offline.datasets.on_disk import dataset_exists, datasets_root
 from sb3_offline.datasets.references import is_recipe_id, parse_recipe_id
 from sb3_offline.experiments.cell import Cell, model_class, yml_offline_steps
@@ -43,7 +43,7 @@ from sb3_offline.hyperparams import check_names, yml_dataset_ids
 from sb3_offline.hyperparams.safe_eval import parse_kwargs
 from sb3_offline.registry import DECLARATIONS, EVAL_SEED, SB3_ALGOS, algo_class, names
 from sb3_offline.run import FixedStarts, hyperparams_for, make_env, normalized
-from sb3_offline.run.train import TrainOptions, check_device, check_model_path, env_id_of, train
+from sb3_offline.run.train import TrainOptions, check_device, check_model_path, train
 
 # RL Zoo's train options that belong to its Optuna search: `sb3-offline train` points to python -m sb3_offline.zoo.train.
 ZOO_ONLY = ("-optimize", "--optimize-hyperparameters", "--trial-id", "--storage", "--study-name", "--n-trials",
@@ -180,14 +180,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     model = cls.load(args.model, device=args.device)
     if args.env is None and not model.dataset:
         raise CLIError("give --env (the model does not name a dataset to recover it from)")
-    eval_env = make_env(args.env, model.dataset, eval_env=True)
+    source = resolve(model.dataset) if model.dataset else None  # resolved once: the env and the reference scores
+    eval_env = make_env(args.env, source, eval_env=True)
     eval_env = FixedStarts(eval_env, args.n_episodes, args.seed)  # episode k resets with seed args.seed + k
     returns, lengths = evaluate_policy(
         model, eval_env, n_eval_episodes=args.n_episodes, deterministic=True, return_episode_rewards=True
     )
     mean = float(np.mean(returns))
     result = {"mean_return": mean, "std_return": float(np.std(returns)), "episode_lengths": [int(n) for n in lengths]}
-    score = normalized(args.dataset or model.dataset or None, mean)
+    score = normalized(resolve(args.dataset) if args.dataset else source, mean)
     if score is not None:
         result["normalized_score"] = score
     print(json.dumps(result))
@@ -459,7 +460,7 @@ def cmd_select(args: argparse.Namespace) -> int:
 def _o2o_schedule(algo: str, dataset: str, args: argparse.Namespace, hyperparams: dict[str, Any]) -> tuple[int, int]:
     """The (offline, online) steps of an offline-to-online cell on a given dataset: ``--offline-steps`` /
     ``--online-steps``, else ``-params``, else the packaged yml's for the dataset (``sac`` is ``sacn``'s entry)."""
-    _, params, _ = hyperparams_for(algo, dataset, env_id_of(dataset), name="sacn" if algo == "sac" else None)
+    _, params, _ = hyperparams_for(algo, dataset, resolve(dataset).env_id, name="sacn" if algo == "sac" else None)
     params.update({k: v for k, v in hyperparams.items() if k in ("offline_steps", "online_steps")})
     offline = args.offline_steps if args.offline_steps is not None else int(params.get("offline_steps", 0))
     online = args.online_steps if args.online_steps is not None else int(params.get("online_steps", 0))

@@ -21,6 +21,7 @@ import zlib
 from collections.abc import Iterator
 from typing import IO, Any
 
+import filelock
 import numpy as np
 
 _TEMP = re.compile(r"\.tmp-(\d+)-([0-9a-f]{8})-[0-9a-f]{8,32}")
@@ -138,89 +139,42 @@ class InUseError(RuntimeError):
     """Another process holds the :func:`exclusive_use` of a path."""
 
 
-def _lock_holder(path: str) -> dict[str, Any]:
+def _holder(lock: filelock.MarkerSoftFileLock, path: str) -> str:
+    """Who holds ``path``, as its owner record (filelock's) says, and since when (the record's write)."""
+    owner = lock.owner
+    if owner is None:
+        return "an unknown process (its lock file does not read)"
     try:
-        with open(path) as f:
-            holder = json.load(f)
-    except (OSError, ValueError):
-        return {}
-    return holder if isinstance(holder, dict) else {}
-
-
-def _link_or_create(source: str, path: str) -> bool:
-    """Make ``path`` hold ``source``'s content if ``path`` does not exist; ``False`` if it does. A hard link (whole
-    at once), or where the file system has none an exclusive create and a write."""
-    try:
-        os.link(source, path)
-        return True
-    except FileExistsError:
-        return False
+        since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(os.stat(path).st_mtime))
     except OSError:
-        pass
-    try:
-        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-    except FileExistsError:
-        return False
-    with os.fdopen(fd, "w") as f, open(source) as content:
-        f.write(content.read())
-    return True
-
-
-def _take_lock(path: str, what: str) -> bool:
-    """Create the lock file ``path`` for this process; ``False`` when this process holds it already."""
-    mine = {"pid": os.getpid(), "host": HOST, "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    for _ in range(3):
-        # Written whole beside it, then linked into place: the lock never exists without its content
-        tmp = f"{path}{temp_tag()}"
-        with open(tmp, "w") as f:
-            json.dump(mine, f)
-        try:
-            if _link_or_create(tmp, path):
-                return True
-        finally:
-            os.remove(tmp)
-        holder = _lock_holder(path)
-        here = holder.get("host") == HOST
-        if here and holder.get("pid") == os.getpid():  # an outer block of this process holds it
-            return False
-        if here and isinstance(holder.get("pid"), int) and not pid_alive(holder["pid"]):
-            # Its process is gone: moved aside (one mover wins), and put back if what was moved is not what was
-            # judged (another process took it over in between).
-            aside = f"{path}{temp_tag()}"
-            try:
-                os.rename(path, aside)
-            except FileNotFoundError:
-                continue
-            if _lock_holder(aside) != holder:
-                _link_or_create(aside, path)
-                os.remove(aside)
-                continue
-            os.remove(aside)
-            continue
-        who = f"process {holder.get('pid')} " + ("on this machine" if here else "on another machine")
-        if not holder:
-            who = "an unknown process (its lock file does not read)"
-        raise InUseError(f"{what} is in use by {who} since {holder.get('started', '?')}: wait for it or stop it. "
-                         f"If it is gone, remove {path}.")  # fmt: skip
-    raise InUseError(f"{what}: {path} is being taken by another process as this one asks for it; try again")
+        since = "?"
+    # (filelock's record: the host name, and in a container the PID namespace after "?pidns-")
+    here = owner.hostname.partition("?pidns-")[0] == socket.gethostname()
+    where = "on this machine" if here else f"on another machine ({owner.hostname})"
+    return f"process {owner.pid} {where} since {since}"
 
 
 @contextlib.contextmanager
 def exclusive_use(path: str | os.PathLike, what: str) -> Iterator[bool]:
-    """Hold ``path`` (a lock file, created whole with its pid, host and start) for the block, so that a second
-    process asking for it is refused with :class:`InUseError` instead of doing the same work beside the first.
-    A lock left by a process of this host that no longer lives is taken over; one of another host is refused
-    with how to remove it (whether its writer lives cannot be known from here). Within a block that holds it, the
-    same process may ask again (the outer block releases it). Yields whether this block took it (``False`` inside an
-    outer one)."""
+    """Hold ``path`` for the block (filelock's :class:`~filelock.MarkerSoftFileLock`: a lock file that records its
+    holder's pid, host and process start), so that a second process asking for it is refused with
+    :class:`InUseError` naming the holder, instead of doing the same work beside the first. A lock left by a process
+    of this host that no longer lives (a killed driver or writer) is taken over, by filelock; one of another host is
+    refused with how to remove it (whether its holder lives cannot be known from here). Within a block that holds it,
+    the same process may ask again (the outer block releases it). Yields whether this block took it (``False`` inside
+    an outer one)."""
     path = os.fspath(path)
-    taken = _take_lock(path, what)
+    lock = filelock.MarkerSoftFileLock(path, timeout=0, thread_local=False, is_singleton=True)
+    outer = lock.is_locked
     try:
-        yield taken
+        lock.acquire()
+    except filelock.Timeout:
+        raise InUseError(f"{what} is in use by {_holder(lock, path)}: wait for it or stop it. If it is gone, "
+                         f"remove {path}.") from None  # fmt: skip
+    try:
+        yield not outer
     finally:
-        if taken:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(path)
+        lock.release()
 
 
 class DamagedFileError(ValueError):

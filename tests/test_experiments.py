@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -989,10 +990,11 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     os.makedirs(os.path.join(folder, "cells", absent.name))
     json.dump({"dataset_fingerprint": recorded}, open(os.path.join(folder, "cells", absent.name, "result.json"), "w"))
     built = []
-    monkeypatch.setattr(integrity, "open_dataset", lambda dataset, build=True: built.append(dataset))
-    monkeypatch.setattr(integrity, "is_recipe_id", lambda d: d == absent.dataset)
+    from sb3_offline.datasets.ids import DatasetRef
+
+    monkeypatch.setattr(DatasetRef, "open", lambda ref, build=True: built.append((ref.id, build)))
     check_same_data(folder, [absent])
-    assert built == [absent.dataset]
+    assert built == [(absent.dataset, True)]  # a recipe missing here: built by the driver, before the check
 
 
 def test_a_drain_request_finishes_the_running_cells_and_starts_no_more(tmp_path, monkeypatch, capsys):
@@ -1051,32 +1053,42 @@ def test_a_drain_request_reaches_a_process_pool_and_ray(tmp_path, ray_address):
     assert timing["drained"] is True and timing["ray"] is (ray_address is not None)
 
 
+HOLD_LOCK = """
+import sys, time
+from sb3_offline.files import exclusive_use
+with exclusive_use(sys.argv[1], "the run folder"):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
 def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
     """Two drivers on one folder would train the same cells twice: the second is refused while the first lives; a
-    lock whose process is gone (a killed driver) is taken over; another machine's is refused with how to remove it."""
+    lock whose process is gone (a killed driver) is taken over; another machine's is refused with how to remove it.
+    The lock is filelock's MarkerSoftFileLock: its file records the holder."""
     from sb3_offline.files import InUseError
 
     folder = tmp_path / "run"
     folder.mkdir()
     lock = folder / runner.LOCK_FILE
     cells = _cells(steps=100)[:1]
-    alive = subprocess.Popen(["sleep", "60"])
+    alive = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(lock)], stdout=subprocess.PIPE, text=True)
     try:
-        lock.write_text(json.dumps({"pid": alive.pid, "host": HOST, "started": "then"}))
-        with pytest.raises(InUseError, match=rf"in use by process {alive.pid} on this machine since then"):
+        assert alive.stdout.readline().strip() == "held"
+        with pytest.raises(InUseError, match=rf"in use by process {alive.pid} on this machine since 20"):
             run_experiment(cells, str(folder), jobs=0, progress=False)
         argv = ["experiment", "uniform", "--env", "Pendulum-v1", "--algos", "sac", "--seeds", "1", "--steps", "100",
                 "-f", str(folder), "--jobs", "0"]  # fmt: skip
         assert main(argv) == 2 and "in use by process" in capsys.readouterr().err
         assert not (folder / "cells").exists()
     finally:
-        alive.kill()
+        alive.kill()  # as a crash or kill -9 would: its lock file stays, naming a process that is gone
         alive.wait()
-    lock.write_text(json.dumps({"pid": alive.pid, "host": HOST, "started": "then"}))  # its process is gone
+    assert lock.exists()
     run_experiment(cells, str(folder), jobs=0, progress=False)
     assert (folder / "cells" / cells[0].name / "result.json").exists() and not lock.exists()
-    lock.write_text(json.dumps({"pid": 1, "host": "0" * 8, "started": "then"}))
-    with pytest.raises(InUseError, match=r"on another machine.*If it is gone, remove .*\.running"):
+    lock.write_text("filelock/2\npid=1\nhost=elsewhere\nmode=exclusive\n")  # another machine's record
+    with pytest.raises(InUseError, match=r"on another machine \(elsewhere\).*If it is gone, remove .*\.running"):
         run_experiment(cells, str(folder), jobs=0, progress=False)
     lock.write_text("")
     with pytest.raises(InUseError, match=r"an unknown process \(its lock file does not read\)"):
@@ -1084,35 +1096,15 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
     assert lock.read_text() == ""  # refused, not removed
 
 
-def test_a_stale_lock_taken_over_by_another_process_meanwhile_is_put_back(tmp_path, monkeypatch):
-    """Two processes find the same dead holder's lock: one moves it aside and takes the folder; the other, moving aside
-    what is there by then, finds the first one's lock, puts it back and is refused. Neither removes the other's."""
-    from sb3_offline import files
-    from sb3_offline.files import InUseError, exclusive_use
+def test_a_lock_is_held_once_in_a_process_and_released_by_the_outer_block(tmp_path):
+    from sb3_offline.files import exclusive_use
 
     lock = tmp_path / ".running"
-    dead = subprocess.Popen(["true"])
-    dead.wait()
-    lock.write_text(json.dumps({"pid": dead.pid, "host": HOST, "started": "then"}))
-    alive = subprocess.Popen(["sleep", "60"])
-    theirs = {"pid": alive.pid, "host": HOST, "started": "now"}
-    real_rename = os.rename
-
-    def taken_over_first(source, target):  # the other process wins the race just before this one moves the lock
-        if os.fspath(source) == str(lock) and json.loads(lock.read_text())["pid"] == dead.pid:
-            lock.write_text(json.dumps(theirs))
-        return real_rename(source, target)
-
-    monkeypatch.setattr(files.os, "rename", taken_over_first)
-    try:
-        with pytest.raises(InUseError, match=rf"in use by process {alive.pid} on this machine since now"):
-            with exclusive_use(lock, "the run folder"):
-                pass
-        assert json.loads(lock.read_text()) == theirs  # put back, whole
-        assert sorted(p.name for p in tmp_path.iterdir()) == [".running"]  # nothing left aside
-    finally:
-        alive.kill()
-        alive.wait()
+    with exclusive_use(lock, "the run folder") as outer:
+        with exclusive_use(lock, "the run folder") as inner:
+            assert (outer, inner) == (True, False) and lock.exists()
+        assert lock.exists()  # the inner block leaves it held
+    assert not lock.exists()
 
 
 def _rliable_row(algo: str, scores: np.ndarray, gamma: float) -> str:

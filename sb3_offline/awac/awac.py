@@ -132,12 +132,13 @@ class AWAC(OfflineAlgorithm):
         return {"critic_loss": (q_values - target).square().mean(dim=(1, 2)).sum(), "q_value": q_values.detach().mean()}
 
     def actor_loss(self, data: OfflineReplayBufferSamples, features: th.Tensor) -> dict[str, th.Tensor]:
+        mean = self.actor.mu(features)  # once, for the sampled actions (detached) and the log-probability
         with th.no_grad():
-            actions_pi = self.actor.sample_from_features(features, self.replay_buffer.generator)
+            actions_pi = self.actor.sample_around(mean.detach(), self.replay_buffer.generator)
             value = self.critic.q_values_from_features(features, actions_pi).min(dim=0).values
             advantage = self.critic.q_values_from_features(features, data.actions).min(dim=0).values - value
             weights = th.exp(advantage / self.awac_lambda).clamp(max=self.max_weight)
-        loss = -(weights * self.actor.log_prob_from_features(features, data.actions)).mean()
+        loss = -(weights * self.actor.log_prob_around(mean, data.actions)).mean()
         return {"actor_loss": loss, "advantage": advantage.mean(), "weight": weights.mean()}
 
     def _gradient_step(self, data: OfflineReplayBufferSamples) -> dict[str, th.Tensor]:

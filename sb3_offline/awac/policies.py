@@ -37,11 +37,18 @@ class AWACActor(BasePolicy):
 
     def log_prob_from_features(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``log N(actions; mean(s), std)`` summed over action dimensions, [B, 1] (the unclamped Gaussian)."""
-        return gaussian_log_prob(actions, self.mu(features), self.clamped_log_std())
+        return self.log_prob_around(self.mu(features), actions)
+
+    def log_prob_around(self, mean: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """:meth:`log_prob_from_features` from the mean ``mu(s)`` already computed."""
+        return gaussian_log_prob(actions, mean, self.clamped_log_std())
 
     def sample_from_features(self, features: th.Tensor, generator: th.Generator | None = None) -> th.Tensor:
         """One action per state from the Gaussian, clamped to [-1, 1]."""
-        mean = self.mu(features)
+        return self.sample_around(self.mu(features), generator)
+
+    def sample_around(self, mean: th.Tensor, generator: th.Generator | None = None) -> th.Tensor:
+        """:meth:`sample_from_features` from the mean ``mu(s)`` already computed."""
         noise = randn(mean.shape, generator, device=mean.device, dtype=mean.dtype)
         return (mean + self.clamped_log_std().exp() * noise).clamp(-1.0, 1.0)
 

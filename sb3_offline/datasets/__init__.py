@@ -2,7 +2,7 @@
 
 from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.collect import collect_dataset, rollout_episodes, write_dataset
-from sb3_offline.datasets.ids import load_offline_data, open_dataset, recover_env
+from sb3_offline.datasets.ids import DatasetRef, load_offline_data, open_dataset, recover_env, resolve
 from sb3_offline.datasets.loading import OfflineData, normalized_score
 from sb3_offline.datasets.on_disk import DatasetNotFoundError, download_dataset
 from sb3_offline.datasets.recipes import make_dataset
@@ -18,6 +18,7 @@ from sb3_offline.datasets.wrappers import (
 
 __all__ = [
     "DatasetError",
+    "DatasetRef",
     "DatasetNotFoundError",
     "FlattenGoalObservation",
     "OfflineData",
@@ -35,6 +36,7 @@ __all__ = [
     "open_dataset",
     "recipe_ids",
     "recover_env",
+    "resolve",
     "rollout_episodes",
     "write_dataset",
 ]

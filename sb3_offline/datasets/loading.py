@@ -19,7 +19,6 @@ from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, Fingerprinter
 from sb3_offline.datasets.layout import PackedLayout, channels_first, is_image_observation
 from sb3_offline.datasets.on_disk import (
     corrupt_dataset_error,
-    dataset_exists,
     dataset_folder,
     dataset_state,
     fix_hint,
@@ -465,8 +464,8 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     dataset's storage metadata and returns the 0-1 fraction), times 100: the 0-100 scale papers report.
 
     :param dataset: a dataset id or ``MinariDataset`` (never built nor downloaded here), or :class:`OfflineData`:
-        its dataset is opened by id when it is on disk; otherwise (data built in code, or a dataset since removed)
-        Minari's function is applied to the reference scores the data was loaded with. A pinned recipe's id that is
+        Minari's function is applied to the reference scores the data was read (or built) with, without opening the
+        dataset again. A pinned recipe's id that is
         not on this machine takes the reference scores a build of it from the shipped behaviour writes (the default
         build; one from a behaviour trained here, ``seed != 0`` or ``train_behaviour=True``, writes its own).
     :param returns: one undiscounted episode return or an array of them.
@@ -477,9 +476,9 @@ def normalized_score(dataset: str | MinariDataset | OfflineData, returns) -> np.
     def metadata_only(name: str | None, metadata: dict[str, Any]) -> Any:
         return SimpleNamespace(storage=SimpleNamespace(metadata=metadata), spec=SimpleNamespace(dataset_id=name))
 
-    if isinstance(dataset, OfflineData):
+    if isinstance(dataset, OfflineData):  # the metadata it was read with: the dataset is not opened again
         name = dataset.dataset_id
-        ds = open_stored(name) if name is not None and dataset_exists(name) else metadata_only(name, dict(dataset.metadata))
+        ds = metadata_only(name, dict(dataset.metadata))
     elif isinstance(dataset, str) and dataset_state(dataset) == "absent" and (pinned := reference_scores(dataset)):
         name = dataset
         ds = metadata_only(name, dict(zip(("ref_min_score", "ref_max_score"), pinned)))

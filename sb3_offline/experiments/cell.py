@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_offline.datasets import open_dataset
+from sb3_offline.datasets.ids import resolve
 from sb3_offline.registry import SB3_ALGOS, algo_class
 from sb3_offline.run import hyperparams_for
 
@@ -66,8 +66,7 @@ def finished(folder: str, cell: Cell) -> bool:
 def yml_offline_steps(algo: str, dataset: str) -> int:
     """The packaged yml's ``offline_steps`` for ``algo`` on ``dataset`` (by dataset id, then its env's id): the
     offline protocol's budget when none is given."""
-    spec = open_dataset(dataset).spec.env_spec
-    _, params, _ = hyperparams_for(algo, dataset, spec.id if spec is not None else None)
+    _, params, _ = hyperparams_for(algo, dataset, resolve(dataset).env_id)
     steps = params.get("offline_steps")
     if not steps:
         raise ValueError(f"{algo}.yml gives no offline_steps for {dataset}: give --steps")

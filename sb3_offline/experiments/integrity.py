@@ -10,9 +10,7 @@ import os
 from dataclasses import asdict, replace
 from typing import Any
 
-from sb3_offline.datasets import load_offline_data, open_dataset
-from sb3_offline.datasets.on_disk import dataset_exists
-from sb3_offline.datasets.references import is_recipe_id
+from sb3_offline.datasets.ids import resolve
 from sb3_offline.experiments.cell import Cell, described_arguments, finished
 from sb3_offline.experiments.store import evaluation_rule, read_cell_json, rerun_fix
 from sb3_offline.files import read_json
@@ -43,12 +41,13 @@ def check_same_data(folder: str, cells: list[Cell]) -> None:
     dataset's metadata says it holds. A missing recipe dataset is built first (here, not in the workers after this
     check, and not in several of them at once); an id that is neither on disk nor a recipe is refused."""
     for dataset in sorted({c.dataset for c in cells if c.dataset is not None}):
-        if not dataset_exists(dataset):  # once here, not in each worker at once
-            open_dataset(dataset, build=is_recipe_id(dataset))  # (an unknown id: its error, before any record)
+        source = resolve(dataset)
+        if not source.on_disk:  # once here, not in each worker at once
+            source.open(build=source.kind == "recipe")  # (an unknown id: its error, before any record)
         recorded = _recorded_fingerprints(folder, cells, dataset)
-        if not recorded or not dataset_exists(dataset):
+        if not recorded or not source.on_disk:
             continue
-        current = load_offline_data(dataset).fingerprint["sha256"]
+        current = source.load().fingerprint["sha256"]
         if recorded - {current}:
             raise _other_bytes(folder, dataset, recorded, current)
 

@@ -25,7 +25,7 @@ from stable_baselines3.common.monitor import Monitor
 from sb3_offline import run
 from sb3_offline.common.callbacks import OnTimesteps
 from sb3_offline.common.seed_batch import NotBatchable, SeedBatch
-from sb3_offline.datasets import recover_env
+from sb3_offline.datasets.ids import DatasetRef, resolve
 from sb3_offline.experiments import checkpoint as ckpt
 from sb3_offline.experiments.cell import Cell, described_arguments, model_arguments, model_class
 from sb3_offline.experiments.checkpoint import ResumableEnv
@@ -36,28 +36,34 @@ from sb3_offline.experiments.uniform import UniformTransitions, feed_uniform_tra
 from sb3_offline.files import damaged
 
 
-def _envs(cell: Cell) -> tuple[Any, Any]:
+def _source(cell: Cell) -> DatasetRef | None:
+    """The dataset of a cell, resolved once for its envs, its model and its result (``None``: the uniform protocol)."""
+    return resolve(cell.dataset) if cell.dataset is not None and cell.protocol != "uniform" else None
+
+
+def _envs(cell: Cell, source: DatasetRef | None = None) -> tuple[Any, Any]:
     """The training and evaluation envs of a cell, each inside a :class:`ResumableEnv` (for mid-cell checkpoints)."""
     if cell.protocol == "uniform":
         assert cell.env is not None
         train_env, eval_env = UniformTransitions(gym.make(cell.env)), gym.make(cell.env)
     elif cell.protocol in ("offline", "offline-to-online", "select"):
         assert cell.dataset is not None
-        eval_env = recover_env(cell.dataset)
+        source = source or resolve(cell.dataset)
+        eval_env = source.recover_env()
         # SB3's EvalCallback needs a training env even when the run stays offline (it is never stepped then).
-        train_env = recover_env(cell.dataset, eval_env=False)
+        train_env = source.recover_env(eval_env=False)
     else:
         raise ValueError(f"unknown protocol {cell.protocol!r}: uniform, offline, offline-to-online or select")
     return ResumableEnv(train_env), ResumableEnv(eval_env)
 
 
-def _build(cell: Cell, env: Any, eval_env_id: str | None):
-    """The model of a cell, new, on its training env ``env``."""
+def _build(cell: Cell, env: Any, eval_env_id: str | None, source: DatasetRef | None = None):
+    """The model of a cell, new, on its training env ``env`` (``source``: its dataset, resolved)."""
     cls = model_class(cell)
     policy, params = model_arguments(cell, eval_env_id)
     if cell.protocol == "uniform":
         return feed_uniform_transitions(cls(policy, env, seed=cell.seed, **params))
-    return cls(policy, env, dataset=cell.dataset, seed=cell.seed, **params)
+    return cls(policy, env, dataset=source or cell.dataset, seed=cell.seed, **params)
 
 
 def _resume(cell: Cell, checkpoint: str, env: Any, replay_buffer: Any = None):
@@ -117,7 +123,8 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
     th.set_num_threads(1)
     start, cpu_start = time.time(), time.process_time()
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cell-") as tmp:
-        train_env, eval_env = _envs(cell)
+        source = _source(cell)
+        train_env, eval_env = _envs(cell, source)
         eval_env_id = eval_env.spec.id if eval_env.spec is not None else cell.env
         eval_env, evaluation, recorder, returns = _evaluation(cell, eval_env, tmp)
         checkpoint, resumed_step, buffer, share, batched = _resume_point(checkpoint_dir, replica)
@@ -145,7 +152,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             if recorder is not None:
                 recorder.candidates = list(state["extra"].get("candidates", []))
         else:
-            model = _build(cell, train_env, eval_env_id)
+            model = _build(cell, train_env, eval_env_id, source)
             run.seed_eval_env(eval_env, cell.seed)
         if returns is not None:
             returns.gamma = float(model.gamma)  # before the first evaluation, whatever the cell's gamma
@@ -165,7 +172,7 @@ def train_cell(cell: Cell, checkpoint_dir: str | None = None, checkpoint_freq: i
             "cell": asdict(cell),
             "env_id": eval_env_id,
             "model_arguments": arguments,
-            **run.summarize(model, evaluation, cell.dataset),
+            **run.summarize(model, evaluation, source),
             "seconds": round(spent + time.time() - start, 2),
             # the process's CPU time (one torch thread): the cell's core-seconds, whatever else ran on the machine
             "cpu_seconds": round(cpu_spent + time.process_time() - cpu_start, 2),
@@ -256,8 +263,9 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
     processor = this_processor()
     with tempfile.TemporaryDirectory(prefix="sb3-offline-cells-") as tmp:
         models, evaluations, eval_envs, env_ids, arguments = [], [], [], [], []
+        source = _source(cells[0])  # one dataset (the group's key), read once for every replica
         for k, cell in enumerate(cells):
-            train_env, eval_env = _envs(cell)
+            train_env, eval_env = _envs(cell, source)
             env_ids.append(eval_env.spec.id if eval_env.spec is not None else cell.env)
             arguments.append(described_arguments(cell, env_ids[-1]))
             eval_env = Monitor(eval_env)
@@ -275,7 +283,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
                 cpu_spent = float(state["extra"].get("cpu_seconds", spent))
                 processor = same_processor(state["extra"], processor)
             else:
-                models.append(_build(cell, train_env, env_ids[-1]))
+                models.append(_build(cell, train_env, env_ids[-1], source))
                 run.seed_eval_env(eval_env, cell.seed)
         batch = SeedBatch.of_models(models, resume=checkpoint is not None)
 
@@ -306,7 +314,7 @@ def train_cells_together(cells: list[Cell], checkpoint_dir: str | None = None,
             model = batch.model(k)
             run.final_evaluation(model, evaluation)
             result = {"cell": asdict(cell), "env_id": env_ids[k], "model_arguments": arguments[k],
-                      **run.summarize(model, evaluation, cell.dataset),
+                      **run.summarize(model, evaluation, source),
                       "seconds": seconds, "cpu_seconds": cpu_seconds, "processor": processor,
                       "resumed_from": model_step(checkpoint),
                       "batched_with": [c.seed for c in cells]}  # fmt: skip

@@ -29,9 +29,8 @@ from sb3_offline import hyperparams
 from sb3_offline.common.callbacks import OnTimesteps
 from sb3_offline.datasets.checks import DatasetError
 from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY, summary
-from sb3_offline.datasets.ids import recover_env
+from sb3_offline.datasets.ids import DatasetRef, recover_env, resolve
 from sb3_offline.datasets.loading import normalized_score
-from sb3_offline.datasets.on_disk import open_stored
 from sb3_offline.registry import EVAL_RULES, EVAL_SEED, EVAL_SEED_OFFSET, algo_class, int_steps
 
 
@@ -53,7 +52,7 @@ def hyperparams_for(
 
 def make_env(
     env_id: str | None,
-    dataset: str | None,
+    dataset: str | DatasetRef | None,
     eval_env: bool,
     env_kwargs: dict[str, Any] | None = None,
     wrapper: Any = None,
@@ -71,7 +70,7 @@ def make_env(
     return wrapper(env) if wrapper is not None else env
 
 
-def dataset_env(dataset: str, eval_env: bool = False) -> tuple[str, dict[str, Any]]:
+def dataset_env(dataset: str | DatasetRef, eval_env: bool = False) -> tuple[str, dict[str, Any]]:
     """The env id of a dataset and the env kwargs that make ``gym.make(id, **kwargs)`` the env Minari recorded
     (``env_spec``, or ``eval_env_spec`` with ``eval_env=True``: its own kwargs, and its step limit where that differs
     from the registered one); builds a recipe on first use."""
@@ -269,8 +268,9 @@ def dataset_summary(data: Any) -> dict[str, Any] | None:
     dataset's id, fingerprint hash and size, and where its behaviour came from."""
     if data is None:
         return None
-    if isinstance(data, str):
-        dataset_id, metadata = data, dict(open_stored(data).storage.metadata)
+    if isinstance(data, (str, DatasetRef)):
+        data = resolve(data)
+        dataset_id, metadata = data.id, data.metadata
     else:
         dataset_id, metadata = data.dataset_id, data.metadata
     # the bytes trained on, as they were read; else (an id, data built in code) what the dataset's writer recorded
@@ -288,6 +288,8 @@ def normalized(data: Any, mean_return: float) -> float | None:
     if data is None:
         return None
     try:
+        if isinstance(data, (str, DatasetRef)):
+            return float(resolve(data).normalized_score(mean_return))
         return float(normalized_score(data, mean_return))
     except (ValueError, FileNotFoundError):
         return None

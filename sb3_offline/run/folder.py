@@ -67,7 +67,8 @@ def first_env(env: Any) -> Any:
 
 
 def write_zoo_files(
-    folder: str, env_name: str, options: TrainOptions, params: dict, special: dict, env_kwargs: dict, env_id: str
+    folder: str, env_name: str, options: TrainOptions, params: dict, special: dict, env_kwargs: dict, env_id: str,
+    source: Any = None,
 ) -> None:
     """RL Zoo's ``<run>/<env>/config.yml`` (the hyperparameters) and ``args.yml`` (the command's arguments), so that
     RL Zoo's ``enjoy`` and ``plots`` read a run of ``sb3-offline train`` as one of their own."""
@@ -76,7 +77,7 @@ def write_zoo_files(
     hyperparams = {**params, **special, "dataset": options.dataset}
     hyperparams.pop("action_noise", None)
     if options.env is None and options.dataset is not None:  # the dataset's env: its kwargs and step limit, for `enjoy`
-        env_kwargs = {**dataset_env(options.dataset)[1], **env_kwargs}
+        env_kwargs = {**dataset_env(source or options.dataset)[1], **env_kwargs}
     if env_kwargs:
         hyperparams["env_kwargs"] = env_kwargs
     write_run_file(os.path.join(zoo_dir, "config.yml"), yaml_safe(dict(sorted(hyperparams.items()))))

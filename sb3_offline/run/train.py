@@ -22,9 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 
 from sb3_offline.common.callbacks import OnTimesteps, StatusLineCallback, status_interval
 from sb3_offline.common.checks import VEC_NORMALIZE_FIX, check_hyperparameters
-from sb3_offline.datasets.ids import load_offline_data, open_dataset
-from sb3_offline.datasets.on_disk import dataset_exists
-from sb3_offline.datasets.references import RECIPE_ENVS, is_recipe_id, parse_recipe_id
+from sb3_offline.datasets.ids import DatasetRef, resolve
 from sb3_offline.registry import algo_class, declaration, names
 from sb3_offline.run import (
     evaluation_callback,
@@ -41,15 +39,6 @@ from sb3_offline.run.options import TrainOptions
 
 class RunError(ValueError):
     """A run refused on its input (printed as one line by the command line)."""
-
-
-def env_id_of(dataset: str) -> str | None:
-    """The env id of a dataset, without building a recipe that is not on disk yet."""
-    if is_recipe_id(dataset) and not dataset_exists(dataset):
-        return RECIPE_ENVS[parse_recipe_id(dataset)[0]].env_id
-    env = open_dataset(dataset, build=False).recover_environment(eval_env=True)
-    env.close()
-    return env.spec.id if env.spec is not None else None
 
 
 def zoo_function(name: str, key: str):
@@ -155,7 +144,9 @@ def _schedule(options: TrainOptions, key: str, params: dict[str, Any], special: 
     return n_timesteps
 
 
-def _envs(options: TrainOptions, zoo: dict[str, Any], env_kwargs: dict[str, Any]) -> tuple[Any, Any]:
+def _envs(
+    options: TrainOptions, source: DatasetRef | None, zoo: dict[str, Any], env_kwargs: dict[str, Any]
+) -> tuple[Any, Any]:
     """The training and evaluation envs (:func:`~sb3_offline.run.make_env`), vectorized as RL Zoo's keys ``zoo`` and
     ``--n-eval-envs`` ask, plain where they ask nothing."""
     eval_env_kwargs = env_kwargs if options.eval_env_kwargs is None else {**env_kwargs, **options.eval_env_kwargs}
@@ -163,7 +154,7 @@ def _envs(options: TrainOptions, zoo: dict[str, Any], env_kwargs: dict[str, Any]
     def one_env(eval_env: bool):
         kwargs = eval_env_kwargs if eval_env else env_kwargs
         try:
-            return make_env(options.env, options.dataset, eval_env, kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
+            return make_env(options.env, source, eval_env, kwargs, zoo["env_wrapper"], zoo["monitor_kwargs"])
         except TypeError as e:  # gym.make passes the kwargs to the env's constructor
             if not kwargs:
                 raise
@@ -203,17 +194,20 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
         raise RunError("give --dataset (offline, then online if configured) or --env (online only)")
     if options.trained_agent:
         check_model_path(options.trained_agent, "--trained-agent")
-    # Everything is checked before the dataset is read or a recipe built.
-    env_id = options.env or env_id_of(options.dataset)
+    # Everything is checked before the dataset is read or a recipe built; it is resolved once, here.
+    source = resolve(options.dataset) if options.dataset else None
+    env_id = options.env or source.env_id
     key, params, special = hyperparams_for(options.algo, options.dataset, env_id, options.hyperparams, options.conf_file)
     n_timesteps = _schedule(options, key, params, special)
+    if source is None and options.dataset:  # the dataset a yml written for RL Zoo names (_schedule took it)
+        source = resolve(options.dataset)
     check_hyperparameters(**params, n_timesteps=n_timesteps)
     env_kwargs = {**(special.get("env_kwargs") or {}), **(options.env_kwargs or {})}
     zoo = zoo_keys(special, options.dataset)
-    data = load_offline_data(options.dataset) if options.dataset else None  # builds a recipe dataset on first use
+    data = source.load() if source is not None else None  # builds a recipe dataset on first use
     env_name = env_id.replace("/", "-")  # RL Zoo's layout: <log folder>/<algo>/<env>_<k>/<env>.zip
 
-    env, eval_env = _envs(options, zoo, env_kwargs)
+    env, eval_env = _envs(options, source, zoo, env_kwargs)
     check_action_space(options.algo, env_id, env.action_space)
     if zoo["action_noise"] is not None:
         params["action_noise"] = zoo["action_noise"](int(np.prod(env.action_space.shape)))
@@ -248,7 +242,7 @@ def train(options: TrainOptions) -> tuple[dict[str, Any], bool]:
         "hyperparams": yaml_safe(params),
     }
     write_run_file(os.path.join(folder, "config.yml"), config)
-    write_zoo_files(folder, env_name, options, params, special, env_kwargs, env_id)
+    write_zoo_files(folder, env_name, options, params, special, env_kwargs, env_id, source)
     seed_eval_env(eval_env, options.seed)
     # Evaluations and checkpoints at multiples of num_timesteps, in both phases, whatever n_envs (see OnTimesteps).
     evaluation = evaluation_callback(eval_env, options.eval_episodes, log_path=folder, best_model_save_path=folder)

@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from sb3_offline.datasets.ids import resolve
 from sb3_offline.files import saved_model_data
 from sb3_offline.hyperparams import HYPERPARAMS_DIR, lookup, read_yaml
 from sb3_offline.registry import algo_class, int_steps
@@ -116,12 +117,13 @@ def prepare_argv(argv: list[str]) -> list[str]:
     dataset = known.dataset or known.hyperparams.get("dataset")
     env_id = known.env
     if dataset is not None:
-        dataset_env_id, train_kwargs = dataset_env(dataset)
+        source = resolve(dataset)  # opened once for both envs' kwargs
+        dataset_env_id, train_kwargs = dataset_env(source)
         if env_id is None:
             env_id = dataset_env_id
             argv += ["--env", env_id]
         if env_id == dataset_env_id:  # RL Zoo's eval env takes only --eval-env-kwargs / --env-kwargs, not the yml's
-            eval_kwargs = dataset_env(dataset, eval_env=True)[1]
+            eval_kwargs = dataset_env(source, eval_env=True)[1]
             user = known.env_kwargs or {}
             train_kwargs = {**train_kwargs, **user}
             eval_kwargs = {**eval_kwargs, **(known.eval_env_kwargs if known.eval_env_kwargs is not None else user)}
