@@ -972,7 +972,6 @@ def test_a_cell_on_other_bytes_is_refused_when_stored_and_a_missing_recipe_is_bu
     """A worker may build a recipe dataset itself (after the driver's check) or run on another node: the driver
     checks each trained cell's fingerprint again before it stores it; and a missing recipe is built by the driver,
     so that the check before the run sees it."""
-    from sb3_offline.experiments import integrity
     from sb3_offline.experiments.integrity import check_same_data, check_stored_data
     from sb3_offline.experiments.runner import store_and_clean
 
