@@ -139,6 +139,15 @@ class InUseError(RuntimeError):
     """Another process holds the :func:`exclusive_use` of a path."""
 
 
+def _pid_namespace() -> str:
+    """This process's PID namespace as filelock's records write it after ``?pidns-`` (empty: the host's own)."""
+    try:
+        inode = os.stat("/proc/self/ns/pid").st_ino
+    except OSError:
+        return ""
+    return "" if inode == 0xEFFFFFFC else f"{inode:x}"  # (Linux's inode of the initial PID namespace)
+
+
 def _holder(lock: filelock.MarkerSoftFileLock, path: str) -> str:
     """Who holds ``path``, as its owner record (filelock's) says, and since when (the record's write)."""
     owner = lock.owner
@@ -149,25 +158,57 @@ def _holder(lock: filelock.MarkerSoftFileLock, path: str) -> str:
     except OSError:
         since = "?"
     # (filelock's record: the host name, and in a container the PID namespace after "?pidns-")
-    here = owner.hostname.partition("?pidns-")[0] == socket.gethostname()
-    where = "on this machine" if here else f"on another machine ({owner.hostname})"
-    return f"process {owner.pid} {where} since {since}"
+    host, _, namespace = owner.hostname.partition("?pidns-")
+    if host != socket.gethostname():
+        return f"process {owner.pid} on another machine ({owner.hostname}) since {since}"
+    if namespace != _pid_namespace():
+        return f"process {owner.pid} of another container on this machine since {since}"
+    return f"process {owner.pid} on this machine since {since}"
+
+
+def _legacy_holder(path: str) -> dict[str, Any] | None:
+    """The holder a lock file of sb3-offline before filelock names (JSON: pid, host, started), or ``None``."""
+    try:
+        with open(path) as f:
+            holder = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return holder if isinstance(holder, dict) and isinstance(holder.get("pid"), int) else None
+
+
+def _take_over_legacy(path: str, what: str) -> None:
+    """A lock file of the format before filelock: taken over (removed) when its process of this host is gone, else
+    refused naming it, as that version did."""
+    holder = _legacy_holder(path)
+    if holder is None:
+        return
+    here = holder.get("host") == HOST
+    if here and not pid_alive(holder["pid"]):
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(path)
+        return
+    where = "on this machine" if here else "on another machine"
+    raise InUseError(f"{what} is in use by process {holder['pid']} {where} since {holder.get('started', '?')}: wait "
+                     f"for it or stop it. If it is gone, remove {path}.")  # fmt: skip
 
 
 @contextlib.contextmanager
-def exclusive_use(path: str | os.PathLike, what: str) -> Iterator[bool]:
+def exclusive_use(path: str | os.PathLike, what: str, timeout: float = 0) -> Iterator[bool]:
     """Hold ``path`` for the block (filelock's :class:`~filelock.MarkerSoftFileLock`: a lock file that records its
     holder's pid, host and process start), so that a second process asking for it is refused with
     :class:`InUseError` naming the holder, instead of doing the same work beside the first. A lock left by a process
-    of this host that no longer lives (a killed driver or writer) is taken over, by filelock; one of another host is
-    refused with how to remove it (whether its holder lives cannot be known from here). Within a block that holds it,
-    the same process may ask again (the outer block releases it). Yields whether this block took it (``False`` inside
-    an outer one)."""
+    of this host that no longer lives (a killed driver or writer) is taken over, by filelock (and one in the format of
+    sb3-offline before it, here); one of another host is refused with how to remove it (whether its holder lives
+    cannot be known from here); an unreadable one is refused, unless ``timeout`` (seconds to wait for the lock) lets
+    filelock see it unchanged for 2 s, when it is taken over. Within a block that holds it, the same process may ask
+    again (the outer block releases it). Yields whether this block took it (``False`` inside an outer one)."""
     path = os.fspath(path)
     lock = filelock.MarkerSoftFileLock(path, timeout=0, thread_local=False, is_singleton=True)
     outer = lock.is_locked
+    if not outer:
+        _take_over_legacy(path, what)
     try:
-        lock.acquire()
+        lock.acquire(timeout=timeout)
     except filelock.Timeout:
         raise InUseError(f"{what} is in use by {_holder(lock, path)}: wait for it or stop it. If it is gone, "
                          f"remove {path}.") from None  # fmt: skip

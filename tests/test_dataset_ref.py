@@ -7,6 +7,7 @@ import dataclasses
 import json
 import pickle
 
+import minari
 import numpy as np
 import pytest
 
@@ -23,7 +24,7 @@ TINY = {"policy_kwargs": {"net_arch": [16]}, "batch_size": 32}
 @pytest.fixture
 def reads(monkeypatch):
     """How often a dataset's rows are read (``read_offline_data``) and a recipe built (``make_dataset``), by id."""
-    counts: dict[str, list[str]] = {"read": [], "built": [], "opened": []}
+    counts: dict[str, list[str]] = {"read": [], "built": [], "opened": [], "minari": []}
     real_read, real_make, real_open = dataset_ids.read_offline_data, dataset_recipes.make_dataset, dataset_ids.open_stored
 
     def read(ds):
@@ -38,7 +39,14 @@ def reads(monkeypatch):
         counts["opened"].append(dataset)
         return real_open(dataset, *args, **kwargs)
 
+    real_minari_load = minari.load_dataset
+
+    def minari_load(dataset_id, *args, **kwargs):  # every open, whichever module asks
+        counts["minari"].append(dataset_id)
+        return real_minari_load(dataset_id, *args, **kwargs)
+
     monkeypatch.setattr(dataset_ids, "open_stored", open_stored)
+    monkeypatch.setattr(minari, "load_dataset", minari_load)
     monkeypatch.setattr(dataset_ids, "read_offline_data", read)
     monkeypatch.setattr(dataset_ids, "make_dataset", make)
     return counts
@@ -51,7 +59,7 @@ def test_an_id_is_classified_without_opening_it(pendulum_small, minari_root, rea
     assert recipe.kind == "recipe" and not recipe.on_disk
     # its env and its pinned reference scores come without building it
     assert recipe.env_id == "HalfCheetah-v5" and recipe.reference_scores()[1] > 4000
-    assert reads == {"read": [], "built": [], "opened": []}
+    assert reads == {"read": [], "built": [], "opened": [], "minari": []}
     with pytest.raises(DatasetNotFoundError, match="not on disk"):
         resolve("nobody/nothing/here-v0").open()
 
@@ -91,6 +99,7 @@ def test_train_reads_its_dataset_once(pendulum_small, reads, tmp_path):
     assert main(argv) == 0
     # opened once for its env, its rows, both envs, the RL Zoo files and the result; its rows read once
     assert reads["opened"] == [pendulum_small.id] and reads["read"] == [pendulum_small.id]
+    assert reads["minari"] == [pendulum_small.id]  # no module opens it again by itself
     (result,) = tmp_path.glob("iql/*/result.json")
     assert json.loads(result.read_text())["dataset_fingerprint"]["dataset"] == pendulum_small.id
 
@@ -111,3 +120,26 @@ def test_seeds_side_by_side_read_their_dataset_once(pendulum_small, reads, tmp_p
 def test_a_ref_is_the_public_type(pendulum_small):
     assert isinstance(resolve(pendulum_small.id), DatasetRef)
     assert resolve(resolve(pendulum_small.id)).id == pendulum_small.id
+
+
+def test_a_result_records_the_bytes_read_whether_or_not_its_rows_were_loaded_through_the_ref(minari_root):
+    """A resumed cell's model reads its rows itself: its result still records the bytes read (as a fresh cell's
+    does), not what the dataset's writer recorded, so the folder's data check compares like with like."""
+    import os
+
+    from sb3_offline.datasets import collect_dataset
+    from sb3_offline.datasets.fingerprint import FINGERPRINT_KEY
+    from sb3_offline.run import dataset_summary
+
+    ds = collect_dataset("tests/refprint/random-v0", "Pendulum-v1", "random", n_steps=50, seed=1)
+    path = os.path.join(minari_root, ds.id, "data", "metadata.json")
+    metadata = json.load(open(path))
+    read = metadata[FINGERPRINT_KEY]["sha256"]
+    metadata[FINGERPRINT_KEY]["sha256"] = "0" * 64  # what a writer recorded differs from the bytes
+    json.dump(metadata, open(path, "w"))
+    with pytest.warns(UserWarning, match="not the bytes it was written with"):
+        assert dataset_summary(resolve(ds.id))["sha256"] == read  # not loaded through the ref: read here
+    ref = resolve(ds.id)
+    with pytest.warns(UserWarning):
+        ref.load()
+    assert dataset_summary(ref)["sha256"] == read

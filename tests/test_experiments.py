@@ -1095,6 +1095,38 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
     assert lock.read_text() == ""  # refused, not removed
 
 
+def test_a_lock_file_of_the_version_before_filelock_is_taken_over_or_refused_as_it_was(tmp_path):
+    from sb3_offline.files import InUseError, exclusive_use
+
+    lock = tmp_path / ".running"
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    lock.write_text(json.dumps({"pid": dead.pid, "host": HOST, "started": "then"}))
+    with exclusive_use(lock, "the run folder") as taken:
+        assert taken and "filelock" in lock.read_text()
+    alive = subprocess.Popen(["sleep", "60"])
+    try:
+        lock.write_text(json.dumps({"pid": alive.pid, "host": HOST, "started": "then"}))
+        with pytest.raises(InUseError, match=rf"in use by process {alive.pid} on this machine since then"):
+            with exclusive_use(lock, "the run folder"):
+                pass
+    finally:
+        alive.kill()
+        alive.wait()
+
+
+def test_a_lock_of_another_container_on_this_machine_is_named_so(tmp_path):
+    import socket
+
+    from sb3_offline.files import InUseError, exclusive_use
+
+    lock = tmp_path / ".running"
+    lock.write_text(f"filelock/2\npid=7\nhost={socket.gethostname()}?pidns-abc\nmode=exclusive\n")
+    with pytest.raises(InUseError, match="in use by process 7 of another container on this machine since 20"):
+        with exclusive_use(lock, "the run folder"):
+            pass
+
+
 def test_a_lock_is_held_once_in_a_process_and_released_by_the_outer_block(tmp_path):
     from sb3_offline.files import exclusive_use
 

@@ -410,3 +410,22 @@ def test_a_listing_piped_into_head_ends_without_a_traceback():
     listing.stdout.close()  # the reader gone before the listing is written, as `| head -1` is once it has its line
     err = listing.stderr.read().decode()
     assert listing.wait(120) == 141 and "Traceback" not in err and "BrokenPipeError" not in err, err
+
+
+def test_a_waiting_recipe_build_takes_over_an_unreadable_lock(minari_root, capsys):
+    """A recipe build waits for another build of it; a lock file that does not read (damaged, another tool's file) is
+    taken over once filelock has seen it unchanged for 2 s, not waited on forever. (An empty one is not: filelock
+    takes it for an older filelock's holder, which writes no record; the waiting message names the file.)"""
+    import time
+
+    from sb3_offline.datasets.collect import writing
+
+    path = os.path.join(str(minari_root), ".locks", "sb3-offline__pendulum__nobody-v0.lock")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        f.write("not a lock record\n")
+    start = time.time()
+    with writing("sb3-offline/pendulum/nobody-v0", wait=True, verbose=1):
+        assert "filelock" in open(path).read()
+    assert time.time() - start < 30 and "waiting for another process" in capsys.readouterr().out
+    assert not os.path.exists(path)

@@ -223,15 +223,18 @@ def writing(dataset_id: str, wait: bool = False, verbose: int = 0) -> Iterator[N
     folder = os.path.join(datasets_root(), ".locks")
     os.makedirs(folder, exist_ok=True)
     path = os.path.join(folder, dataset_id.replace("/", "__") + ".lock")
-    told = False
+    told = refused = False
     while True:
         try:
-            with exclusive_use(path, f"Dataset {dataset_id!r}"):
+            # (waiting after a first refusal: filelock may see an unreadable lock file unchanged for 2 s, and take it
+            # over)
+            with exclusive_use(path, f"Dataset {dataset_id!r}", timeout=3.0 if refused else 0):
                 yield
             return
         except InUseError as e:
             if not wait:
                 raise InUseError(f"{e} This writer is refused: nothing was written.") from None
+            refused = True
             if verbose and not told:
                 print(f"[sb3-offline] waiting for another process that writes {dataset_id} ({path})", flush=True)
                 told = True

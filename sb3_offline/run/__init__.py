@@ -77,11 +77,11 @@ def dataset_env(dataset: str | DatasetRef, eval_env: bool = False) -> tuple[str,
     try:
         env = recover_env(dataset, eval_env=eval_env)
     except ValueError as e:  # Minari: no env spec recorded
-        raise DatasetError(f"dataset {dataset!r} records no env ({e}): give --env") from e
+        raise DatasetError(f"dataset {getattr(dataset, 'id', dataset)!r} records no env ({e}): give --env") from e
     spec = env.spec
     env.close()
     if spec is None:
-        raise DatasetError(f"dataset {dataset!r} records no env: give --env")
+        raise DatasetError(f"dataset {getattr(dataset, 'id', dataset)!r} records no env: give --env")
     kwargs = dict(spec.kwargs)
     registered = gym.spec(spec.id) if spec.id in gym.registry else None
     if spec.max_episode_steps is not None and (registered is None or registered.max_episode_steps != spec.max_episode_steps):
@@ -270,6 +270,8 @@ def dataset_summary(data: Any) -> dict[str, Any] | None:
         return None
     if isinstance(data, (str, DatasetRef)):
         data = resolve(data)
+        if data.fingerprint is None and data.on_disk:  # (a resumed cell's model read its rows itself)
+            data.load(build=False)  # the bytes read, as a fresh run records them, whatever its writer recorded
         dataset_id, metadata = data.id, data.metadata
     else:
         dataset_id, metadata = data.dataset_id, data.metadata
