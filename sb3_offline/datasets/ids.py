@@ -102,7 +102,7 @@ class DatasetRef:
 
     def reference_scores(self) -> tuple[float, float] | None:
         """(random, expert) reference scores: the dataset's own where it is on disk, else a pinned recipe's."""
-        if self._data is None and self._dataset is None and not dataset_exists(self.id):
+        if not self.on_disk:
             return reference_scores(self.id) if self.kind == "recipe" else None
         scores = (self.metadata.get("ref_min_score"), self.metadata.get("ref_max_score"))
         return None if None in scores else (float(scores[0]), float(scores[1]))
@@ -122,6 +122,7 @@ def resolve(dataset: str | MinariDataset | OfflineData | DatasetRef, download: b
     """``dataset`` as a :class:`DatasetRef`: an id is classified (recipe, on disk, remote) without opening it; a
     ``MinariDataset`` or ``OfflineData`` read from an id is kept inside, so nothing is opened or read again."""
     if isinstance(dataset, DatasetRef):
+        dataset.download = dataset.download or download  # (asked once: it stays asked)
         return dataset
     if isinstance(dataset, MinariDataset):
         return DatasetRef(dataset.id, "recipe" if is_recipe_id(dataset.id) else "local", _dataset=dataset)
@@ -148,9 +149,7 @@ def open_dataset(dataset: str | MinariDataset | DatasetRef, build: bool = True, 
     """
     if isinstance(dataset, MinariDataset):
         return dataset
-    ref = resolve(dataset, download=download)
-    ref.download = ref.download or download
-    return ref.open(build=build)
+    return resolve(dataset, download=download).open(build=build)
 
 
 def _suggestion(dataset_id: str) -> str:
@@ -192,9 +191,7 @@ def load_offline_data(dataset: str | MinariDataset | DatasetRef, build: bool = T
     """
     if isinstance(dataset, MinariDataset):
         return read_offline_data(dataset)
-    ref = resolve(dataset, download=download)
-    ref.download = ref.download or download
-    return ref.load(build=build)
+    return resolve(dataset, download=download).load(build=build)
 
 
 def recover_env(dataset: str | MinariDataset | OfflineData | DatasetRef, eval_env: bool = True, **kwargs: Any) -> gym.Env:
